@@ -1,0 +1,14 @@
+//! The Python module `quadrig._core`: a thin pyo3 layer over the core.
+//! Conversions live in `convert`; each area of the core registers its own
+//! functions and classes from one file here.
+
+use pyo3::prelude::*;
+
+mod convert;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", crate::version())?;
+    m.add_function(wrap_pyfunction!(convert::check_positions, m)?)?;
+    Ok(())
+}
