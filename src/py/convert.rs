@@ -40,7 +40,8 @@ pub fn positions_from_py(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Positio
     let ro = typed.readonly();
     // as_array handles any strides; copy once into the core's layout.
     let data: Vec<f64> = ro.as_array().iter().copied().collect();
-    Positions::new(shape[0], shape[1], data).map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
+    Positions::new(shape[0], shape[1], data)
+        .map_err(|e| PyValueError::new_err(format!("{what}: {e}")))
 }
 
 pub fn positions_to_py<'py>(py: Python<'py>, p: &Positions) -> PyResult<Bound<'py, PyArray3<f64>>> {
