@@ -1,0 +1,20 @@
+"""QuadRig: soft-tissue-aware rigs from optical motion capture.
+
+The bpy-facing layer only: it reads marker empties, calls the quadrig core
+(a Rust module shipped as a wheel with this extension) and writes Blender
+data. All math lives in the core. Nothing runs at import time.
+"""
+
+from . import operators, panel, props
+
+_modules = (props, operators, panel)
+
+
+def register():
+    for m in _modules:
+        m.register()
+
+
+def unregister():
+    for m in reversed(_modules):
+        m.unregister()
