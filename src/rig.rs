@@ -109,3 +109,125 @@ impl Rig {
         mesh.evaluate(&self.bones[mesh.bone].pose[i], i)
     }
 }
+
+impl Rig {
+    /// Pose of bone `b` at frame `i` relative to its parent's pose,
+    /// `parent_pose⁻¹ · pose` (a glTF node's local transform); the pose
+    /// itself for a root bone.
+    pub fn local_pose(&self, b: usize, i: usize) -> Isometry3<f64> {
+        let bone = &self.bones[b];
+        match bone.parent {
+            Some(p) => self.bones[p].pose[i].inverse() * bone.pose[i],
+            None => bone.pose[i],
+        }
+    }
+
+    /// Blender's pose-bone basis (its location and rotation channels) of
+    /// bone `b` at frame `i`. Blender composes
+    /// `pose = parent_pose · (parent_rest⁻¹ · rest) · basis`, so
+    /// `basis = (parent_rest⁻¹ · rest)⁻¹ · parent_pose⁻¹ · pose`.
+    pub fn blender_basis(&self, b: usize, i: usize) -> Isometry3<f64> {
+        let bone = &self.bones[b];
+        let rest_local = match bone.parent {
+            Some(p) => self.bones[p].rest.inverse() * bone.rest,
+            None => bone.rest,
+        };
+        rest_local.inverse() * self.local_pose(b, i)
+    }
+
+    /// `blender_basis` over all frames as (location, quaternion w x y z),
+    /// with consecutive quaternions kept on the same hemisphere so that
+    /// interpolation between keys never takes the long way round.
+    pub fn blender_basis_series(&self, b: usize) -> (Vec<[f64; 3]>, Vec<[f64; 4]>) {
+        let mut loc = Vec::with_capacity(self.frames);
+        let mut rot: Vec<[f64; 4]> = Vec::with_capacity(self.frames);
+        for i in 0..self.frames {
+            let m = self.blender_basis(b, i);
+            let q = m.rotation.quaternion();
+            let mut w = [q.w, q.i, q.j, q.k];
+            if let Some(prev) = rot.last() {
+                let dot: f64 = prev.iter().zip(&w).map(|(a, b)| a * b).sum();
+                if dot < 0.0 {
+                    w.iter_mut().for_each(|v| *v = -*v);
+                }
+            }
+            loc.push([m.translation.x, m.translation.y, m.translation.z]);
+            rot.push(w);
+        }
+        (loc, rot)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    fn iso(t: [f64; 3], axis: [f64; 3], angle: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(t[0], t[1], t[2]),
+            UnitQuaternion::from_scaled_axis(Vector3::from(axis).normalize() * angle),
+        )
+    }
+
+    fn bone(
+        name: &str,
+        parent: Option<usize>,
+        rest: Isometry3<f64>,
+        pose: Vec<Isometry3<f64>>,
+    ) -> RigBone {
+        RigBone {
+            name: name.into(),
+            parent,
+            head: rest.translation.vector,
+            tail: rest * nalgebra::Point3::new(0.0, 1.0, 0.0).coords,
+            rest,
+            pose,
+            joint: "universal".into(),
+        }
+    }
+
+    #[test]
+    fn blender_basis_recomposes_the_pose() {
+        let rest0 = iso([0.1, 0.2, 0.3], [1.0, 2.0, 0.5], 0.7);
+        let rest1 = iso([0.5, -0.2, 1.0], [0.3, -1.0, 0.2], -1.1);
+        let pose0: Vec<_> = (0..4)
+            .map(|i| iso([i as f64, 0.0, 0.5], [0.0, 1.0, 1.0], 0.3 * i as f64))
+            .collect();
+        let pose1: Vec<_> = (0..4)
+            .map(|i| iso([0.2, i as f64, 0.1], [1.0, 0.0, 1.0], 2.9 + 0.2 * i as f64))
+            .collect();
+        let rig = Rig {
+            name: "t".into(),
+            rate: 100.0,
+            frames: 4,
+            unit_to_metres: 1.0,
+            bones: vec![
+                bone("a", None, rest0, pose0),
+                bone("b", Some(0), rest1, pose1),
+            ],
+            meshes: vec![],
+        };
+        for i in 0..4 {
+            for b in 0..2 {
+                let basis = rig.blender_basis(b, i);
+                let recomposed = match rig.bones[b].parent {
+                    Some(p) => {
+                        rig.bones[p].pose[i]
+                            * (rig.bones[p].rest.inverse() * rig.bones[b].rest)
+                            * basis
+                    }
+                    None => rig.bones[b].rest * basis,
+                };
+                assert!(
+                    (recomposed.to_homogeneous() - rig.bones[b].pose[i].to_homogeneous()).norm()
+                        < 1e-12
+                );
+            }
+        }
+        let (_, q) = rig.blender_basis_series(1);
+        for w in q.windows(2) {
+            assert!(w[0].iter().zip(&w[1]).map(|(a, b)| a * b).sum::<f64>() >= 0.0);
+        }
+    }
+}
