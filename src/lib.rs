@@ -15,6 +15,7 @@ pub mod fit;
 pub mod markers;
 pub mod motion;
 pub mod rig;
+pub mod synth;
 
 #[cfg(feature = "python")]
 mod py;

@@ -1,8 +1,24 @@
 //! Segment fitting (paper Sec. 2.1, 2.3, 3).
 //!
-//! TEMPORARY STUB: per-frame Kabsch against the first fully visible frame,
-//! so that dependants can build against the final API. The fitting work
-//! replaces the body of `fit_segment` and adds the real stages.
+//! Stages (one module each): `data` (visible samples, normalisation),
+//! `rigid` (Sec. 2.1), `weighted` (Sec. 2.3), `frame` (local frame choice),
+//! `coeffs` (bounds, volume constraint, linear initialisation) and
+//! `quadratic` (Sec. 3, bounded Levenberg–Marquardt with a Schur complement).
+//!
+//! Units: all outputs are in capture units. Internally the data are
+//! normalised (see `data`); the rest shape is reported centred on its
+//! centroid with RMS radius `scale`, i.e. ŝ = s / scale has RMS radius 1, and
+//! the coefficients refer to ŝ.
+//!
+//! error_percent = 100·‖W − Ŵ‖_F / ‖W‖_F on registered data: every frame
+//! minus the centroid of its visible markers (the same centroid is taken off
+//! the reconstruction), visible samples of solvable frames only.
+//!
+//! Missing markers are excluded from every stage (never zero-filled). A
+//! frame with fewer than 3 visible non-collinear markers is listed in
+//! `unsolved_frames`, takes no part in the fit, has `motion.valid = false`,
+//! rigid coefficients and a rigid motion interpolated from its solvable
+//! neighbours (slerp / lerp; copied at the ends).
 //!
 //! Coefficient convention (fixed; the rig builder and the Python API rely on
 //! it): the rest shape `s_j` (capture units, local frame, centred on its
@@ -16,11 +32,22 @@
 //! `coefficients[i]` holds the 18 entries in the order of `COEFFICIENT_NAMES`
 //! (Γ as values, so the rigid case is Γ = I, Ω = Λ = 0).
 
+mod coeffs;
+mod data;
+mod frame;
+mod linalg;
+mod quadratic;
+mod rigid;
+mod weighted;
+
 use crate::error::{Error, Result};
 use crate::markers::Positions;
 use crate::motion::RigidMotion;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use serde::Serialize;
+
+pub use coeffs::bounds as coefficient_bounds;
+pub use frame::principal_axes;
 
 pub const COEFFICIENT_NAMES: [&str; 18] = [
     "gamma_11",
@@ -72,7 +99,8 @@ pub struct FitOptions {
     /// Half-width of the bounds around the rigid values (paper: 0.5).
     pub bound: f64,
     pub max_iterations: usize,
-    /// Relative cost decrease below which LM stops.
+    /// LM stops when the relative cost decrease, the relative step norm or
+    /// the projected gradient (max norm, normalised units) falls below it.
     pub tolerance: f64,
 }
 
@@ -89,7 +117,9 @@ impl Default for FitOptions {
     }
 }
 
-/// One row of the per-iteration summary (Ceres-style).
+/// One row of the per-iteration summary (Ceres-style). `cost` is
+/// ½ Σ |e_ij|² in normalised units (data divided by the RMS marker distance
+/// to the frame centroid), after the step when accepted.
 #[derive(Clone, Debug, Serialize)]
 pub struct IterationSummary {
     pub iteration: usize,
@@ -206,70 +236,129 @@ impl SegmentFit {
     }
 }
 
-/// Fit one segment. STUB: rigid per-frame Kabsch only (see module docs).
+/// Fit one segment with the model and options given.
 pub fn fit_segment(positions: &Positions, options: &FitOptions) -> Result<SegmentFit> {
-    let (nf, np) = (positions.frames(), positions.markers());
-    if np < 3 {
+    fit_segment_with(positions, options, &|_, _| true)
+}
+
+/// As `fit_segment`, calling `progress(iteration, cost)` after every LM
+/// iteration; returning false cancels the fit with `Error::Cancelled`.
+pub fn fit_segment_with(
+    positions: &Positions,
+    options: &FitOptions,
+    progress: &dyn Fn(usize, f64) -> bool,
+) -> Result<SegmentFit> {
+    check_options(options)?;
+    let s = data::Samples::new(positions)?;
+    let mut st = rigid::fit_rigid(&s);
+    frame::orient(&s, &mut st, options.frame);
+    let mut lm = None;
+    if options.model != Model::Rigid {
+        st = weighted::fit_weighted(&s, &st);
+        frame::orient(&s, &mut st, options.frame);
+    }
+    if options.model == Model::Quadratic {
+        let set = quadratic::LmSettings {
+            bound: options.bound,
+            volume: options.volume,
+            fix_rotation: match options.frame {
+                LocalFrame::First => s.valid_frames().next(),
+                _ => None,
+            },
+            principal: options.frame == LocalFrame::Principal,
+            max_iterations: options.max_iterations,
+            function_tolerance: options.tolerance,
+            step_tolerance: options.tolerance,
+            gradient_tolerance: options.tolerance,
+        };
+        quadratic::init_coefficients(&s, &mut st, &set);
+        let res = quadratic::solve(&s, &mut st, &set, progress)?;
+        // The RMS constraint holds at convergence; remove any residual
+        // deviation exactly (pure rescaling) and stay feasible.
+        st.rescale_exact();
+        for f in s.valid_frames() {
+            coeffs::project(&mut st.coef[f], options.bound, options.volume);
+        }
+        lm = Some(res);
+    }
+    Ok(finish(&s, st, options, lm))
+}
+
+fn check_options(o: &FitOptions) -> Result<()> {
+    if !(o.bound.is_finite() && o.bound > 0.0) {
         return Err(Error::invalid(format!(
-            "a segment needs at least 3 markers, got {np}"
+            "bound must be a positive finite number, got {}",
+            o.bound
         )));
     }
-    let reference = (0..nf)
-        .find(|&f| (0..np).all(|p| positions.is_visible(f, p)))
-        .ok_or_else(|| Error::invalid("no frame with every marker visible (stub fit)"))?;
-    let pts: Vec<Vector3<f64>> = (0..np)
-        .map(|p| positions.get(reference, p).unwrap())
-        .collect();
-    let c = pts.iter().sum::<Vector3<f64>>() / np as f64;
-    let rest: Vec<Vector3<f64>> = pts.iter().map(|p| p - c).collect();
-    let scale = (rest.iter().map(|v| v.norm_squared()).sum::<f64>() / np as f64).sqrt();
-    let mut rotations = Vec::with_capacity(nf);
-    let mut translations = Vec::with_capacity(nf);
-    let mut valid = Vec::with_capacity(nf);
-    let mut unsolved = Vec::new();
-    for f in 0..nf {
-        let vis: Vec<usize> = (0..np).filter(|&p| positions.is_visible(f, p)).collect();
-        if vis.len() < 3 {
-            rotations.push(Matrix3::identity());
-            translations.push(Vector3::zeros());
-            valid.push(false);
-            unsolved.push(f);
-            continue;
-        }
-        let cw = vis
-            .iter()
-            .map(|&p| positions.get(f, p).unwrap())
-            .sum::<Vector3<f64>>()
-            / vis.len() as f64;
-        let cr = vis.iter().map(|&p| rest[p]).sum::<Vector3<f64>>() / vis.len() as f64;
-        let mut h = Matrix3::zeros();
-        for &p in &vis {
-            h += (positions.get(f, p).unwrap() - cw) * (rest[p] - cr).transpose();
-        }
-        let svd = h.svd(true, true);
-        let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
-        let d = (u * vt).determinant().signum();
-        let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
-        rotations.push(r);
-        translations.push(cw - r * cr);
-        valid.push(true);
+    if o.volume && o.bound >= 1.0 {
+        return Err(Error::invalid(format!(
+            "bound must be below 1 with the volume constraint (Γ diagonal must stay positive), got {}",
+            o.bound
+        )));
     }
-    let fit = SegmentFit {
-        model: Model::Rigid,
+    if !(o.tolerance.is_finite() && o.tolerance >= 0.0) {
+        return Err(Error::invalid(format!(
+            "tolerance must be a non-negative finite number, got {}",
+            o.tolerance
+        )));
+    }
+    Ok(())
+}
+
+/// Convert the normalised state to capture units, interpolate the unsolved
+/// frames and compute the error.
+fn finish(
+    s: &data::Samples,
+    mut st: data::State,
+    options: &FitOptions,
+    lm: Option<quadratic::LmResult>,
+) -> SegmentFit {
+    let (num, den) = data::residual_norms(s, &st);
+    let error_percent = 100.0 * (num / den.max(f64::MIN_POSITIVE)).sqrt();
+    let valid = s.valid.clone();
+    let unsolved: Vec<usize> = (0..s.frames).filter(|&f| !valid[f]).collect();
+    for &f in &unsolved {
+        let prev = (0..f).rev().find(|&g| valid[g]);
+        let next = (f + 1..s.frames).find(|&g| valid[g]);
+        let (r, t) = match (prev, next) {
+            (Some(a), Some(b)) => {
+                let u = (f - a) as f64 / (b - a) as f64;
+                (
+                    linalg::slerp(&st.rot[a], &st.rot[b], u),
+                    st.trans[a] * (1.0 - u) + st.trans[b] * u,
+                )
+            }
+            (Some(a), None) => (st.rot[a], st.trans[a]),
+            (None, Some(b)) => (st.rot[b], st.trans[b]),
+            (None, None) => (st.rot[f], st.trans[f]),
+        };
+        st.rot[f] = r;
+        st.trans[f] = t;
+        st.coef[f] = RIGID_COEFFICIENTS;
+    }
+    let scale = s.scale0 * st.sigma;
+    let translations = st.trans.iter().map(|t| t * s.scale0 + s.centre).collect();
+    let rest_shape = st.shape.iter().map(|p| p * scale).collect();
+    let (iterations, converged, summary) = match lm {
+        Some(r) => (r.iterations, r.converged, r.summary),
+        None => (0, true, Vec::new()),
+    };
+    SegmentFit {
+        model: options.model,
         options: options.clone(),
         motion: RigidMotion {
-            rotations,
+            rotations: st.rot,
             translations,
             valid,
         },
-        rest_shape: rest,
+        rest_shape,
         scale,
-        coefficients: vec![RIGID_COEFFICIENTS; nf],
-        error_percent: f64::NAN,
-        iterations: 0,
-        converged: true,
-        summary: Vec::new(),
+        coefficients: st.coef,
+        error_percent,
+        iterations,
+        converged,
+        summary,
         unsolved_frames: unsolved,
-    };
-    Ok(fit)
+    }
 }

@@ -1,0 +1,705 @@
+//! Quadratic deformation model (paper Sec. 3, eqs. 17–25) fitted by a
+//! bounded, structure-exploiting Levenberg–Marquardt.
+//!
+//! Model (normalised units, see `data`): ŵ_ij = σ R_i [Γ_i Ω_i Λ_i] s̃(ŝ_j) + t̂_i
+//! (eqs. 18–19, 23), residual e_ij (eq. 24), cost ½ Σ |e_ij|² (eq. 25) over the
+//! visible samples of solvable frames.
+//!
+//! Parameters. Per frame (24 slots): a local rotation update θ
+//! (R ← R exp([θ]×)), a local translation update δt (t ← t + R δt) and the 18
+//! coefficients (Γ33 is a fixed slot when the volume constraint is on, see
+//! `coeffs`). Shared: the rest shape ŝ (3P) and the size σ. The residual is
+//! evaluated in the frame's local axes (Rᵀe, same norm), which makes every
+//! frame Jacobian independent of R_i.
+//!
+//! Gauge freedoms. The model is not invariant to moving the rest shape
+//! (quadratic terms), but near the rigid case the global translation,
+//! rotation and size of ŝ are (near) null directions. They are fixed by
+//! linear(ised) equality constraints on the rest-shape step, solved exactly in
+//! the reduced (KKT) system: the centroid Σ ŝ_j = 0 (linear, exact at every
+//! step), the RMS radius (1/P) Σ |ŝ_j|² = 1 (σ carries the size), and for
+//! `LocalFrame::Principal` the three off-diagonal second moments Σ x y,
+//! Σ y z, Σ z x = 0 (the rest shape stays on its principal axes). Nonlinear
+//! constraints are linearised with their current violation as right-hand
+//! side, so they are restored at every step and hold at convergence. For
+//! `LocalFrame::First` the rotation of the first solvable frame is fixed at
+//! the identity instead. For `LocalFrame::Optimal` the rotation gauge is left
+//! free: the common rotation of the local axes is optimised with everything
+//! else (this is the 3-parameter orientation of the local axes; LM damping
+//! keeps it well posed where the data do not determine it).
+//!
+//! Linear algebra. JᵀJ has one 24×24 block per frame, a block-diagonal rest
+//! shape part (plus the σ row) and frame–shape coupling blocks W_i. Frame
+//! blocks (damped) are eliminated by their Cholesky factors L_i: with
+//! Y_i = L_i⁻¹W_i the reduced matrix is S = H_ss − Σ_i Y_iᵀY_i (a dense
+//! (3P+1)² Schur complement), solved by Cholesky with the constraints, then
+//! each frame step is back-substituted. Frames are processed in parallel with
+//! rayon in a fixed number of contiguous groups whose partial sums are added
+//! in group order, so results do not depend on the thread count or schedule.
+//!
+//! Bounds: projected LM with an active set. A coefficient at a bound whose
+//! gradient points outwards is held fixed for the step (its row and column
+//! are removed from the frame block); the trial point is then projected onto
+//! the feasible set (box, and the Γ11Γ22 product range under the volume
+//! constraint) and accepted only if the true cost decreases (gain ratio > 0),
+//! otherwise the damping grows. This keeps every iterate feasible and the
+//! cost monotone, and is cheap because it never couples frames. Damping:
+//! Marquardt scaling λ·max(diag(JᵀJ), 1e-9), Nielsen update.
+
+use crate::fit::coeffs::{bounds, project};
+use crate::fit::data::{Samples, State};
+use crate::fit::linalg::{exp_so3, skew};
+use crate::fit::{basis, deformation_matrix, IterationSummary, COEFFICIENT_POSITIONS, GAMMA_33};
+use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, Vector3};
+use rayon::prelude::*;
+
+pub const NF: usize = 24;
+type Mf = SMatrix<f64, NF, NF>;
+type Vf = SVector<f64, NF>;
+type Jf = SMatrix<f64, 3, NF>;
+
+const DAMP_FLOOR: f64 = 1e-9;
+/// Frames per batched Schur update (one GEMM).
+const BATCH: usize = 8;
+/// Fixed number of frame groups for the deterministic parallel reduction.
+const GROUPS: usize = 16;
+
+#[derive(Clone, Debug)]
+pub struct LmSettings {
+    pub bound: f64,
+    pub volume: bool,
+    /// Frame whose rotation is held at the identity (`LocalFrame::First`).
+    pub fix_rotation: Option<usize>,
+    /// Keep the rest shape on its principal axes (`LocalFrame::Principal`).
+    pub principal: bool,
+    pub max_iterations: usize,
+    pub function_tolerance: f64,
+    pub step_tolerance: f64,
+    pub gradient_tolerance: f64,
+}
+
+pub struct LmResult {
+    pub iterations: usize,
+    pub converged: bool,
+    pub summary: Vec<IterationSummary>,
+}
+
+struct Problem<'a> {
+    s: &'a Samples,
+    set: &'a LmSettings,
+    frames: Vec<usize>,
+    groups: Vec<std::ops::Range<usize>>,
+    ns: usize,
+}
+
+/// K = ∂s̃/∂ŝ (9×3) for the basis order [x y z x² y² z² xy yz zx].
+#[inline]
+fn dbasis(p: &Vector3<f64>) -> SMatrix<f64, 9, 3> {
+    let (x, y, z) = (p.x, p.y, p.z);
+    SMatrix::<f64, 9, 3>::from_row_slice(&[
+        1.0,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+        2.0 * x,
+        0.0,
+        0.0,
+        0.0,
+        2.0 * y,
+        0.0,
+        0.0,
+        0.0,
+        2.0 * z,
+        y,
+        x,
+        0.0,
+        0.0,
+        z,
+        y,
+        z,
+        0.0,
+        x,
+    ])
+}
+
+/// Per-sample quantities: local residual, frame Jacobian (3×24), shape
+/// Jacobian (3×3) and σ column.
+struct Lin {
+    r: Vector3<f64>,
+    jf: Jf,
+    js: Matrix3<f64>,
+    ju: Vector3<f64>,
+}
+
+#[inline]
+fn linearise(
+    st: &State,
+    f: usize,
+    d: &SMatrix<f64, 3, 9>,
+    w: &Vector3<f64>,
+    j: usize,
+    volume: bool,
+) -> Lin {
+    let sig = st.sigma;
+    let p = st.shape[j];
+    let b = basis(&p);
+    let u = d * SVector::<f64, 9>::from(b);
+    let rt = st.rot[f].transpose();
+    let r = u * sig + rt * (st.trans[f] - w);
+    let mut jf = Jf::zeros();
+    let sk = skew(&u) * (-sig);
+    jf.fixed_view_mut::<3, 3>(0, 0).copy_from(&sk);
+    jf[(0, 3)] = 1.0;
+    jf[(1, 4)] = 1.0;
+    jf[(2, 5)] = 1.0;
+    for (k, &(row, col)) in COEFFICIENT_POSITIONS.iter().enumerate() {
+        jf[(row, 6 + k)] = sig * b[col];
+    }
+    if volume {
+        let c = &st.coef[f];
+        let g33 = c[GAMMA_33];
+        jf[(2, 6)] -= sig * b[2] * g33 / c[0];
+        jf[(2, 6 + 3)] -= sig * b[2] * g33 / c[3];
+        jf[(2, 6 + GAMMA_33)] = 0.0;
+    }
+    let js = (d * dbasis(&p)) * sig;
+    Lin { r, jf, js, ju: u }
+}
+
+/// What each frame contributes, kept between the Schur pass and the
+/// back-substitution.
+struct FrameSys {
+    chol: SMatrix<f64, NF, NF>,
+    g: Vf,
+    active: [bool; NF],
+}
+
+/// Shape-side sums of one group.
+struct GroupSum {
+    s: DMatrix<f64>,
+    rhs: DVector<f64>,
+    hss: Vec<Matrix3<f64>>,
+    hsu: Vec<Vector3<f64>>,
+    huu: f64,
+    gs: DVector<f64>,
+    cost: f64,
+    bounds_active: usize,
+    frames: Vec<Option<FrameSys>>,
+    gproj: f64,
+}
+
+impl<'a> Problem<'a> {
+    fn new(s: &'a Samples, set: &'a LmSettings) -> Self {
+        let frames: Vec<usize> = s.valid_frames().collect();
+        let ng = GROUPS.min(frames.len()).max(1);
+        let per = frames.len().div_ceil(ng);
+        let groups = (0..ng)
+            .map(|g| (g * per).min(frames.len())..((g + 1) * per).min(frames.len()))
+            .filter(|r| !r.is_empty())
+            .collect();
+        Problem {
+            s,
+            set,
+            frames,
+            groups,
+            ns: 3 * s.markers + 1,
+        }
+    }
+
+    fn cost(&self, st: &State) -> f64 {
+        let parts: Vec<f64> = self
+            .groups
+            .par_iter()
+            .map(|g| {
+                let mut c = 0.0;
+                for &f in &self.frames[g.clone()] {
+                    for k in self.s.range(f) {
+                        let j = self.s.marker[k] as usize;
+                        c += (st.predict(f, j) - self.s.w[k]).norm_squared();
+                    }
+                }
+                c
+            })
+            .collect();
+        0.5 * parts.iter().sum::<f64>()
+    }
+
+    /// Linearise, damp, eliminate the frame blocks of one group.
+    fn group_pass(&self, st: &State, lambda: f64, g: std::ops::Range<usize>) -> Option<GroupSum> {
+        let (np, ns) = (self.s.markers, self.ns);
+        let mut out = GroupSum {
+            s: DMatrix::zeros(ns, ns),
+            rhs: DVector::zeros(ns),
+            hss: vec![Matrix3::zeros(); np],
+            hsu: vec![Vector3::zeros(); np],
+            huu: 0.0,
+            gs: DVector::zeros(ns),
+            cost: 0.0,
+            bounds_active: 0,
+            frames: Vec::with_capacity(g.len()),
+            gproj: 0.0,
+        };
+        let frames = &self.frames[g];
+        let mut yc = DMatrix::<f64>::zeros(NF * BATCH, ns);
+        let mut zc = DVector::<f64>::zeros(NF * BATCH);
+        for batch in frames.chunks(BATCH) {
+            yc.fill(0.0);
+            zc.fill(0.0);
+            for (m, &f) in batch.iter().enumerate() {
+                let d = deformation_matrix(&st.coef[f]);
+                let mut h = Mf::zeros();
+                let mut gv = Vf::zeros();
+                let row0 = NF * m;
+                let mut wsig = Vf::zeros();
+                for k in self.s.range(f) {
+                    let j = self.s.marker[k] as usize;
+                    let l = linearise(st, f, &d, &self.s.w[k], j, self.set.volume);
+                    let jft = l.jf.transpose();
+                    h += jft * l.jf;
+                    gv += jft * l.r;
+                    let wb = jft * l.js;
+                    let mut blk = yc.fixed_view_mut::<NF, 3>(row0, 3 * j);
+                    blk += wb;
+                    wsig += jft * l.ju;
+                    let jst = l.js.transpose();
+                    out.hss[j] += jst * l.js;
+                    out.hsu[j] += jst * l.ju;
+                    out.huu += l.ju.norm_squared();
+                    let gsj = jst * l.r;
+                    for c in 0..3 {
+                        out.gs[3 * j + c] += gsj[c];
+                    }
+                    out.gs[ns - 1] += l.ju.dot(&l.r);
+                    out.cost += 0.5 * l.r.norm_squared();
+                }
+                {
+                    let mut col = yc.fixed_view_mut::<NF, 1>(row0, ns - 1);
+                    col += wsig;
+                }
+                // Active set: fixed slots and coefficients held at a bound.
+                let mut active = [true; NF];
+                if self.set.fix_rotation == Some(f) {
+                    active[0] = false;
+                    active[1] = false;
+                    active[2] = false;
+                }
+                if self.set.volume {
+                    active[6 + GAMMA_33] = false;
+                }
+                for k in 0..18 {
+                    if !active[6 + k] {
+                        continue;
+                    }
+                    let (lo, hi) = bounds(k, self.set.bound);
+                    let v = st.coef[f][k];
+                    let gk = gv[6 + k];
+                    let tol = 1e-12 * (1.0 + v.abs());
+                    if (v <= lo + tol && gk > 0.0) || (v >= hi - tol && gk < 0.0) {
+                        active[6 + k] = false;
+                        out.bounds_active += 1;
+                    }
+                }
+                if self.set.volume {
+                    // Γ33 is dependent: count it when it sits on a bound.
+                    let (lo, hi) = bounds(GAMMA_33, self.set.bound);
+                    let v = st.coef[f][GAMMA_33];
+                    if v <= lo + 1e-12 || v >= hi - 1e-12 {
+                        out.bounds_active += 1;
+                    }
+                }
+                for a in 0..NF {
+                    if active[a] {
+                        out.gproj = out.gproj.max(gv[a].abs());
+                        let dd = h[(a, a)].max(DAMP_FLOOR);
+                        h[(a, a)] += lambda * dd;
+                    } else {
+                        for b in 0..NF {
+                            h[(a, b)] = 0.0;
+                            h[(b, a)] = 0.0;
+                        }
+                        h[(a, a)] = 1.0;
+                        gv[a] = 0.0;
+                        yc.view_mut((row0 + a, 0), (1, ns)).fill(0.0);
+                    }
+                }
+                let chol = nalgebra::Cholesky::new(h)?;
+                let l = chol.l();
+                let mut yv = yc.view_mut((row0, 0), (NF, ns));
+                if !l.solve_lower_triangular_mut(&mut yv) {
+                    return None;
+                }
+                let z = l.solve_lower_triangular(&gv)?;
+                zc.fixed_rows_mut::<NF>(row0).copy_from(&z);
+                out.frames.push(Some(FrameSys {
+                    chol: l,
+                    g: gv,
+                    active,
+                }));
+            }
+            let rows = NF * batch.len();
+            let yb = yc.rows(0, rows);
+            let ybt = yb.transpose();
+            out.s.gemm(-1.0, &ybt, &yb, 1.0);
+            out.rhs.gemv(1.0, &ybt, &zc.rows(0, rows), 1.0);
+        }
+        Some(out)
+    }
+
+    /// Constraint rows A (k×ns) and right-hand sides c with A δ = c.
+    fn constraints(&self, st: &State) -> (DMatrix<f64>, DVector<f64>) {
+        let np = self.s.markers;
+        let k = if self.set.principal { 7 } else { 4 };
+        let mut a = DMatrix::zeros(k, self.ns);
+        let mut c = DVector::zeros(k);
+        let mut cen = Vector3::zeros();
+        let mut ms = 0.0;
+        let mut mom = Matrix3::zeros();
+        for (j, p) in st.shape.iter().enumerate() {
+            cen += p;
+            ms += p.norm_squared();
+            mom += p * p.transpose();
+            for d in 0..3 {
+                a[(d, 3 * j + d)] = 1.0;
+                a[(3, 3 * j + d)] = 2.0 * p[d] / np as f64;
+            }
+            if self.set.principal {
+                // Σ x y, Σ y z, Σ z x
+                for (row, (u, v)) in [(0usize, 1usize), (1, 2), (2, 0)].iter().enumerate() {
+                    a[(4 + row, 3 * j + u)] = p[*v];
+                    a[(4 + row, 3 * j + v)] = p[*u];
+                }
+            }
+        }
+        for d in 0..3 {
+            c[d] = -cen[d];
+        }
+        c[3] = 1.0 - ms / np as f64;
+        if self.set.principal {
+            c[4] = -mom[(0, 1)];
+            c[5] = -mom[(1, 2)];
+            c[6] = -mom[(2, 0)];
+        }
+        (a, c)
+    }
+
+    /// One damped step: (frame steps, shape step, gᵀδ, |Jδ|², summary bits).
+    #[allow(clippy::type_complexity)]
+    fn step(&self, st: &State, lambda: f64) -> Option<Step> {
+        let parts: Vec<Option<GroupSum>> = self
+            .groups
+            .par_iter()
+            .map(|g| self.group_pass(st, lambda, g.clone()))
+            .collect();
+        let mut it = parts.into_iter();
+        let mut tot = it.next()??;
+        for p in it {
+            let p = p?;
+            tot.s += &p.s;
+            tot.rhs += &p.rhs;
+            for j in 0..tot.hss.len() {
+                tot.hss[j] += p.hss[j];
+                tot.hsu[j] += p.hsu[j];
+            }
+            tot.huu += p.huu;
+            tot.gs += &p.gs;
+            tot.cost += p.cost;
+            tot.bounds_active += p.bounds_active;
+            tot.frames.extend(p.frames);
+            tot.gproj = tot.gproj.max(p.gproj);
+        }
+        let ns = self.ns;
+        // S = H_ss(damped) − Σ YᵀY; rhs = −g_s + Σ Yᵀz
+        let mut s = tot.s;
+        for (j, b) in tot.hss.iter().enumerate() {
+            for u in 0..3 {
+                for v in 0..3 {
+                    s[(3 * j + u, 3 * j + v)] += b[(u, v)];
+                }
+                s[(3 * j + u, ns - 1)] += tot.hsu[j][u];
+                s[(ns - 1, 3 * j + u)] += tot.hsu[j][u];
+            }
+        }
+        s[(ns - 1, ns - 1)] += tot.huu;
+        for a in 0..ns {
+            let dd = diag_shape(&tot.hss, tot.huu, a).max(DAMP_FLOOR);
+            s[(a, a)] += lambda * dd;
+        }
+        let rhs = &tot.rhs - &tot.gs;
+        let (ca, cc) = self.constraints(st);
+        let chol = nalgebra::Cholesky::new(s)?;
+        let y = chol.solve(&rhs);
+        let x = chol.solve(&ca.transpose());
+        let m = &ca * &x;
+        let mu = m.lu().solve(&(&ca * &y - &cc))?;
+        let ds = &y - &x * &mu;
+        // Projected shape gradient (remove constraint normals).
+        let aat = &ca * ca.transpose();
+        let gsp = match aat.lu().solve(&(&ca * &tot.gs)) {
+            Some(l) => &tot.gs - ca.transpose() * l,
+            None => tot.gs.clone(),
+        };
+        let gproj = tot.gproj.max(gsp.amax());
+        // Back-substitution: δ_i = −L_iᵀ⁻¹ L_i⁻¹ (g_i + W_i δs).
+        let per: Vec<(Vec<Vf>, f64, f64)> = self
+            .groups
+            .par_iter()
+            .enumerate()
+            .map(|(gi, g)| {
+                let first = self.groups[..gi].iter().map(|r| r.len()).sum::<usize>();
+                let mut steps = Vec::with_capacity(g.len());
+                let mut gd = 0.0;
+                let mut jd2 = 0.0;
+                for (q, &f) in self.frames[g.clone()].iter().enumerate() {
+                    let sys = tot.frames[first + q].as_ref().unwrap();
+                    let d = deformation_matrix(&st.coef[f]);
+                    let mut wd = Vf::zeros();
+                    let lins: Vec<(Lin, usize)> = self
+                        .s
+                        .range(f)
+                        .map(|k| {
+                            let j = self.s.marker[k] as usize;
+                            (linearise(st, f, &d, &self.s.w[k], j, self.set.volume), j)
+                        })
+                        .collect();
+                    for (l, j) in &lins {
+                        let dsj = Vector3::new(ds[3 * j], ds[3 * j + 1], ds[3 * j + 2]);
+                        let v = l.js * dsj + l.ju * ds[ns - 1];
+                        wd += l.jf.transpose() * v;
+                    }
+                    for a in 0..NF {
+                        if !sys.active[a] {
+                            wd[a] = 0.0;
+                        }
+                    }
+                    let rhs = -(sys.g + wd);
+                    let z = sys.chol.solve_lower_triangular(&rhs).unwrap_or(Vf::zeros());
+                    let mut dx = sys
+                        .chol
+                        .tr_solve_lower_triangular(&z)
+                        .unwrap_or(Vf::zeros());
+                    for a in 0..NF {
+                        if !sys.active[a] {
+                            dx[a] = 0.0;
+                        }
+                    }
+                    gd += sys.g.dot(&dx);
+                    for (l, j) in &lins {
+                        let dsj = Vector3::new(ds[3 * j], ds[3 * j + 1], ds[3 * j + 2]);
+                        let v = l.jf * dx + l.js * dsj + l.ju * ds[ns - 1];
+                        jd2 += v.norm_squared();
+                    }
+                    steps.push(dx);
+                }
+                (steps, gd, jd2)
+            })
+            .collect();
+        let mut frame_steps = Vec::with_capacity(self.frames.len());
+        let mut gd = tot.gs.dot(&ds);
+        let mut jd2 = 0.0;
+        for (st_, g_, j_) in per {
+            frame_steps.extend(st_);
+            gd += g_;
+            jd2 += j_;
+        }
+        Some(Step {
+            frame_steps,
+            ds,
+            predicted: -(gd + 0.5 * jd2),
+            bounds_active: tot.bounds_active,
+            gproj,
+        })
+    }
+
+    fn apply(&self, st: &State, step: &Step) -> (State, f64) {
+        let mut out = st.clone();
+        let mut n2 = 0.0;
+        for (q, &f) in self.frames.iter().enumerate() {
+            let dx = &step.frame_steps[q];
+            let th = Vector3::new(dx[0], dx[1], dx[2]);
+            let dt = Vector3::new(dx[3], dx[4], dx[5]);
+            out.trans[f] = st.trans[f] + st.rot[f] * dt;
+            out.rot[f] = st.rot[f] * exp_so3(&th);
+            let mut c = st.coef[f];
+            for k in 0..18 {
+                c[k] += dx[6 + k];
+            }
+            project(&mut c, self.set.bound, self.set.volume);
+            for k in 0..18 {
+                n2 += (c[k] - st.coef[f][k]).powi(2);
+            }
+            n2 += th.norm_squared() + dt.norm_squared();
+            out.coef[f] = c;
+        }
+        for j in 0..self.s.markers {
+            for d in 0..3 {
+                out.shape[j][d] += step.ds[3 * j + d];
+            }
+        }
+        out.sigma += step.ds[self.ns - 1];
+        n2 += step.ds.norm_squared();
+        (out, n2.sqrt())
+    }
+}
+
+fn diag_shape(hss: &[Matrix3<f64>], huu: f64, a: usize) -> f64 {
+    if a / 3 < hss.len() {
+        hss[a / 3][(a % 3, a % 3)]
+    } else {
+        huu
+    }
+}
+
+struct Step {
+    frame_steps: Vec<Vf>,
+    ds: DVector<f64>,
+    predicted: f64,
+    bounds_active: usize,
+    gproj: f64,
+}
+
+fn state_norm(st: &State, frames: &[usize]) -> f64 {
+    let mut n2 = st.sigma * st.sigma;
+    for &f in frames {
+        n2 += st.trans[f].norm_squared() + st.coef[f].iter().map(|v| v * v).sum::<f64>();
+    }
+    n2 += st.shape.iter().map(|p| p.norm_squared()).sum::<f64>();
+    n2.sqrt()
+}
+
+/// Initialise the coefficients of every solvable frame by linear least
+/// squares on the rigid pose (then projected onto the bounds).
+pub fn init_coefficients(s: &Samples, st: &mut State, set: &LmSettings) {
+    let mut pts = Vec::new();
+    let mut tg = Vec::new();
+    for f in 0..s.frames {
+        if !s.valid[f] {
+            continue;
+        }
+        pts.clear();
+        tg.clear();
+        let rt = st.rot[f].transpose();
+        for k in s.range(f) {
+            pts.push(st.shape[s.marker[k] as usize]);
+            tg.push(rt * (s.w[k] - st.trans[f]) / st.sigma);
+        }
+        let (mut c, tau) = crate::fit::coeffs::linear_init(&pts, &tg);
+        project(&mut c, set.bound, set.volume);
+        st.coef[f] = c;
+        st.trans[f] += st.rot[f] * tau * st.sigma;
+    }
+}
+
+/// Run the bounded LM from `st` (a feasible state); `progress(iteration,
+/// cost)` may return false to cancel.
+pub fn solve(
+    s: &Samples,
+    st: &mut State,
+    set: &LmSettings,
+    progress: &dyn Fn(usize, f64) -> bool,
+) -> crate::Result<LmResult> {
+    let pb = Problem::new(s, set);
+    let (_, den) = crate::fit::data::residual_norms(s, st);
+    let tiny = 1e-30 * den.max(f64::MIN_POSITIVE);
+    let mut cost = pb.cost(st);
+    let mut lambda = 1e-4;
+    let mut nu = 2.0;
+    let mut summary = Vec::new();
+    let mut converged = false;
+    let mut iterations = 0;
+    if cost <= tiny {
+        return Ok(LmResult {
+            iterations,
+            converged: true,
+            summary,
+        });
+    }
+    while iterations < set.max_iterations {
+        iterations += 1;
+        let step = match pb.step(st, lambda) {
+            Some(s) => s,
+            None => {
+                // Not positive definite at this damping: damp harder.
+                lambda *= nu;
+                nu *= 2.0;
+                summary.push(IterationSummary {
+                    iteration: iterations,
+                    cost,
+                    step_norm: 0.0,
+                    damping: lambda,
+                    bounds_active: 0,
+                    accepted: false,
+                });
+                if lambda > 1e20 {
+                    break;
+                }
+                continue;
+            }
+        };
+        if step.gproj <= set.gradient_tolerance {
+            converged = true;
+            summary.push(IterationSummary {
+                iteration: iterations,
+                cost,
+                step_norm: 0.0,
+                damping: lambda,
+                bounds_active: step.bounds_active,
+                accepted: false,
+            });
+            break;
+        }
+        let (trial, step_norm) = pb.apply(st, &step);
+        let new_cost = pb.cost(&trial);
+        let rho = if step.predicted > 0.0 {
+            (cost - new_cost) / step.predicted
+        } else {
+            -1.0
+        };
+        let accepted = new_cost < cost && rho > 0.0;
+        summary.push(IterationSummary {
+            iteration: iterations,
+            cost: if accepted { new_cost } else { cost },
+            step_norm,
+            damping: lambda,
+            bounds_active: step.bounds_active,
+            accepted,
+        });
+        if accepted {
+            let old = cost;
+            *st = trial;
+            cost = new_cost;
+            lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
+            lambda = lambda.max(1e-15);
+            nu = 2.0;
+            if !progress(iterations, cost) {
+                return Err(crate::Error::Cancelled);
+            }
+            let xn = state_norm(st, &pb.frames);
+            if old - cost <= set.function_tolerance * old
+                || step_norm <= set.step_tolerance * (xn + set.step_tolerance)
+                || cost <= tiny
+            {
+                converged = true;
+                break;
+            }
+        } else {
+            lambda *= nu;
+            nu *= 2.0;
+            if !progress(iterations, cost) {
+                return Err(crate::Error::Cancelled);
+            }
+            if lambda > 1e20 {
+                break;
+            }
+        }
+    }
+    Ok(LmResult {
+        iterations,
+        converged,
+        summary,
+    })
+}

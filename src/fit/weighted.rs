@@ -1,0 +1,119 @@
+//! Weighted factorization (paper Sec. 2.3, eqs. 10–16).
+//!
+//! Alternation started from the rigid fit:
+//! 1. residuals E_j (eq. 11) of each marker against the current rigid
+//!    reconstruction, C_j = cov(E_j)⁻¹ (eq. 12), regularised as
+//!    cov(E_j) + (1e-3·tr(cov(E_j))/3 + 1e-12)·I (normalised units);
+//! 2. shape step (eq. 13): s_j = (Σ_i R_iᵀC_jR_i)⁻¹ Σ_i R_iᵀC_j(w_ij − t_i);
+//! 3. motion step (eq. 14): the 12-vector m_i (eq. 15) by weighted least
+//!    squares with S_j (eq. 16); the 3×3 block is projected to the nearest
+//!    rotation and t_i re-solved for that rotation, so the motion stays rigid;
+//! 4. repeat until ‖E‖_F changes by less than 1e-10 relative (at most 100
+//!    iterations). Only visible samples of solvable frames take part.
+//!
+//! The weights live in capture (world) axes as in the paper.
+
+use crate::fit::data::{Samples, State};
+use crate::fit::linalg::nearest_rotation;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+pub fn fit_weighted(s: &Samples, rigid: &State) -> State {
+    let mut st = rigid.clone();
+    let np = s.markers;
+    let mut last = f64::INFINITY;
+    let mut weights = vec![Matrix3::identity(); np];
+    for _ in 0..100 {
+        // 1. residuals and weights (eqs. 11–12)
+        let mut mean = vec![Vector3::zeros(); np];
+        let mut cnt = vec![0usize; np];
+        let mut enorm = 0.0;
+        for f in s.valid_frames() {
+            for k in s.range(f) {
+                let j = s.marker[k] as usize;
+                let e = st.rot[f] * st.shape[j] * st.sigma + st.trans[f] - s.w[k];
+                mean[j] += e;
+                cnt[j] += 1;
+                enorm += e.norm_squared();
+            }
+        }
+        let enorm = enorm.sqrt();
+        if (last - enorm).abs() <= 1e-10 * last.max(1e-300) || enorm < 1e-14 {
+            break;
+        }
+        last = enorm;
+        for j in 0..np {
+            mean[j] /= cnt[j].max(1) as f64;
+        }
+        let mut cov = vec![Matrix3::zeros(); np];
+        for f in s.valid_frames() {
+            for k in s.range(f) {
+                let j = s.marker[k] as usize;
+                let e = st.rot[f] * st.shape[j] * st.sigma + st.trans[f] - s.w[k] - mean[j];
+                cov[j] += e * e.transpose();
+            }
+        }
+        for j in 0..np {
+            let c = cov[j] / cnt[j].max(1) as f64;
+            let eps = 1e-3 * c.trace() / 3.0 + 1e-12;
+            weights[j] = (c + Matrix3::identity() * eps)
+                .try_inverse()
+                .unwrap_or_else(Matrix3::identity);
+        }
+        // Common normalisation of the weights (the solution is invariant to it).
+        let mt = weights.iter().map(|c| c.trace()).sum::<f64>() / (3 * np) as f64;
+        weights.iter_mut().for_each(|c| *c /= mt);
+
+        // 2. shape step (eq. 13)
+        let mut lhs = vec![Matrix3::zeros(); np];
+        let mut rhs = vec![Vector3::zeros(); np];
+        for f in s.valid_frames() {
+            let r = st.rot[f] * st.sigma;
+            for k in s.range(f) {
+                let j = s.marker[k] as usize;
+                let rc = r.transpose() * weights[j];
+                lhs[j] += rc * r;
+                rhs[j] += rc * (s.w[k] - st.trans[f]);
+            }
+        }
+        for j in 0..np {
+            if let Some(x) = lhs[j].lu().solve(&rhs[j]) {
+                st.shape[j] = x;
+            }
+        }
+        // 3. motion step (eqs. 14–16)
+        for f in s.valid_frames() {
+            let mut a = SMatrix::<f64, 12, 12>::zeros();
+            let mut b = SVector::<f64, 12>::zeros();
+            let mut csum = Matrix3::zeros();
+            for k in s.range(f) {
+                let j = s.marker[k] as usize;
+                let sj = st.shape[j] * st.sigma;
+                let mut sm = SMatrix::<f64, 3, 12>::zeros();
+                for row in 0..3 {
+                    for c in 0..3 {
+                        sm[(row, 4 * row + c)] = sj[c];
+                    }
+                    sm[(row, 4 * row + 3)] = 1.0;
+                }
+                let stc = sm.transpose() * weights[j];
+                a += stc * sm;
+                b += stc * s.w[k];
+                csum += weights[j];
+            }
+            let Some(m) = a.lu().solve(&b) else { continue };
+            let aff = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
+            let r = nearest_rotation(&aff);
+            let mut tb = Vector3::zeros();
+            for k in s.range(f) {
+                let j = s.marker[k] as usize;
+                tb += weights[j] * (s.w[k] - r * st.shape[j] * st.sigma);
+            }
+            if let Some(t) = csum.lu().solve(&tb) {
+                st.rot[f] = r;
+                st.trans[f] = t;
+            }
+        }
+    }
+    st.normalise_rigid();
+    st
+}
