@@ -35,7 +35,8 @@ pub fn project(c: &mut [f64; 18], b: f64, volume: bool) {
     }
     if volume {
         let (lo, hi) = ((1.0 - b).ln(), (1.0 + b).ln());
-        let (slo, shi) = (-hi, -lo);
+        // Shrunk by 1e-14 so that rounding in 1/(Γ11Γ22) cannot leave Γ33's bounds.
+        let (slo, shi) = (-hi + 1e-14, -lo - 1e-14);
         let mut l1 = c[0].ln();
         let mut l2 = c[3].ln();
         let s = l1 + l2;
@@ -122,7 +123,7 @@ mod tests {
             project(&mut c, b, true);
             for (k, v) in c.iter().enumerate() {
                 let (lo, hi) = bounds(k, b);
-                assert!(*v >= lo - 1e-15 && *v <= hi + 1e-15, "{k} {v}");
+                assert!(*v >= lo && *v <= hi, "{k} {v}");
             }
             assert!((c[0] * c[3] * c[5] - 1.0).abs() < 1e-14);
         }

@@ -28,6 +28,18 @@
 //! else (this is the 3-parameter orientation of the local axes; LM damping
 //! keeps it well posed where the data do not determine it).
 //!
+//! The model has one more exact gauge: scaling the rest shape along the
+//! local axes, ŝ → diag(a)ŝ, with Γ → Γ diag(a)⁻¹, Ω_rc → Ω_rc/a_c²,
+//! Λ_r,cd → Λ_r,cd/(a_c a_d) (and a1a2a3 = 1 under the volume constraint)
+//! reproduces the data exactly. It is fixed by a tiny gauge prior: per-frame
+//! residuals ε·ln Γkk (ε = `GAUGE_PRIOR` = 1e-3, normalised units). Along the
+//! gauge the data cost is constant, so the optimum picks the member with
+//! Σ_i ln Γkk,i = 0 for each axis: the rest shape is the shape whose
+//! per-axis stretches average (geometrically) to 1 over the take. The prior
+//! is zero on rigid data and touches only per-frame slots, so the block
+//! structure is unchanged. It is part of the LM cost (`IterationSummary`)
+//! but not of `error_percent`.
+//!
 //! Linear algebra. JᵀJ has one 24×24 block per frame, a block-diagonal rest
 //! shape part (plus the σ row) and frame–shape coupling blocks W_i. Frame
 //! blocks (damped) are eliminated by their Cholesky factors L_i: with
@@ -127,6 +139,25 @@ fn dbasis(p: &Vector3<f64>) -> SMatrix<f64, 9, 3> {
     ])
 }
 
+/// Weight of the gauge prior (see module docs).
+pub const GAUGE_PRIOR: f64 = 1e-3;
+
+/// Gauge-prior residuals ε·ln Γkk of one frame with their derivatives with
+/// respect to the frame slots (at most two nonzero each).
+#[inline]
+fn prior(c: &[f64; 18], volume: bool) -> [(f64, [(usize, f64); 2]); 3] {
+    let e = GAUGE_PRIOR;
+    let (g1, g2, g3) = (c[0], c[3], c[GAMMA_33]);
+    let r1 = (e * g1.ln(), [(6, e / g1), (6, 0.0)]);
+    let r2 = (e * g2.ln(), [(9, e / g2), (9, 0.0)]);
+    let r3 = if volume {
+        (e * g3.ln(), [(6, -e / g1), (9, -e / g2)])
+    } else {
+        (e * g3.ln(), [(6 + GAMMA_33, e / g3), (6 + GAMMA_33, 0.0)])
+    };
+    [r1, r2, r3]
+}
+
 /// Per-sample quantities: local residual, frame Jacobian (3×24), shape
 /// Jacobian (3×3) and σ column.
 struct Lin {
@@ -222,6 +253,9 @@ impl<'a> Problem<'a> {
                         let j = self.s.marker[k] as usize;
                         c += (st.predict(f, j) - self.s.w[k]).norm_squared();
                     }
+                    for (r, _) in prior(&st.coef[f], self.set.volume) {
+                        c += r * r;
+                    }
                 }
                 c
             })
@@ -280,6 +314,15 @@ impl<'a> Problem<'a> {
                 {
                     let mut col = yc.fixed_view_mut::<NF, 1>(row0, ns - 1);
                     col += wsig;
+                }
+                for (r, jac) in prior(&st.coef[f], self.set.volume) {
+                    for &(a, da) in &jac {
+                        gv[a] += da * r;
+                        for &(b, db) in &jac {
+                            h[(a, b)] += da * db;
+                        }
+                    }
+                    out.cost += 0.5 * r * r;
                 }
                 // Active set: fixed slots and coefficients held at a bound.
                 let mut active = [true; NF];
@@ -492,6 +535,10 @@ impl<'a> Problem<'a> {
                         let dsj = Vector3::new(ds[3 * j], ds[3 * j + 1], ds[3 * j + 2]);
                         let v = l.jf * dx + l.js * dsj + l.ju * ds[ns - 1];
                         jd2 += v.norm_squared();
+                    }
+                    for (_, jac) in prior(&st.coef[f], self.set.volume) {
+                        let v: f64 = jac.iter().map(|&(a, da)| da * dx[a]).sum();
+                        jd2 += v * v;
                     }
                     steps.push(dx);
                 }

@@ -193,7 +193,7 @@ pub fn procrustes_refine(s: &Samples, st: &mut State, iters: usize, tol: f64) {
         update_shape(s, st, &solved, &mut k2);
         let (num, den) = crate::fit::data::residual_norms(s, st);
         let e = num / den.max(f64::MIN_POSITIVE);
-        if (last - e).abs() <= tol * last.max(1e-300) || e < 1e-28 {
+        if (last.is_finite() && (last - e).abs() <= tol * last) || e < 1e-28 {
             break;
         }
         last = e;

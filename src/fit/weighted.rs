@@ -8,7 +8,7 @@
 //! 3. motion step (eq. 14): the 12-vector m_i (eq. 15) by weighted least
 //!    squares with S_j (eq. 16); the 3×3 block is projected to the nearest
 //!    rotation and t_i re-solved for that rotation, so the motion stays rigid;
-//! 4. repeat until ‖E‖_F changes by less than 1e-10 relative (at most 100
+//! 4. repeat until ‖E‖_F changes by less than 1e-8 relative (at most 100
 //!    iterations). Only visible samples of solvable frames take part.
 //!
 //! The weights live in capture (world) axes as in the paper.
@@ -37,7 +37,7 @@ pub fn fit_weighted(s: &Samples, rigid: &State) -> State {
             }
         }
         let enorm = enorm.sqrt();
-        if (last - enorm).abs() <= 1e-10 * last.max(1e-300) || enorm < 1e-14 {
+        if (last.is_finite() && (last - enorm).abs() <= 1e-8 * last) || enorm < 1e-14 {
             break;
         }
         last = enorm;
@@ -80,25 +80,55 @@ pub fn fit_weighted(s: &Samples, rigid: &State) -> State {
                 st.shape[j] = x;
             }
         }
-        // 3. motion step (eqs. 14–16)
+        // 3. motion step (eqs. 14–16). With h_j = [s_j; 1] and m ordered as in
+        // eq. 15, Σ_j S_jᵀC_jS_j has entries Σ_j C_j[a,b]·h_j[c]·h_j[d]; it is
+        // assembled once for all markers and corrected per frame for the
+        // markers missing there.
+        let contrib = |j: usize, a: &mut SMatrix<f64, 12, 12>, sign: f64| {
+            let sj = st.shape[j] * st.sigma;
+            let h = [sj.x, sj.y, sj.z, 1.0];
+            let c = &weights[j];
+            for ra in 0..3 {
+                for rb in 0..3 {
+                    let cab = c[(ra, rb)] * sign;
+                    for (hc, &vc) in h.iter().enumerate() {
+                        for (hd, &vd) in h.iter().enumerate() {
+                            a[(4 * ra + hc, 4 * rb + hd)] += cab * vc * vd;
+                        }
+                    }
+                }
+            }
+        };
+        let mut a_all = SMatrix::<f64, 12, 12>::zeros();
+        let mut c_all = Matrix3::zeros();
+        for j in 0..np {
+            contrib(j, &mut a_all, 1.0);
+            c_all += weights[j];
+        }
         for f in s.valid_frames() {
-            let mut a = SMatrix::<f64, 12, 12>::zeros();
+            let mut a = a_all;
+            let mut csum = c_all;
             let mut b = SVector::<f64, 12>::zeros();
-            let mut csum = Matrix3::zeros();
+            let mut next = 0usize;
             for k in s.range(f) {
                 let j = s.marker[k] as usize;
-                let sj = st.shape[j] * st.sigma;
-                let mut sm = SMatrix::<f64, 3, 12>::zeros();
-                for row in 0..3 {
-                    for c in 0..3 {
-                        sm[(row, 4 * row + c)] = sj[c];
-                    }
-                    sm[(row, 4 * row + 3)] = 1.0;
+                for miss in next..j {
+                    contrib(miss, &mut a, -1.0);
+                    csum -= weights[miss];
                 }
-                let stc = sm.transpose() * weights[j];
-                a += stc * sm;
-                b += stc * s.w[k];
-                csum += weights[j];
+                next = j + 1;
+                let sj = st.shape[j] * st.sigma;
+                let cw = weights[j] * s.w[k];
+                for ra in 0..3 {
+                    b[4 * ra] += sj.x * cw[ra];
+                    b[4 * ra + 1] += sj.y * cw[ra];
+                    b[4 * ra + 2] += sj.z * cw[ra];
+                    b[4 * ra + 3] += cw[ra];
+                }
+            }
+            for miss in next..np {
+                contrib(miss, &mut a, -1.0);
+                csum -= weights[miss];
             }
             let Some(m) = a.lu().solve(&b) else { continue };
             let aff = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
