@@ -79,6 +79,18 @@ impl Capture {
     pub fn markers(&self) -> usize {
         self.positions.markers()
     }
+    /// The same capture with coordinates (and residuals) in metres.
+    pub fn to_metres(&self) -> Capture {
+        let s = self.units.to_metres();
+        let mut out = self.clone();
+        out.positions = self.positions.scaled(s);
+        if let Some(r) = &mut out.residuals {
+            r.iter_mut().for_each(|v| *v = (*v as f64 * s) as f32);
+        }
+        out.units = Units::Metres;
+        out
+    }
+
     /// Index of a marker by exact label.
     pub fn index_of(&self, label: &str) -> Option<usize> {
         self.labels.iter().position(|l| l == label)

@@ -12,6 +12,7 @@
 pub mod capture;
 pub mod error;
 pub mod fit;
+pub mod io;
 pub mod markers;
 pub mod motion;
 pub mod rig;

@@ -1,0 +1,349 @@
+//! C3D reader: header, the whole parameter section (queryable through
+//! [`Parameters`]), 3D point data with the residual word, and the EVENT
+//! group. Analog samples are skipped (they are counted in the frame stride).
+//!
+//! Written here rather than taken from a crate: `c3dio` 0.8 reads the
+//! residual's sign wrongly for float storage (valid and missing samples
+//! swapped in places) and rejects `ezc3d_vicon_upperlimb.c3d`; `c3d-rs` 0.1
+//! panics on MIPS files and fails on DEC files.
+//!
+//! The whole file is read into memory and decoded in one pass over the
+//! frames (in parallel with rayon). Every count read from the file is
+//! checked against the file size before anything is allocated, so corrupt
+//! input gives an [`Error::Format`] and never a panic or a huge allocation.
+
+mod params;
+mod points;
+mod processor;
+
+pub use params::{decode_label, Group, ParamData, Parameter, Parameters};
+pub use processor::Processor;
+
+use crate::capture::{Capture, Event, Units};
+use crate::error::{Error, Result};
+use crate::markers::Positions;
+use std::path::Path;
+
+/// Everything read from a C3D file: the capture plus the raw parameters.
+#[derive(Clone, Debug)]
+pub struct C3dFile {
+    pub capture: Capture,
+    pub parameters: Parameters,
+    pub processor: Processor,
+    /// True when points are stored as float32 (POINT:SCALE < 0).
+    pub float_storage: bool,
+    /// POINT:SCALE (negative for float storage).
+    pub scale: f64,
+    /// Analog words per 3D frame (skipped).
+    pub analog_words_per_frame: usize,
+}
+
+/// Read a C3D file.
+pub fn read(path: impl AsRef<Path>) -> Result<Capture> {
+    read_file(path).map(|f| f.capture)
+}
+
+/// Read a C3D file, keeping the parameter section.
+pub fn read_file(path: impl AsRef<Path>) -> Result<C3dFile> {
+    let path = path.as_ref();
+    let bytes = super::read_bytes(path)?;
+    parse(&bytes, &super::source_name(path)).map_err(|m| Error::format(path, m))
+}
+
+/// Decode C3D bytes; `name` is used for messages and `Capture::source`.
+pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Capture> {
+    file_from_bytes(bytes, name).map(|f| f.capture)
+}
+
+/// Decode C3D bytes, keeping the parameter section.
+pub fn file_from_bytes(bytes: &[u8], name: &str) -> Result<C3dFile> {
+    parse(bytes, name).map_err(|m| Error::format(name, m))
+}
+
+/// The fields of the 512-byte header that the reader uses.
+struct Header {
+    param_block: usize,
+    points: usize,
+    analog_words: usize,
+    first_frame: u32,
+    last_frame: u32,
+    scale: f32,
+    data_block: usize,
+    rate: f32,
+}
+
+fn header(bytes: &[u8], proc: Processor) -> Header {
+    let w = |i: usize| proc.u16([bytes[2 * i], bytes[2 * i + 1]]);
+    let f = |i: usize| {
+        proc.f32([
+            bytes[2 * i],
+            bytes[2 * i + 1],
+            bytes[2 * i + 2],
+            bytes[2 * i + 3],
+        ])
+    };
+    Header {
+        param_block: bytes[0] as usize,
+        points: w(1) as usize,
+        analog_words: w(2) as usize,
+        first_frame: w(3) as u32,
+        last_frame: w(4) as u32,
+        scale: f(6),
+        data_block: w(8) as usize,
+        rate: f(10),
+    }
+}
+
+fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
+    if bytes.is_empty() {
+        return Err("file is empty".into());
+    }
+    if bytes.len() < 512 {
+        return Err(format!(
+            "file is truncated: {} bytes, shorter than the 512-byte C3D header",
+            bytes.len()
+        ));
+    }
+    if bytes[1] != 0x50 {
+        return Err(format!(
+            "not a C3D file: byte 2 is 0x{:02x}, expected 0x50",
+            bytes[1]
+        ));
+    }
+    let param_block = bytes[0] as usize;
+    if param_block == 0 {
+        return Err("header points to parameter block 0 (blocks are numbered from 1)".into());
+    }
+    let param_start = (param_block - 1) * 512;
+    if param_start + 4 > bytes.len() {
+        return Err(format!(
+            "parameter block {param_block} (byte {param_start}) lies past the end of the file ({} bytes)",
+            bytes.len()
+        ));
+    }
+    let (proc, parameters, mut warnings) = params::parse(bytes, param_start)?;
+    let h = header(bytes, proc);
+    debug_assert_eq!(h.param_block, param_block);
+    let get = |g: &str, p: &str| parameters.get(g, p);
+
+    // Storage and scale: POINT:SCALE, else the header.
+    let scale = match get("POINT", "SCALE").and_then(|p| p.first_float()) {
+        Some(s) => {
+            if (s < 0.0) != (h.scale < 0.0) && h.scale.is_finite() && h.scale != 0.0 {
+                warnings.push(format!(
+                    "POINT:SCALE {s} and the header scale {} disagree in sign; used POINT:SCALE",
+                    h.scale
+                ));
+            }
+            s
+        }
+        None => h.scale as f64,
+    };
+    let points = h.points;
+    if points > 0 && (!scale.is_finite() || scale == 0.0) {
+        return Err(format!(
+            "POINT:SCALE is {scale}; cannot scale the point data"
+        ));
+    }
+    let float_storage = scale < 0.0;
+    let word = if float_storage { 4 } else { 2 };
+    if let Some(used) = get("POINT", "USED").and_then(|p| p.first_count()) {
+        if used as usize != points {
+            warnings.push(format!(
+                "POINT:USED is {used} but the header says {points} points; used the header"
+            ));
+        }
+    }
+
+    // Frames: the header holds 16-bit frame numbers; longer takes carry
+    // TRIAL:ACTUAL_START_FIELD / ACTUAL_END_FIELD (two 16-bit words each).
+    let mut first_frame = h.first_frame as u64;
+    let mut frames = if h.last_frame >= h.first_frame {
+        (h.last_frame - h.first_frame + 1) as u64
+    } else {
+        0
+    };
+    let field = |p: &str| {
+        get("TRIAL", p).and_then(|p| {
+            let w = p.words();
+            (w.len() >= 2).then(|| w[0] as u64 + w[1] as u64 * 65536)
+        })
+    };
+    if let (Some(s), Some(e)) = (field("ACTUAL_START_FIELD"), field("ACTUAL_END_FIELD")) {
+        let header_clipped = h.last_frame == 65535 || h.last_frame < h.first_frame;
+        if e >= s && (e - s + 1 > 65535 || header_clipped) {
+            first_frame = s;
+            frames = e - s + 1;
+        }
+    }
+
+    let data_block = if h.data_block > 0 {
+        h.data_block
+    } else {
+        get("POINT", "DATA_START")
+            .and_then(|p| p.first_count())
+            .unwrap_or(0) as usize
+    };
+    if data_block == 0 {
+        return Err("header gives no data start block".into());
+    }
+    let data_start = (data_block - 1) * 512;
+    let stride = (points * 4 + h.analog_words) * word;
+    let need = (frames as u128) * (stride as u128);
+    let have = bytes.len().saturating_sub(data_start) as u128;
+    if need > have {
+        if data_start >= bytes.len() && need > 0 {
+            return Err(format!(
+                "data block {data_block} (byte {data_start}) lies past the end of the file ({} bytes)",
+                bytes.len()
+            ));
+        }
+        return Err(format!(
+            "file is truncated or its counts are wrong: {frames} frames x ({points} points x 4 + \
+             {} analog) x {word} bytes = {need} bytes of data, but only {have} bytes follow \
+             block {data_block}",
+            h.analog_words
+        ));
+    }
+    if stride == 0 && frames > 1 << 20 {
+        return Err(format!(
+            "absurd frame count {frames} for a file without point or analog data"
+        ));
+    }
+    let frames = frames as usize;
+
+    // Labels: POINT:LABELS, LABELS2, LABELS3, ... concatenated, first `points`.
+    let mut raw_labels: Vec<String> = Vec::with_capacity(points);
+    let mut bad_utf8 = 0;
+    let mut k = 1;
+    while raw_labels.len() < points {
+        let pname = if k == 1 {
+            "LABELS".to_string()
+        } else {
+            format!("LABELS{k}")
+        };
+        let Some(p) = get("POINT", &pname) else { break };
+        for b in p.strings_raw() {
+            if raw_labels.len() == points {
+                break;
+            }
+            let (s, bad) = decode_label(b);
+            if bad {
+                bad_utf8 += 1;
+            }
+            raw_labels.push(s);
+        }
+        k += 1;
+    }
+    if bad_utf8 > 0 {
+        warnings.push(format!(
+            "{bad_utf8} point label(s) are not valid UTF-8; decoded with replacement characters"
+        ));
+    }
+    if raw_labels.len() < points {
+        warnings.push(format!(
+            "POINT:LABELS has {} labels for {points} points",
+            raw_labels.len()
+        ));
+        raw_labels.resize(points, String::new());
+    }
+    let labels = super::unique_labels(raw_labels, &mut warnings);
+
+    let units = match get("POINT", "UNITS").and_then(|p| p.strings().into_iter().next()) {
+        Some(u) => Units::parse(&u).unwrap_or_else(|| {
+            warnings.push(format!("POINT:UNITS {u:?} not recognised; assumed mm"));
+            Units::Millimetres
+        }),
+        None => {
+            warnings.push("no POINT:UNITS; assumed mm".into());
+            Units::Millimetres
+        }
+    };
+
+    let rate = match get("POINT", "RATE").and_then(|p| p.first_float()) {
+        Some(r) if r.is_finite() && r > 0.0 => r,
+        _ => h.rate as f64,
+    };
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(format!(
+            "frame rate {rate} is not a positive number (POINT:RATE and header)"
+        ));
+    }
+
+    let decoded = points::decode(
+        &bytes[data_start..],
+        points::Layout {
+            proc,
+            float_storage,
+            scale,
+            frames,
+            points,
+            stride,
+        },
+    );
+    if decoded.non_finite > 0 {
+        warnings.push(format!(
+            "{} samples had non-finite coordinates; treated as missing",
+            decoded.non_finite
+        ));
+    }
+    let positions = Positions::new(frames, points, decoded.positions)
+        .map_err(|e| format!("internal: decoded positions rejected: {e}"))?;
+
+    let events = read_events(&parameters, &mut warnings);
+
+    Ok(C3dFile {
+        capture: Capture {
+            labels,
+            positions,
+            rate,
+            units,
+            first_frame: first_frame as i64,
+            residuals: Some(decoded.residuals),
+            camera_masks: Some(decoded.camera_masks),
+            events,
+            warnings,
+            source: name.to_string(),
+        },
+        parameters,
+        processor: proc,
+        float_storage,
+        scale,
+        analog_words_per_frame: h.analog_words,
+    })
+}
+
+/// EVENT:LABELS / CONTEXTS / TIMES (minutes, seconds pairs), first
+/// EVENT:USED of them.
+fn read_events(params: &Parameters, warnings: &mut Vec<String>) -> Vec<Event> {
+    let Some(times) = params.get("EVENT", "TIMES") else {
+        return Vec::new();
+    };
+    let t = times.floats();
+    let labels = params
+        .get("EVENT", "LABELS")
+        .map(|p| p.strings())
+        .unwrap_or_default();
+    let contexts = params
+        .get("EVENT", "CONTEXTS")
+        .map(|p| p.strings())
+        .unwrap_or_default();
+    let available = t.len() / 2;
+    let used = params
+        .get("EVENT", "USED")
+        .and_then(|p| p.first_count())
+        .map(|u| u as usize)
+        .unwrap_or(available);
+    if used > available {
+        warnings.push(format!(
+            "EVENT:USED is {used} but EVENT:TIMES holds {available} times; read {available}"
+        ));
+    }
+    (0..used.min(available))
+        .map(|i| Event {
+            label: labels.get(i).cloned().unwrap_or_default(),
+            context: contexts.get(i).cloned().unwrap_or_default(),
+            time: t[2 * i] * 60.0 + t[2 * i + 1],
+        })
+        .collect()
+}

@@ -1,0 +1,131 @@
+//! Capture file readers: C3D (`c3d`) and OpenSim TRC (`trc`), both giving
+//! a [`Capture`]. [`read`] picks the reader by file extension.
+
+pub mod c3d;
+pub mod trc;
+
+use crate::capture::Capture;
+use crate::error::{Error, Result};
+use std::collections::HashSet;
+use std::path::Path;
+
+/// Read a capture file, choosing the format by extension (`.c3d`, `.trc`,
+/// case-insensitive).
+pub fn read(path: impl AsRef<Path>) -> Result<Capture> {
+    let path = path.as_ref();
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("c3d") => c3d::read(path),
+        Some("trc") => trc::read(path),
+        _ => Err(Error::format(
+            path,
+            "unknown capture file type (expected a .c3d or .trc extension)",
+        )),
+    }
+}
+
+/// Split a `Subject:Marker` label into the subject prefix and the marker
+/// name. Labels without a colon have no prefix.
+pub fn split_subject(label: &str) -> (Option<&str>, &str) {
+    match label.split_once(':') {
+        Some((subject, marker)) => (Some(subject), marker),
+        None => (None, label),
+    }
+}
+
+/// Read a whole file, mapping errors onto `Error::Io` with the path.
+pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The file name used in messages for a capture read from memory.
+pub(crate) fn source_name(path: &Path) -> String {
+    path.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string())
+}
+
+/// Make labels unique and non-empty: an empty label becomes `M` and its
+/// 1-based column number (`M017`), a repeated one gets `_2`, `_3`, ...
+/// (`LASI_2`). Each renaming is reported in `warnings`.
+pub(crate) fn unique_labels(raw: Vec<String>, warnings: &mut Vec<String>) -> Vec<String> {
+    let given: HashSet<&str> = raw
+        .iter()
+        .map(|s| s.as_str())
+        .filter(|s| !s.is_empty())
+        .collect();
+    let mut used: HashSet<String> = HashSet::with_capacity(raw.len());
+    let mut out = Vec::with_capacity(raw.len());
+    for (i, label) in raw.iter().enumerate() {
+        if !label.is_empty() && !used.contains(label) {
+            used.insert(label.clone());
+            out.push(label.clone());
+            continue;
+        }
+        let name = if label.is_empty() {
+            let base = format!("M{:03}", i + 1);
+            let mut cand = base.clone();
+            let mut k = 2;
+            while used.contains(&cand) || given.contains(cand.as_str()) {
+                cand = format!("{base}_{k}");
+                k += 1;
+            }
+            warnings.push(format!(
+                "marker {} has an empty label; named it {cand}",
+                i + 1
+            ));
+            cand
+        } else {
+            let mut k = 2;
+            let mut cand = format!("{label}_{k}");
+            while used.contains(&cand) || given.contains(cand.as_str()) {
+                k += 1;
+                cand = format!("{label}_{k}");
+            }
+            warnings.push(format!(
+                "marker {} repeats the label {label:?}; renamed it {cand}",
+                i + 1
+            ));
+            cand
+        };
+        used.insert(name.clone());
+        out.push(name);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels_made_unique_and_reported() {
+        let mut w = Vec::new();
+        let raw = ["LASI", "", "LASI", "LASI_2", "M002", ""]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let out = unique_labels(raw, &mut w);
+        assert_eq!(out, ["LASI", "M002_2", "LASI_3", "LASI_2", "M002", "M006"]);
+        assert_eq!(w.len(), 3, "{w:?}");
+        assert!(w[1].contains("LASI_3"));
+    }
+
+    #[test]
+    fn subject_prefix_split() {
+        assert_eq!(split_subject("Bob:LASI"), (Some("Bob"), "LASI"));
+        assert_eq!(split_subject("LASI"), (None, "LASI"));
+    }
+
+    #[test]
+    fn unknown_extension_is_format_error() {
+        let e = read("/nonexistent/take.xyz").unwrap_err();
+        assert!(e.to_string().contains("take.xyz"), "{e}");
+    }
+}

@@ -1,0 +1,168 @@
+//! Python bindings for the capture readers: `read`, `read_c3d`, `read_trc`
+//! and the `Capture` class.
+
+use super::convert::{positions_to_py, to_pyerr};
+use crate::capture::Capture;
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use pyo3::exceptions::PyRuntimeError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::path::PathBuf;
+
+/// A motion capture take: labels, positions (F, P, 3) in `units`, NaN
+/// where missing, frame rate, first frame number, reader warnings.
+#[pyclass(name = "Capture", module = "quadrig._core", frozen)]
+pub struct PyCapture {
+    pub inner: Capture,
+}
+
+impl PyCapture {
+    fn frame_marker_array<'py, T: numpy::Element + Copy>(
+        &self,
+        py: Python<'py>,
+        v: &[T],
+    ) -> PyResult<Bound<'py, PyArray2<T>>> {
+        PyArray1::from_slice(py, v)
+            .reshape([self.inner.frames(), self.inner.markers()])
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+}
+
+#[pymethods]
+impl PyCapture {
+    #[getter]
+    fn labels(&self) -> Vec<String> {
+        self.inner.labels.clone()
+    }
+    /// (frames, markers, 3) float64, NaN where missing, in `units`.
+    #[getter]
+    fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray3<f64>>> {
+        positions_to_py(py, &self.inner.positions)
+    }
+    #[getter]
+    fn rate(&self) -> f64 {
+        self.inner.rate
+    }
+    #[getter]
+    fn units(&self) -> &'static str {
+        self.inner.units.as_str()
+    }
+    #[getter]
+    fn first_frame(&self) -> i64 {
+        self.inner.first_frame
+    }
+    #[getter]
+    fn warnings(&self) -> Vec<String> {
+        self.inner.warnings.clone()
+    }
+    /// (frames, markers) float32 residuals (NaN where missing), or None
+    /// when the format has none (TRC).
+    #[getter]
+    fn residuals<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<f32>>>> {
+        self.inner
+            .residuals
+            .as_deref()
+            .map(|r| self.frame_marker_array(py, r))
+            .transpose()
+    }
+    /// (frames, markers) uint8 camera masks (C3D), or None.
+    #[getter]
+    fn camera_masks<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyArray2<u8>>>> {
+        self.inner
+            .camera_masks
+            .as_deref()
+            .map(|r| self.frame_marker_array(py, r))
+            .transpose()
+    }
+    /// Events as a list of dicts with `label`, `context`, `time` (s).
+    #[getter]
+    fn events<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        self.inner
+            .events
+            .iter()
+            .map(|e| {
+                let d = PyDict::new(py);
+                d.set_item("label", &e.label)?;
+                d.set_item("context", &e.context)?;
+                d.set_item("time", e.time)?;
+                Ok(d)
+            })
+            .collect()
+    }
+    #[getter]
+    fn frames(&self) -> usize {
+        self.inner.frames()
+    }
+    #[getter]
+    fn markers(&self) -> usize {
+        self.inner.markers()
+    }
+    #[getter]
+    fn source(&self) -> String {
+        self.inner.source.clone()
+    }
+    /// A new Capture with coordinates (and residuals) in metres.
+    fn to_meters(&self) -> PyCapture {
+        PyCapture {
+            inner: self.inner.to_metres(),
+        }
+    }
+    /// Fraction of frames in which each marker is missing, (markers,) float64.
+    fn missing_fraction<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.inner.positions.missing_fraction())
+    }
+    /// Index of a marker by exact label, or None.
+    fn index_of(&self, label: &str) -> Option<usize> {
+        self.inner.index_of(label)
+    }
+    fn __len__(&self) -> usize {
+        self.inner.frames()
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "Capture(source={:?}, frames={}, markers={}, rate={}, units={:?}, first_frame={}, warnings={})",
+            self.inner.source,
+            self.inner.frames(),
+            self.inner.markers(),
+            self.inner.rate,
+            self.inner.units.as_str(),
+            self.inner.first_frame,
+            self.inner.warnings.len()
+        )
+    }
+}
+
+fn run(
+    py: Python<'_>,
+    path: PathBuf,
+    f: fn(&std::path::Path) -> crate::Result<Capture>,
+) -> PyResult<PyCapture> {
+    let cap = py.detach(move || f(&path)).map_err(to_pyerr)?;
+    Ok(PyCapture { inner: cap })
+}
+
+/// Read a C3D or TRC file (by extension).
+#[pyfunction]
+fn read(py: Python<'_>, path: PathBuf) -> PyResult<PyCapture> {
+    run(py, path, |p| crate::io::read(p))
+}
+
+/// Read a C3D file.
+#[pyfunction]
+fn read_c3d(py: Python<'_>, path: PathBuf) -> PyResult<PyCapture> {
+    run(py, path, |p| crate::io::c3d::read(p))
+}
+
+/// Read an OpenSim TRC file.
+#[pyfunction]
+fn read_trc(py: Python<'_>, path: PathBuf) -> PyResult<PyCapture> {
+    run(py, path, |p| crate::io::trc::read(p))
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyCapture>()?;
+    m.add_function(wrap_pyfunction!(read, m)?)?;
+    m.add_function(wrap_pyfunction!(read_c3d, m)?)?;
+    m.add_function(wrap_pyfunction!(read_trc, m)?)?;
+    Ok(())
+}
