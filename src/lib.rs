@@ -9,12 +9,16 @@
 //! The core is pure Rust and never touches Python; `src/py` (feature
 //! `python`) is a thin pyo3 layer over it.
 
+pub mod body;
 pub mod capture;
 pub mod error;
 pub mod fit;
+pub mod joints;
 pub mod markers;
 pub mod motion;
 pub mod rig;
+pub mod rig_build;
+pub mod synth;
 
 #[cfg(feature = "python")]
 mod py;

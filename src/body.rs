@@ -1,0 +1,295 @@
+//! A whole body: segment fits (in parallel), the skeleton tree and the
+//! joints between parent and child segments (paper Sec. 2.2 applied to the
+//! rigid component of each segment's fit, Sec. 3 intro).
+
+use crate::error::{Error, Result};
+use crate::fit::{fit_segment, FitOptions, SegmentFit};
+use crate::joints::{
+    build_tree, estimate_joint, Joint, JointChoice, JointKind, JointOptions, TreeEdge,
+};
+use crate::markers::Positions;
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// How markers are grouped into segments.
+#[derive(Clone, Debug)]
+pub enum SegmentSpec {
+    /// `R_thigh_M01` → segment `R_thigh` (everything before the last `_`).
+    /// Labels without `_` are skipped with a warning.
+    Prefix,
+    /// Segment name → its marker labels, in this order.
+    Explicit(Vec<(String, Vec<String>)>),
+}
+
+/// Joint model per joint.
+#[derive(Clone, Debug, Default)]
+pub enum JointTypes {
+    #[default]
+    Auto,
+    /// Key: the child segment's name or `"parent-child"`; joints not listed
+    /// are chosen automatically.
+    Forced(Vec<(String, JointKind)>),
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct BodyOptions {
+    pub fit: FitOptions,
+    pub joints: JointOptions,
+    /// Root segment; None: chosen by the tree (see `crate::joints::tree`).
+    pub root: Option<String>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Body {
+    /// Segments in the order of the specification (prefix: of first
+    /// appearance in the labels).
+    pub segments: Vec<(String, SegmentFit)>,
+    /// Marker labels of each segment, in the order of its rest shape.
+    pub markers: Vec<Vec<String>>,
+    /// Parent index of each segment (None for roots).
+    pub parents: Vec<Option<usize>>,
+    /// One joint per tree edge, parents first.
+    pub joints: Vec<Joint>,
+    /// Tree edges with their pairwise universal residuals.
+    pub edges: Vec<TreeEdge>,
+    pub root: String,
+    pub warnings: Vec<String>,
+}
+
+impl Body {
+    pub fn segment_index(&self, name: &str) -> Option<usize> {
+        self.segments.iter().position(|(n, _)| n == name)
+    }
+    /// (parent, child) names, parents first.
+    pub fn tree(&self) -> Vec<(String, String)> {
+        self.joints
+            .iter()
+            .map(|j| (j.parent.clone(), j.child.clone()))
+            .collect()
+    }
+    /// Joint whose child is the given segment.
+    pub fn joint_of_child(&self, child: &str) -> Option<&Joint> {
+        self.joints.iter().find(|j| j.child == child)
+    }
+    pub fn frames(&self) -> usize {
+        self.segments.first().map_or(0, |s| s.1.motion.frames())
+    }
+}
+
+/// Largest distance of a rest-shape marker from the rest-shape centroid.
+pub fn segment_size(fit: &SegmentFit) -> f64 {
+    let n = fit.rest_shape.len().max(1) as f64;
+    let c = fit.rest_shape.iter().sum::<nalgebra::Vector3<f64>>() / n;
+    fit.rest_shape
+        .iter()
+        .map(|p| (p - c).norm())
+        .fold(0.0, f64::max)
+}
+
+/// Fit a body with default joint options and an automatic root.
+pub fn fit_body(
+    positions: &Positions,
+    labels: &[String],
+    segments: SegmentSpec,
+    parents: Option<&[(String, String)]>,
+    joint_types: JointTypes,
+    options: &FitOptions,
+) -> Result<Body> {
+    let opts = BodyOptions {
+        fit: options.clone(),
+        ..Default::default()
+    };
+    fit_body_with(positions, labels, segments, parents, joint_types, &opts)
+}
+
+/// Group labels into segments: (name, marker column indices, labels).
+fn resolve_segments(
+    labels: &[String],
+    spec: SegmentSpec,
+    warnings: &mut Vec<String>,
+) -> Result<Vec<(String, Vec<usize>, Vec<String>)>> {
+    let mut seen: HashMap<&str, usize> = HashMap::new();
+    for (i, l) in labels.iter().enumerate() {
+        if let Some(j) = seen.insert(l.as_str(), i) {
+            return Err(Error::invalid(format!(
+                "marker label {l:?} appears twice (columns {j} and {i})"
+            )));
+        }
+    }
+    let groups: Vec<(String, Vec<usize>, Vec<String>)> = match spec {
+        SegmentSpec::Prefix => {
+            let mut out: Vec<(String, Vec<usize>, Vec<String>)> = Vec::new();
+            let mut skipped = Vec::new();
+            for (i, l) in labels.iter().enumerate() {
+                match l.rfind('_') {
+                    Some(k) if k > 0 => {
+                        let name = &l[..k];
+                        match out.iter_mut().find(|g| g.0 == name) {
+                            Some(g) => {
+                                g.1.push(i);
+                                g.2.push(l.clone());
+                            }
+                            None => out.push((name.to_string(), vec![i], vec![l.clone()])),
+                        }
+                    }
+                    _ => skipped.push(l.as_str()),
+                }
+            }
+            if !skipped.is_empty() {
+                warnings.push(format!(
+                    "{} marker(s) without a segment prefix skipped: {}",
+                    skipped.len(),
+                    skipped.join(", ")
+                ));
+            }
+            out
+        }
+        SegmentSpec::Explicit(list) => {
+            let mut owner: HashMap<&str, &str> = HashMap::new();
+            let mut out = Vec::new();
+            for (name, ls) in &list {
+                if out.iter().any(|g: &(String, Vec<usize>, Vec<String>)| &g.0 == name) {
+                    return Err(Error::invalid(format!("segment {name:?} is given twice")));
+                }
+                let mut idx = Vec::with_capacity(ls.len());
+                for l in ls {
+                    let Some(&i) = seen.get(l.as_str()) else {
+                        return Err(Error::invalid(format!(
+                            "segment {name:?}: unknown marker label {l:?}"
+                        )));
+                    };
+                    if let Some(other) = owner.insert(l.as_str(), name.as_str()) {
+                        return Err(Error::invalid(format!(
+                            "marker {l:?} is in two segments ({other:?} and {name:?})"
+                        )));
+                    }
+                    idx.push(i);
+                }
+                out.push((name.clone(), idx, ls.clone()));
+            }
+            out
+        }
+    };
+    if groups.is_empty() {
+        return Err(Error::invalid("no segments: the body needs at least one segment"));
+    }
+    for (name, idx, _) in &groups {
+        if idx.len() < 3 {
+            return Err(Error::invalid(format!(
+                "segment {name:?} has {} marker(s); a segment needs at least 3",
+                idx.len()
+            )));
+        }
+    }
+    Ok(groups)
+}
+
+fn with_segment(e: Error, name: &str) -> Error {
+    match e {
+        Error::InvalidInput(m) => Error::InvalidInput(format!("segment {name:?}: {m}")),
+        Error::Unsolvable(m) => Error::Unsolvable(format!("segment {name:?}: {m}")),
+        other => other,
+    }
+}
+
+/// Fit a body: segments in parallel, then the tree and its joints.
+pub fn fit_body_with(
+    positions: &Positions,
+    labels: &[String],
+    segments: SegmentSpec,
+    parents: Option<&[(String, String)]>,
+    joint_types: JointTypes,
+    options: &BodyOptions,
+) -> Result<Body> {
+    if labels.len() != positions.markers() {
+        return Err(Error::invalid(format!(
+            "{} labels for {} marker columns",
+            labels.len(),
+            positions.markers()
+        )));
+    }
+    if positions.frames() == 0 {
+        return Err(Error::invalid("positions have no frames"));
+    }
+    let mut warnings = Vec::new();
+    let groups = resolve_segments(labels, segments, &mut warnings)?;
+    let fits: Vec<SegmentFit> = groups
+        .par_iter()
+        .map(|(name, idx, _)| {
+            fit_segment(&positions.select(idx), &options.fit).map_err(|e| with_segment(e, name))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let names: Vec<String> = groups.iter().map(|g| g.0.clone()).collect();
+    for (name, fit) in names.iter().zip(&fits) {
+        if !fit.unsolved_frames.is_empty() {
+            warnings.push(format!(
+                "segment {name:?}: {} frame(s) without 3 visible markers (first: {})",
+                fit.unsolved_frames.len(),
+                fit.unsolved_frames[0]
+            ));
+        }
+    }
+    let motions: Vec<&crate::motion::RigidMotion> = fits.iter().map(|f| &f.motion).collect();
+    let sizes: Vec<f64> = fits.iter().map(segment_size).collect();
+    let tree = build_tree(
+        &names,
+        &motions,
+        &sizes,
+        parents,
+        options.root.as_deref(),
+        &options.joints,
+    )?;
+    warnings.extend(tree.warnings.iter().cloned());
+
+    // Joint type per edge.
+    let mut forced: HashMap<(usize, usize), JointKind> = HashMap::new();
+    if let JointTypes::Forced(list) = &joint_types {
+        for (key, kind) in list {
+            let hit = tree.edges.iter().find(|e| {
+                names[e.child] == *key || format!("{}-{}", names[e.parent], names[e.child]) == *key
+            });
+            let Some(e) = hit else {
+                let known: Vec<String> = tree
+                    .edges
+                    .iter()
+                    .map(|e| format!("{} ({}-{})", names[e.child], names[e.parent], names[e.child]))
+                    .collect();
+                return Err(Error::invalid(format!(
+                    "joint type given for {key:?}, which is not a joint of the tree (joints: {})",
+                    known.join(", ")
+                )));
+            };
+            forced.insert((e.parent, e.child), *kind);
+        }
+    }
+    let joints: Vec<Joint> = tree
+        .edges
+        .par_iter()
+        .map(|e| {
+            let choice = forced
+                .get(&(e.parent, e.child))
+                .map_or(JointChoice::Auto, |k| JointChoice::Forced(*k));
+            estimate_joint(
+                &names[e.parent],
+                motions[e.parent],
+                &names[e.child],
+                motions[e.child],
+                choice,
+                &options.joints,
+            )
+        })
+        .collect::<Result<Vec<_>>>()?;
+    for j in &joints {
+        warnings.extend(j.warnings.iter().cloned());
+    }
+    let root = names[tree.root].clone();
+    Ok(Body {
+        segments: names.into_iter().zip(fits).collect(),
+        markers: groups.into_iter().map(|g| g.2).collect(),
+        parents: tree.parents,
+        joints,
+        edges: tree.edges,
+        root,
+        warnings,
+    })
+}
