@@ -148,7 +148,10 @@ fn resolve_segments(
             let mut owner: HashMap<&str, &str> = HashMap::new();
             let mut out = Vec::new();
             for (name, ls) in &list {
-                if out.iter().any(|g: &(String, Vec<usize>, Vec<String>)| &g.0 == name) {
+                if out
+                    .iter()
+                    .any(|g: &(String, Vec<usize>, Vec<String>)| &g.0 == name)
+                {
                     return Err(Error::invalid(format!("segment {name:?} is given twice")));
                 }
                 let mut idx = Vec::with_capacity(ls.len());
@@ -171,7 +174,9 @@ fn resolve_segments(
         }
     };
     if groups.is_empty() {
-        return Err(Error::invalid("no segments: the body needs at least one segment"));
+        return Err(Error::invalid(
+            "no segments: the body needs at least one segment",
+        ));
     }
     for (name, idx, _) in &groups {
         if idx.len() < 3 {
@@ -252,7 +257,12 @@ pub fn fit_body_with(
                 let known: Vec<String> = tree
                     .edges
                     .iter()
-                    .map(|e| format!("{} ({}-{})", names[e.child], names[e.parent], names[e.child]))
+                    .map(|e| {
+                        format!(
+                            "{} ({}-{})",
+                            names[e.child], names[e.parent], names[e.child]
+                        )
+                    })
                     .collect();
                 return Err(Error::invalid(format!(
                     "joint type given for {key:?}, which is not a joint of the tree (joints: {})",

@@ -6,8 +6,9 @@
 //! segment's rigid motion (x_world = R_i x_local + t_i) and the mesh offset
 //! is B⁻¹. Head: the joint centre with the parent (root: the segment's
 //! centroid). Tail: the first child joint's centre, or for leaves along the
-//! segment's principal axis, away from the head, reaching the farthest
-//! marker (at least the segment size). Frame: y = head → tail; x = the hinge
+//! segment's principal axis (made perpendicular to the hinge axis below a
+//! hinge), away from the head, reaching the farthest marker (at least the
+//! segment size). Frame: y = head → tail; x = the hinge
 //! axis for a hinge joint with the parent, else the segment's local x,
 //! orthogonalised against y (another local axis when nearly parallel);
 //! z = x × y. The rest pose is the pose at the reference frame
@@ -79,7 +80,10 @@ fn principal_axis(fit: &SegmentFit) -> Vector3<f64> {
 fn bone_order(body: &Body) -> Result<Vec<usize>> {
     let n = body.segments.len();
     let root = body.segment_index(&body.root).ok_or_else(|| {
-        Error::invalid(format!("body root {:?} is not one of its segments", body.root))
+        Error::invalid(format!(
+            "body root {:?} is not one of its segments",
+            body.root
+        ))
     })?;
     let mut roots = vec![root];
     roots.extend((0..n).filter(|&s| s != root && body.parents[s].is_none()));
@@ -115,8 +119,19 @@ fn bone_frame(body: &Body, s: usize) -> (Isometry3<f64>, Vector3<f64>, Vector3<f
         .find(|j| j.parent == *name)
         .map(|j| j.centre_parent)
         .filter(|t| (t - head).norm() > 1e-3 * size);
+    let hinge_axis = parent_joint
+        .filter(|j| j.kind == JointKind::Hinge)
+        .and_then(|j| j.axis_child);
     let tail = child_tail.unwrap_or_else(|| {
         let mut axis = principal_axis(fit);
+        // A leaf below a hinge turns about that axis: keep its bone
+        // perpendicular to it so that the bone's x axis is the hinge axis.
+        if let Some(h) = hinge_axis {
+            let o = axis - h * axis.dot(&h);
+            if o.norm() > 0.5 {
+                axis = o.normalize();
+            }
+        }
         let away = centroid - head;
         let flip = if away.norm() > 1e-6 * size {
             axis.dot(&away) < 0.0
@@ -134,9 +149,6 @@ fn bone_frame(body: &Body, s: usize) -> (Isometry3<f64>, Vector3<f64>, Vector3<f
         head + axis * reach.max(size)
     });
     let y = (tail - head).normalize();
-    let hinge_axis = parent_joint
-        .filter(|j| j.kind == JointKind::Hinge)
-        .and_then(|j| j.axis_child);
     let candidates = hinge_axis
         .into_iter()
         .chain([Vector3::x(), Vector3::z(), Vector3::y()]);
@@ -158,8 +170,8 @@ type KeyData = (Vec<ShapeKey>, Vec<f64>, Option<Vec<f64>>);
 
 fn mesh_keys(name: &str, fit: &SegmentFit) -> Result<KeyData> {
     let nf = fit.coefficients.len();
-    let deformable = fit.model == Model::Quadratic
-        || fit.coefficients.iter().any(|c| *c != RIGID_COEFFICIENTS);
+    let deformable =
+        fit.model == Model::Quadratic || fit.coefficients.iter().any(|c| *c != RIGID_COEFFICIENTS);
     if !deformable {
         return Ok((Vec::new(), Vec::new(), None));
     }
@@ -227,7 +239,9 @@ fn mesh_keys(name: &str, fit: &SegmentFit) -> Result<KeyData> {
 /// Build the renderer-neutral rig of a fitted body.
 pub fn build_rig(body: &Body, name: &str, rate: f64, unit_to_metres: f64) -> Result<Rig> {
     if !(rate > 0.0 && rate.is_finite()) {
-        return Err(Error::invalid(format!("rig rate must be positive, got {rate}")));
+        return Err(Error::invalid(format!(
+            "rig rate must be positive, got {rate}"
+        )));
     }
     if !(unit_to_metres > 0.0 && unit_to_metres.is_finite()) {
         return Err(Error::invalid(format!(
@@ -235,7 +249,9 @@ pub fn build_rig(body: &Body, name: &str, rate: f64, unit_to_metres: f64) -> Res
         )));
     }
     if body.segments.is_empty() {
-        return Err(Error::invalid("cannot build a rig from a body without segments"));
+        return Err(Error::invalid(
+            "cannot build a rig from a body without segments",
+        ));
     }
     let nf = body.frames();
     for (n, f) in &body.segments {

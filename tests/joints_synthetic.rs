@@ -50,7 +50,14 @@ fn errors(chain: &SyntheticChain, body: &Body) -> Errors {
             .joints
             .iter()
             .find(|j| j.parent == t.parent && j.child == t.child)
-            .unwrap_or_else(|| panic!("joint {}-{} not found in {:?}", t.parent, t.child, body.tree()));
+            .unwrap_or_else(|| {
+                panic!(
+                    "joint {}-{} not found in {:?}",
+                    t.parent,
+                    t.child,
+                    body.tree()
+                )
+            });
         assert_eq!(j.kind, t.kind, "joint {}-{} kind", t.parent, t.child);
         let ci = body.segment_index(&j.child).unwrap();
         let child = &body.segments[ci].1.motion;
@@ -104,10 +111,16 @@ fn rigid_chains_recover_centres_and_axes() {
                 let body = fit(&c, root, Model::Rigid);
                 let e = errors(&c, &body);
                 for (n, v) in &e.centre {
-                    assert!(*v < 2.0, "{kind:?} seed {seed} noise {noise}: {n} centre error {v} mm");
+                    assert!(
+                        *v < 2.0,
+                        "{kind:?} seed {seed} noise {noise}: {n} centre error {v} mm"
+                    );
                 }
                 for (n, v) in &e.axis {
-                    assert!(*v < 2.0, "{kind:?} seed {seed} noise {noise}: {n} axis error {v}°");
+                    assert!(
+                        *v < 2.0,
+                        "{kind:?} seed {seed} noise {noise}: {n} axis error {v}°"
+                    );
                 }
                 if noise == 0.0 {
                     for (n, v) in e.centre.iter().chain(&e.axis) {
@@ -161,7 +174,11 @@ fn automatic_types_and_forced_types() {
     assert_eq!(hip.kind, JointKind::Hinge);
     assert!(hip.forced);
     assert!(hip.off_axis_deg > 5.0, "hip off-axis {}", hip.off_axis_deg);
-    assert!(hip.warnings.iter().any(|w| w.contains("not a hinge")), "{:?}", hip.warnings);
+    assert!(
+        hip.warnings.iter().any(|w| w.contains("not a hinge")),
+        "{:?}",
+        hip.warnings
+    );
     let knee = body.joint_of_child("shank").unwrap();
     assert_eq!(knee.kind, JointKind::Universal);
     assert!(knee.degenerate);
@@ -199,8 +216,8 @@ fn hinge_pair(
     for f in 0..frames {
         let a = (range_deg * (f as f64 * 0.05).sin()).to_radians();
         // Parent moves too (rotation about another axis, translation).
-        let rp = *Rotation3::from_axis_angle(&Vector3::z_axis(), 0.3 * (f as f64 * 0.03).cos())
-            .matrix();
+        let rp =
+            *Rotation3::from_axis_angle(&Vector3::z_axis(), 0.3 * (f as f64 * 0.03).cos()).matrix();
         let tp = Vector3::new(f as f64, 10.0, -5.0);
         let rel = *Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), a).matrix();
         // child local origin at 200 below the centre in the parent's frame
@@ -219,10 +236,20 @@ fn pure_hinge_asked_for_a_centre_is_flagged_and_stays_near() {
     let axis = Vector3::new(1.0, 0.2, 0.0).normalize();
     let (m1, m2) = hinge_pair(200, 40.0, centre, axis);
     let o = JointOptions::default();
-    let u = estimate_joint("a", &m1, "b", &m2, JointChoice::Forced(JointKind::Universal), &o)
-        .unwrap();
+    let u = estimate_joint(
+        "a",
+        &m1,
+        "b",
+        &m2,
+        JointChoice::Forced(JointKind::Universal),
+        &o,
+    )
+    .unwrap();
     assert!(u.degenerate, "{u:?}");
-    assert!(u.warnings.iter().any(|w| w.contains("unconstrained along the axis")));
+    assert!(u
+        .warnings
+        .iter()
+        .any(|w| w.contains("unconstrained along the axis")));
     // On the axis (exact data) and not far away: within 300 of both origins.
     assert!(line_distance(&u.centre_parent, &centre, &axis) < 1e-6);
     assert!(u.centre_parent.norm() < 300.0 && u.centre_child.norm() < 300.0);
@@ -249,8 +276,15 @@ fn almost_no_rotation_is_flagged() {
     ] {
         let j = estimate_joint("a", &m1, "b", &m2, choice, &o).unwrap();
         assert!(j.degenerate, "{choice:?}: {j:?}");
-        assert!(j.warnings.iter().any(|w| w.contains("almost no relative rotation")));
-        assert!(j.centre_parent.norm() < 400.0, "{choice:?}: {:?}", j.centre_parent);
+        assert!(j
+            .warnings
+            .iter()
+            .any(|w| w.contains("almost no relative rotation")));
+        assert!(
+            j.centre_parent.norm() < 400.0,
+            "{choice:?}: {:?}",
+            j.centre_parent
+        );
         assert!(j.rotation_deg < 1.0);
     }
 }
@@ -272,10 +306,21 @@ fn hinge_axis_sign_follows_flexion() {
         m2.rotations[f] = r;
         m2.translations[f] = r * Vector3::new(0.0, -200.0, 0.0);
     }
-    let h = estimate_joint("p", &m1, "c", &m2, JointChoice::Auto, &JointOptions::default())
-        .unwrap();
+    let h = estimate_joint(
+        "p",
+        &m1,
+        "c",
+        &m2,
+        JointChoice::Auto,
+        &JointOptions::default(),
+    )
+    .unwrap();
     assert_eq!(h.kind, JointKind::Hinge);
-    assert!((h.axis_parent.unwrap() - Vector3::x()).norm() < 1e-9, "{:?}", h.axis_parent);
+    assert!(
+        (h.axis_parent.unwrap() - Vector3::x()).norm() < 1e-9,
+        "{:?}",
+        h.axis_parent
+    );
     assert!((h.axis_child.unwrap() - Vector3::x()).norm() < 1e-9);
     // Bending the other way flips it.
     let mut m3 = m2.clone();
@@ -285,8 +330,15 @@ fn hinge_axis_sign_follows_flexion() {
         m3.rotations[f] = r;
         m3.translations[f] = r * Vector3::new(0.0, -200.0, 0.0);
     }
-    let h = estimate_joint("p", &m1, "c", &m3, JointChoice::Auto, &JointOptions::default())
-        .unwrap();
+    let h = estimate_joint(
+        "p",
+        &m1,
+        "c",
+        &m3,
+        JointChoice::Auto,
+        &JointOptions::default(),
+    )
+    .unwrap();
     assert!((h.axis_parent.unwrap() + Vector3::x()).norm() < 1e-9);
 }
 
@@ -334,6 +386,9 @@ fn quadratic_beats_rigid_with_soft_tissue() {
         }
         let (rigid, quad) = (rigid / count, quad / count);
         println!("{kind:?}: mean centre error rigid {rigid:.3} mm, quadratic {quad:.3} mm");
-        assert!(quad < rigid, "{kind:?}: quadratic {quad} mm not below rigid {rigid} mm");
+        assert!(
+            quad < rigid,
+            "{kind:?}: quadratic {quad} mm not below rigid {rigid} mm"
+        );
     }
 }

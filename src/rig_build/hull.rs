@@ -98,9 +98,10 @@ pub fn convex_hull(points: &[Vector3<f64>]) -> Vec<[u32; 3]> {
             }
             for e in 0..3 {
                 let (a, b) = (f[e], f[(e + 1) % 3]);
-                let twin_visible = faces.iter().enumerate().any(|(gi, g)| {
-                    visible[gi] && (0..3).any(|k| g[k] == b && g[(k + 1) % 3] == a)
-                });
+                let twin_visible = faces
+                    .iter()
+                    .enumerate()
+                    .any(|(gi, g)| visible[gi] && (0..3).any(|k| g[k] == b && g[(k + 1) % 3] == a));
                 if !twin_visible {
                     horizon.push((a, b));
                 }

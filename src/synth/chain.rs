@@ -341,11 +341,7 @@ impl SoftField {
         for (c, &(row, col)) in self.coef.iter().zip(FIELD_TERMS.iter()) {
             d[row] += c * s[col];
         }
-        let wave = Vector3::new(
-            (2.0 * q.y).sin(),
-            (2.0 * q.z).sin(),
-            (2.0 * q.x).sin(),
-        );
+        let wave = Vector3::new((2.0 * q.y).sin(), (2.0 * q.z).sin(), (2.0 * q.x).sin());
         d * 0.9 + self.sine.component_mul(&wave) * 0.1
     }
 
@@ -587,6 +583,9 @@ mod tests {
                 largest = largest.max(d.norm());
             }
         }
-        assert!(largest <= 15.0 + 1e-9 && largest > 10.0, "largest {largest}");
+        assert!(
+            largest <= 15.0 + 1e-9 && largest > 10.0,
+            "largest {largest}"
+        );
     }
 }

@@ -1,0 +1,246 @@
+//! fit_body: segment specifications, errors, and the automatic tree.
+
+use quadrig::body::{fit_body, fit_body_with, BodyOptions, JointTypes, SegmentSpec};
+use quadrig::fit::FitOptions;
+use quadrig::joints::JointKind;
+use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticChain};
+use std::collections::BTreeSet;
+
+fn chain(kind: ChainKind, seed: u64, soft: f64) -> SyntheticChain {
+    synthetic_chain(&ChainOptions {
+        kind,
+        frames: 250,
+        soft_tissue_mm: soft,
+        noise_mm: 0.3,
+        seed,
+        ..Default::default()
+    })
+    .unwrap()
+}
+
+fn true_edges(c: &SyntheticChain) -> BTreeSet<(String, String)> {
+    c.joints
+        .iter()
+        .map(|j| (j.parent.clone(), j.child.clone()))
+        .collect()
+}
+
+#[test]
+fn automatic_tree_matches_the_chains() {
+    for seed in 1..=3 {
+        for soft in [0.0, 15.0] {
+            for (kind, root) in [
+                (ChainKind::Leg, "pelvis"),
+                (ChainKind::Arm, "thorax"),
+                (ChainKind::TwoLegs, "pelvis"),
+            ] {
+                let c = chain(kind, seed, soft);
+                let body = fit_body_with(
+                    &c.positions,
+                    &c.labels,
+                    SegmentSpec::Prefix,
+                    None,
+                    JointTypes::Auto,
+                    &BodyOptions {
+                        root: Some(root.into()),
+                        ..Default::default()
+                    },
+                )
+                .unwrap();
+                let got: BTreeSet<(String, String)> = body.tree().into_iter().collect();
+                assert_eq!(got, true_edges(&c), "{kind:?} seed {seed} soft {soft}");
+                assert_eq!(body.root, root);
+                // Parents first.
+                for (k, j) in body.joints.iter().enumerate() {
+                    assert!(
+                        j.parent == body.root
+                            || body.joints[..k].iter().any(|p| p.child == j.parent),
+                        "{kind:?}: joint {} listed before its parent's joint",
+                        j.name()
+                    );
+                }
+                for e in &body.edges {
+                    assert!(e.relative < 0.25 && e.residual.is_finite());
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn automatic_root_of_two_legs_is_the_pelvis() {
+    for seed in 1..=3 {
+        let c = chain(ChainKind::TwoLegs, seed, 0.0);
+        let body = fit_body(
+            &c.positions,
+            &c.labels,
+            SegmentSpec::Prefix,
+            None,
+            JointTypes::Auto,
+            &FitOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(body.root, "pelvis", "seed {seed}");
+        assert_eq!(
+            body.tree().into_iter().collect::<BTreeSet<_>>(),
+            true_edges(&c)
+        );
+        let kinds: Vec<(&str, JointKind)> = body
+            .joints
+            .iter()
+            .map(|j| (j.child.as_str(), j.kind))
+            .collect();
+        for (child, kind) in kinds {
+            let want = if child.ends_with("shank") {
+                JointKind::Hinge
+            } else {
+                JointKind::Universal
+            };
+            assert_eq!(kind, want, "seed {seed} {child}");
+        }
+    }
+}
+
+#[test]
+fn explicit_segments_and_parents() {
+    let c = chain(ChainKind::Leg, 2, 0.0);
+    // Explicit segments under other names, explicit parents.
+    let spec: Vec<(String, Vec<String>)> = c
+        .segments
+        .iter()
+        .zip(&c.markers)
+        .map(|(s, m)| (format!("seg_{s}"), m.clone()))
+        .collect();
+    let parents = vec![
+        ("seg_thigh".to_string(), "seg_pelvis".to_string()),
+        ("seg_shank".to_string(), "seg_thigh".to_string()),
+    ];
+    let body = fit_body(
+        &c.positions,
+        &c.labels,
+        SegmentSpec::Explicit(spec.clone()),
+        Some(&parents),
+        JointTypes::Auto,
+        &FitOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(body.root, "seg_pelvis");
+    assert_eq!(
+        body.tree(),
+        vec![
+            ("seg_pelvis".to_string(), "seg_thigh".to_string()),
+            ("seg_thigh".to_string(), "seg_shank".to_string())
+        ]
+    );
+    assert_eq!(body.markers[1], c.markers[1]);
+    // A wrong but explicit tree is obeyed, and its joint shows a residual.
+    let wrong = vec![
+        ("seg_shank".to_string(), "seg_pelvis".to_string()),
+        ("seg_thigh".to_string(), "seg_pelvis".to_string()),
+    ];
+    let body = fit_body(
+        &c.positions,
+        &c.labels,
+        SegmentSpec::Explicit(spec),
+        Some(&wrong),
+        JointTypes::Auto,
+        &FitOptions::default(),
+    )
+    .unwrap();
+    let j = body.joint_of_child("seg_shank").unwrap();
+    assert_eq!(j.parent, "seg_pelvis");
+    assert!(j.residual > 20.0, "residual {}", j.residual);
+}
+
+fn err(
+    c: &SyntheticChain,
+    labels: &[String],
+    spec: SegmentSpec,
+    parents: Option<&[(String, String)]>,
+) -> String {
+    fit_body(
+        &c.positions,
+        labels,
+        spec,
+        parents,
+        JointTypes::Auto,
+        &FitOptions::default(),
+    )
+    .unwrap_err()
+    .to_string()
+}
+
+#[test]
+fn clear_errors() {
+    let c = chain(ChainKind::Leg, 1, 0.0);
+    let seg =
+        |name: &str, ls: &[&str]| (name.to_string(), ls.iter().map(|s| s.to_string()).collect());
+    let e = err(
+        &c,
+        &c.labels,
+        SegmentSpec::Explicit(vec![seg("a", &["pelvis_M01", "nope", "pelvis_M02"])]),
+        None,
+    );
+    assert!(e.contains("unknown marker label \"nope\""), "{e}");
+    let e = err(
+        &c,
+        &c.labels,
+        SegmentSpec::Explicit(vec![seg("tiny", &["pelvis_M01", "pelvis_M02"])]),
+        None,
+    );
+    assert!(e.contains("\"tiny\"") && e.contains("at least 3"), "{e}");
+    let e = err(&c, &c.labels, SegmentSpec::Explicit(vec![]), None);
+    assert!(e.contains("no segments"), "{e}");
+    let e = err(&c, &c.labels[1..], SegmentSpec::Prefix, None);
+    assert!(e.contains("labels for"), "{e}");
+    // A prefix segment with 2 markers is named.
+    let mut labels = c.labels.clone();
+    labels[0] = "hand_M01".into();
+    labels[1] = "hand_M02".into();
+    let e = err(&c, &labels, SegmentSpec::Prefix, None);
+    assert!(e.contains("\"hand\""), "{e}");
+    // Duplicate labels, duplicate membership, bad parents.
+    let mut dup = c.labels.clone();
+    dup[1] = dup[0].clone();
+    assert!(err(&c, &dup, SegmentSpec::Prefix, None).contains("appears twice"));
+    let e = err(
+        &c,
+        &c.labels,
+        SegmentSpec::Explicit(vec![
+            seg("a", &["pelvis_M01", "pelvis_M02", "pelvis_M03"]),
+            seg("b", &["pelvis_M03", "thigh_M01", "thigh_M02"]),
+        ]),
+        None,
+    );
+    assert!(e.contains("two segments"), "{e}");
+    let cyc = vec![
+        ("thigh".to_string(), "shank".to_string()),
+        ("shank".to_string(), "thigh".to_string()),
+    ];
+    assert!(err(&c, &c.labels, SegmentSpec::Prefix, Some(&cyc)).contains("cycle"));
+    let unk = vec![("thigh".to_string(), "torso".to_string())];
+    assert!(err(&c, &c.labels, SegmentSpec::Prefix, Some(&unk)).contains("\"torso\""));
+}
+
+#[test]
+fn unprefixed_labels_are_skipped_with_a_warning() {
+    let c = chain(ChainKind::Leg, 4, 0.0);
+    let mut labels = c.labels.clone();
+    let n = labels.len();
+    labels[n - 1] = "LASI".into();
+    let body = fit_body(
+        &c.positions,
+        &labels,
+        SegmentSpec::Prefix,
+        None,
+        JointTypes::Auto,
+        &FitOptions::default(),
+    )
+    .unwrap();
+    assert!(
+        body.warnings.iter().any(|w| w.contains("LASI")),
+        "{:?}",
+        body.warnings
+    );
+    assert_eq!(body.segments.len(), 3);
+}
