@@ -3,7 +3,9 @@
 //! Randomness comes from a small deterministic PRNG (SplitMix64), so the
 //! library needs no random-number dependency and a seed fixes everything.
 
+pub mod chain;
 pub mod cube;
+pub mod rng;
 
 /// SplitMix64 (Steele, Lea & Flood 2014): tiny, fast, good enough for test
 /// data.
