@@ -10,6 +10,10 @@ use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
 use quadrig::synth::rng::SplitMix64;
 
 fn body(kind: ChainKind, root: &str) -> Body {
+    body_with(kind, root, Model::Quadratic)
+}
+
+fn body_with(kind: ChainKind, root: &str, model: Model) -> Body {
     let c = synthetic_chain(&ChainOptions {
         kind,
         frames: 120,
@@ -26,6 +30,10 @@ fn body(kind: ChainKind, root: &str) -> Body {
         JointTypes::Auto,
         &BodyOptions {
             root: Some(root.into()),
+            fit: quadrig::fit::FitOptions {
+                model,
+                ..Default::default()
+            },
             ..Default::default()
         },
     )
@@ -100,7 +108,7 @@ fn rig_reproduces_the_segment_fits() {
 
 #[test]
 fn a_rigid_fit_gives_no_keys_and_still_reproduces() {
-    let b = body(ChainKind::Arm, "thorax");
+    let b = body_with(ChainKind::Arm, "thorax", Model::Rigid);
     let rig = build_rig(&b, "arm", 100.0, 1e-3).unwrap();
     for (m, mesh) in rig.meshes.iter().enumerate() {
         assert!(mesh.keys.is_empty() && mesh.stretch.is_none());
