@@ -11,6 +11,7 @@
 
 pub mod capture;
 pub mod error;
+pub mod export;
 pub mod fit;
 pub mod markers;
 pub mod motion;

@@ -1,0 +1,5 @@
+//! Writers that turn a [`crate::rig::Rig`] into files for other tools.
+
+pub mod demo;
+pub mod gltf;
+mod gltf_buffer;

@@ -1,0 +1,487 @@
+//! glTF export: structure, numeric reproduction of `Rig::evaluate_mesh`
+//! through glTF's own skinning and morphing (re-read with the `gltf` crate),
+//! and the Khronos validator.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+use gltf::animation::util::ReadOutputs;
+use gltf::animation::Property;
+use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
+use quadrig::export::demo::demo_rig;
+use quadrig::export::gltf::{write, GltfOptions, UpAxis};
+use quadrig::rig::Rig;
+
+fn out(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join(name)
+}
+
+/// A file re-read: document and its single binary buffer.
+struct Loaded {
+    doc: gltf::Document,
+    bin: Vec<u8>,
+}
+
+fn load(path: &Path) -> Loaded {
+    let bytes = std::fs::read(path).unwrap();
+    let g = gltf::Gltf::from_slice(&bytes).unwrap();
+    let bin = match g.blob {
+        Some(b) => b,
+        None => {
+            let buf = g.document.buffers().next().unwrap();
+            match buf.source() {
+                gltf::buffer::Source::Uri(uri) => std::fs::read(path.with_file_name(uri)).unwrap(),
+                gltf::buffer::Source::Bin => panic!("no blob"),
+            }
+        }
+    };
+    Loaded {
+        doc: g.document,
+        bin,
+    }
+}
+
+/// Sample one channel at time `t` (LINEAR: lerp, slerp for rotations),
+/// returning `width` values.
+fn sample(times: &[f32], values: &[Vec<f64>], t: f64, rotation: bool) -> Vec<f64> {
+    let n = times.len();
+    if t <= times[0] as f64 {
+        return values[0].clone();
+    }
+    if t >= times[n - 1] as f64 {
+        return values[n - 1].clone();
+    }
+    let k = times
+        .windows(2)
+        .position(|w| (w[0] as f64) <= t && t <= w[1] as f64)
+        .unwrap();
+    let (t0, t1) = (times[k] as f64, times[k + 1] as f64);
+    let u = (t - t0) / (t1 - t0);
+    if rotation {
+        let q =
+            |v: &Vec<f64>| UnitQuaternion::from_quaternion(Quaternion::new(v[3], v[0], v[1], v[2]));
+        let r = q(&values[k]).slerp(&q(&values[k + 1]), u);
+        vec![r.i, r.j, r.k, r.w]
+    } else {
+        values[k]
+            .iter()
+            .zip(&values[k + 1])
+            .map(|(a, b)| a + u * (b - a))
+            .collect()
+    }
+}
+
+fn trs(t: &[f64], r: &[f64], s: &[f64]) -> Matrix4<f64> {
+    let q = UnitQuaternion::from_quaternion(Quaternion::new(r[3], r[0], r[1], r[2]));
+    Matrix4::new_translation(&Vector3::new(t[0], t[1], t[2]))
+        * q.to_homogeneous()
+        * Matrix4::new_nonuniform_scaling(&Vector3::new(s[0], s[1], s[2]))
+}
+
+/// Positions of every vertex of every mesh at time `t`, computed from the
+/// file alone with glTF's node hierarchy, skinning and morph targets.
+fn gltf_positions(f: &Loaded, t: f64) -> Vec<Vec<Vector3<f64>>> {
+    let get = |_: gltf::Buffer| Some(&f.bin[..]);
+    let n = f.doc.nodes().count();
+    // Local TRS, defaults then animated values.
+    let mut local: Vec<[Vec<f64>; 3]> = f
+        .doc
+        .nodes()
+        .map(|node| {
+            let (t, r, s) = node.transform().decomposed();
+            let c = |a: &[f32]| a.iter().map(|&v| v as f64).collect::<Vec<_>>();
+            [c(&t), c(&r), c(&s)]
+        })
+        .collect();
+    let mut weights: Vec<Option<Vec<f64>>> = f
+        .doc
+        .nodes()
+        .map(|node| {
+            node.mesh()
+                .and_then(|m| m.weights())
+                .map(|w| w.iter().map(|&v| v as f64).collect())
+        })
+        .collect();
+    for anim in f.doc.animations() {
+        for ch in anim.channels() {
+            let r = ch.reader(get);
+            let times: Vec<f32> = r.read_inputs().unwrap().collect();
+            let node = ch.target().node().index();
+            let to64 = |v: &[f32]| v.iter().map(|&x| x as f64).collect::<Vec<_>>();
+            match r.read_outputs().unwrap() {
+                ReadOutputs::Translations(it) => {
+                    let v: Vec<Vec<f64>> = it.map(|x| to64(&x)).collect();
+                    local[node][0] = sample(&times, &v, t, false);
+                }
+                ReadOutputs::Rotations(it) => {
+                    let v: Vec<Vec<f64>> = it.into_f32().map(|x| to64(&x)).collect();
+                    local[node][1] = sample(&times, &v, t, true);
+                }
+                ReadOutputs::Scales(it) => {
+                    let v: Vec<Vec<f64>> = it.map(|x| to64(&x)).collect();
+                    local[node][2] = sample(&times, &v, t, false);
+                }
+                ReadOutputs::MorphTargetWeights(it) => {
+                    let all: Vec<f64> = it.into_f32().map(|x| x as f64).collect();
+                    let nk = all.len() / times.len();
+                    let v: Vec<Vec<f64>> = all.chunks(nk).map(|c| c.to_vec()).collect();
+                    weights[node] = Some(sample(&times, &v, t, false));
+                }
+            }
+        }
+    }
+    // World matrices from the scene roots down.
+    let mut world = vec![None; n];
+    let mut stack: Vec<(usize, Matrix4<f64>)> = f
+        .doc
+        .default_scene()
+        .unwrap()
+        .nodes()
+        .map(|nd| (nd.index(), Matrix4::identity()))
+        .collect();
+    while let Some((i, parent)) = stack.pop() {
+        let m = parent * trs(&local[i][0], &local[i][1], &local[i][2]);
+        world[i] = Some(m);
+        for c in f.doc.nodes().nth(i).unwrap().children() {
+            stack.push((c.index(), m));
+        }
+    }
+    let mut result = Vec::new();
+    for node in f.doc.nodes() {
+        let (Some(mesh), Some(skin)) = (node.mesh(), node.skin()) else {
+            continue;
+        };
+        let ibm: Vec<Matrix4<f64>> = skin
+            .reader(get)
+            .read_inverse_bind_matrices()
+            .unwrap()
+            .map(|m| Matrix4::from_fn(|r, c| m[c][r] as f64))
+            .collect();
+        let joint_mats: Vec<Matrix4<f64>> = skin
+            .joints()
+            .enumerate()
+            .map(|(j, nd)| world[nd.index()].unwrap() * ibm[j])
+            .collect();
+        let prim = mesh.primitives().next().unwrap();
+        let r = prim.reader(get);
+        let mut pos: Vec<Vector3<f64>> = r
+            .read_positions()
+            .unwrap()
+            .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+            .collect();
+        let w = weights[node.index()].clone().unwrap_or_default();
+        for (k, (tp, _, _)) in r.read_morph_targets().enumerate() {
+            for (p, d) in pos.iter_mut().zip(tp.unwrap()) {
+                *p += Vector3::new(d[0] as f64, d[1] as f64, d[2] as f64) * w[k];
+            }
+        }
+        let joints: Vec<[u16; 4]> = r.read_joints(0).unwrap().into_u16().collect();
+        let jw: Vec<[f32; 4]> = r.read_weights(0).unwrap().into_f32().collect();
+        let skinned = pos
+            .iter()
+            .enumerate()
+            .map(|(v, p)| {
+                let mut m = Matrix4::zeros();
+                for c in 0..4 {
+                    m += joint_mats[joints[v][c] as usize] * jw[v][c] as f64;
+                }
+                (m * Vector4::new(p.x, p.y, p.z, 1.0)).xyz()
+            })
+            .collect();
+        result.push(skinned);
+    }
+    result
+}
+
+/// `Rig::evaluate_mesh` in metres and glTF axes.
+fn expected(rig: &Rig, up: UpAxis, i: usize) -> Vec<Vec<Vector3<f64>>> {
+    let c = up.to_y_up();
+    (0..rig.meshes.len())
+        .map(|m| {
+            rig.evaluate_mesh(m, i)
+                .iter()
+                .map(|p| c * (p * rig.unit_to_metres))
+                .collect()
+        })
+        .collect()
+}
+
+/// Largest reproduction error over `frames`, relative to the rig's extent.
+fn reproduction_error(rig: &Rig, path: &Path, up: UpAxis, frames: &[usize]) -> f64 {
+    let f = load(path);
+    let mut worst: f64 = 0.0;
+    for &i in frames {
+        let want = expected(rig, up, i);
+        let got = gltf_positions(&f, i as f64 / rig.rate);
+        assert_eq!(got.len(), want.len());
+        let all: Vec<&Vector3<f64>> = want.iter().flatten().collect();
+        let lo = all
+            .iter()
+            .fold(Vector3::repeat(f64::INFINITY), |a, p| a.inf(p));
+        let hi = all
+            .iter()
+            .fold(Vector3::repeat(f64::NEG_INFINITY), |a, p| a.sup(p));
+        let size = (hi - lo).norm();
+        for (g, w) in got.iter().zip(&want) {
+            assert_eq!(g.len(), w.len());
+            for (a, b) in g.iter().zip(w) {
+                worst = worst.max((a - b).norm() / size);
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn structure_matches_rig() {
+    let rig = demo_rig(12);
+    let path = out("structure.glb");
+    write(&rig, &path, &GltfOptions::default()).unwrap();
+    let f = load(&path);
+    let (nb, nm) = (rig.bones.len(), rig.meshes.len());
+    assert_eq!(f.doc.nodes().count(), nb + 2 * nm);
+    let skins: Vec<_> = f.doc.skins().collect();
+    assert_eq!(skins.len(), 1);
+    let joints: Vec<usize> = skins[0].joints().map(|n| n.index()).collect();
+    assert_eq!(joints, (0..nb + nm).collect::<Vec<_>>());
+    // Bone hierarchy follows `parent`; leaf joints hang under their bone.
+    for (b, bone) in rig.bones.iter().enumerate() {
+        let node = f.doc.nodes().nth(b).unwrap();
+        assert_eq!(node.name(), Some(bone.name.as_str()));
+        for c in node.children() {
+            let ci = c.index();
+            if ci < nb {
+                assert_eq!(rig.bones[ci].parent, Some(b));
+            } else {
+                assert_eq!(rig.meshes[ci - nb].bone, b);
+                assert_eq!(c.children().count(), 0);
+            }
+        }
+    }
+    let meshes: Vec<_> = f.doc.meshes().collect();
+    assert_eq!(meshes.len(), nm);
+    for (gm, rm) in meshes.iter().zip(&rig.meshes) {
+        assert_eq!(gm.name(), Some(rm.name.as_str()));
+        let prim = gm.primitives().next().unwrap();
+        assert_eq!(prim.morph_targets().count(), rm.keys.len());
+        let extras: serde_json::Value =
+            serde_json::from_str(gm.extras().as_ref().unwrap().get()).unwrap();
+        let names: Vec<&str> = extras["targetNames"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_str().unwrap())
+            .collect();
+        assert_eq!(
+            names,
+            rm.keys.iter().map(|k| k.name.as_str()).collect::<Vec<_>>()
+        );
+        assert_eq!(
+            gm.weights().unwrap(),
+            vec![0.0f32; rm.keys.len()].as_slice()
+        );
+        if rm.faces.is_empty() {
+            assert_eq!(prim.mode(), gltf::mesh::Mode::Points);
+            assert!(prim.indices().is_none());
+        } else {
+            assert_eq!(prim.mode(), gltf::mesh::Mode::Triangles);
+            assert_eq!(prim.indices().unwrap().count(), rm.faces.len() * 3);
+        }
+    }
+    let anims: Vec<_> = f.doc.animations().collect();
+    assert_eq!(anims.len(), 1);
+    assert_eq!(anims[0].name(), Some("demo"));
+    let count = |p: Property| {
+        anims[0]
+            .channels()
+            .filter(|c| c.target().property() == p)
+            .count()
+    };
+    assert_eq!(count(Property::Translation), nb);
+    assert_eq!(count(Property::Rotation), nb);
+    assert_eq!(
+        count(Property::Scale),
+        rig.meshes.iter().filter(|m| m.stretch.is_some()).count()
+    );
+    assert_eq!(
+        count(Property::MorphTargetWeights),
+        rig.meshes.iter().filter(|m| !m.keys.is_empty()).count()
+    );
+    // Rotations: unit and sign-continuous; inputs at frame / rate.
+    let get = |_: gltf::Buffer| Some(&f.bin[..]);
+    for ch in anims[0].channels() {
+        let r = ch.reader(get);
+        let times: Vec<f32> = r.read_inputs().unwrap().collect();
+        assert_eq!(times.len(), rig.frames);
+        for (i, t) in times.iter().enumerate() {
+            assert_eq!(*t, (i as f64 / rig.rate) as f32);
+        }
+        if let ReadOutputs::Rotations(it) = r.read_outputs().unwrap() {
+            let q: Vec<[f32; 4]> = it.into_f32().collect();
+            for w in q.windows(2) {
+                let dot: f32 = w[0].iter().zip(&w[1]).map(|(a, b)| a * b).sum();
+                assert!(dot >= 0.0, "rotation sign flips between keys");
+            }
+            for x in &q {
+                let n: f32 = x.iter().map(|v| v * v).sum();
+                assert!((n - 1.0).abs() < 1e-6);
+            }
+        }
+    }
+}
+
+#[test]
+fn skinning_reproduces_rig_evaluate() {
+    let rig = demo_rig(40);
+    let frames = [0, 1, 7, 19, 33, 39];
+    for up in [UpAxis::Z, UpAxis::Y] {
+        for ext in ["glb", "gltf"] {
+            let path = out(&format!("repro_{up:?}.{ext}"));
+            write(&rig, &path, &GltfOptions { up_axis: up }).unwrap();
+            let err = reproduction_error(&rig, &path, up, &frames);
+            println!("{up:?} .{ext}: max error / rig size = {err:.3e}");
+            assert!(err < 1e-6, "{up:?} .{ext}: relative error {err:e}");
+        }
+    }
+}
+
+#[test]
+fn error_is_detected_when_the_rig_changes() {
+    // The comparison can fail: a file written from one rig does not
+    // reproduce a rig whose weights differ.
+    let rig = demo_rig(10);
+    let path = out("mismatch.glb");
+    write(&rig, &path, &GltfOptions::default()).unwrap();
+    let mut other = rig.clone();
+    other.meshes[1].weights[5 * 3 + 1] += 0.5;
+    assert!(reproduction_error(&other, &path, UpAxis::Z, &[5]) > 1e-4);
+    let mut other = rig.clone();
+    other.meshes[1].stretch.as_mut().unwrap()[5] *= 1.05;
+    assert!(reproduction_error(&other, &path, UpAxis::Z, &[5]) > 1e-4);
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let rig = demo_rig(5);
+    let opts = GltfOptions::default();
+    let e = write(&rig, &out("x.obj"), &opts).unwrap_err().to_string();
+    assert!(e.contains("x.obj"), "{e}");
+    let mut r = rig.clone();
+    r.bones[1].pose.pop();
+    let e = write(&r, &out("bad.glb"), &opts).unwrap_err().to_string();
+    assert!(e.contains("thigh_r") && e.contains("4 poses"), "{e}");
+    let mut r = rig.clone();
+    r.meshes[0].keys[1].deltas.pop();
+    assert!(write(&r, &out("bad.glb"), &opts)
+        .unwrap_err()
+        .to_string()
+        .contains("pelvis_key1"));
+    let mut r = rig.clone();
+    r.meshes[0].faces[3][1] = 99;
+    assert!(write(&r, &out("bad.glb"), &opts)
+        .unwrap_err()
+        .to_string()
+        .contains("face 3"));
+    let mut r = rig.clone();
+    r.meshes[1].stretch.as_mut().unwrap()[2] = f64::NAN;
+    assert!(write(&r, &out("bad.glb"), &opts)
+        .unwrap_err()
+        .to_string()
+        .contains("frame 2"));
+    let mut r = rig.clone();
+    r.meshes[2].vertices[1].x = f64::INFINITY;
+    assert!(write(&r, &out("bad.glb"), &opts)
+        .unwrap_err()
+        .to_string()
+        .contains("vertex 1"));
+    let mut r = rig;
+    r.rate = 0.0;
+    assert!(write(&r, &out("bad.glb"), &opts).is_err());
+    assert!("q".parse::<UpAxis>().is_err());
+    assert_eq!("y".parse::<UpAxis>().unwrap(), UpAxis::Y);
+}
+
+/// `tests/gltf` with its node_modules installed (`npm ci` once if missing).
+fn validator_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gltf");
+        if !dir.join("node_modules/gltf-validator").exists() {
+            let st = Command::new("npm")
+                .arg("ci")
+                .arg("--no-audit")
+                .arg("--no-fund")
+                .current_dir(&dir)
+                .status();
+            assert!(
+                st.map(|s| s.success()).unwrap_or(false),
+                "npm ci failed in {}",
+                dir.display()
+            );
+        }
+        dir
+    })
+}
+
+fn validate(path: &Path) -> serde_json::Value {
+    let dir = validator_dir();
+    let o = Command::new("node")
+        .arg(dir.join("validate.mjs"))
+        .arg(path)
+        .output()
+        .expect("run node");
+    assert!(
+        o.status.success(),
+        "validator: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn khronos_validator_is_clean() {
+    let rig = demo_rig(30);
+    for up in [UpAxis::Z, UpAxis::Y] {
+        for ext in ["glb", "gltf"] {
+            let path = out(&format!("validate_{up:?}.{ext}"));
+            write(&rig, &path, &GltfOptions { up_axis: up }).unwrap();
+            let report = validate(&path);
+            let issues = &report["issues"];
+            println!(
+                "{}: errors {} warnings {} infos {} hints {} ({} bytes)",
+                path.display(),
+                issues["numErrors"],
+                issues["numWarnings"],
+                issues["numInfos"],
+                issues["numHints"],
+                std::fs::metadata(&path).unwrap().len()
+            );
+            assert_eq!(issues["numErrors"], 0, "{:#}", issues["messages"]);
+            assert_eq!(issues["numWarnings"], 0, "{:#}", issues["messages"]);
+            assert_eq!(issues["numInfos"], 0, "{:#}", issues["messages"]);
+        }
+    }
+}
+
+#[test]
+fn khronos_validator_sees_a_broken_file() {
+    // The clean report above means something: the validator reads both the
+    // JSON and the external .bin, and flags a wrong POSITION bound.
+    let rig = demo_rig(4);
+    let path = out("broken.gltf");
+    write(&rig, &path, &GltfOptions::default()).unwrap();
+    let mut doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let pos = doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+        .as_u64()
+        .unwrap() as usize;
+    doc["accessors"][pos]["max"][0] = serde_json::json!(123.0);
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let report = validate(&path);
+    assert!(
+        report["issues"]["numErrors"].as_u64().unwrap() > 0,
+        "{report:#}"
+    );
+    assert_eq!(report["info"]["resources"][0]["storage"], "external");
+}
