@@ -245,6 +245,7 @@ fn structure_matches_rig() {
     assert_eq!(skins.len(), 1);
     let joints: Vec<usize> = skins[0].joints().map(|n| n.index()).collect();
     assert_eq!(joints, (0..nb + nm).collect::<Vec<_>>());
+    assert_eq!(skins[0].skeleton().map(|n| n.index()), Some(0));
     // Bone hierarchy follows `parent`; leaf joints hang under their bone.
     for (b, bone) in rig.bones.iter().enumerate() {
         let node = f.doc.nodes().nth(b).unwrap();
@@ -484,4 +485,72 @@ fn khronos_validator_sees_a_broken_file() {
         "{report:#}"
     );
     assert_eq!(report["info"]["resources"][0]["storage"], "external");
+}
+
+#[test]
+fn variants_validate_and_reproduce() {
+    // Two root bones, a bone without mesh, a mesh without keys or faces, a
+    // single frame and no frames at all.
+    let mut rig = demo_rig(6);
+    let mut extra = rig.bones[0].clone();
+    extra.name = "prop".into();
+    extra.parent = None;
+    for p in &mut extra.pose {
+        p.translation.vector.x += 300.0;
+    }
+    rig.bones.push(extra);
+    let mut plain = rig.meshes[2].clone();
+    plain.name = "prop_points".into();
+    plain.bone = 3;
+    plain.keys.clear();
+    plain.weights.clear();
+    rig.meshes.push(plain);
+    rig.bones.push({
+        let mut b = rig.bones[2].clone();
+        b.name = "foot_r".into();
+        b.parent = Some(2);
+        b
+    });
+    for frames in [6, 1, 0] {
+        let mut r = rig.clone();
+        r.frames = frames;
+        for b in &mut r.bones {
+            b.pose.truncate(frames);
+        }
+        for m in &mut r.meshes {
+            m.weights.truncate(frames * m.keys.len());
+            if let Some(s) = &mut m.stretch {
+                s.truncate(frames);
+            }
+        }
+        let path = out(&format!("variant_{frames}.glb"));
+        write(&r, &path, &GltfOptions::default()).unwrap();
+        let issues = &validate(&path)["issues"];
+        assert_eq!(issues["numErrors"], 0, "{:#}", issues["messages"]);
+        assert_eq!(issues["numWarnings"], 0, "{:#}", issues["messages"]);
+        assert_eq!(issues["numInfos"], 0, "{:#}", issues["messages"]);
+        let f = load(&path);
+        // A common root node (also a joint) above the two root bones.
+        let (nb, nm) = (r.bones.len(), r.meshes.len());
+        assert_eq!(f.doc.nodes().count(), nb + 2 * nm + 1);
+        let skin = f.doc.skins().next().unwrap();
+        assert_eq!(skin.skeleton().map(|n| n.index()), Some(nb + 2 * nm));
+        assert_eq!(skin.joints().count(), nb + nm + 1);
+        assert_eq!(f.doc.animations().count(), usize::from(frames > 0));
+        if frames > 0 {
+            let err = reproduction_error(&r, &path, UpAxis::Z, &(0..frames).collect::<Vec<_>>());
+            assert!(err < 1e-6, "{frames} frames: relative error {err:e}");
+        } else {
+            // Unanimated, the file shows the rest pose: rest · offset · v.
+            let c = UpAxis::Z.to_y_up();
+            let got = gltf_positions(&f, 0.0);
+            for (g, m) in got.iter().zip(&r.meshes) {
+                let rest = r.bones[m.bone].rest * m.offset;
+                for (a, v) in g.iter().zip(&m.vertices) {
+                    let want = c * ((rest * nalgebra::Point3::from(*v)).coords * r.unit_to_metres);
+                    assert!((a - want).norm() < 1e-6, "rest vertex {a} vs {want}");
+                }
+            }
+        }
+    }
 }

@@ -13,15 +13,20 @@
 //!   skinned mesh's own transform is ignored by glTF), carrying the mesh and
 //!   the skin.
 //!
+//! - only when several bones have no parent: one common root node
+//!   (`B+2M`), parent of the root bones, carrying the axis rotation (glTF
+//!   requires a skin's joints to share a root).
+//!
 //! The skin's joints are the bone nodes then the leaf joints (joint index =
-//! node index). Every vertex of mesh `m` is bound 100 % to its leaf joint.
+//! node index), then the common root if there is one. Every vertex of mesh
+//! `m` is bound 100 % to its leaf joint.
 //!
 //! # Units and axes
 //!
 //! glTF is metres and +Y up. Lengths are multiplied by `unit_to_metres`; for
-//! a Z-up capture ([`UpAxis::Z`]) the root bone nodes also carry the rotation
-//! of −90° about X, `(x, y, z) → (x, z, −y)`, so the conversion happens once,
-//! above the whole hierarchy. With `C` that rotation and `s` the unit scale,
+//! a Z-up capture ([`UpAxis::Z`]) the root bone node (or the common root)
+//! also carries the rotation of −90° about X, `(x, y, z) → (x, z, −y)`, so
+//! the conversion happens once, above the whole hierarchy. With `C` that rotation and `s` the unit scale,
 //! a bone's glTF world transform is `G_b = C · S(s) · pose(b) · S(1/s)`, a
 //! rigid motion (translations in metres), and a leaf joint's is
 //! `G_b · S(s)·offset·S(1/s) · diag(1, 1, stretch)`.
@@ -306,13 +311,24 @@ fn bone_globals(
 }
 
 /// Local transform of every bone node given the bones' glTF world transforms.
-fn bone_locals(rig: &Rig, globals: &[Isometry3<f64>]) -> Vec<Isometry3<f64>> {
+/// With `above` (the axis rotation held by a common root node), root bones
+/// are local to that node.
+fn bone_locals(
+    rig: &Rig,
+    globals: &[Isometry3<f64>],
+    above: Option<&UnitQuaternion<f64>>,
+) -> Vec<Isometry3<f64>> {
     rig.bones
         .iter()
         .enumerate()
         .map(|(b, bone)| match bone.parent {
             Some(p) => globals[p].inverse() * globals[b],
-            None => globals[b],
+            None => match above {
+                Some(c) => {
+                    Isometry3::from_parts(Translation3::identity(), c.inverse()) * globals[b]
+                }
+                None => globals[b],
+            },
         })
         .collect()
 }
@@ -358,7 +374,12 @@ fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
     let c = options.up_axis.to_y_up();
     let nb = rig.bones.len();
     let nm = rig.meshes.len();
-    let joints = nb + nm;
+    // glTF needs the joints under one root: with several root bones a
+    // common root node (also a joint) carries the axis rotation.
+    let roots: Vec<usize> = (0..nb).filter(|&b| rig.bones[b].parent.is_none()).collect();
+    let common = (roots.len() > 1).then_some(c);
+    let root_node = nb + 2 * nm;
+    let joints = nb + nm + usize::from(common.is_some());
     if joints > u16::MAX as usize {
         return Err(Error::invalid(format!(
             "rig {:?}: {joints} joints exceed 65535",
@@ -380,7 +401,7 @@ fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
 
     // Rest pose.
     let rest_g = bone_globals(rig, &c, |b| rig.bones[b].rest);
-    let rest_l = bone_locals(rig, &rest_g);
+    let rest_l = bone_locals(rig, &rest_g, common.as_ref());
     let offsets: Vec<Isometry3<f64>> = rig.meshes.iter().map(|m| metres(&m.offset, s)).collect();
     let leaf_rest_g: Vec<Isometry3<f64>> = rig
         .meshes
@@ -416,23 +437,33 @@ fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
     }
 
     // Skin: joints = bone nodes then leaf joints; IBM = inverse rest world.
+    let common_g: Vec<Isometry3<f64>> = common
+        .iter()
+        .map(|c| Isometry3::from_parts(Translation3::identity(), *c))
+        .collect();
     let ibm: Vec<f32> = rest_g
         .iter()
         .chain(&leaf_rest_g)
+        .chain(&common_g)
         .flat_map(|g| {
             let m: Matrix4<f64> = g.inverse().to_homogeneous();
             m.as_slice().iter().map(|&v| v as f32).collect::<Vec<_>>()
         })
         .collect();
     let ibm = bin.floats(&mut root, &ibm, 16, vec_layout(Type::Mat4, None, false));
-    let roots: Vec<usize> = (0..nb).filter(|&b| rig.bones[b].parent.is_none()).collect();
     let skin = root.push(json::Skin {
         extensions: None,
         extras: Default::default(),
         inverse_bind_matrices: Some(ibm),
-        joints: (0..joints).map(|j| Index::new(j as u32)).collect(),
+        joints: (0..nb + nm)
+            .chain(common.map(|_| root_node))
+            .map(|j| Index::new(j as u32))
+            .collect(),
         name: Some(format!("{}_skin", rig.name)),
-        skeleton: (roots.len() == 1).then(|| Index::new(roots[0] as u32)),
+        skeleton: Some(Index::new(match common {
+            Some(_) => root_node,
+            None => roots[0],
+        } as u32)),
     });
 
     // Meshes and their nodes.
@@ -555,11 +586,22 @@ fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
         root.nodes.push(n);
     }
 
+    let top: Vec<usize> = match common {
+        Some(c) => {
+            let mut n = node(&format!("{}_root", rig.name));
+            n.rotation = Some(json::scene::UnitQuaternion(quat_f32(&c)));
+            n.children = Some(roots.iter().map(|&b| Index::new(b as u32)).collect());
+            root.nodes.push(n);
+            vec![root_node]
+        }
+        None => roots,
+    };
+
     if rig.frames > 0 {
-        animation(rig, &c, &mut root, &mut bin);
+        animation(rig, &c, common.as_ref(), &mut root, &mut bin);
     }
 
-    let scene_nodes: Vec<Index<json::Node>> = roots
+    let scene_nodes: Vec<Index<json::Node>> = top
         .iter()
         .map(|&b| Index::new(b as u32))
         .chain((0..nm).map(|m| Index::new((nb + nm + m) as u32)))
@@ -584,7 +626,13 @@ fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
 /// One animation named after the rig: translation and rotation of every bone
 /// node, scale of the leaf joints of stretched meshes, morph weights of
 /// meshes with keys; one key per frame at time frame / rate, LINEAR.
-fn animation(rig: &Rig, c: &UnitQuaternion<f64>, root: &mut json::Root, bin: &mut BinBuilder) {
+fn animation(
+    rig: &Rig,
+    c: &UnitQuaternion<f64>,
+    common: Option<&UnitQuaternion<f64>>,
+    root: &mut json::Root,
+    bin: &mut BinBuilder,
+) {
     let nb = rig.bones.len();
     let nm = rig.meshes.len();
     let times: Vec<f32> = (0..rig.frames)
@@ -598,7 +646,7 @@ fn animation(rig: &Rig, c: &UnitQuaternion<f64>, root: &mut json::Root, bin: &mu
     let mut prev: Vec<Option<[f32; 4]>> = vec![None; nb];
     for i in 0..rig.frames {
         let g = bone_globals(rig, c, |b| rig.bones[b].pose[i]);
-        for (b, l) in bone_locals(rig, &g).iter().enumerate() {
+        for (b, l) in bone_locals(rig, &g, common).iter().enumerate() {
             trans[b].extend_from_slice(&f32x3(&l.translation.vector));
             let mut q = quat_f32(&l.rotation);
             if let Some(p) = prev[b] {
