@@ -59,7 +59,7 @@ use json::Index;
 use nalgebra::{Isometry3, Matrix4, Translation3, UnitQuaternion, Vector3};
 
 use super::gltf_buffer::{glb, BinBuilder, Layout};
-use crate::rig::Rig;
+use crate::rig::{Rig, RigMesh};
 use crate::{Error, Result};
 
 /// The capture's up axis; glTF output is always +Y up.
@@ -473,113 +473,15 @@ fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
         ComponentType::U16
     };
     for (m, mesh) in rig.meshes.iter().enumerate() {
-        let g = &leaf_rest_g[m];
-        let nv = mesh.vertices.len();
-        let pos: Vec<f32> = mesh
-            .vertices
-            .iter()
-            .flat_map(|v| f32x3(&(g * nalgebra::Point3::from(v * s)).coords))
-            .collect();
-        let pos = bin.floats(
+        let gmesh = push_mesh(
             &mut root,
-            &pos,
-            3,
-            vec_layout(Type::Vec3, Some(Target::ArrayBuffer), true),
-        );
-        let jv: Vec<u32> = (0..nv).flat_map(|_| [(nb + m) as u32, 0, 0, 0]).collect();
-        let jacc = bin.uints(
-            &mut root,
-            &jv,
-            4,
-            Layout {
-                component: joint_type,
-                type_: Type::Vec4,
-                target: Some(Target::ArrayBuffer),
-                min_max: false,
-            },
-        );
-        let wv: Vec<f32> = (0..nv).flat_map(|_| [1.0f32, 0.0, 0.0, 0.0]).collect();
-        let wacc = bin.floats(
-            &mut root,
-            &wv,
-            4,
-            vec_layout(Type::Vec4, Some(Target::ArrayBuffer), false),
-        );
-        let targets: Vec<json::mesh::MorphTarget> = mesh
-            .keys
-            .iter()
-            .map(|key| {
-                let d: Vec<f32> = key
-                    .deltas
-                    .iter()
-                    .flat_map(|d| f32x3(&(g.rotation * (d * s))))
-                    .collect();
-                json::mesh::MorphTarget {
-                    positions: Some(bin.floats(
-                        &mut root,
-                        &d,
-                        3,
-                        vec_layout(Type::Vec3, Some(Target::ArrayBuffer), true),
-                    )),
-                    normals: None,
-                    tangents: None,
-                }
-            })
-            .collect();
-        let indices = if mesh.faces.is_empty() {
-            None
-        } else {
-            let idx: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
-            let component = if nv <= u16::MAX as usize {
-                ComponentType::U16
-            } else {
-                ComponentType::U32
-            };
-            Some(bin.uints(
-                &mut root,
-                &idx,
-                1,
-                Layout {
-                    component,
-                    type_: Type::Scalar,
-                    target: Some(Target::ElementArrayBuffer),
-                    min_max: false,
-                },
-            ))
-        };
-        let mut attributes = std::collections::BTreeMap::new();
-        attributes.insert(Checked::Valid(Semantic::Positions), pos);
-        attributes.insert(Checked::Valid(Semantic::Joints(0)), jacc);
-        attributes.insert(Checked::Valid(Semantic::Weights(0)), wacc);
-        let has_keys = !mesh.keys.is_empty();
-        let names: Vec<&str> = mesh.keys.iter().map(|k| k.name.as_str()).collect();
-        let extras = if has_keys {
-            Some(
-                serde_json::value::to_raw_value(&serde_json::json!({ "targetNames": names }))
-                    .map_err(|e| Error::invalid(format!("mesh {:?}: {e}", mesh.name)))?,
-            )
-        } else {
-            None
-        };
-        let gmesh = root.push(json::Mesh {
-            extensions: None,
-            extras,
-            name: Some(mesh.name.clone()),
-            primitives: vec![json::mesh::Primitive {
-                attributes,
-                extensions: None,
-                extras: Default::default(),
-                indices,
-                material: None,
-                mode: Checked::Valid(if mesh.faces.is_empty() {
-                    Mode::Points
-                } else {
-                    Mode::Triangles
-                }),
-                targets: has_keys.then_some(targets),
-            }],
-            weights: has_keys.then(|| vec![0.0; mesh.keys.len()]),
-        });
+            &mut bin,
+            mesh,
+            &leaf_rest_g[m],
+            s,
+            (nb + m) as u32,
+            joint_type,
+        )?;
         let mut n = node(&mesh.name);
         n.mesh = Some(gmesh);
         n.skin = Some(skin);
@@ -621,6 +523,126 @@ fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
         extras: Default::default(),
     });
     Ok((root, bin.data))
+}
+
+/// Push the glTF mesh of `mesh`: rest-pose positions (`g` = its leaf joint's
+/// rest world transform, `s` = unit scale), all bound to joint `joint`, one
+/// morph target per key, triangles or points.
+fn push_mesh(
+    root: &mut json::Root,
+    bin: &mut BinBuilder,
+    mesh: &RigMesh,
+    g: &Isometry3<f64>,
+    s: f64,
+    joint: u32,
+    joint_type: ComponentType,
+) -> Result<Index<json::Mesh>> {
+    let nv = mesh.vertices.len();
+    let pos: Vec<f32> = mesh
+        .vertices
+        .iter()
+        .flat_map(|v| f32x3(&(g * nalgebra::Point3::from(v * s)).coords))
+        .collect();
+    let pos = bin.floats(
+        root,
+        &pos,
+        3,
+        vec_layout(Type::Vec3, Some(Target::ArrayBuffer), true),
+    );
+    let jv: Vec<u32> = (0..nv).flat_map(|_| [joint, 0, 0, 0]).collect();
+    let jacc = bin.uints(
+        root,
+        &jv,
+        4,
+        Layout {
+            component: joint_type,
+            type_: Type::Vec4,
+            target: Some(Target::ArrayBuffer),
+            min_max: false,
+        },
+    );
+    let wv: Vec<f32> = (0..nv).flat_map(|_| [1.0f32, 0.0, 0.0, 0.0]).collect();
+    let wacc = bin.floats(
+        root,
+        &wv,
+        4,
+        vec_layout(Type::Vec4, Some(Target::ArrayBuffer), false),
+    );
+    let targets: Vec<json::mesh::MorphTarget> = mesh
+        .keys
+        .iter()
+        .map(|key| {
+            let d: Vec<f32> = key
+                .deltas
+                .iter()
+                .flat_map(|d| f32x3(&(g.rotation * (d * s))))
+                .collect();
+            json::mesh::MorphTarget {
+                positions: Some(bin.floats(
+                    root,
+                    &d,
+                    3,
+                    vec_layout(Type::Vec3, Some(Target::ArrayBuffer), true),
+                )),
+                normals: None,
+                tangents: None,
+            }
+        })
+        .collect();
+    let indices = if mesh.faces.is_empty() {
+        None
+    } else {
+        let idx: Vec<u32> = mesh.faces.iter().flatten().copied().collect();
+        let component = if nv <= u16::MAX as usize {
+            ComponentType::U16
+        } else {
+            ComponentType::U32
+        };
+        Some(bin.uints(
+            root,
+            &idx,
+            1,
+            Layout {
+                component,
+                type_: Type::Scalar,
+                target: Some(Target::ElementArrayBuffer),
+                min_max: false,
+            },
+        ))
+    };
+    let mut attributes = std::collections::BTreeMap::new();
+    attributes.insert(Checked::Valid(Semantic::Positions), pos);
+    attributes.insert(Checked::Valid(Semantic::Joints(0)), jacc);
+    attributes.insert(Checked::Valid(Semantic::Weights(0)), wacc);
+    let has_keys = !mesh.keys.is_empty();
+    let names: Vec<&str> = mesh.keys.iter().map(|k| k.name.as_str()).collect();
+    let extras = if has_keys {
+        Some(
+            serde_json::value::to_raw_value(&serde_json::json!({ "targetNames": names }))
+                .map_err(|e| Error::invalid(format!("mesh {:?}: {e}", mesh.name)))?,
+        )
+    } else {
+        None
+    };
+    Ok(root.push(json::Mesh {
+        extensions: None,
+        extras,
+        name: Some(mesh.name.clone()),
+        primitives: vec![json::mesh::Primitive {
+            attributes,
+            extensions: None,
+            extras: Default::default(),
+            indices,
+            material: None,
+            mode: Checked::Valid(if mesh.faces.is_empty() {
+                Mode::Points
+            } else {
+                Mode::Triangles
+            }),
+            targets: has_keys.then_some(targets),
+        }],
+        weights: has_keys.then(|| vec![0.0; mesh.keys.len()]),
+    }))
 }
 
 /// One animation named after the rig: translation and rotation of every bone
