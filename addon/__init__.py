@@ -5,9 +5,9 @@ The bpy-facing layer only: it reads marker empties, calls the quadrig core
 data. All math lives in the core. Nothing runs at import time.
 """
 
-from . import operators, panel, props
+from . import anim, importer, markers, operators, panel, props, rigwriter  # noqa: F401
 
-_modules = (props, operators, panel)
+_modules = (props, operators, importer, panel)
 
 
 def register():

@@ -1,0 +1,217 @@
+"""File ▸ Import ▸ Motion capture markers (.c3d/.trc): one keyed empty per marker.
+
+The reading is done by the quadrig core (``quadrig.read``); this module only
+copies its arrays into a new collection of empties.
+"""
+
+import os
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
+from bpy_extras.io_utils import ImportHelper
+
+from . import anim, markers
+
+
+@dataclass
+class ImportOptions:
+    """Options of ``create_marker_empties``.
+
+    scale: factor applied to the coordinates (units to metres).
+    up_axis: "Z" (as stored) or "Y" (a Y-up file: rotated to Blender's Z-up,
+        (x, y, z) -> (x, -z, y)).
+    include_unlabeled: keep markers whose label names no marker ("*12", "M017", "").
+    interpolation: "CONSTANT", "LINEAR" or "BEZIER" between keys.
+    empty_size: display size of the empties, in metres.
+    hide_gaps: key the empties hidden (viewport and render) where the marker is missing.
+    set_scene: set the scene frame range and frame rate from the file.
+    """
+
+    scale: float = 1.0
+    up_axis: str = "Z"
+    include_unlabeled: bool = False
+    interpolation: str = "LINEAR"
+    empty_size: float = 0.02
+    hide_gaps: bool = True
+    set_scene: bool = True
+
+
+def _axis(positions, up_axis):
+    if up_axis == "Z":
+        return positions
+    if up_axis == "Y":
+        x, y, z = positions[..., 0], positions[..., 1], positions[..., 2]
+        return np.stack([x, -z, y], axis=-1)
+    raise ValueError(f"up axis must be 'Z' or 'Y', not {up_axis!r}")
+
+
+def set_scene_timing(scene, rate, first_frame, n_frames):
+    """Scene frame range [first_frame, first_frame + n_frames - 1] and frame
+    rate ``rate`` as fps / fps_base (fps the nearest integer)."""
+    fps = max(1, int(round(rate)))
+    scene.render.fps = fps
+    scene.render.fps_base = fps / rate
+    scene.frame_start = first_frame
+    scene.frame_end = first_frame + max(n_frames, 1) - 1
+    scene.frame_set(first_frame)
+
+
+def _key_gaps(action, obj, frames, valid):
+    """Key hide_viewport/hide_render (CONSTANT) at each change of visibility."""
+    hidden = (~valid).astype(np.float64)
+    change = np.ones(len(hidden), dtype=bool)
+    change[1:] = hidden[1:] != hidden[:-1]
+    if not hidden.any():
+        return
+    for path in ("hide_viewport", "hide_render"):
+        anim.write_curve(action, obj, path, 0, frames[change], hidden[change], "CONSTANT")
+
+
+def create_marker_empties(context, name, labels, positions, rate, first_frame, options=None):
+    """A new collection ``name`` (``name.001`` if taken) with one empty per
+    marker, its location keyed at every frame where the marker is present.
+
+    labels: P strings; positions: (F, P, 3) float, NaN where missing; frame i
+    is scene frame ``first_frame + i``. Missing samples stay unkeyed (read
+    back as missing by ``markers.sample_markers``). Returns the collection.
+    """
+    opts = options or ImportOptions()
+    positions = np.asarray(positions, dtype=np.float64)
+    if positions.ndim != 3 or positions.shape[2] != 3 or positions.shape[1] != len(labels):
+        raise ValueError(
+            f"positions must be (frames, {len(labels)}, 3), not {tuple(positions.shape)}"
+        )
+    if opts.interpolation not in anim.INTERPOLATION:
+        raise ValueError(f"unknown interpolation {opts.interpolation!r}")
+    xyz = _axis(positions, opts.up_axis) * opts.scale
+    n_frames = xyz.shape[0]
+    frames = first_frame + np.arange(n_frames, dtype=np.float64)
+
+    scene = context.scene
+    coll = bpy.data.collections.new(name)
+    scene.collection.children.link(coll)
+    coll["quadrig_source"] = name
+    for p, label in enumerate(labels):
+        if not opts.include_unlabeled and markers.is_unlabeled(label):
+            continue
+        obj = bpy.data.objects.new(label or f"unlabeled_{p}", None)
+        obj.empty_display_type = "SPHERE"
+        obj.empty_display_size = opts.empty_size
+        obj["quadrig_label"] = label
+        coll.objects.link(obj)
+        track = xyz[:, p, :]
+        valid = ~np.isnan(track).any(axis=1)
+        obj["quadrig_missing_percent"] = float(100.0 * (1.0 - valid.mean())) if n_frames else 0.0
+        if not valid.any():
+            continue
+        first = int(np.argmax(valid))
+        obj.location = track[first]
+        action = anim.new_action(obj, f"{obj.name}_markers")
+        track = np.where(valid[:, None], track, np.nan)
+        anim.write_vector(action, obj, "location", frames, track, opts.interpolation)
+        if opts.hide_gaps:
+            _key_gaps(action, obj, frames, valid)
+    if opts.set_scene:
+        set_scene_timing(scene, rate, first_frame, n_frames)
+    return coll
+
+
+_UNITS_TO_M = {"mm": 0.001, "cm": 0.01, "m": 1.0}
+
+
+class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
+    """Import optical motion capture markers (C3D or TRC) as animated empties"""
+
+    bl_idname = "quadrig.import_markers"
+    bl_label = "Import Markers"
+    bl_options = {"REGISTER", "UNDO", "PRESET"}
+
+    filename_ext = ".c3d"
+    filter_glob: StringProperty(default="*.c3d;*.trc", options={"HIDDEN"})
+
+    scale_to_metres: BoolProperty(
+        name="Scale to Metres",
+        description="Convert the file's length unit (mm, cm) to metres",
+        default=True,
+    )
+    up_axis: EnumProperty(
+        name="Up Axis",
+        description="Up axis of the file; Y-up files are rotated to Blender's Z-up",
+        items=[("Z", "Z Up", "As stored"), ("Y", "Y Up", "Rotate Y-up to Z-up")],
+        default="Z",
+    )
+    include_unlabeled: BoolProperty(
+        name="Unlabeled Markers",
+        description='Also import markers without a real label ("*12", "M017", empty)',
+        default=False,
+    )
+    interpolation: EnumProperty(
+        name="Interpolation",
+        items=[
+            ("CONSTANT", "Constant", ""),
+            ("LINEAR", "Linear", ""),
+            ("BEZIER", "Bezier", ""),
+        ],
+        default="LINEAR",
+    )
+    empty_size: FloatProperty(
+        name="Empty Size", default=0.02, min=0.0001, soft_max=0.2, subtype="DISTANCE"
+    )
+    hide_gaps: BoolProperty(
+        name="Hide in Gaps",
+        description="Key the empties hidden where the marker is missing",
+        default=True,
+    )
+
+    def execute(self, context):
+        import quadrig
+
+        try:
+            cap = quadrig.read(self.filepath)
+        except (OSError, ValueError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        scale = _UNITS_TO_M.get(cap.units, 1.0) if self.scale_to_metres else 1.0
+        opts = ImportOptions(
+            scale=scale,
+            up_axis=self.up_axis,
+            include_unlabeled=self.include_unlabeled,
+            interpolation=self.interpolation,
+            empty_size=self.empty_size,
+            hide_gaps=self.hide_gaps,
+        )
+        name = os.path.splitext(os.path.basename(self.filepath))[0]
+        coll = create_marker_empties(
+            context, name, list(cap.labels), cap.positions, cap.rate, cap.first_frame, opts
+        )
+        for w in cap.warnings:
+            self.report({"WARNING"}, w)
+        context.scene.quadrig.source = coll
+        self.report(
+            {"INFO"},
+            f"{len(coll.objects)} markers, {cap.positions.shape[0]} frames at {cap.rate:g} fps",
+        )
+        return {"FINISHED"}
+
+
+def _menu_import(self, context):
+    self.layout.operator(
+        QUADRIG_OT_import_markers.bl_idname, text="Motion capture markers (.c3d/.trc)"
+    )
+
+
+_classes = (QUADRIG_OT_import_markers,)
+
+
+def register():
+    for c in _classes:
+        bpy.utils.register_class(c)
+    bpy.types.TOPBAR_MT_file_import.append(_menu_import)
+
+
+def unregister():
+    bpy.types.TOPBAR_MT_file_import.remove(_menu_import)
+    for c in reversed(_classes):
+        bpy.utils.unregister_class(c)
