@@ -118,9 +118,6 @@ def create_marker_empties(context, name, labels, positions, rate, first_frame, o
     return coll
 
 
-_UNITS_TO_M = {"mm": 0.001, "cm": 0.01, "m": 1.0}
-
-
 class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
     """Import optical motion capture markers (C3D or TRC) as animated empties"""
 
@@ -173,9 +170,9 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
         except (OSError, ValueError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
-        scale = _UNITS_TO_M.get(cap.units, 1.0) if self.scale_to_metres else 1.0
+        if self.scale_to_metres:
+            cap = cap.to_meters()
         opts = ImportOptions(
-            scale=scale,
             up_axis=self.up_axis,
             include_unlabeled=self.include_unlabeled,
             interpolation=self.interpolation,

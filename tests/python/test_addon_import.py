@@ -1,0 +1,133 @@
+"""The marker importer's bpy part (``importer.create_marker_empties``) with
+synthetic arrays, read back with ``markers.sample_markers``."""
+
+import numpy as np
+import pytest
+
+LABELS = ["LASI", "R_thigh_M01", "*12", "M017", "R_thigh_M02"]
+
+
+def _capture(frames=8, seed=1):
+    rng = np.random.default_rng(seed)
+    pos = rng.normal(scale=500.0, size=(frames, len(LABELS), 3))  # millimetres
+    pos[2:4, 0] = np.nan  # a gap in LASI
+    pos[0, 1] = np.nan  # R_thigh_M01 missing at the first frame
+    pos[-1, 4] = np.nan  # and R_thigh_M02 at the last
+    return pos
+
+
+def _read_back(qr, coll, scene):
+    objs = qr.markers.marker_empties(coll)
+    labels = [qr.markers.marker_label(o) for o in objs]
+    return labels, qr.markers.sample_markers(objs, scene.frame_start, scene.frame_end)
+
+
+@pytest.mark.parametrize("up_axis", ["Z", "Y"])
+def test_import_reads_back_exactly(scene, qr, up_axis):
+    import bpy
+
+    pos = _capture()
+    opts = qr.importer.ImportOptions(scale=0.001, up_axis=up_axis)
+    coll = qr.importer.create_marker_empties(bpy.context, "walk01", LABELS, pos, 120.0, 5, opts)
+    assert coll.name == "walk01" and coll.name in scene.collection.children
+    assert (scene.frame_start, scene.frame_end) == (5, 12)
+    assert scene.render.fps == 120 and scene.render.fps_base == pytest.approx(1.0)
+    labels, got = _read_back(qr, coll, scene)
+    assert labels == ["LASI", "R_thigh_M01", "R_thigh_M02"]  # unlabeled skipped, by name
+    want = pos[:, [0, 1, 4]] * 0.001
+    if up_axis == "Y":
+        want = np.stack([want[..., 0], -want[..., 2], want[..., 1]], axis=-1)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+    ok = ~np.isnan(want)
+    # Keyframe values are stored as float32 by Blender.
+    np.testing.assert_allclose(got[ok], want[ok], rtol=1e-6, atol=1e-7)
+    lasi = bpy.data.objects["LASI"]
+    assert lasi["quadrig_missing_percent"] == pytest.approx(25.0)
+
+
+def test_gaps_are_unkeyed_and_hidden(scene, qr):
+    import bpy
+
+    qr.importer.create_marker_empties(bpy.context, "walk", LABELS, _capture(), 100.0, 1)
+    lasi = bpy.data.objects["LASI"]
+    bag = qr.markers.channelbag(lasi)
+    frames, _ = qr.anim.read_curve(bag.fcurves.find("location", index=0))
+    assert list(frames) == [1, 2, 5, 6, 7, 8]
+    hide = bag.fcurves.find("hide_viewport")
+    assert [hide.evaluate(f) for f in range(1, 9)] == [0, 0, 1, 1, 0, 0, 0, 0]
+    # A marker without gaps gets no visibility keys.
+    qr.importer.create_marker_empties(bpy.context, "full", ["A"], np.ones((4, 1, 3)), 100.0, 1)
+    assert qr.markers.channelbag(bpy.data.objects["A"]).fcurves.find("hide_viewport") is None
+
+
+def test_unlabeled_markers_and_interpolation(scene, qr):
+    import bpy
+
+    opts = qr.importer.ImportOptions(include_unlabeled=True, interpolation="CONSTANT")
+    coll = qr.importer.create_marker_empties(
+        bpy.context, "walk", LABELS, _capture(), 100.0, 1, opts
+    )
+    assert sorted(qr.markers.marker_label(o) for o in coll.objects) == sorted(LABELS)
+    fc = qr.markers.channelbag(bpy.data.objects["M017"]).fcurves.find("location", index=1)
+    assert {k.interpolation for k in fc.keyframe_points} == {"CONSTANT"}
+    opts = qr.importer.ImportOptions(interpolation="BEZIER", empty_size=0.05)
+    coll = qr.importer.create_marker_empties(
+        bpy.context, "walk", LABELS, _capture(), 100.0, 1, opts
+    )
+    obj = next(iter(coll.objects))
+    fc = qr.markers.channelbag(obj).fcurves.find("location", index=2)
+    assert {k.interpolation for k in fc.keyframe_points} == {"BEZIER"}
+    assert obj.empty_display_size == pytest.approx(0.05)
+
+
+def test_reimport_makes_new_collection(scene, qr):
+    import bpy
+
+    user = bpy.data.objects.new("user", None)
+    scene.collection.objects.link(user)
+    first = qr.importer.create_marker_empties(bpy.context, "walk", LABELS, _capture(), 100.0, 1)
+    names = sorted(o.name for o in first.objects)
+    second = qr.importer.create_marker_empties(
+        bpy.context, "walk", LABELS, _capture(seed=2), 100.0, 1
+    )
+    assert second.name == "walk.001"
+    assert sorted(o.name for o in first.objects) == names
+    assert sorted(qr.markers.marker_label(o) for o in second.objects) == [
+        "LASI",
+        "R_thigh_M01",
+        "R_thigh_M02",
+    ]
+    # Labels survive the .001 object names; the first import is untouched.
+    _, a = _read_back(qr, first, scene)
+    np.testing.assert_allclose(a[1, 0], _capture()[1, 0], rtol=1e-6)
+    assert "user" in scene.collection.objects
+
+
+def test_fractional_rate(scene, qr):
+    import bpy
+
+    qr.importer.create_marker_empties(bpy.context, "w", ["A"], np.ones((3, 1, 3)), 29.97, 0)
+    r = scene.render
+    assert r.fps == 30 and r.fps / r.fps_base == pytest.approx(29.97)
+    assert (scene.frame_start, scene.frame_end) == (0, 2)
+
+
+def test_bad_shape_is_an_error(scene, qr):
+    import bpy
+
+    n = len(bpy.data.collections)
+    with pytest.raises(ValueError, match="positions"):
+        qr.importer.create_marker_empties(bpy.context, "w", ["A", "B"], np.ones((3, 1, 3)), 1, 0)
+    assert len(bpy.data.collections) == n
+
+
+def test_import_menu_and_operator_registered(addon):
+    bpy = addon
+    assert hasattr(bpy.types, "QUADRIG_OT_import_markers")
+    assert bpy.types.QUADRIG_OT_import_markers.bl_idname == "quadrig.import_markers"
+
+
+def test_unlabeled_rule(qr):
+    f = qr.markers.is_unlabeled
+    assert all(map(f, ["", " ", "*12", "*", "M017", "m3", "Unlabeled 4", "uname*2"]))
+    assert not any(map(f, ["LASI", "R_thigh_M01", "M01_R", "Marker1", "RKNE"]))
