@@ -5,7 +5,18 @@ The bpy-facing layer only: it reads marker empties, calls the quadrig core
 data. All math lives in the core. Nothing runs at import time.
 """
 
-from . import anim, importer, markers, operators, panel, props, rigwriter  # noqa: F401
+from . import (  # noqa: F401  (modules for scripts and tests: bl_ext.user_default.quadrig.*)
+    anim,
+    fitting,
+    importer,
+    markers,
+    operators,
+    panel,
+    preview,
+    props,
+    rigwriter,
+    segments,
+)
 
 _modules = (props, operators, importer, panel)
 

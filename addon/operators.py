@@ -1,8 +1,9 @@
 """QuadRig operators. Thin: gather bpy data, call the core, write results."""
 
 import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 
-from . import markers
+from . import fitting, markers, props, segments
 
 
 def _core():
@@ -53,7 +54,200 @@ class QUADRIG_OT_check_markers(bpy.types.Operator):
         return {"FINISHED"}
 
 
-_classes = (QUADRIG_OT_check_markers,)
+class QUADRIG_OT_find_segments(bpy.types.Operator):
+    """Find the body segments of the marker source and list them in the panel"""
+
+    bl_idname = "quadrig.find_segments"
+    bl_label = "Find Segments"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        scene = context.scene
+        p = scene.quadrig
+        try:
+            src = segments.gather(fitting.source_of(context), scene.frame_start, scene.frame_end)
+            seg = segments.find_segments(src, p.segmentation)
+        except segments.SourceError as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        p.segments.clear()
+        for s in seg.segments:
+            item = p.segments.add()
+            item.name = s.name
+            item.parent = s.parent or ""
+            item.marker_count = len(s.markers)
+            item.markers = ", ".join(s.markers)
+            item.warning = "; ".join(s.warnings)
+        p.segments_method = seg.method
+        p.segments_unassigned = len(seg.unassigned)
+        for w in seg.problems():
+            self.report({"WARNING"}, w)
+        self.report(
+            {"INFO"},
+            f"{len(seg.segments)} segments by {seg.method.lower()}, "
+            f"{len(seg.unassigned)} markers unassigned",
+        )
+        return {"FINISHED"}
+
+
+class QUADRIG_OT_fit(bpy.types.Operator):
+    """Fit segments, joints and soft-tissue deformations to the markers and build a rig.
+    In the UI the fit runs in the background (Esc cancels, the scene stays unchanged)"""
+
+    bl_idname = "quadrig.fit"
+    bl_label = "Fit Rig"
+    bl_options = {"REGISTER", "UNDO"}
+
+    # Overrides of the scene settings for headless use; unset = the scene's.
+    model: EnumProperty(name="Model", items=props.MODEL_ITEMS)
+    volume: BoolProperty(name="Preserve Volume", default=True)
+    bound: FloatProperty(name="Bound", default=0.5, min=0.0)
+    joint_types: EnumProperty(name="Joints", items=props.JOINT_ITEMS)
+    segmentation: EnumProperty(name="Segments", items=props.SEGMENTATION_ITEMS)
+    enforce_hinge_limits: BoolProperty(name="Enforce Hinge Limits", default=False)
+    export_gltf: StringProperty(
+        name="Export glTF",
+        description="Also write the rig to this glTF file (empty: none)",
+        subtype="FILE_PATH",
+    )
+
+    _job = None
+    _timer = None
+
+    def _settings(self, context):
+        p = context.scene.quadrig
+        s = fitting.FitSettings()
+        for name in ("model", "volume", "bound", "joint_types", "segmentation"):
+            value = (
+                getattr(self, name) if self.properties.is_property_set(name) else getattr(p, name)
+            )
+            setattr(s, name, value)
+        if self.properties.is_property_set("enforce_hinge_limits"):
+            s.enforce_hinge_limits = self.enforce_hinge_limits
+        else:
+            s.enforce_hinge_limits = p.enforce_hinge_limits
+        if self.properties.is_property_set("export_gltf"):
+            s.export_gltf = self.export_gltf
+        elif p.export_gltf:
+            s.export_gltf = p.gltf_path
+        return s
+
+    def _prepare(self, context):
+        try:
+            return fitting.prepare(context, self._settings(context))
+        except fitting.FitError as e:
+            self.report({"ERROR"}, str(e))
+            return None
+
+    def _finish(self, context, inp, result):
+        rig, report = result
+        try:
+            arm = fitting.finish(context, inp, rig, report)
+        except (fitting.FitError, RuntimeError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        for w in inp.segmentation.problems():
+            self.report({"WARNING"}, w)
+        self.report({"INFO"}, f"{arm.name}: {fitting.summary(context.scene.quadrig.results_json)}")
+        return {"FINISHED"}
+
+    def execute(self, context):
+        inp = self._prepare(context)
+        if inp is None:
+            return {"CANCELLED"}
+        wm = context.window_manager
+        wm.progress_begin(0, 3)
+        try:
+            wm.progress_update(1)
+            try:
+                result = fitting.run_core(inp)
+            except fitting.FitError as e:
+                self.report({"ERROR"}, str(e))
+                return {"CANCELLED"}
+            wm.progress_update(2)
+            return self._finish(context, inp, result)
+        finally:
+            wm.progress_end()
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        inp = self._prepare(context)
+        if inp is None:
+            return {"CANCELLED"}
+        wm = context.window_manager
+        self._job = fitting.FitJob(inp).start()
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.modal_handler_add(self)
+        wm.progress_begin(0, 1)
+        context.workspace.status_text_set("QuadRig: fitting... (Esc to cancel)")
+        return {"RUNNING_MODAL"}
+
+    def _stop(self, context):
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC":
+            job.cancel()  # the thread's result is dropped; nothing was written
+            self._stop(context)
+            self.report({"WARNING"}, "Fit cancelled; the scene is unchanged")
+            return {"CANCELLED"}
+        if event.type != "TIMER" or not job.done():
+            return {"PASS_THROUGH"}
+        self._stop(context)
+        if job.error is not None:
+            msg = str(job.error) or type(job.error).__name__
+            self.report({"ERROR"}, msg)
+            return {"CANCELLED"}
+        return self._finish(context, job.inp, job.result)
+
+    def cancel(self, context):
+        if self._job is not None:
+            self._job.cancel()
+        self._stop(context)
+
+
+class QUADRIG_OT_render_preview(bpy.types.Operator):
+    """Render one still of the last rig to a PNG file (temporary camera framing the rig)"""
+
+    bl_idname = "quadrig.render_preview"
+    bl_label = "Render Preview"
+    bl_options = {"REGISTER"}
+
+    filepath: StringProperty(name="File", subtype="FILE_PATH", default="//quadrig_preview.png")
+    resolution: bpy.props.IntProperty(name="Resolution", default=256, min=16, max=4096)
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene.quadrig.last_rig in bpy.data.objects
+
+    def execute(self, context):
+        from . import preview
+
+        arm = bpy.data.objects[context.scene.quadrig.last_rig]
+        try:
+            path = preview.render_preview(
+                context, bpy.path.abspath(self.filepath), self.resolution, rig=arm
+            )
+        except (RuntimeError, ValueError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Preview written to {path}")
+        return {"FINISHED"}
+
+
+_classes = (
+    QUADRIG_OT_check_markers,
+    QUADRIG_OT_find_segments,
+    QUADRIG_OT_fit,
+    QUADRIG_OT_render_preview,
+)
 
 
 def register():

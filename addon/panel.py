@@ -1,6 +1,29 @@
 """The QuadRig sidebar tab of the 3D viewport."""
 
+import json
+
 import bpy
+
+_parsed = {"text": None, "value": {}}
+
+
+def parsed_results(text):
+    """The stored results JSON, parsed once per change (draw is called often)."""
+    if _parsed["text"] != text:
+        try:
+            value = json.loads(text) if text else {}
+        except ValueError:
+            value = {}
+        _parsed["text"], _parsed["value"] = text, value
+    return _parsed["value"]
+
+
+class QUADRIG_UL_segments(bpy.types.UIList):
+    def draw_item(self, context, layout, data, item, icon, active_data, active_prop, index=0):
+        row = layout.row(align=True)
+        row.label(text=item.name, icon="ERROR" if item.warning else "BONE_DATA")
+        row.label(text=f"{item.marker_count} markers")
+        row.label(text=f"← {item.parent}" if item.parent else "root")
 
 
 class QUADRIG_PT_main(bpy.types.Panel):
@@ -13,15 +36,83 @@ class QUADRIG_PT_main(bpy.types.Panel):
     def draw(self, context):
         layout = self.layout
         props = context.scene.quadrig
-        layout.prop(props, "source")
-        layout.operator("quadrig.check_markers", icon="EMPTY_AXIS")
+        layout.operator("quadrig.import_markers", icon="IMPORT")
+        col = layout.column()
+        col.prop(props, "source_kind", expand=True)
+        if props.source_kind == "ARMATURE":
+            col.prop(props, "source_armature")
+        else:
+            col.prop(props, "source")
+        row = layout.row(align=True)
+        row.operator("quadrig.check_markers", icon="EMPTY_AXIS")
         if props.marker_count:
             box = layout.box()
             box.label(text=f"{props.marker_count} markers, {props.frame_count} frames")
             box.label(text=f"{props.missing_percent:.1f}% samples missing")
 
+        box = layout.box()
+        box.prop(props, "segmentation")
+        box.operator("quadrig.find_segments", icon="VIEWZOOM")
+        if props.segments:
+            box.label(
+                text=f"By {props.segments_method.lower()}, {props.segments_unassigned} unassigned"
+            )
+            box.template_list(
+                "QUADRIG_UL_segments", "", props, "segments", props, "segments_index", rows=4
+            )
+            if 0 <= props.segments_index < len(props.segments):
+                item = props.segments[props.segments_index]
+                sub = box.column(align=True)
+                sub.label(text=item.markers)
+                if item.warning:
+                    sub.label(text=item.warning, icon="ERROR")
 
-_classes = (QUADRIG_PT_main,)
+        box = layout.box()
+        box.prop(props, "model")
+        row = box.row()
+        row.prop(props, "volume")
+        row.prop(props, "bound")
+        box.prop(props, "joint_types")
+        box.prop(props, "enforce_hinge_limits")
+        row = box.row()
+        row.prop(props, "export_gltf", text="")
+        sub = row.row()
+        sub.enabled = props.export_gltf
+        sub.prop(props, "gltf_path", text="glTF")
+        box.operator("quadrig.fit", icon="ARMATURE_DATA")
+
+        res = parsed_results(props.results_json)
+        if res:
+            self._draw_results(layout, props, res)
+
+    @staticmethod
+    def _draw_results(layout, props, res):
+        box = layout.box()
+        box.label(text=f"Rig: {props.last_rig}", icon="OUTLINER_OB_ARMATURE")
+        col = box.column(align=True)
+        for name, seg in res.get("segments", {}).items():
+            err = seg.get("error_percent")
+            err = "–" if err is None else f"{err:.2f}%"
+            ok = "" if seg.get("converged", True) else ", not converged"
+            unsolved = len(seg.get("unsolved_frames", []))
+            extra = f", {unsolved} unsolved frames" if unsolved else ""
+            col.label(text=f"{name}: {err}, {seg.get('iterations', '?')} it{ok}{extra}")
+        joints = res.get("joints", [])
+        if joints:
+            col = box.column(align=True)
+            for j in joints:
+                resid = j.get("residual")
+                resid = "–" if resid is None else f"{1000 * resid:.1f} mm"
+                flag = " (degenerate)" if j.get("degenerate") else ""
+                col.label(
+                    text=f"{j.get('parent')} → {j.get('child')}: {j.get('kind')} {resid}{flag}"
+                )
+        for w in [*res.get("warnings", []), *res.get("addon_warnings", [])]:
+            box.label(text=str(w), icon="ERROR")
+        box.operator("quadrig.render_preview", icon="RENDER_STILL")
+
+
+_classes = (QUADRIG_UL_segments, QUADRIG_PT_main)
 
 
 def register():

@@ -1,15 +1,107 @@
 """Scene-level settings and last results of QuadRig."""
 
 import bpy
-from bpy.props import FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
+
+MODEL_ITEMS = [
+    ("quadratic", "Quadratic", "Quadratic deformation model (soft tissue, Fayad et al.)"),
+    ("weighted", "Weighted", "Quadratic model with per-marker weights"),
+    ("rigid", "Rigid", "Rigid segments only (no deformation shape keys)"),
+]
+JOINT_ITEMS = [
+    ("auto", "Auto", "Let the fit decide hinge or universal per joint"),
+    ("hinge", "Hinge", "Every joint turns about one axis"),
+    ("universal", "Universal", "Every joint is a ball joint"),
+]
+SEGMENTATION_ITEMS = [
+    ("AUTO", "Auto", "Child collections, else bone parents, else label prefixes"),
+    ("COLLECTIONS", "Collections", "Each child collection of the markers is a segment"),
+    ("ARMATURE", "Bone Parents", "Markers parented to an armature bone: the bone is the segment"),
+    ("PREFIX", "Label Prefix", "R_thigh_M01 belongs to R_thigh (text before the last '_')"),
+]
+SOURCE_ITEMS = [
+    ("COLLECTION", "Empties", "A collection of keyed marker empties"),
+    ("ARMATURE", "Marker Armature", "An armature with one keyed bone per marker"),
+]
+
+
+def _is_armature(self, obj):
+    return obj.type == "ARMATURE"
+
+
+def _update_hinge_limits(self, context):
+    from . import rigwriter
+
+    for obj in bpy.data.objects:
+        if obj.type == "ARMATURE" and obj.get(rigwriter.FIT_ID):
+            rigwriter.set_hinge_limits(obj, self.enforce_hinge_limits)
+
+
+class QuadrigSegmentItem(bpy.types.PropertyGroup):
+    """One segment found by Find Segments (name is the segment name)."""
+
+    parent: StringProperty(name="Parent")
+    marker_count: IntProperty(name="Markers")
+    markers: StringProperty(name="Marker Labels")
+    warning: StringProperty(name="Warning")
 
 
 class QuadrigSceneProps(bpy.types.PropertyGroup):
+    source_kind: EnumProperty(name="Source", items=SOURCE_ITEMS, default="COLLECTION")
     source: PointerProperty(
         name="Markers",
         description="Collection whose empties are the markers",
         type=bpy.types.Collection,
     )
+    source_armature: PointerProperty(
+        name="Marker Armature",
+        description="Armature whose bones are the markers (e.g. from the C3D importer add-on)",
+        type=bpy.types.Object,
+        poll=_is_armature,
+    )
+    segmentation: EnumProperty(name="Segments", items=SEGMENTATION_ITEMS, default="AUTO")
+    model: EnumProperty(name="Model", items=MODEL_ITEMS, default="quadratic")
+    volume: BoolProperty(
+        name="Preserve Volume",
+        description="Constrain the deformation to keep each segment's volume",
+        default=True,
+    )
+    bound: FloatProperty(
+        name="Bound",
+        description="Bound on the deformation coefficients",
+        default=0.5,
+        min=0.0,
+        soft_max=2.0,
+    )
+    joint_types: EnumProperty(name="Joints", items=JOINT_ITEMS, default="auto")
+    enforce_hinge_limits: BoolProperty(
+        name="Enforce Hinge Limits",
+        description=(
+            "Turn on the Limit Rotation constraints of hinge bones. Off by default: the keyed "
+            "motion is the measured one, and an active limit would move the bones away from it "
+            "wherever the measured joint is not a perfect hinge"
+        ),
+        default=False,
+        update=_update_hinge_limits,
+    )
+    export_gltf: BoolProperty(name="Export glTF", default=False)
+    gltf_path: StringProperty(name="glTF File", subtype="FILE_PATH", default="//quadrig_rig.glb")
+    # Find Segments results.
+    segments: CollectionProperty(type=QuadrigSegmentItem)
+    segments_index: IntProperty()
+    segments_method: StringProperty()
+    segments_unassigned: IntProperty()
+    # Last fit.
+    results_json: StringProperty(name="Results", default="")
+    last_rig: StringProperty(name="Rig", default="")
     # Results of the last marker check, shown in the panel.
     marker_count: IntProperty(name="Markers", default=0)
     frame_count: IntProperty(name="Frames", default=0)
@@ -17,7 +109,7 @@ class QuadrigSceneProps(bpy.types.PropertyGroup):
     core_version: StringProperty(name="Core version", default="")
 
 
-_classes = (QuadrigSceneProps,)
+_classes = (QuadrigSegmentItem, QuadrigSceneProps)
 
 
 def register():
