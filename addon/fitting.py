@@ -152,12 +152,16 @@ def run_core(inp):
         raise FitError(str(e)) from None
 
 
+SOURCE_FIT_ID = "quadrig_source_fit_id"
+
+
 def fit_id_of(id_block):
-    """The fit id stored on a marker source (made on first use)."""
-    fid = id_block.get(rigwriter.FIT_ID)
+    """The fit id of a marker source, stored on it (made on first use) under
+    a key of its own: the rig's data-blocks carry it as ``quadrig_fit_id``."""
+    fid = id_block.get(SOURCE_FIT_ID)
     if not fid:
         fid = uuid.uuid4().hex
-        id_block[rigwriter.FIT_ID] = fid
+        id_block[SOURCE_FIT_ID] = fid
     return str(fid)
 
 

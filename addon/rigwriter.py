@@ -305,10 +305,10 @@ def write_rig(context, rig, report, source_collection, fit_id, frame_start=None,
     scene = context.scene
     start = scene.frame_start if frame_start is None else frame_start
     frames = start + np.arange(n, dtype=np.float64)
+    base = f"{source_collection.name}_rig"
     _ensure_object_mode(context)
     remove_rig(fit_id)
 
-    base = f"{source_collection.name}_rig"
     coll = bpy.data.collections.new(base)
     coll[FIT_ID] = fit_id
     scene.collection.children.link(coll)

@@ -1,0 +1,236 @@
+"""The fit operator ``quadrig.fit``: gathering, validation, the core call,
+writing, errors, background job, undo, glTF export.
+
+STUB CORE: ``quadrig.fit_body`` is not on this branch yet, so these tests
+replace the single core call ``fitting._fit(positions, labels, segments,
+options)`` with ``_StubCore`` (returns a synthetic rig dict). Integrator:
+the ``stub_core`` fixture is the only place to switch to the real core
+(drop the monkeypatch and build markers that fit_body accepts).
+"""
+
+import json
+import os
+import re
+
+import numpy as np
+import pytest
+
+
+class _StubCore:
+    """Stands in for ``fitting._fit``; records its arguments."""
+
+    def __init__(self, rigdata):
+        self.rigdata = rigdata
+        self.calls = []
+        self.error = None
+
+    def __call__(self, positions, labels, segments, options):
+        self.calls.append((positions, labels, segments, options))
+        if self.error is not None:
+            raise self.error
+        rig = self.rigdata.rig(frames=positions.shape[0], name=options["name"])
+        return rig, self.rigdata.report(rig)
+
+
+@pytest.fixture
+def stub_core(qr, rigdata, monkeypatch):
+    stub = _StubCore(rigdata)
+    monkeypatch.setattr(qr.fitting, "_fit", stub)  # STUB CORE (see module docstring)
+    return stub
+
+
+def _marker_scene(qr, scene, frames=5, thigh=("RTHI", "RKNE", "RTH2")):
+    import bpy
+
+    walk = bpy.data.collections.new("walk")
+    scene.collection.children.link(walk)
+    rng = np.random.default_rng(4)
+    for seg, labels in (("pelvis", ("LASI", "RASI", "SACR")), ("thigh", thigh)):
+        c = bpy.data.collections.new(seg)
+        walk.children.link(c)
+        pos = rng.normal(size=(frames, len(labels), 3))
+        tmp = qr.importer.create_marker_empties(bpy.context, "tmp", list(labels), pos, 50.0, 1)
+        for o in list(tmp.objects):
+            tmp.objects.unlink(o)
+            c.objects.link(o)
+        bpy.data.collections.remove(tmp)
+    scene.quadrig.source = walk
+    return walk
+
+
+def _snapshot(bpy):
+    d = bpy.data
+    return (
+        sorted(o.name for o in d.objects),
+        sorted(c.name for c in d.collections),
+        len(d.actions),
+        len(d.meshes),
+        len(d.armatures),
+        {c.name: dict(c.items()) for c in d.collections},
+        bpy.context.scene.quadrig.results_json,
+    )
+
+
+def test_fit_writes_rig_and_results(scene, qr, stub_core):
+    import bpy
+
+    walk = _marker_scene(qr, scene)
+    scene.quadrig.model = "weighted"
+    assert bpy.ops.quadrig.fit(bound=0.25) == {"FINISHED"}
+    ((positions, labels, segs, opts),) = stub_core.calls
+    assert positions.shape == (5, 6, 3) and not np.isnan(positions).any()
+    assert segs == {"pelvis": ["LASI", "RASI", "SACR"], "thigh": ["RKNE", "RTH2", "RTHI"]}
+    assert labels == ["LASI", "RASI", "SACR", "RKNE", "RTH2", "RTHI"]
+    # The positions handed to the core are the markers' keyed world positions.
+    objs = {qr.markers.marker_label(o): o for o in walk.all_objects}
+    want = qr.markers.sample_markers([objs[lab] for lab in labels], 1, 5)
+    np.testing.assert_array_equal(positions, want)
+    assert opts["model"] == "weighted" and opts["bound"] == 0.25  # scene prop, override
+    assert opts["rate"] == pytest.approx(50.0) and opts["name"] == "walk"
+    assert opts["joint_types"] == "auto" and opts["parents"] is None
+    arm = bpy.data.objects["walk_rig"]
+    assert arm["quadrig_fit_id"] == walk["quadrig_source_fit_id"]
+    res = json.loads(scene.quadrig.results_json)
+    assert res["segments"]["pelvis"]["error_percent"] == pytest.approx(1.5)
+    assert res["segmentation"] == "COLLECTIONS"
+    assert scene.quadrig.last_rig == "walk_rig"
+    # A second run replaces the rig.
+    n_objects = len(bpy.data.objects)
+    assert bpy.ops.quadrig.fit(model="rigid", joint_types="hinge") == {"FINISHED"}
+    assert stub_core.calls[-1][3]["model"] == "rigid"
+    assert stub_core.calls[-1][3]["joint_types"] == {"pelvis": "hinge", "thigh": "hinge"}
+    assert len(bpy.data.objects) == n_objects
+
+
+def test_invoke_headless_runs_synchronously(scene, qr, stub_core):
+    import bpy
+
+    _marker_scene(qr, scene)
+    assert bpy.ops.quadrig.fit("INVOKE_DEFAULT") == {"FINISHED"}
+    assert "walk_rig" in bpy.data.objects
+
+
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("no_markers", "no animated empties"),
+        ("small_segment", "at least 3 markers: thigh (2)"),
+        ("core_error", "segment thigh: too few frames"),
+        ("bad_rig", "invalid rig"),
+    ],
+)
+def test_errors_leave_scene_unchanged(scene, qr, stub_core, monkeypatch, case, message):
+    import bpy
+
+    if case == "no_markers":
+        c = bpy.data.collections.new("empty")
+        scene.collection.children.link(c)
+        scene.quadrig.source = c
+    elif case == "small_segment":
+        _marker_scene(qr, scene, thigh=("RTHI", "RKNE"))
+    else:
+        _marker_scene(qr, scene)
+    if case == "core_error":
+        stub_core.error = ValueError("segment thigh: too few frames")
+    if case == "bad_rig":
+        good = stub_core.__call__
+
+        def bad(*a):
+            rig, rep = good(*a)
+            rig["bones"][1]["parent"] = 5
+            return rig, rep
+
+        monkeypatch.setattr(qr.fitting, "_fit", bad)
+    before = _snapshot(bpy)
+    with pytest.raises(RuntimeError, match=re.escape(message)):
+        bpy.ops.quadrig.fit()
+    assert _snapshot(bpy) == before
+    if case in ("no_markers", "small_segment"):
+        assert stub_core.calls == []  # validated before calling the core
+
+
+def test_fit_job_in_background_thread(scene, qr, stub_core):
+    import threading
+
+    _marker_scene(qr, scene)
+    import bpy
+
+    inp = qr.fitting.prepare(bpy.context, qr.fitting.FitSettings())
+    gate = threading.Event()
+
+    def slow(i):
+        gate.wait(5)
+        return qr.fitting.run_core(i)
+
+    job = qr.fitting.FitJob(inp, runner=slow).start()
+    assert not job.done()
+    gate.set()
+    assert job.wait(5) and job.error is None
+    rig, report = job.result
+    assert rig["frames"] == 5
+    # A cancelled job: the result is dropped by the operator, nothing written.
+    before = _snapshot(bpy)
+    job = qr.fitting.FitJob(inp).start()
+    job.cancel()
+    job.wait(5)
+    assert job.cancelled and _snapshot(bpy) == before
+    # Errors in the thread are kept for the main thread.
+    stub_core.error = ValueError("boom")
+    job = qr.fitting.FitJob(inp).start()
+    job.wait(5)
+    assert isinstance(job.error, qr.fitting.FitError) and "boom" in str(job.error)
+
+
+def test_undo_after_fit_restores_scene(scene, qr, stub_core):
+    """Undo works headless with a window override, but in background mode
+    Blender does not push an undo step when an UNDO operator finishes (checked
+    in bpy 5.0.1: undo then goes back past the operator). The test pushes the
+    step the UI would push after the fit, then undoes it."""
+    import bpy
+
+    _marker_scene(qr, scene)
+    win = bpy.context.window_manager.windows[0]
+    with bpy.context.temp_override(window=win):
+        bpy.ops.ed.undo_push(message="markers")
+        before = _snapshot(bpy)
+        assert bpy.ops.quadrig.fit() == {"FINISHED"}
+        bpy.ops.ed.undo_push(message="Fit Rig")  # what the UI does after an UNDO operator
+        assert "walk_rig" in bpy.data.objects
+        assert bpy.ops.ed.undo() == {"FINISHED"}
+        assert "walk_rig" not in bpy.data.objects
+        assert _snapshot(bpy) == before
+        # Redo brings the rig back, in full.
+        assert bpy.ops.ed.redo() == {"FINISHED"}
+    arm = bpy.data.objects["walk_rig"]
+    assert [b.name for b in arm.data.bones] == ["pelvis", "thigh"]
+    assert len(bpy.data.objects["thigh"].data.shape_keys.key_blocks) == 4
+
+
+def test_hinge_limits_follow_scene_setting(scene, qr, stub_core):
+    import bpy
+
+    _marker_scene(qr, scene)
+    bpy.ops.quadrig.fit()
+    c = bpy.data.objects["walk_rig"].pose.bones["thigh"].constraints["QuadRig hinge"]
+    assert c.mute
+    scene.quadrig.enforce_hinge_limits = True
+    assert not c.mute
+    bpy.ops.quadrig.fit()
+    c = bpy.data.objects["walk_rig"].pose.bones["thigh"].constraints["QuadRig hinge"]
+    assert not c.mute
+
+
+def test_fit_exports_gltf(scene, qr, stub_core, tmp_path):
+    import bpy
+
+    _marker_scene(qr, scene)
+    path = str(tmp_path / "rig.gltf")
+    assert bpy.ops.quadrig.fit(export_gltf=path) == {"FINISHED"}
+    assert os.path.isfile(path)
+    with open(path) as f:
+        gltf = json.load(f)
+    names = {n.get("name") for n in gltf["nodes"]}
+    assert {"walk_rig", "pelvis", "thigh"} <= names
+    assert gltf.get("animations")
+    targets = [m["extras"]["targetNames"] for m in gltf["meshes"] if "extras" in m]
+    assert ["gamma_11", "gamma_12", "gamma_13"] in targets
