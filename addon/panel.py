@@ -18,6 +18,30 @@ def parsed_results(text):
     return _parsed["value"]
 
 
+def _draw_results(layout, props, res):
+    box = layout.box()
+    box.label(text=f"Rig: {props.last_rig}", icon="OUTLINER_OB_ARMATURE")
+    col = box.column(align=True)
+    for name, seg in res.get("segments", {}).items():
+        err = seg.get("error_percent")
+        err = "–" if err is None else f"{err:.2f}%"
+        ok = "" if seg.get("converged", True) else ", not converged"
+        unsolved = len(seg.get("unsolved_frames", []))
+        extra = f", {unsolved} unsolved frames" if unsolved else ""
+        col.label(text=f"{name}: {err}, {seg.get('iterations', '?')} it{ok}{extra}")
+    joints = res.get("joints", [])
+    if joints:
+        col = box.column(align=True)
+        for j in joints:
+            resid = j.get("residual")
+            resid = "–" if resid is None else f"{1000 * resid:.1f} mm"
+            flag = " (degenerate)" if j.get("degenerate") else ""
+            col.label(text=f"{j.get('parent')} → {j.get('child')}: {j.get('kind')} {resid}{flag}")
+    for w in [*res.get("warnings", []), *res.get("addon_warnings", [])]:
+        box.label(text=str(w), icon="ERROR")
+    box.operator("quadrig.render_preview", icon="RENDER_STILL")
+
+
 class QUADRIG_UL_segments(bpy.types.UIList):
     def draw_item(self, context, layout, data, item, icon, active_data, active_prop, index=0):
         row = layout.row(align=True)
@@ -83,33 +107,7 @@ class QUADRIG_PT_main(bpy.types.Panel):
 
         res = parsed_results(props.results_json)
         if res:
-            self._draw_results(layout, props, res)
-
-    @staticmethod
-    def _draw_results(layout, props, res):
-        box = layout.box()
-        box.label(text=f"Rig: {props.last_rig}", icon="OUTLINER_OB_ARMATURE")
-        col = box.column(align=True)
-        for name, seg in res.get("segments", {}).items():
-            err = seg.get("error_percent")
-            err = "–" if err is None else f"{err:.2f}%"
-            ok = "" if seg.get("converged", True) else ", not converged"
-            unsolved = len(seg.get("unsolved_frames", []))
-            extra = f", {unsolved} unsolved frames" if unsolved else ""
-            col.label(text=f"{name}: {err}, {seg.get('iterations', '?')} it{ok}{extra}")
-        joints = res.get("joints", [])
-        if joints:
-            col = box.column(align=True)
-            for j in joints:
-                resid = j.get("residual")
-                resid = "–" if resid is None else f"{1000 * resid:.1f} mm"
-                flag = " (degenerate)" if j.get("degenerate") else ""
-                col.label(
-                    text=f"{j.get('parent')} → {j.get('child')}: {j.get('kind')} {resid}{flag}"
-                )
-        for w in [*res.get("warnings", []), *res.get("addon_warnings", [])]:
-            box.label(text=str(w), icon="ERROR")
-        box.operator("quadrig.render_preview", icon="RENDER_STILL")
+            _draw_results(layout, props, res)
 
 
 _classes = (QUADRIG_UL_segments, QUADRIG_PT_main)
