@@ -234,3 +234,35 @@ def test_fit_exports_gltf(scene, qr, stub_core, tmp_path):
     assert gltf.get("animations")
     targets = [m["extras"]["targetNames"] for m in gltf["meshes"] if "extras" in m]
     assert ["gamma_11", "gamma_12", "gamma_13"] in targets
+
+
+def test_fit_from_marker_armature(scene, qr, stub_core):
+    """A marker armature (one keyed bone per marker) as the source; its bone
+    names give the segments by label prefix."""
+    import bpy
+
+    names = [f"{s}_{m}" for s in ("pelvis", "thigh") for m in ("A", "B", "C")]
+    arm = bpy.data.objects.new("c3d", bpy.data.armatures.new("c3d"))
+    scene.collection.objects.link(arm)
+    bpy.context.view_layer.objects.active = arm
+    bpy.ops.object.mode_set(mode="EDIT")
+    for n in names:
+        eb = arm.data.edit_bones.new(n)
+        eb.head, eb.tail = (0, 0, 0), (0, 0, 0.02)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    action = qr.anim.new_action(arm, "c3d")
+    rng = np.random.default_rng(2)
+    for n in names:
+        qr.anim.write_vector(
+            action, arm, f'pose.bones["{n}"].location', np.arange(1, 5.0), rng.normal(size=(4, 3))
+        )
+    scene.frame_start, scene.frame_end = 1, 4
+    scene.quadrig.source_kind = "ARMATURE"
+    scene.quadrig.source_armature = arm
+    assert bpy.ops.quadrig.fit() == {"FINISHED"}
+    positions, labels, segs, opts = stub_core.calls[-1]
+    assert segs == {"pelvis": names[:3], "thigh": names[3:]}
+    assert positions.shape == (4, 6, 3) and opts["name"] == "c3d"
+    assert "c3d_rig" in bpy.data.objects
+    assert json.loads(scene.quadrig.results_json)["segmentation"] == "PREFIX"
+    assert arm["quadrig_source_fit_id"] == bpy.data.objects["c3d_rig"]["quadrig_fit_id"]

@@ -197,3 +197,28 @@ def test_save_and_reopen_keeps_rig(scene, qr, rigdata, tmp_path):
     kbs = bpy.data.objects["pelvis"].data.shape_keys.key_blocks
     assert [k.name for k in kbs] == ["Basis", "gamma_11", "gamma_12", "gamma_13"]
     _check_motion(bpy, bpy.context.scene, rig, rigdata, 3)
+
+
+@pytest.mark.parametrize("axis", ["+Y", "-Y", "+Z", "-Z", "+X"])
+def test_rest_matrix_round_trips_along_axes(scene, qr, rigdata, axis):
+    """Bones along the axes (where Blender's head/tail/roll has special cases)
+    keep their rest matrix exactly, including the twist about the bone."""
+    import bpy
+    from mathutils import Matrix, Vector
+
+    y = Vector(
+        {"+Y": (0, 1, 0), "-Y": (0, -1, 0), "+Z": (0, 0, 1), "-Z": (0, 0, -1), "+X": (1, 0, 0)}[
+            axis
+        ]
+    )
+    twist = Matrix.Rotation(0.7, 4, "Y")
+    align = Vector((0, 1, 0)).rotation_difference(y).to_matrix().to_4x4()
+    if axis == "-Y":
+        align = Matrix.Rotation(np.pi, 4, "X")
+    rest = np.array(Matrix.Translation((0.2, 0.1, 0.3)) @ align @ twist)
+    rig = rigdata.rig(frames=2)
+    rig["bones"][0]["rest"] = rest
+    rig["bones"][0]["head"] = rest[:3, 3]
+    rig["bones"][0]["tail"] = rest[:3, 3] + 0.35 * rest[:3, 1]
+    arm = qr.rigwriter.write_rig(bpy.context, rig, {}, _source(bpy, scene), "f")
+    np.testing.assert_allclose(np.array(arm.data.bones["pelvis"].matrix_local), rest, atol=TOL)
