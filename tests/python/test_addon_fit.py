@@ -266,3 +266,48 @@ def test_fit_from_marker_armature(scene, qr, stub_core):
     assert "c3d_rig" in bpy.data.objects
     assert json.loads(scene.quadrig.results_json)["segmentation"] == "PREFIX"
     assert arm["quadrig_source_fit_id"] == bpy.data.objects["c3d_rig"]["quadrig_fit_id"]
+
+
+def test_modal_steps_cancel_and_finish(scene, qr, stub_core):
+    """The modal operator's event handling, driven by hand (headless bpy has
+    no event loop): Esc drops the job's result and leaves the scene as it was;
+    a timer event after the job ended writes the rig."""
+    import types
+
+    import bpy
+
+    _marker_scene(qr, scene)
+    op_cls = bpy.types.QUADRIG_OT_fit
+    reports = []
+
+    def fake_op(job):
+        return types.SimpleNamespace(
+            _job=job,
+            _timer=None,
+            report=lambda kind, msg: reports.append((kind, msg)),
+            _stop=lambda ctx: op_cls._stop(types.SimpleNamespace(_timer=None), ctx),
+            _finish=lambda ctx, inp, res: op_cls._finish(fake_self, ctx, inp, res),
+        )
+
+    inp = qr.fitting.prepare(bpy.context, qr.fitting.FitSettings())
+    before = _snapshot(bpy)
+    fake_self = fake_op(qr.fitting.FitJob(inp).start())
+    assert fake_self._job.wait(5)
+    assert op_cls.modal(fake_self, bpy.context, types.SimpleNamespace(type="ESC")) == {"CANCELLED"}
+    assert fake_self._job.cancelled and _snapshot(bpy) == before
+    assert reports[-1] == ({"WARNING"}, "Fit cancelled; the scene is unchanged")
+
+    fake_self = fake_op(qr.fitting.FitJob(inp).start())
+    fake_self._job.wait(5)
+    mouse = types.SimpleNamespace(type="MOUSEMOVE")
+    assert op_cls.modal(fake_self, bpy.context, mouse) == {"PASS_THROUGH"}
+    assert _snapshot(bpy) == before
+    timer = types.SimpleNamespace(type="TIMER")
+    assert op_cls.modal(fake_self, bpy.context, timer) == {"FINISHED"}
+    assert "walk_rig" in bpy.data.objects
+
+    stub_core.error = ValueError("segment thigh: no frames")
+    fake_self = fake_op(qr.fitting.FitJob(inp).start())
+    fake_self._job.wait(5)
+    assert op_cls.modal(fake_self, bpy.context, timer) == {"CANCELLED"}
+    assert reports[-1] == ({"ERROR"}, "segment thigh: no frames")
