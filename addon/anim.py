@@ -44,7 +44,8 @@ def write_curve(
     if len(pts):
         pts.clear()
     pts.add(n)
-    co = np.empty(2 * n, dtype=np.float64)
+    # Keyframes are float32 in Blender; float32 buffers take foreach_set's fast path.
+    co = np.empty(2 * n, dtype=np.float32)
     co[0::2] = frames[ok]
     co[1::2] = values[ok]
     pts.foreach_set("co", co)
@@ -69,6 +70,7 @@ def write_vector(action, id_block, data_path, frames, values, interpolation="LIN
 def read_curve(fcurve):
     """(frames, values) of an F-curve's keyframes, as float64 arrays."""
     n = len(fcurve.keyframe_points)
-    co = np.empty(2 * n, dtype=np.float64)
+    co = np.empty(2 * n, dtype=np.float32)
     fcurve.keyframe_points.foreach_get("co", co)
+    co = co.astype(np.float64)
     return co[0::2], co[1::2]

@@ -67,8 +67,10 @@ def _sample_curves(curves, frame_start, n_frames):
         if fc is None:
             continue
         n = len(fc.keyframe_points)
-        co = np.empty(2 * n)
+        # float32 like Blender's keyframes: foreach_get's fast path.
+        co = np.empty(2 * n, dtype=np.float32)
         fc.keyframe_points.foreach_get("co", co)
+        co = co.astype(np.float64)
         frames = np.rint(co[0::2]).astype(np.int64) - frame_start
         ok = (frames >= 0) & (frames < n_frames)
         out[frames[ok], k] = co[1::2][ok]

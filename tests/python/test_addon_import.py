@@ -131,3 +131,44 @@ def test_unlabeled_rule(qr):
     f = qr.markers.is_unlabeled
     assert all(map(f, ["", " ", "*12", "*", "M017", "m3", "Unlabeled 4", "uname*2"]))
     assert not any(map(f, ["LASI", "R_thigh_M01", "M01_R", "Marker1", "RKNE"]))
+
+
+def test_real_c3d_file_through_the_bpy_part(scene, qr, shared):
+    """A real capture (read here by the independent ``ezc3d`` reader, standing
+    in for ``quadrig.read``) through ``create_marker_empties`` and back."""
+    import time
+
+    import bpy
+    import ezc3d
+
+    c = ezc3d.c3d(str(shared / "data" / "c3d" / "qtm_walking_hybrid_1_1.c3d"))
+    pts = np.asarray(c["data"]["points"][:3], dtype=np.float64).transpose(2, 1, 0)  # (F, P, 3)
+    missing = (pts == 0).all(axis=2) | (c["data"]["meta_points"]["residuals"][0].T < 0)
+    pts[missing] = np.nan
+    labels = list(c["parameters"]["POINT"]["LABELS"]["value"][: pts.shape[1]])
+    rate = float(c["parameters"]["POINT"]["RATE"]["value"][0])
+    first = int(c["header"]["points"]["first_frame"]) + 1
+    t0 = time.perf_counter()
+    coll = qr.importer.create_marker_empties(
+        bpy.context,
+        "qtm_walking",
+        labels,
+        pts,
+        rate,
+        first,
+        qr.importer.ImportOptions(scale=0.001),
+    )
+    print(
+        f"imported {pts.shape[1]} markers x {pts.shape[0]} frames in "
+        f"{time.perf_counter() - t0:.3f} s"
+    )
+    assert (scene.frame_start, scene.frame_end) == (first, first + pts.shape[0] - 1)
+    assert scene.render.fps == 240
+    got_labels, got = _read_back(qr, coll, scene)
+    order = [labels.index(lab) for lab in got_labels]
+    assert sorted(got_labels) == sorted(labels)
+    want = pts[:, order] * 0.001
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+    ok = ~np.isnan(want)
+    np.testing.assert_allclose(got[ok], want[ok], rtol=1e-6, atol=1e-7)
+    assert 0.2 < np.isnan(got).any(axis=2).mean() < 0.25  # the file's 23% missing
