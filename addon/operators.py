@@ -143,7 +143,7 @@ class QUADRIG_OT_fit(bpy.types.Operator):
         rig, report = result
         try:
             arm = fitting.finish(context, inp, rig, report)
-        except (fitting.FitError, RuntimeError) as e:
+        except (RuntimeError, ValueError, TypeError, KeyError) as e:  # FitError is a ValueError
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
         for w in inp.segmentation.problems():

@@ -43,14 +43,20 @@ def _arr(x, shape, what):
 
 
 def validate_rig(rig):
-    """Check shapes and indices of a rig dict before anything is written.
-    Returns the number of frames."""
+    """Check keys, shapes and indices of a rig dict before anything is
+    written. Returns the number of frames."""
     try:
-        n = int(rig["frames"])
-        bones = rig["bones"]
-        meshes = rig["meshes"]
-    except (KeyError, TypeError, ValueError) as e:
-        raise RigError(f"rig dict is missing {e}") from None
+        return _validate(rig)
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        if isinstance(e, RigError):
+            raise
+        raise RigError(f"rig dict: missing or malformed entry {e}") from None
+
+
+def _validate(rig):
+    n = int(rig["frames"])
+    bones = rig["bones"]
+    meshes = rig["meshes"]
     if not bones:
         raise RigError("rig has no bones")
     names = set()
@@ -211,8 +217,9 @@ def _add_hinge_limit(pb, enforce):
     c.mute = not enforce
 
 
-def _key_pose(arm_obj, bones, frames, fit_id):
-    action = anim.new_action(arm_obj, f"{arm_obj.name}_motion", fit_id)
+def _key_pose(arm_obj, bones, frames, fit_id, names, base):
+    action = anim.new_action(arm_obj, f"{base}_motion", fit_id)
+    names.append((action, f"{base}_motion"))
     for b in bones:
         pb = arm_obj.pose.bones[b["name"]]
         pb.rotation_mode = "QUATERNION"
@@ -241,13 +248,14 @@ def _set_slider(kb, lo, hi):
     kb.slider_max = hi
 
 
-def _write_mesh(coll, arm_obj, m, bone_name, bone_length, frames, fit_id, report):
+def _write_mesh(coll, arm_obj, m, bone_name, bone_length, frames, fit_id, report, names):
     verts = np.asarray(m["vertices"], dtype=np.float64)
     faces = np.asarray(m.get("faces", []), dtype=np.int64).reshape(-1, 3)
     me = bpy.data.meshes.new(m["name"])
     me.from_pydata(verts.tolist(), [], faces.tolist())
     me.update()
     obj = bpy.data.objects.new(m["name"], me)
+    names += [(me, m["name"]), (obj, m["name"])]
     obj[FIT_ID] = fit_id
     coll.objects.link(obj)
     obj.parent = arm_obj
@@ -262,12 +270,13 @@ def _write_mesh(coll, arm_obj, m, bone_name, bone_length, frames, fit_id, report
     obj["quadrig_markers"] = list(m.get("marker_labels", []))
 
     if m.get("stretch") is not None:
-        action = anim.new_action(obj, f"{obj.name}_stretch", fit_id)
+        action = anim.new_action(obj, f"{m['name']}_stretch", fit_id)
+        names.append((action, f"{m['name']}_stretch"))
         anim.write_curve(action, obj, "scale", 2, frames, np.asarray(m["stretch"]))
         obj.scale[2] = float(m["stretch"][0])
 
-    names = list(m.get("key_names", []))
-    if not names:
+    key_names = list(m.get("key_names", []))
+    if not key_names:
         return obj
     obj.shape_key_add(name="Basis", from_mix=False)
     deltas = np.asarray(m["key_deltas"], dtype=np.float64)
@@ -276,9 +285,11 @@ def _write_mesh(coll, arm_obj, m, bone_name, bone_length, frames, fit_id, report
     kmax = np.asarray(m["key_max"], dtype=np.float64)
     key = me.shape_keys
     key.name = f"{m['name']}_keys"
+    names.append((key, f"{m['name']}_keys"))
     action = anim.new_action(key, f"{m['name']}_weights", fit_id)
+    names.append((action, f"{m['name']}_weights"))
     scales = []
-    for k, name in enumerate(names):
+    for k, name in enumerate(key_names):
         c = _key_scale(kmin[k], kmax[k], weights[:, k])
         scales.append(c)
         kb = obj.shape_key_add(name=name, from_mix=False)
@@ -307,18 +318,40 @@ def write_rig(context, rig, report, source_collection, fit_id, frame_start=None,
     frames = start + np.arange(n, dtype=np.float64)
     base = f"{source_collection.name}_rig"
     _ensure_object_mode(context)
+    # Build under a pending id next to the old rig; only when everything is
+    # written is the old rig removed and the new one given its final names and
+    # id, so a failure half way leaves the scene as it was.
+    pending = f"pending:{fit_id}"
+    names = []
+    try:
+        arm_obj = _build(
+            context, rig, report, source_collection, pending, frames, base, names, enforce
+        )
+    except Exception:
+        remove_rig(pending)
+        raise
     remove_rig(fit_id)
+    for id_block, name in names:
+        id_block.name = name
+    for id_block in sum(rig_ids(pending), []):
+        id_block[FIT_ID] = fit_id
+    arm_obj["quadrig_frame_start"] = int(start)
+    scene.frame_set(scene.frame_current)
+    return arm_obj
 
+
+def _build(context, rig, report, source, fit_id, frames, base, names, enforce):
+    scene = context.scene
     coll = bpy.data.collections.new(base)
     coll[FIT_ID] = fit_id
     scene.collection.children.link(coll)
     arm_data = bpy.data.armatures.new(base)
     arm_data.display_type = "STICK"
     arm_obj = bpy.data.objects.new(base, arm_data)
+    names += [(coll, base), (arm_data, base), (arm_obj, base)]
     arm_obj[FIT_ID] = fit_id
-    arm_obj["quadrig_source"] = source_collection.name
+    arm_obj["quadrig_source"] = source.name
     arm_obj["quadrig_report"] = report_json(report)
-    arm_obj["quadrig_frame_start"] = int(start)
     coll.objects.link(arm_obj)
 
     bones = rig["bones"]
@@ -326,9 +359,8 @@ def write_rig(context, rig, report, source_collection, fit_id, frame_start=None,
     for b in bones:
         if b.get("joint") == "hinge":
             _add_hinge_limit(arm_obj.pose.bones[b["name"]], enforce)
-    _key_pose(arm_obj, bones, frames, fit_id)
+    _key_pose(arm_obj, bones, frames, fit_id, names, base)
     for m in rig["meshes"]:
         bone_name = bones[int(m["bone"])]["name"]
-        _write_mesh(coll, arm_obj, m, bone_name, lengths[bone_name], frames, fit_id, report)
-    scene.frame_set(scene.frame_current)
+        _write_mesh(coll, arm_obj, m, bone_name, lengths[bone_name], frames, fit_id, report, names)
     return arm_obj

@@ -222,3 +222,24 @@ def test_rest_matrix_round_trips_along_axes(scene, qr, rigdata, axis):
     rig["bones"][0]["tail"] = rest[:3, 3] + 0.35 * rest[:3, 1]
     arm = qr.rigwriter.write_rig(bpy.context, rig, {}, _source(bpy, scene), "f")
     np.testing.assert_allclose(np.array(arm.data.bones["pelvis"].matrix_local), rest, atol=TOL)
+
+
+def test_failure_half_way_keeps_the_old_rig(scene, qr, rigdata, monkeypatch):
+    import bpy
+
+    src = _source(bpy, scene)
+    rig = rigdata.rig()
+    qr.rigwriter.write_rig(bpy.context, rig, rigdata.report(rig), src, "fit-1")
+    names = {k: sorted(x.name for x in getattr(bpy.data, k)) for k in _counts(bpy)}
+    real = qr.rigwriter._write_mesh
+
+    def fail_on_second(*a):
+        if a[2]["name"] == "thigh":
+            raise RuntimeError("disk full")
+        return real(*a)
+
+    monkeypatch.setattr(qr.rigwriter, "_write_mesh", fail_on_second)
+    with pytest.raises(RuntimeError, match="disk full"):
+        qr.rigwriter.write_rig(bpy.context, rigdata.rig(seed=5), {}, src, "fit-1")
+    assert {k: sorted(x.name for x in getattr(bpy.data, k)) for k in _counts(bpy)} == names
+    _check_motion(bpy, scene, rig, rigdata, scene.frame_start)
