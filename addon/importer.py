@@ -167,7 +167,7 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
 
         try:
             cap = quadrig.read(self.filepath)
-        except (OSError, ValueError) as e:
+        except (OSError, ValueError, RuntimeError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
         if self.scale_to_metres:
