@@ -61,6 +61,13 @@ class QUADRIG_OT_find_segments(bpy.types.Operator):
     bl_label = "Find Segments"
     bl_options = {"REGISTER"}
 
+    @classmethod
+    def poll(cls, context):
+        if fitting.source_of(context) is None:
+            cls.poll_message_set("Set the markers (a collection or a marker armature) first")
+            return False
+        return True
+
     def execute(self, context):
         scene = context.scene
         p = scene.quadrig
@@ -113,6 +120,13 @@ class QUADRIG_OT_fit(bpy.types.Operator):
 
     _job = None
     _timer = None
+
+    @classmethod
+    def poll(cls, context):
+        if fitting.source_of(context) is None:
+            cls.poll_message_set("Set the markers (a collection or a marker armature) first")
+            return False
+        return True
 
     def _settings(self, context):
         p = context.scene.quadrig

@@ -311,3 +311,12 @@ def test_modal_steps_cancel_and_finish(scene, qr, stub_core):
     fake_self._job.wait(5)
     assert op_cls.modal(fake_self, bpy.context, timer) == {"CANCELLED"}
     assert reports[-1] == ({"ERROR"}, "segment thigh: no frames")
+
+
+def test_fit_needs_a_source(scene, qr):
+    import bpy
+
+    assert scene.quadrig.source is None
+    assert not bpy.ops.quadrig.fit.poll() and not bpy.ops.quadrig.find_segments.poll()
+    with pytest.raises(RuntimeError, match="poll"):
+        bpy.ops.quadrig.fit()
