@@ -5,9 +5,20 @@ The bpy-facing layer only: it reads marker empties, calls the quadrig core
 data. All math lives in the core. Nothing runs at import time.
 """
 
-from . import operators, panel, props
+from . import (  # noqa: F401  (modules for scripts and tests: bl_ext.user_default.quadrig.*)
+    anim,
+    fitting,
+    importer,
+    markers,
+    operators,
+    panel,
+    preview,
+    props,
+    rigwriter,
+    segments,
+)
 
-_modules = (props, operators, panel)
+_modules = (props, operators, importer, panel)
 
 
 def register():
