@@ -102,12 +102,15 @@ pub fn fit_body(
     fit_body_with(positions, labels, segments, parents, joint_types, &opts)
 }
 
-/// Group labels into segments: (name, marker column indices, labels).
+/// A segment's name, marker column indices and labels.
+type Group = (String, Vec<usize>, Vec<String>);
+
+/// Group labels into segments.
 fn resolve_segments(
     labels: &[String],
     spec: SegmentSpec,
     warnings: &mut Vec<String>,
-) -> Result<Vec<(String, Vec<usize>, Vec<String>)>> {
+) -> Result<Vec<Group>> {
     let mut seen: HashMap<&str, usize> = HashMap::new();
     for (i, l) in labels.iter().enumerate() {
         if let Some(j) = seen.insert(l.as_str(), i) {
@@ -116,9 +119,9 @@ fn resolve_segments(
             )));
         }
     }
-    let groups: Vec<(String, Vec<usize>, Vec<String>)> = match spec {
+    let groups: Vec<Group> = match spec {
         SegmentSpec::Prefix => {
-            let mut out: Vec<(String, Vec<usize>, Vec<String>)> = Vec::new();
+            let mut out: Vec<Group> = Vec::new();
             let mut skipped = Vec::new();
             for (i, l) in labels.iter().enumerate() {
                 match l.rfind('_') {

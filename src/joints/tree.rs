@@ -106,7 +106,7 @@ pub fn build_tree(
             par[ci] = Some(pi);
         }
         // Cycle check: walking up from any segment must end.
-        for s in 0..n {
+        for (s, name) in names.iter().enumerate() {
             let mut x = s;
             for _ in 0..=n {
                 match par[x] {
@@ -116,8 +116,7 @@ pub fn build_tree(
             }
             if par[x].is_some() {
                 return Err(Error::invalid(format!(
-                    "the parents given form a cycle through segment {:?}",
-                    names[s]
+                    "the parents given form a cycle through segment {name:?}"
                 )));
             }
         }

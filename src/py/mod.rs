@@ -4,11 +4,13 @@
 
 use pyo3::prelude::*;
 
+mod body;
 mod convert;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::version())?;
     m.add_function(wrap_pyfunction!(convert::check_positions, m)?)?;
+    body::register(m)?;
     Ok(())
 }

@@ -76,7 +76,7 @@ pub fn convex_hull(points: &[Vector3<f64>]) -> Vec<[u32; 3]> {
             faces.push(f);
         }
     }
-    for p in 0..n {
+    for (p, point) in points.iter().enumerate() {
         if [i0, i1, i2, i3].contains(&p) {
             continue;
         }
@@ -84,7 +84,7 @@ pub fn convex_hull(points: &[Vector3<f64>]) -> Vec<[u32; 3]> {
             .iter()
             .map(|f| {
                 let (nrm, d) = plane(f);
-                nrm.dot(&points[p]) - d > eps
+                nrm.dot(point) - d > eps
             })
             .collect();
         if !visible.iter().any(|&v| v) {

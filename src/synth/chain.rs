@@ -470,6 +470,7 @@ pub fn synthetic_chain(options: &ChainOptions) -> Result<SyntheticChain> {
         labels.extend(names.iter().cloned());
         markers.push(names);
     }
+    #[allow(clippy::needless_range_loop)] // f indexes several per-frame arrays
     for f in 0..nf {
         let mut col = 0;
         for (s, d) in defs.iter().enumerate() {
