@@ -1,7 +1,7 @@
 //! fit_body: segment specifications, errors, and the automatic tree.
 
 use quadrig::body::{fit_body, fit_body_with, BodyOptions, JointTypes, SegmentSpec};
-use quadrig::fit::FitOptions;
+use quadrig::fit::{FitOptions, Model};
 use quadrig::joints::JointKind;
 use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticChain};
 use std::collections::BTreeSet;
@@ -16,6 +16,15 @@ fn chain(kind: ChainKind, seed: u64, soft: f64) -> SyntheticChain {
         ..Default::default()
     })
     .unwrap()
+}
+
+/// The tree and the errors do not depend on the segment model: rigid fits
+/// keep these tests fast.
+fn rigid() -> FitOptions {
+    FitOptions {
+        model: Model::Rigid,
+        ..Default::default()
+    }
 }
 
 fn true_edges(c: &SyntheticChain) -> BTreeSet<(String, String)> {
@@ -42,6 +51,7 @@ fn automatic_tree_matches_the_chains() {
                     None,
                     JointTypes::Auto,
                     &BodyOptions {
+                        fit: rigid(),
                         root: Some(root.into()),
                         ..Default::default()
                     },
@@ -77,7 +87,7 @@ fn automatic_root_of_two_legs_is_the_pelvis() {
             SegmentSpec::Prefix,
             None,
             JointTypes::Auto,
-            &FitOptions::default(),
+            &rigid(),
         )
         .unwrap();
         assert_eq!(body.root, "pelvis", "seed {seed}");
@@ -121,7 +131,7 @@ fn explicit_segments_and_parents() {
         SegmentSpec::Explicit(spec.clone()),
         Some(&parents),
         JointTypes::Auto,
-        &FitOptions::default(),
+        &rigid(),
     )
     .unwrap();
     assert_eq!(body.root, "seg_pelvis");
@@ -144,7 +154,7 @@ fn explicit_segments_and_parents() {
         SegmentSpec::Explicit(spec),
         Some(&wrong),
         JointTypes::Auto,
-        &FitOptions::default(),
+        &rigid(),
     )
     .unwrap();
     let j = body.joint_of_child("seg_shank").unwrap();
@@ -164,7 +174,7 @@ fn err(
         spec,
         parents,
         JointTypes::Auto,
-        &FitOptions::default(),
+        &rigid(),
     )
     .unwrap_err()
     .to_string()
@@ -234,7 +244,7 @@ fn unprefixed_labels_are_skipped_with_a_warning() {
         SegmentSpec::Prefix,
         None,
         JointTypes::Auto,
-        &FitOptions::default(),
+        &rigid(),
     )
     .unwrap();
     assert!(

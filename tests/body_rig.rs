@@ -3,13 +3,13 @@
 
 use nalgebra::{Point3, Vector3};
 use quadrig::body::{fit_body_with, Body, BodyOptions, JointTypes, SegmentSpec};
-use quadrig::fit::{Model, COEFFICIENT_NAMES, GAMMA_33};
+use quadrig::fit::{FitOptions, Model, COEFFICIENT_NAMES, GAMMA_33};
 use quadrig::joints::JointKind;
 use quadrig::rig_build::{build_rig, reference_frame};
 use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
 use quadrig::synth::rng::SplitMix64;
 
-fn body(kind: ChainKind, root: &str) -> Body {
+fn body(kind: ChainKind, root: &str, model: Model) -> Body {
     let c = synthetic_chain(&ChainOptions {
         kind,
         frames: 120,
@@ -25,6 +25,10 @@ fn body(kind: ChainKind, root: &str) -> Body {
         None,
         JointTypes::Auto,
         &BodyOptions {
+            fit: FitOptions {
+                model,
+                ..Default::default()
+            },
             root: Some(root.into()),
             ..Default::default()
         },
@@ -55,7 +59,7 @@ fn deform(body: &mut Body, volume: bool, seed: u64) {
 fn rig_reproduces_the_segment_fits() {
     for volume in [true, false] {
         for (kind, root) in [(ChainKind::Leg, "pelvis"), (ChainKind::TwoLegs, "pelvis")] {
-            let mut b = body(kind, root);
+            let mut b = body(kind, root, Model::Rigid);
             deform(&mut b, volume, 3);
             let rig = build_rig(&b, "test", 100.0, 1e-3).unwrap();
             assert_eq!(rig.frames, b.frames());
@@ -100,7 +104,7 @@ fn rig_reproduces_the_segment_fits() {
 
 #[test]
 fn a_rigid_fit_gives_no_keys_and_still_reproduces() {
-    let b = body(ChainKind::Arm, "thorax");
+    let b = body(ChainKind::Arm, "thorax", Model::Rigid);
     let rig = build_rig(&b, "arm", 100.0, 1e-3).unwrap();
     for (m, mesh) in rig.meshes.iter().enumerate() {
         assert!(mesh.keys.is_empty() && mesh.stretch.is_none());
@@ -121,7 +125,7 @@ fn bones_parents_first_heads_on_joints_hinge_x_axis() {
         (ChainKind::Arm, "thorax"),
         (ChainKind::TwoLegs, "pelvis"),
     ] {
-        let b = body(kind, root);
+        let b = body(kind, root, Model::Rigid);
         let rig = build_rig(&b, "r", 100.0, 1e-3).unwrap();
         let reference = reference_frame(&b);
         assert_eq!(rig.bones[0].name, root);
@@ -193,7 +197,28 @@ fn bones_parents_first_heads_on_joints_hinge_x_axis() {
 
 #[test]
 fn bad_rig_arguments_are_errors() {
-    let b = body(ChainKind::Leg, "pelvis");
+    let b = body(ChainKind::Leg, "pelvis", Model::Rigid);
     assert!(build_rig(&b, "x", 0.0, 1e-3).is_err());
     assert!(build_rig(&b, "x", 100.0, f64::NAN).is_err());
+}
+
+/// The rig of a body fitted with the default (quadratic) model reproduces
+/// the fit as it comes out of `fit_segment`.
+#[test]
+fn rig_of_a_default_fit_reproduces_it() {
+    let b = body(ChainKind::Leg, "pelvis", Model::Quadratic);
+    let rig = build_rig(&b, "leg", 100.0, 1e-3).unwrap();
+    for (m, mesh) in rig.meshes.iter().enumerate() {
+        let fit = &b.segments[b.segment_index(&mesh.name).unwrap()].1;
+        for i in 0..rig.frames {
+            for (j, g) in rig.evaluate_mesh(m, i).iter().enumerate() {
+                let want = fit.reconstruct(i, j);
+                assert!(
+                    (g - want).norm() <= 1e-9 * want.norm(),
+                    "{} frame {i}",
+                    mesh.name
+                );
+            }
+        }
+    }
 }

@@ -165,6 +165,10 @@ fn automatic_types_and_forced_types() {
         None,
         forced,
         &BodyOptions {
+            fit: FitOptions {
+                model: Model::Rigid,
+                ..Default::default()
+            },
             root: Some("pelvis".into()),
             ..Default::default()
         },
@@ -191,6 +195,10 @@ fn automatic_types_and_forced_types() {
         None,
         JointTypes::Forced(vec![("pelvis".into(), JointKind::Hinge)]),
         &BodyOptions {
+            fit: FitOptions {
+                model: Model::Rigid,
+                ..Default::default()
+            },
             root: Some("pelvis".into()),
             ..Default::default()
         },
@@ -371,6 +379,7 @@ fn invalid_frames_are_skipped() {
 #[test]
 #[ignore]
 fn quadratic_beats_rigid_with_soft_tissue() {
+    let mut results = Vec::new();
     for (kind, root) in [(ChainKind::Leg, "pelvis"), (ChainKind::Arm, "thorax")] {
         let (mut rigid, mut quad) = (0.0, 0.0);
         let mut count = 0.0;
@@ -386,6 +395,9 @@ fn quadratic_beats_rigid_with_soft_tissue() {
         }
         let (rigid, quad) = (rigid / count, quad / count);
         println!("{kind:?}: mean centre error rigid {rigid:.3} mm, quadratic {quad:.3} mm");
+        results.push((kind, rigid, quad));
+    }
+    for (kind, rigid, quad) in results {
         assert!(
             quad < rigid,
             "{kind:?}: quadratic {quad} mm not below rigid {rigid} mm"

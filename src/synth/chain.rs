@@ -150,7 +150,7 @@ fn leg(defs: &mut Vec<SegDef>, pelvis: usize, side: &str, hip: Vector3<f64>) {
         parent: Some(pelvis),
         joint_in_parent: hip,
         kind: JointKind::Universal,
-        ranges: vec![r(20.0, 35.0), r(0.0, 15.0), r(0.0, 12.0)],
+        ranges: vec![r(20.0, 35.0), r(0.0, 20.0), r(0.0, 18.0)],
         shape: Shape::Limb {
             length: 420.0,
             radius: 65.0,
