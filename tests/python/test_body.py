@@ -12,7 +12,9 @@ def leg():
 
 @pytest.fixture(scope="module")
 def body(leg):
-    return quadrig.fit_body(leg["positions"], leg["labels"], root="pelvis", units="mm")
+    return quadrig.fit_body(
+        leg["positions"], leg["labels"], root="pelvis", units="mm", model="rigid"
+    )
 
 
 def test_synthetic_chain_layout(leg):
@@ -92,6 +94,58 @@ def test_rig_dict_reproduces_markers(body):
             np.testing.assert_allclose(world, model, rtol=0, atol=1e-8)
 
 
+# Row and column in [Gamma Omega Lambda] of each coefficient (crate::fit docs).
+POSITIONS = {
+    "gamma_11": (0, 0),
+    "gamma_12": (0, 1),
+    "gamma_13": (0, 2),
+    "gamma_22": (1, 1),
+    "gamma_23": (1, 2),
+    "gamma_33": (2, 2),
+    "omega_12": (0, 4),
+    "omega_13": (0, 5),
+    "omega_21": (1, 3),
+    "omega_23": (1, 5),
+    "omega_31": (2, 3),
+    "omega_32": (2, 4),
+    "lambda_11": (0, 6),
+    "lambda_13": (0, 8),
+    "lambda_21": (1, 6),
+    "lambda_22": (1, 7),
+    "lambda_32": (2, 7),
+    "lambda_33": (2, 8),
+}
+
+
+def model_positions(seg, i):
+    """Eq. 19 with the coefficient convention of quadrig.fit, in numpy."""
+    m = np.zeros((3, 9))
+    for name, c in zip(seg["coefficient_names"], seg["coefficients"][i], strict=True):
+        m[POSITIONS[name]] = c
+    s = seg["rest_shape"] / seg["scale"]
+    x, y, z = s.T
+    basis = np.stack([x, y, z, x * x, y * y, z * z, x * y, y * z, z * x])
+    local = (m @ basis).T * seg["scale"]
+    return local @ seg["rotations"][i].T + seg["translations"][i]
+
+
+@pytest.mark.parametrize("volume", [True, False])
+def test_rig_of_default_fit_reproduces_model(volume):
+    c = quadrig.synthetic_chain(kind="arm", frames=60, soft_tissue_mm=12.0, noise=0.2, seed=2)
+    b = quadrig.fit_body(c["positions"], c["labels"], root="thorax", volume=volume, units="mm")
+    rig = b.rig("arm")
+    for mesh in rig["meshes"]:
+        seg = b.segment(mesh["name"])
+        pose = rig["bones"][mesh["bone"]]["pose"]
+        assert len(mesh["key_names"]) in (0, 17 if volume else 18)
+        for i in range(0, 60, 7):
+            p = mesh["vertices"] + np.tensordot(mesh["weights"][i], mesh["key_deltas"], axes=1)
+            if mesh["stretch"] is not None:
+                p[:, 2] *= mesh["stretch"][i]
+            world = (pose[i] @ mesh["offset"] @ np.c_[p, np.ones(len(p))].T).T[:, :3]
+            np.testing.assert_allclose(world, model_positions(seg, i), rtol=0, atol=1e-8)
+
+
 def test_explicit_segments_parents_and_types(leg):
     segs = {f"s_{k}": v for k, v in leg["markers"].items()}
     b = quadrig.fit_body(
@@ -125,12 +179,12 @@ def test_errors(leg):
     with pytest.raises(TypeError):
         quadrig.fit_body(pos.astype(np.float32), labels)
     with pytest.raises(ValueError, match="not a joint"):
-        quadrig.fit_body(pos, labels, joint_types={"pelvis": "hinge"}, root="pelvis")
+        quadrig.fit_body(pos, labels, joint_types={"pelvis": "hinge"}, root="pelvis", model="rigid")
 
 
 def test_two_legs_automatic_tree():
     c = quadrig.synthetic_chain(kind="legs", frames=200, noise=0.2, seed=5)
-    b = quadrig.fit_body(c["positions"], c["labels"])
+    b = quadrig.fit_body(c["positions"], c["labels"], model="rigid")
     assert b.root == "pelvis"
     want = {(p, s) for s, p in zip(c["segments"], c["parents"], strict=True) if p}
     assert set(b.tree) == want
