@@ -9,6 +9,21 @@ use quadrig::motion::RigidMotion;
 use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticChain};
 
 fn fit(chain: &SyntheticChain, root: &str, model: Model) -> Body {
+    fit_typed(chain, root, model, JointTypes::Auto)
+}
+
+/// Joint types forced to the true ones.
+fn true_types(chain: &SyntheticChain) -> JointTypes {
+    JointTypes::Forced(
+        chain
+            .joints
+            .iter()
+            .map(|j| (j.child.clone(), j.kind))
+            .collect(),
+    )
+}
+
+fn fit_typed(chain: &SyntheticChain, root: &str, model: Model, types: JointTypes) -> Body {
     let opts = BodyOptions {
         fit: FitOptions {
             model,
@@ -22,7 +37,7 @@ fn fit(chain: &SyntheticChain, root: &str, model: Model) -> Body {
         &chain.labels,
         SegmentSpec::Prefix,
         None,
-        JointTypes::Auto,
+        types,
         &opts,
     )
     .unwrap()
@@ -385,8 +400,9 @@ fn quadratic_beats_rigid_with_soft_tissue() {
         let mut count = 0.0;
         for seed in 0..10 {
             let c = chain(kind, seed, 15.0, 0.2);
-            let er = errors(&c, &fit(&c, root, Model::Rigid));
-            let eq = errors(&c, &fit(&c, root, Model::Quadratic));
+            // Joint types forced to the truth: this compares centres only.
+            let er = errors(&c, &fit_typed(&c, root, Model::Rigid, true_types(&c)));
+            let eq = errors(&c, &fit_typed(&c, root, Model::Quadratic, true_types(&c)));
             for ((_, r), (_, q)) in er.centre.iter().zip(&eq.centre) {
                 rigid += r;
                 quad += q;
