@@ -2,7 +2,7 @@
 
 use quadrig::body::{fit_body, fit_body_with, BodyOptions, JointTypes, SegmentSpec};
 use quadrig::fit::{FitOptions, Model};
-use quadrig::joints::JointKind;
+use quadrig::joints::{JointKind, JointOptions};
 use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticChain};
 use std::collections::BTreeSet;
 
@@ -253,4 +253,56 @@ fn unprefixed_labels_are_skipped_with_a_warning() {
         body.warnings
     );
     assert_eq!(body.segments.len(), 3);
+}
+
+#[test]
+fn implausible_links_join_with_a_warning_or_leave_extra_roots() {
+    let c = chain(ChainKind::TwoLegs, 2, 0.0);
+    let run = |joints: JointOptions| {
+        fit_body_with(
+            &c.positions,
+            &c.labels,
+            SegmentSpec::Prefix,
+            None,
+            JointTypes::Auto,
+            &BodyOptions {
+                fit: rigid(),
+                joints,
+                root: Some("pelvis".into()),
+            },
+        )
+        .unwrap()
+    };
+    // Every pair implausible: the best links still give the true tree.
+    let b = run(JointOptions {
+        max_relative_residual: 1e-12,
+        ..Default::default()
+    });
+    assert_eq!(
+        b.tree().into_iter().collect::<BTreeSet<_>>(),
+        true_edges(&c)
+    );
+    let joined = b
+        .warnings
+        .iter()
+        .filter(|w| w.contains("joined although"))
+        .count();
+    assert_eq!(joined, 4, "{:?}", b.warnings);
+    // No pair rotates enough: every segment is its own root.
+    let b = run(JointOptions {
+        min_rotation_deg: 1000.0,
+        ..Default::default()
+    });
+    assert!(b.joints.is_empty());
+    assert_eq!(b.root, "pelvis");
+    assert!(b.parents.iter().all(|p| p.is_none()));
+    assert!(
+        b.warnings.iter().any(|w| w.contains("not connected")),
+        "{:?}",
+        b.warnings
+    );
+    // The rig of such a body has five root bones, pelvis first.
+    let rig = quadrig::rig_build::build_rig(&b, "x", 100.0, 1e-3).unwrap();
+    assert_eq!(rig.bones[0].name, "pelvis");
+    assert!(rig.bones.iter().all(|bone| bone.parent.is_none()));
 }

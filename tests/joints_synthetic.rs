@@ -23,7 +23,26 @@ fn true_types(chain: &SyntheticChain) -> JointTypes {
     )
 }
 
+/// The true (child, parent) pairs.
+fn true_parents(chain: &SyntheticChain) -> Vec<(String, String)> {
+    chain
+        .joints
+        .iter()
+        .map(|j| (j.child.clone(), j.parent.clone()))
+        .collect()
+}
+
 fn fit_typed(chain: &SyntheticChain, root: &str, model: Model, types: JointTypes) -> Body {
+    fit_tree(chain, root, model, types, None)
+}
+
+fn fit_tree(
+    chain: &SyntheticChain,
+    root: &str,
+    model: Model,
+    types: JointTypes,
+    parents: Option<&[(String, String)]>,
+) -> Body {
     let opts = BodyOptions {
         fit: FitOptions {
             model,
@@ -36,7 +55,7 @@ fn fit_typed(chain: &SyntheticChain, root: &str, model: Model, types: JointTypes
         &chain.positions,
         &chain.labels,
         SegmentSpec::Prefix,
-        None,
+        parents,
         types,
         &opts,
     )
@@ -400,9 +419,16 @@ fn quadratic_beats_rigid_with_soft_tissue() {
         let mut count = 0.0;
         for seed in 0..10 {
             let c = chain(kind, seed, 15.0, 0.2);
-            // Joint types forced to the truth: this compares centres only.
-            let er = errors(&c, &fit_typed(&c, root, Model::Rigid, true_types(&c)));
-            let eq = errors(&c, &fit_typed(&c, root, Model::Quadratic, true_types(&c)));
+            // Tree and joint types given: this compares centres only.
+            let tp = true_parents(&c);
+            let er = errors(
+                &c,
+                &fit_tree(&c, root, Model::Rigid, true_types(&c), Some(&tp)),
+            );
+            let eq = errors(
+                &c,
+                &fit_tree(&c, root, Model::Quadratic, true_types(&c), Some(&tp)),
+            );
             for ((_, r), (_, q)) in er.centre.iter().zip(&eq.centre) {
                 rigid += r;
                 quad += q;

@@ -5,7 +5,10 @@
 //! A pair is plausible when it has at least `min_common_frames` frames
 //! valid in both, the segments rotate with respect to each other
 //! (≥ `min_rotation_deg`, otherwise any point fits) and the residual is at
-//! most `max_relative_residual` × the larger segment's size.
+//! most `max_relative_residual` × the larger segment's size. Parts that no
+//! plausible pair connects are then joined by their best remaining pairs
+//! (enough common frames and rotation, any residual), each with a warning;
+//! segments without even such a pair become extra roots (warning too).
 //!
 //! Root: the one the caller names; otherwise the segment with most
 //! neighbours in the tree, ties broken by centrality (smallest largest hop
@@ -147,7 +150,6 @@ pub fn build_tree(
                 let rel = res / size;
                 if sys.frames.len() >= options.min_common_frames
                     && sys.rotation_spread.to_degrees() >= options.min_rotation_deg
-                    && rel <= options.max_relative_residual
                 {
                     cand.push((rel, a, b));
                 }
@@ -155,12 +157,30 @@ pub fn build_tree(
         }
         cand.sort_by(|x, y| x.0.total_cmp(&y.0));
         let mut uf: Vec<usize> = (0..n).collect();
-        for (_, a, b) in cand {
-            let (ra, rb) = (find(&mut uf, a), find(&mut uf, b));
-            if ra != rb {
-                uf[ra] = rb;
-                adj[a].push(b);
-                adj[b].push(a);
+        // Plausible pairs first (the minimum spanning tree proper), then, to
+        // join what is still apart, the best implausible ones with a warning.
+        for plausible in [true, false] {
+            for &(rel, a, b) in &cand {
+                if (rel <= options.max_relative_residual) != plausible {
+                    continue;
+                }
+                let (ra, rb) = (find(&mut uf, a), find(&mut uf, b));
+                if ra != rb {
+                    uf[ra] = rb;
+                    adj[a].push(b);
+                    adj[b].push(a);
+                    if !plausible {
+                        warnings.push(format!(
+                            "segments {:?} and {:?} joined although their joint residual is \
+                             {:.0}% of the segment size (limit {:.0}%): no better link \
+                             between their parts of the skeleton",
+                            names[a],
+                            names[b],
+                            100.0 * rel,
+                            100.0 * options.max_relative_residual
+                        ));
+                    }
+                }
             }
         }
     }
