@@ -1,8 +1,8 @@
 //! fit_body: segment specifications, errors, and the automatic tree.
 
 use quadrig::body::{fit_body, fit_body_with, BodyOptions, JointTypes, SegmentSpec};
-use quadrig::fit::FitOptions;
-use quadrig::joints::JointKind;
+use quadrig::fit::{FitOptions, Model};
+use quadrig::joints::{JointKind, JointOptions};
 use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticChain};
 use std::collections::BTreeSet;
 
@@ -16,6 +16,15 @@ fn chain(kind: ChainKind, seed: u64, soft: f64) -> SyntheticChain {
         ..Default::default()
     })
     .unwrap()
+}
+
+/// The tree and the errors do not depend on the segment model: rigid fits
+/// keep these tests fast.
+fn rigid() -> FitOptions {
+    FitOptions {
+        model: Model::Rigid,
+        ..Default::default()
+    }
 }
 
 fn true_edges(c: &SyntheticChain) -> BTreeSet<(String, String)> {
@@ -42,6 +51,7 @@ fn automatic_tree_matches_the_chains() {
                     None,
                     JointTypes::Auto,
                     &BodyOptions {
+                        fit: rigid(),
                         root: Some(root.into()),
                         ..Default::default()
                     },
@@ -77,7 +87,7 @@ fn automatic_root_of_two_legs_is_the_pelvis() {
             SegmentSpec::Prefix,
             None,
             JointTypes::Auto,
-            &FitOptions::default(),
+            &rigid(),
         )
         .unwrap();
         assert_eq!(body.root, "pelvis", "seed {seed}");
@@ -121,7 +131,7 @@ fn explicit_segments_and_parents() {
         SegmentSpec::Explicit(spec.clone()),
         Some(&parents),
         JointTypes::Auto,
-        &FitOptions::default(),
+        &rigid(),
     )
     .unwrap();
     assert_eq!(body.root, "seg_pelvis");
@@ -144,7 +154,7 @@ fn explicit_segments_and_parents() {
         SegmentSpec::Explicit(spec),
         Some(&wrong),
         JointTypes::Auto,
-        &FitOptions::default(),
+        &rigid(),
     )
     .unwrap();
     let j = body.joint_of_child("seg_shank").unwrap();
@@ -164,7 +174,7 @@ fn err(
         spec,
         parents,
         JointTypes::Auto,
-        &FitOptions::default(),
+        &rigid(),
     )
     .unwrap_err()
     .to_string()
@@ -234,7 +244,7 @@ fn unprefixed_labels_are_skipped_with_a_warning() {
         SegmentSpec::Prefix,
         None,
         JointTypes::Auto,
-        &FitOptions::default(),
+        &rigid(),
     )
     .unwrap();
     assert!(
@@ -243,4 +253,56 @@ fn unprefixed_labels_are_skipped_with_a_warning() {
         body.warnings
     );
     assert_eq!(body.segments.len(), 3);
+}
+
+#[test]
+fn implausible_links_join_with_a_warning_or_leave_extra_roots() {
+    let c = chain(ChainKind::TwoLegs, 2, 0.0);
+    let run = |joints: JointOptions| {
+        fit_body_with(
+            &c.positions,
+            &c.labels,
+            SegmentSpec::Prefix,
+            None,
+            JointTypes::Auto,
+            &BodyOptions {
+                fit: rigid(),
+                joints,
+                root: Some("pelvis".into()),
+            },
+        )
+        .unwrap()
+    };
+    // Every pair implausible: the best links still give the true tree.
+    let b = run(JointOptions {
+        max_relative_residual: 1e-12,
+        ..Default::default()
+    });
+    assert_eq!(
+        b.tree().into_iter().collect::<BTreeSet<_>>(),
+        true_edges(&c)
+    );
+    let joined = b
+        .warnings
+        .iter()
+        .filter(|w| w.contains("joined although"))
+        .count();
+    assert_eq!(joined, 4, "{:?}", b.warnings);
+    // No pair rotates enough: every segment is its own root.
+    let b = run(JointOptions {
+        min_rotation_deg: 1000.0,
+        ..Default::default()
+    });
+    assert!(b.joints.is_empty());
+    assert_eq!(b.root, "pelvis");
+    assert!(b.parents.iter().all(|p| p.is_none()));
+    assert!(
+        b.warnings.iter().any(|w| w.contains("not connected")),
+        "{:?}",
+        b.warnings
+    );
+    // The rig of such a body has five root bones, pelvis first.
+    let rig = quadrig::rig_build::build_rig(&b, "x", 100.0, 1e-3).unwrap();
+    assert_eq!(rig.bones[0].name, "pelvis");
+    assert!(rig.bones.iter().all(|bone| bone.parent.is_none()));
 }

@@ -9,6 +9,40 @@ use quadrig::motion::RigidMotion;
 use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticChain};
 
 fn fit(chain: &SyntheticChain, root: &str, model: Model) -> Body {
+    fit_typed(chain, root, model, JointTypes::Auto)
+}
+
+/// Joint types forced to the true ones.
+fn true_types(chain: &SyntheticChain) -> JointTypes {
+    JointTypes::Forced(
+        chain
+            .joints
+            .iter()
+            .map(|j| (j.child.clone(), j.kind))
+            .collect(),
+    )
+}
+
+/// The true (child, parent) pairs.
+fn true_parents(chain: &SyntheticChain) -> Vec<(String, String)> {
+    chain
+        .joints
+        .iter()
+        .map(|j| (j.child.clone(), j.parent.clone()))
+        .collect()
+}
+
+fn fit_typed(chain: &SyntheticChain, root: &str, model: Model, types: JointTypes) -> Body {
+    fit_tree(chain, root, model, types, None)
+}
+
+fn fit_tree(
+    chain: &SyntheticChain,
+    root: &str,
+    model: Model,
+    types: JointTypes,
+    parents: Option<&[(String, String)]>,
+) -> Body {
     let opts = BodyOptions {
         fit: FitOptions {
             model,
@@ -21,8 +55,8 @@ fn fit(chain: &SyntheticChain, root: &str, model: Model) -> Body {
         &chain.positions,
         &chain.labels,
         SegmentSpec::Prefix,
-        None,
-        JointTypes::Auto,
+        parents,
+        types,
         &opts,
     )
     .unwrap()
@@ -165,6 +199,10 @@ fn automatic_types_and_forced_types() {
         None,
         forced,
         &BodyOptions {
+            fit: FitOptions {
+                model: Model::Rigid,
+                ..Default::default()
+            },
             root: Some("pelvis".into()),
             ..Default::default()
         },
@@ -191,6 +229,10 @@ fn automatic_types_and_forced_types() {
         None,
         JointTypes::Forced(vec![("pelvis".into(), JointKind::Hinge)]),
         &BodyOptions {
+            fit: FitOptions {
+                model: Model::Rigid,
+                ..Default::default()
+            },
             root: Some("pelvis".into()),
             ..Default::default()
         },
@@ -371,13 +413,22 @@ fn invalid_frames_are_skipped() {
 #[test]
 #[ignore]
 fn quadratic_beats_rigid_with_soft_tissue() {
+    let mut results = Vec::new();
     for (kind, root) in [(ChainKind::Leg, "pelvis"), (ChainKind::Arm, "thorax")] {
         let (mut rigid, mut quad) = (0.0, 0.0);
         let mut count = 0.0;
         for seed in 0..10 {
             let c = chain(kind, seed, 15.0, 0.2);
-            let er = errors(&c, &fit(&c, root, Model::Rigid));
-            let eq = errors(&c, &fit(&c, root, Model::Quadratic));
+            // Tree and joint types given: this compares centres only.
+            let tp = true_parents(&c);
+            let er = errors(
+                &c,
+                &fit_tree(&c, root, Model::Rigid, true_types(&c), Some(&tp)),
+            );
+            let eq = errors(
+                &c,
+                &fit_tree(&c, root, Model::Quadratic, true_types(&c), Some(&tp)),
+            );
             for ((_, r), (_, q)) in er.centre.iter().zip(&eq.centre) {
                 rigid += r;
                 quad += q;
@@ -386,6 +437,9 @@ fn quadratic_beats_rigid_with_soft_tissue() {
         }
         let (rigid, quad) = (rigid / count, quad / count);
         println!("{kind:?}: mean centre error rigid {rigid:.3} mm, quadratic {quad:.3} mm");
+        results.push((kind, rigid, quad));
+    }
+    for (kind, rigid, quad) in results {
         assert!(
             quad < rigid,
             "{kind:?}: quadratic {quad} mm not below rigid {rigid} mm"

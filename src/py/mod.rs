@@ -4,6 +4,7 @@
 
 use pyo3::prelude::*;
 
+mod body;
 mod capture;
 mod convert;
 mod export;
@@ -12,6 +13,7 @@ mod export;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::version())?;
     m.add_function(wrap_pyfunction!(convert::check_positions, m)?)?;
+    body::register(m)?;
     capture::register(m)?;
     export::register(m)?;
     Ok(())
