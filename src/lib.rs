@@ -18,6 +18,7 @@ pub mod io;
 pub mod joints;
 pub mod markers;
 pub mod motion;
+pub mod report;
 pub mod rig;
 pub mod rig_build;
 pub mod synth;

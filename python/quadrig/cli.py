@@ -113,9 +113,11 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
         model=args.model,
         volume=not args.no_volume,
         bound=args.bound,
+        units=cap.units,
     )
     out_dir.mkdir(parents=True, exist_ok=True)
-    body.export_gltf(str(out_dir / "rig.glb"), rate=cap.rate, units=cap.units)
+    up = args.up_axis if args.up_axis != "auto" else ("Y" if path.suffix.lower() == ".trc" else "Z")
+    body.export_gltf(str(out_dir / "rig.glb"), name=path.stem, rate=cap.rate, up_axis=up)
     report = body.to_dict()
     report["capture"] = {
         "file": str(path),
@@ -244,6 +246,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=0.5,
         help="bound on the deformation entries around rigid (default 0.5)",
+    )
+    fit.add_argument(
+        "--up-axis",
+        default="auto",
+        choices=["auto", "Z", "Y"],
+        help="the capture's up axis (auto: Y for .trc, OpenSim's convention; Z for .c3d)",
     )
     fit.add_argument("--out", default="quadrig-out", help="output folder (default quadrig-out)")
     fit.add_argument("--jobs", type=int, default=0, help="takes in parallel (default: cores)")

@@ -131,7 +131,7 @@ fn rig_dict<'py>(py: Python<'py>, rig: &Rig) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("frames", rig.frames)?;
     d.set_item("unit_to_metres", rig.unit_to_metres)?;
     let bones = PyList::empty(py);
-    for b in &rig.bones {
+    for (bi, b) in rig.bones.iter().enumerate() {
         let bd = PyDict::new(py);
         bd.set_item("name", &b.name)?;
         bd.set_item("parent", b.parent)?;
@@ -140,6 +140,17 @@ fn rig_dict<'py>(py: Python<'py>, rig: &Rig) -> PyResult<Bound<'py, PyDict>> {
         bd.set_item("tail", vec3(py, &b.tail)?)?;
         bd.set_item("rest", array(py, homogeneous(&b.rest), vec![4, 4])?)?;
         bd.set_item("pose", isos(py, &b.pose)?)?;
+        // Blender's pose-bone channels, computed here so that the add-on
+        // only copies numbers (see `Rig::blender_basis`).
+        let (loc, rot) = rig.blender_basis_series(bi);
+        bd.set_item(
+            "basis_location",
+            array(py, loc.concat(), vec![rig.frames, 3])?,
+        )?;
+        bd.set_item(
+            "basis_rotation",
+            array(py, rot.concat(), vec![rig.frames, 4])?,
+        )?;
         bones.append(bd)?;
     }
     d.set_item("bones", bones)?;
@@ -191,6 +202,29 @@ fn rig_dict<'py>(py: Python<'py>, rig: &Rig) -> PyResult<Bound<'py, PyDict>> {
     }
     d.set_item("meshes", meshes)?;
     Ok(d)
+}
+
+impl PyBody {
+    fn build_rig(
+        &self,
+        py: Python<'_>,
+        name: &str,
+        rate: f64,
+        unit_to_metres: Option<f64>,
+    ) -> PyResult<Rig> {
+        let u = match (unit_to_metres, self.units) {
+            (Some(u), _) => u,
+            (None, Some(units)) => units.to_metres(),
+            (None, None) => {
+                return Err(PyValueError::new_err(
+                    "unit_to_metres is required when the body's units are unknown",
+                ))
+            }
+        };
+        let inner = &self.inner;
+        py.detach(|| build_rig(inner, name, rate, u))
+            .map_err(to_pyerr)
+    }
 }
 
 /// A fitted body: segments, joints, tree.
@@ -255,30 +289,12 @@ impl PyBody {
         self.inner.frames()
     }
 
-    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        d.set_item("segment_names", self.segment_names())?;
-        let segs = PyDict::new(py);
-        for (i, (n, fit)) in self.inner.segments.iter().enumerate() {
-            segs.set_item(n, segment_dict(py, n, fit, &self.inner.markers[i])?)?;
-        }
-        d.set_item("segments", segs)?;
-        d.set_item("joints", self.joints(py)?)?;
-        d.set_item("root", self.root())?;
-        d.set_item("tree", self.tree())?;
-        let edges = PyList::empty(py);
-        for e in &self.inner.edges {
-            let ed = PyDict::new(py);
-            ed.set_item("parent", &self.inner.segments[e.parent].0)?;
-            ed.set_item("child", &self.inner.segments[e.child].0)?;
-            ed.set_item("residual", e.residual)?;
-            ed.set_item("relative", e.relative)?;
-            edges.append(ed)?;
-        }
-        d.set_item("edges", edges)?;
-        d.set_item("warnings", self.warnings())?;
-        d.set_item("units", self.units())?;
-        Ok(d)
+    /// JSON-serialisable report (`quadrig::report::body_report`): per
+    /// segment error %, iterations, coefficient ranges; joints with
+    /// residuals; tree; warnings.
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let text = crate::report::body_report(&self.inner, self.units).to_string();
+        py.import("json")?.call_method1("loads", (text,))
     }
 
     /// The rig as plain lists / numpy arrays (see `quadrig::rig`).
@@ -291,20 +307,25 @@ impl PyBody {
         rate: f64,
         unit_to_metres: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let u = match (unit_to_metres, self.units) {
-            (Some(u), _) => u,
-            (None, Some(units)) => units.to_metres(),
-            (None, None) => {
-                return Err(PyValueError::new_err(
-                    "unit_to_metres is required when the body's units are unknown",
-                ))
-            }
-        };
-        let inner = &self.inner;
-        let rig = py
-            .detach(|| build_rig(inner, name, rate, u))
-            .map_err(to_pyerr)?;
+        let rig = self.build_rig(py, name, rate, unit_to_metres)?;
         rig_dict(py, &rig)
+    }
+
+    /// Write the rig as glTF 2.0: `.glb`, or `.gltf` + `.bin`, by the
+    /// extension of `path`. Metres, Y-up; `up_axis` is the capture's up axis
+    /// ("Z" or "Y"). The GIL is released while writing.
+    #[pyo3(signature = (path, name="quadrig", rate=100.0, unit_to_metres=None, up_axis="Z"))]
+    fn export_gltf(
+        &self,
+        py: Python<'_>,
+        path: std::path::PathBuf,
+        name: &str,
+        rate: f64,
+        unit_to_metres: Option<f64>,
+        up_axis: &str,
+    ) -> PyResult<()> {
+        let rig = self.build_rig(py, name, rate, unit_to_metres)?;
+        super::export::export_rig(py, &rig, path, up_axis)
     }
 
     fn __repr__(&self) -> String {

@@ -1,5 +1,7 @@
 """quadrig.fit_body, Body, Body.rig and quadrig.synthetic_chain."""
 
+import json
+
 import numpy as np
 import pytest
 import quadrig
@@ -66,7 +68,8 @@ def test_segment_dict(body):
         body.segment("arm")
     d = body.to_dict()
     assert set(d["segments"]) == {"pelvis", "thigh", "shank"}
-    assert d["tree"] == [("pelvis", "thigh"), ("thigh", "shank")]
+    assert d["tree"] == [["pelvis", "thigh"], ["thigh", "shank"]]
+    json.dumps(d)  # the report is JSON as it is
     assert len(d["edges"]) == 2
 
 
