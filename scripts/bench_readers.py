@@ -9,7 +9,6 @@ from pathlib import Path
 
 import c3d as pyc3d
 import ezc3d
-
 import quadrig
 
 

@@ -220,7 +220,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
                 bytes.len()
             ));
         }
-        for m in 0..markers {
+        for (m, label) in labels.iter().enumerate() {
             let mut xyz = [f64::NAN; 3];
             for (k, v) in xyz.iter_mut().enumerate() {
                 if let Some(s) = fields.get(2 + 3 * m + k) {
@@ -231,7 +231,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
                         format!(
                             "line {no}: value {:?} for marker {} is not a number",
                             s.chars().take(20).collect::<String>(),
-                            labels[m]
+                            label
                         )
                     })?;
                 }

@@ -9,7 +9,6 @@ import c3d as pyc3d
 import ezc3d
 import numpy as np
 import pytest
-
 import quadrig
 
 ROOT = Path(__file__).resolve().parents[2]
