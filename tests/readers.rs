@@ -579,3 +579,173 @@ fn mutate(seed: &[u8], rng: &mut XorShift, c3d: bool) -> Vec<u8> {
     }
     b
 }
+
+/// A minimal C3D writer for tests: one group POINT (+ TRIAL), given
+/// processor, storage and samples (x, y, z, residual word).
+struct Synth {
+    proc: u8,
+    float: bool,
+    first: u32,
+    labels: Vec<&'static str>,
+    frames: usize,
+    trial: bool,
+}
+
+impl Synth {
+    fn f32b(&self, v: f32) -> [u8; 4] {
+        match self.proc {
+            84 => v.to_le_bytes(),
+            86 => v.to_be_bytes(),
+            _ => {
+                let a = (v * 4.0).to_le_bytes();
+                [a[2], a[3], a[0], a[1]]
+            }
+        }
+    }
+    fn i16b(&self, v: i16) -> [u8; 2] {
+        if self.proc == 86 {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    }
+    fn param(&self, out: &mut Vec<u8>, gid: i8, name: &str, ty: i8, dims: &[u8], data: &[u8]) {
+        out.push(name.len() as u8);
+        out.push(gid as u8);
+        out.extend_from_slice(name.as_bytes());
+        let rest = 2 + 1 + 1 + dims.len() + data.len() + 1;
+        out.extend_from_slice(&self.i16b(rest as i16));
+        out.push(ty as u8);
+        out.push(dims.len() as u8);
+        out.extend_from_slice(dims);
+        out.extend_from_slice(data);
+        out.push(0);
+    }
+    fn build(&self, sample: impl Fn(usize, usize) -> ([f32; 3], i16)) -> Vec<u8> {
+        let scale: f32 = if self.float { -0.5 } else { 0.5 };
+        let points = self.labels.len();
+        let last = (self.first as usize + self.frames - 1).min(65535) as i16;
+        let mut h = vec![0u8; 512];
+        h[0] = 2;
+        h[1] = 0x50;
+        h[2..4].copy_from_slice(&self.i16b(points as i16));
+        h[6..8].copy_from_slice(&self.i16b(self.first.min(65535) as i16));
+        h[8..10].copy_from_slice(&self.i16b(last));
+        h[12..16].copy_from_slice(&self.f32b(scale));
+        h[16..18].copy_from_slice(&self.i16b(4));
+        h[20..24].copy_from_slice(&self.f32b(100.0));
+        let mut p = vec![1u8, 0x50, 2, self.proc];
+        for (id, name) in [(1i8, "POINT"), (2, "TRIAL")] {
+            p.push(name.len() as u8);
+            p.push((-id) as u8);
+            p.extend_from_slice(name.as_bytes());
+            p.extend_from_slice(&self.i16b(3));
+            p.push(0);
+        }
+        self.param(&mut p, 1, "USED", 2, &[], &self.i16b(points as i16));
+        self.param(&mut p, 1, "SCALE", 4, &[], &self.f32b(scale));
+        self.param(&mut p, 1, "RATE", 4, &[], &self.f32b(100.0));
+        self.param(&mut p, 1, "UNITS", -1, &[2], b"mm");
+        let mut l = Vec::new();
+        for s in &self.labels {
+            l.extend_from_slice(format!("{s:<6}").as_bytes());
+        }
+        self.param(&mut p, 1, "LABELS", -1, &[6, points as u8], &l);
+        if self.trial {
+            let end = self.first as usize + self.frames - 1;
+            let w = |v: usize| [self.i16b(v as u16 as i16), self.i16b((v >> 16) as i16)].concat();
+            self.param(
+                &mut p,
+                2,
+                "ACTUAL_START_FIELD",
+                2,
+                &[2],
+                &w(self.first as usize),
+            );
+            self.param(&mut p, 2, "ACTUAL_END_FIELD", 2, &[2], &w(end));
+        }
+        p.extend_from_slice(&[0, 0]);
+        p.resize(1024, 0);
+        let mut out = [h, p].concat();
+        for f in 0..self.frames {
+            for q in 0..points {
+                let (xyz, word) = sample(f, q);
+                for v in xyz {
+                    if self.float {
+                        out.extend_from_slice(&self.f32b(v));
+                    } else {
+                        out.extend_from_slice(&self.i16b((v / scale) as i16));
+                    }
+                }
+                if self.float {
+                    out.extend_from_slice(&self.f32b(word as f32));
+                } else {
+                    out.extend_from_slice(&self.i16b(word));
+                }
+            }
+        }
+        out
+    }
+}
+
+#[test]
+fn residual_word_and_storage_semantics() {
+    // Word: camera mask 0x15 (high byte), residual byte 6 → 6 * |scale| = 3.
+    let word = 0x1506i16;
+    let sample = |f: usize, q: usize| match (f, q) {
+        (0, 1) => ([10.0, 20.0, 30.0], -1), // negative word: missing
+        (1, 0) => ([0.0, 0.0, 0.0], word),  // exactly zero: missing
+        (2, 1) => ([-4.5, 0.0, 0.0], 0),    // residual 0 (modelled): kept
+        _ => ([f as f32, q as f32 + 0.5, -2.0], word),
+    };
+    for proc in [84u8, 85, 86] {
+        for float in [false, true] {
+            let s = Synth {
+                proc,
+                float,
+                first: 7,
+                labels: vec!["A", "B"],
+                frames: 3,
+                trial: false,
+            };
+            let c = c3d::from_bytes(&s.build(sample), "s.c3d")
+                .unwrap_or_else(|e| panic!("proc {proc} float {float}: {e}"));
+            let ctx = format!("proc {proc} float {float}");
+            assert_eq!(
+                (c.frames(), c.markers(), c.first_frame, c.rate),
+                (3, 2, 7, 100.0),
+                "{ctx}"
+            );
+            assert!(c.positions.get(0, 1).is_none(), "{ctx}");
+            assert!(c.positions.get(1, 0).is_none(), "{ctx}");
+            assert_eq!(c.positions.get(2, 1).unwrap().x, -4.5, "{ctx}");
+            let v = c.positions.get(2, 0).unwrap();
+            assert_eq!((v.x, v.y, v.z), (2.0, 0.5, -2.0), "{ctx}");
+            let r = c.residuals.as_ref().unwrap();
+            let m = c.camera_masks.as_ref().unwrap();
+            assert_eq!((r[0], m[0]), (3.0, 0x15), "{ctx}");
+            assert!(r[1].is_nan() && r[2].is_nan(), "{ctx}");
+            assert_eq!((r[5], m[5]), (0.0, 0), "{ctx}");
+        }
+    }
+}
+
+#[test]
+fn long_takes_use_trial_fields() {
+    let s = Synth {
+        proc: 84,
+        float: false,
+        first: 10,
+        labels: vec!["A"],
+        frames: 70_000,
+        trial: true,
+    };
+    let b = s.build(|f, _| ([(f % 1000) as f32 + 1.0, 1.0, 1.0], 0));
+    let c = c3d::from_bytes(&b, "long.c3d").unwrap();
+    assert_eq!((c.frames(), c.first_frame), (70_000, 10));
+    assert_eq!(c.positions.get(69_999, 0).unwrap().x, 1000.0);
+    // Without the TRIAL fields the 16-bit header clips the take.
+    let s = Synth { trial: false, ..s };
+    let c = c3d::from_bytes(&s.build(|_, _| ([1.0; 3], 0)), "long.c3d").unwrap();
+    assert_eq!(c.frames(), 65_535 - 10 + 1);
+}
