@@ -749,3 +749,13 @@ fn long_takes_use_trial_fields() {
     let c = c3d::from_bytes(&s.build(|_, _| ([1.0; 3], 0)), "long.c3d").unwrap();
     assert_eq!(c.frames(), 65_535 - 10 + 1);
 }
+
+#[test]
+fn fuzz_finds_stay_fixed() {
+    // cargo-fuzz crash 1: zero frames and a data block past the end of the
+    // file sliced out of range.
+    let mut b = std::fs::read(local("c3dorg_eb015pi_intel_int.c3d")).unwrap()[..2048].to_vec();
+    b[8..10].copy_from_slice(&0u16.to_le_bytes()); // last frame 0 < first 1
+    let c = c3d::from_bytes(&b, "z.c3d").unwrap();
+    assert_eq!(c.frames(), 0);
+}

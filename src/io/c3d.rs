@@ -270,8 +270,9 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         ));
     }
 
+    // With zero frames the data pointer may point anywhere.
     let decoded = points::decode(
-        &bytes[data_start..],
+        bytes.get(data_start..).unwrap_or(&[]),
         points::Layout {
             proc,
             float_storage,
