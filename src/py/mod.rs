@@ -5,10 +5,12 @@
 use pyo3::prelude::*;
 
 mod convert;
+mod fit;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::version())?;
     m.add_function(wrap_pyfunction!(convert::check_positions, m)?)?;
+    fit::register(m)?;
     Ok(())
 }
