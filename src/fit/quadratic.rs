@@ -29,16 +29,16 @@
 //! keeps it well posed where the data do not determine it).
 //!
 //! The model has one more exact gauge: scaling the rest shape along the
-//! local axes, ŝ → diag(a)ŝ, with Γ → Γ diag(a)⁻¹, Ω_rc → Ω_rc/a_c²,
-//! Λ_r,cd → Λ_r,cd/(a_c a_d) (and a1a2a3 = 1 under the volume constraint)
-//! reproduces the data exactly. It is fixed by a tiny gauge prior: per-frame
-//! residuals ε·ln Γkk (ε = `GAUGE_PRIOR` = 1e-3, normalised units). Along the
-//! gauge the data cost is constant, so the optimum picks the member with
-//! Σ_i ln Γkk,i = 0 for each axis: the rest shape is the shape whose
-//! per-axis stretches average (geometrically) to 1 over the take. The prior
-//! is zero on rigid data and touches only per-frame slots, so the block
-//! structure is unchanged. It is part of the LM cost (`IterationSummary`)
-//! but not of `error_percent`.
+//! local axes, ŝ → diag(a)ŝ, with Γ_rc → Γ_rc/a_c, Ω_rc → Ω_rc/a_c²,
+//! Λ_r,cd → Λ_r,cd/(a_c a_d) (a1a2a3 = 1 under the volume constraint)
+//! reproduces the data exactly. The LM lets damping handle it, and after
+//! every accepted step the state is moved along this gauge (exactly, the
+//! cost does not change) to the member with Σ_i ln Γkk,i = 0 for each axis
+//! — the rest shape is the shape whose per-axis stretches average
+//! (geometrically) to 1 over the take — followed by the exact RMS
+//! renormalisation. The move is skipped when it would leave the bounds (the
+//! bounds break the symmetry), so the condition holds unless bounds are
+//! active. See `gauge_centre`.
 //!
 //! Linear algebra. JᵀJ has one 24×24 block per frame, a block-diagonal rest
 //! shape part (plus the σ row) and frame–shape coupling blocks W_i. Frame
@@ -88,6 +88,9 @@ pub struct LmSettings {
     pub function_tolerance: f64,
     pub step_tolerance: f64,
     pub gradient_tolerance: f64,
+    /// Use the general (dense W_i) Schur path for every frame; the structured
+    /// path for complete frames gives the same step (tested).
+    pub dense_schur: bool,
 }
 
 pub struct LmResult {
@@ -139,25 +142,6 @@ fn dbasis(p: &Vector3<f64>) -> SMatrix<f64, 9, 3> {
     ])
 }
 
-/// Weight of the gauge prior (see module docs).
-pub const GAUGE_PRIOR: f64 = 1e-3;
-
-/// Gauge-prior residuals ε·ln Γkk of one frame with their derivatives with
-/// respect to the frame slots (at most two nonzero each).
-#[inline]
-fn prior(c: &[f64; 18], volume: bool) -> [(f64, [(usize, f64); 2]); 3] {
-    let e = GAUGE_PRIOR;
-    let (g1, g2, g3) = (c[0], c[3], c[GAMMA_33]);
-    let r1 = (e * g1.ln(), [(6, e / g1), (6, 0.0)]);
-    let r2 = (e * g2.ln(), [(9, e / g2), (9, 0.0)]);
-    let r3 = if volume {
-        (e * g3.ln(), [(6, -e / g1), (9, -e / g2)])
-    } else {
-        (e * g3.ln(), [(6 + GAMMA_33, e / g3), (6 + GAMMA_33, 0.0)])
-    };
-    [r1, r2, r3]
-}
-
 /// Per-sample quantities: local residual, frame Jacobian (3×24), shape
 /// Jacobian (3×3) and σ column.
 struct Lin {
@@ -202,12 +186,188 @@ fn linearise(
     Lin { r, jf, js, ju: u }
 }
 
+/// Exponents of φ = [1, s̃] = [1 x y z x² y² z² xy yz zx]; ψ = φ[..4].
+const PHI_EXP: [[u8; 3]; 10] = [
+    [0, 0, 0],
+    [1, 0, 0],
+    [0, 1, 0],
+    [0, 0, 1],
+    [2, 0, 0],
+    [0, 2, 0],
+    [0, 0, 2],
+    [1, 1, 0],
+    [0, 1, 1],
+    [1, 0, 1],
+];
+/// The 20 monomials of degree ≤ 3 in (x, y, z).
+const NMONO: usize = 20;
+/// Columns of the per-frame factor N: 3 per monomial, plus σ.
+const NC: usize = 3 * NMONO + 1;
+
+fn monomials() -> [[u8; 3]; NMONO] {
+    let mut out = [[0u8; 3]; NMONO];
+    let mut n = 0;
+    for d in 0..=3u8 {
+        for a in (0..=d).rev() {
+            for b in (0..=d - a).rev() {
+                out[n] = [a, b, d - a - b];
+                n += 1;
+            }
+        }
+    }
+    out
+}
+
+/// MONO[m][n] = index of the monomial φ_m·ψ_n.
+fn mono_table() -> [[usize; 4]; 10] {
+    let mono = monomials();
+    let mut t = [[0usize; 4]; 10];
+    for m in 0..10 {
+        for n in 0..4 {
+            let e = [
+                PHI_EXP[m][0] + PHI_EXP[n][0],
+                PHI_EXP[m][1] + PHI_EXP[n][1],
+                PHI_EXP[m][2] + PHI_EXP[n][2],
+            ];
+            t[m][n] = mono.iter().position(|x| *x == e).unwrap();
+        }
+    }
+    t
+}
+
+/// X (NC × ns): X[3μ+c, 3j+c] = monomial μ at ŝ_j, X[NC−1, ns−1] = 1, so that
+/// a complete frame's coupling block is W_i = N_i X.
+fn monomial_matrix(shape: &[Vector3<f64>]) -> DMatrix<f64> {
+    let mono = monomials();
+    let ns = 3 * shape.len() + 1;
+    let mut x = DMatrix::zeros(NC, ns);
+    for (j, p) in shape.iter().enumerate() {
+        for (mu, e) in mono.iter().enumerate() {
+            let v = p.x.powi(e[0] as i32) * p.y.powi(e[1] as i32) * p.z.powi(e[2] as i32);
+            for c in 0..3 {
+                x[(3 * mu + c, 3 * j + c)] = v;
+            }
+        }
+    }
+    x[(NC - 1, ns - 1)] = 1.0;
+    x
+}
+
+/// The frame Jacobian of a sample is affine in φ: J = Σ_m φ_m A_m; returns
+/// the stacked A (30×24).
+fn frame_jacobian_factors(
+    st: &State,
+    f: usize,
+    d: &SMatrix<f64, 3, 9>,
+    volume: bool,
+) -> SMatrix<f64, 30, NF> {
+    let sig = st.sigma;
+    let mut a = SMatrix::<f64, 30, NF>::zeros();
+    for e in 0..3 {
+        a[(e, 3 + e)] = 1.0;
+    }
+    for c in 0..9 {
+        let col: Vector3<f64> = d.column(c).into();
+        let sk = skew(&col) * (-sig);
+        a.fixed_view_mut::<3, 3>(3 * (c + 1), 0).copy_from(&sk);
+    }
+    for (k, &(row, col)) in COEFFICIENT_POSITIONS.iter().enumerate() {
+        a[(3 * (col + 1) + row, 6 + k)] = sig;
+    }
+    if volume {
+        let c = &st.coef[f];
+        let g33 = c[GAMMA_33];
+        // Γ33 multiplies z = φ_3, row 2.
+        a[(3 * 3 + 2, 6)] -= sig * g33 / c[0];
+        a[(3 * 3 + 2, 6 + 3)] -= sig * g33 / c[3];
+        a[(3 * 3 + 2, 6 + GAMMA_33)] = 0.0;
+    }
+    a
+}
+
+/// Complete frame, structured: H_i = Aᵀ(Q⊗I₃)A with Q = Σ_j φ_jφ_jᵀ, the
+/// gradient and σ column from per-sample sums of φ⊗r and φ⊗u, and the
+/// coupling factor N_i (24×NC) with W_i = N_i X. Shape-side sums go to `out`.
+#[allow(clippy::too_many_arguments)]
+fn fast_frame(
+    pb: &Problem,
+    st: &State,
+    f: usize,
+    d: &SMatrix<f64, 3, 9>,
+    qk: &SMatrix<f64, 30, 30>,
+    mono: &[[usize; 4]; 10],
+    out: &mut GroupSum,
+) -> (Mf, Vf, SMatrix<f64, NF, NC>) {
+    let sig = st.sigma;
+    let ns = pb.ns;
+    let a = frame_jacobian_factors(st, f, d, pb.set.volume);
+    let rt = st.rot[f].transpose();
+    let mut gr = SVector::<f64, 30>::zeros();
+    let mut gu = SVector::<f64, 30>::zeros();
+    for k in pb.s.range(f) {
+        let j = pb.s.marker[k] as usize;
+        let p = st.shape[j];
+        let b = basis(&p);
+        let u = d * SVector::<f64, 9>::from(b);
+        let r = u * sig + rt * (st.trans[f] - pb.s.w[k]);
+        for e in 0..3 {
+            gr[e] += r[e];
+            gu[e] += u[e];
+        }
+        for (m, bm) in b.iter().enumerate() {
+            for e in 0..3 {
+                gr[3 * (m + 1) + e] += bm * r[e];
+                gu[3 * (m + 1) + e] += bm * u[e];
+            }
+        }
+        let js = (d * dbasis(&p)) * sig;
+        let jst = js.transpose();
+        out.hss[j] += jst * js;
+        out.hsu[j] += jst * u;
+        out.huu += u.norm_squared();
+        let gsj = jst * r;
+        for c in 0..3 {
+            out.gs[3 * j + c] += gsj[c];
+        }
+        out.gs[ns - 1] += u.dot(&r);
+        out.cost += 0.5 * r.norm_squared();
+    }
+    let at = a.transpose();
+    let h = at * (qk * a);
+    let gv = at * gr;
+    let wsig = at * gu;
+    // Shape Jacobian σ D K(ŝ) = Σ_n ψ_n B_n.
+    let k0 = dbasis(&Vector3::zeros());
+    let mut bn = [Matrix3::zeros(); 4];
+    bn[0] = (d * k0) * sig;
+    for c in 0..3 {
+        let mut e = Vector3::zeros();
+        e[c] = 1.0;
+        bn[c + 1] = (d * (dbasis(&e) - k0)) * sig;
+    }
+    let mut n = SMatrix::<f64, NF, NC>::zeros();
+    for m in 0..10 {
+        let am = a.fixed_view::<3, NF>(3 * m, 0).transpose();
+        for (q, b) in bn.iter().enumerate() {
+            let mu = mono[m][q];
+            let mut blk = n.fixed_view_mut::<NF, 3>(0, 3 * mu);
+            blk += am * b;
+        }
+    }
+    n.set_column(NC - 1, &wsig);
+    (h, gv, n)
+}
+
 /// What each frame contributes, kept between the Schur pass and the
 /// back-substitution.
 struct FrameSys {
     chol: SMatrix<f64, NF, NF>,
     g: Vf,
     active: [bool; NF],
+    /// λ·diag added to the frame block.
+    damp: Vf,
+    /// Coupling factor of a complete frame (W_i = N X); None: recompute.
+    n: Option<Box<SMatrix<f64, NF, NC>>>,
 }
 
 /// Shape-side sums of one group.
@@ -222,6 +382,9 @@ struct GroupSum {
     bounds_active: usize,
     frames: Vec<Option<FrameSys>>,
     gproj: f64,
+    /// Σ NᵀH⁻¹N and Σ NᵀH⁻¹g over complete frames.
+    t: SMatrix<f64, NC, NC>,
+    v: SVector<f64, NC>,
 }
 
 impl<'a> Problem<'a> {
@@ -253,9 +416,6 @@ impl<'a> Problem<'a> {
                         let j = self.s.marker[k] as usize;
                         c += (st.predict(f, j) - self.s.w[k]).norm_squared();
                     }
-                    for (r, _) in prior(&st.coef[f], self.set.volume) {
-                        c += r * r;
-                    }
                 }
                 c
             })
@@ -277,20 +437,53 @@ impl<'a> Problem<'a> {
             bounds_active: 0,
             frames: Vec::with_capacity(g.len()),
             gproj: 0.0,
+            t: SMatrix::zeros(),
+            v: SVector::zeros(),
         };
+        let mono = mono_table();
+        let mut q = SMatrix::<f64, 10, 10>::zeros();
+        for p in &st.shape {
+            let b = basis(p);
+            let phi = SVector::<f64, 10>::from_fn(|m, _| if m == 0 { 1.0 } else { b[m - 1] });
+            q += phi * phi.transpose();
+        }
+        let mut qk = SMatrix::<f64, 30, 30>::zeros();
+        for m in 0..10 {
+            for n in 0..10 {
+                for e in 0..3 {
+                    qk[(3 * m + e, 3 * n + e)] = q[(m, n)];
+                }
+            }
+        }
         let frames = &self.frames[g];
         let mut yc = DMatrix::<f64>::zeros(NF * BATCH, ns);
         let mut zc = DVector::<f64>::zeros(NF * BATCH);
-        for batch in frames.chunks(BATCH) {
-            yc.fill(0.0);
-            zc.fill(0.0);
-            for (m, &f) in batch.iter().enumerate() {
+        // Incomplete frames are batched BATCH at a time into one GEMM.
+        let mut slot = 0usize;
+        let flush =
+            |yc: &mut DMatrix<f64>, zc: &mut DVector<f64>, slot: usize, out: &mut GroupSum| {
+                let rows = NF * slot;
+                let yb = yc.rows(0, rows);
+                let ybt = yb.transpose();
+                out.s.gemm(-1.0, &ybt, &yb, 1.0);
+                out.rhs.gemv(1.0, &ybt, &zc.rows(0, rows), 1.0);
+                yc.fill(0.0);
+                zc.fill(0.0);
+            };
+        {
+            for &f in frames.iter() {
                 let d = deformation_matrix(&st.coef[f]);
-                let mut h = Mf::zeros();
-                let mut gv = Vf::zeros();
-                let row0 = NF * m;
+                let row0 = NF * slot;
+                let complete = !self.set.dense_schur && self.s.range(f).len() == np;
+                let (mut h, mut gv, mut nfac) = if complete {
+                    let (h, gv, n) = fast_frame(self, st, f, &d, &qk, &mono, &mut out);
+                    (h, gv, Some(Box::new(n)))
+                } else {
+                    (Mf::zeros(), Vf::zeros(), None)
+                };
                 let mut wsig = Vf::zeros();
-                for k in self.s.range(f) {
+                let samples = if complete { 0..0 } else { self.s.range(f) };
+                for k in samples {
                     let j = self.s.marker[k] as usize;
                     let l = linearise(st, f, &d, &self.s.w[k], j, self.set.volume);
                     let jft = l.jf.transpose();
@@ -311,18 +504,9 @@ impl<'a> Problem<'a> {
                     out.gs[ns - 1] += l.ju.dot(&l.r);
                     out.cost += 0.5 * l.r.norm_squared();
                 }
-                {
+                if !complete {
                     let mut col = yc.fixed_view_mut::<NF, 1>(row0, ns - 1);
                     col += wsig;
-                }
-                for (r, jac) in prior(&st.coef[f], self.set.volume) {
-                    for &(a, da) in &jac {
-                        gv[a] += da * r;
-                        for &(b, db) in &jac {
-                            h[(a, b)] += da * db;
-                        }
-                    }
-                    out.cost += 0.5 * r * r;
                 }
                 // Active set: fixed slots and coefficients held at a bound.
                 let mut active = [true; NF];
@@ -355,11 +539,12 @@ impl<'a> Problem<'a> {
                         out.bounds_active += 1;
                     }
                 }
+                let mut damp = Vf::zeros();
                 for a in 0..NF {
                     if active[a] {
                         out.gproj = out.gproj.max(gv[a].abs());
-                        let dd = h[(a, a)].max(DAMP_FLOOR);
-                        h[(a, a)] += lambda * dd;
+                        damp[a] = lambda * h[(a, a)].max(DAMP_FLOOR);
+                        h[(a, a)] += damp[a];
                     } else {
                         for b in 0..NF {
                             h[(a, b)] = 0.0;
@@ -367,28 +552,47 @@ impl<'a> Problem<'a> {
                         }
                         h[(a, a)] = 1.0;
                         gv[a] = 0.0;
-                        yc.view_mut((row0 + a, 0), (1, ns)).fill(0.0);
+                        if let Some(n) = nfac.as_mut() {
+                            n.row_mut(a).fill(0.0);
+                        } else {
+                            yc.view_mut((row0 + a, 0), (1, ns)).fill(0.0);
+                        }
                     }
                 }
                 let chol = nalgebra::Cholesky::new(h)?;
                 let l = chol.l();
-                let mut yv = yc.view_mut((row0, 0), (NF, ns));
-                if !l.solve_lower_triangular_mut(&mut yv) {
-                    return None;
-                }
                 let z = l.solve_lower_triangular(&gv)?;
-                zc.fixed_rows_mut::<NF>(row0).copy_from(&z);
+                if let Some(n) = nfac.as_ref() {
+                    let y = l.solve_lower_triangular(n.as_ref())?;
+                    let yt = y.transpose();
+                    out.t += yt * y;
+                    out.v += yt * z;
+                } else {
+                    let mut yv = yc.view_mut((row0, 0), (NF, ns));
+                    if !l.solve_lower_triangular_mut(&mut yv) {
+                        return None;
+                    }
+                    zc.fixed_rows_mut::<NF>(row0).copy_from(&z);
+                }
+                let slow = nfac.is_none();
                 out.frames.push(Some(FrameSys {
                     chol: l,
                     g: gv,
                     active,
+                    damp,
+                    n: nfac,
                 }));
+                if slow {
+                    slot += 1;
+                    if slot == BATCH {
+                        flush(&mut yc, &mut zc, slot, &mut out);
+                        slot = 0;
+                    }
+                }
             }
-            let rows = NF * batch.len();
-            let yb = yc.rows(0, rows);
-            let ybt = yb.transpose();
-            out.s.gemm(-1.0, &ybt, &yb, 1.0);
-            out.rhs.gemv(1.0, &ybt, &zc.rows(0, rows), 1.0);
+            if slot > 0 {
+                flush(&mut yc, &mut zc, slot, &mut out);
+            }
         }
         Some(out)
     }
@@ -433,6 +637,7 @@ impl<'a> Problem<'a> {
     /// One damped step: (frame steps, shape step, gᵀδ, |Jδ|², summary bits).
     #[allow(clippy::type_complexity)]
     fn step(&self, st: &State, lambda: f64) -> Option<Step> {
+        let t0 = std::time::Instant::now();
         let parts: Vec<Option<GroupSum>> = self
             .groups
             .par_iter()
@@ -454,10 +659,23 @@ impl<'a> Problem<'a> {
             tot.bounds_active += p.bounds_active;
             tot.frames.extend(p.frames);
             tot.gproj = tot.gproj.max(p.gproj);
+            tot.t += p.t;
+            tot.v += p.v;
         }
         let ns = self.ns;
+        let t1 = t0.elapsed();
         // S = H_ss(damped) − Σ YᵀY; rhs = −g_s + Σ Yᵀz
         let mut s = tot.s;
+        let xm = monomial_matrix(&st.shape);
+        let tx = DMatrix::from_fn(NC, NC, |a, b| tot.t[(a, b)]) * &xm;
+        s.gemm(-1.0, &xm.transpose(), &tx, 1.0);
+        let mut rhs_fast = DVector::zeros(ns);
+        rhs_fast.gemv(
+            1.0,
+            &xm.transpose(),
+            &DVector::from_column_slice(tot.v.as_slice()),
+            0.0,
+        );
         for (j, b) in tot.hss.iter().enumerate() {
             for u in 0..3 {
                 for v in 0..3 {
@@ -472,7 +690,7 @@ impl<'a> Problem<'a> {
             let dd = diag_shape(&tot.hss, tot.huu, a).max(DAMP_FLOOR);
             s[(a, a)] += lambda * dd;
         }
-        let rhs = &tot.rhs - &tot.gs;
+        let rhs = &tot.rhs + &rhs_fast - &tot.gs;
         let (ca, cc) = self.constraints(st);
         let chol = nalgebra::Cholesky::new(s)?;
         let y = chol.solve(&rhs);
@@ -487,7 +705,11 @@ impl<'a> Problem<'a> {
             None => tot.gs.clone(),
         };
         let gproj = tot.gproj.max(gsp.amax());
-        // Back-substitution: δ_i = −L_iᵀ⁻¹ L_i⁻¹ (g_i + W_i δs).
+        // Back-substitution: δ_i = −L_iᵀ⁻¹ L_i⁻¹ (g_i + W_i δs), with
+        // W_i δs = N_i (X δs) for complete frames.
+        let t2 = t0.elapsed();
+        let xds = &xm * &ds;
+        let xds = SVector::<f64, NC>::from_column_slice(xds.as_slice());
         let per: Vec<(Vec<Vf>, f64, f64)> = self
             .groups
             .par_iter()
@@ -496,23 +718,21 @@ impl<'a> Problem<'a> {
                 let first = self.groups[..gi].iter().map(|r| r.len()).sum::<usize>();
                 let mut steps = Vec::with_capacity(g.len());
                 let mut gd = 0.0;
-                let mut jd2 = 0.0;
+                let mut dd = 0.0;
                 for (q, &f) in self.frames[g.clone()].iter().enumerate() {
                     let sys = tot.frames[first + q].as_ref().unwrap();
-                    let d = deformation_matrix(&st.coef[f]);
                     let mut wd = Vf::zeros();
-                    let lins: Vec<(Lin, usize)> = self
-                        .s
-                        .range(f)
-                        .map(|k| {
+                    if let Some(n) = sys.n.as_ref() {
+                        wd = n.as_ref() * xds;
+                    } else {
+                        let d = deformation_matrix(&st.coef[f]);
+                        for k in self.s.range(f) {
                             let j = self.s.marker[k] as usize;
-                            (linearise(st, f, &d, &self.s.w[k], j, self.set.volume), j)
-                        })
-                        .collect();
-                    for (l, j) in &lins {
-                        let dsj = Vector3::new(ds[3 * j], ds[3 * j + 1], ds[3 * j + 2]);
-                        let v = l.js * dsj + l.ju * ds[ns - 1];
-                        wd += l.jf.transpose() * v;
+                            let l = linearise(st, f, &d, &self.s.w[k], j, self.set.volume);
+                            let dsj = Vector3::new(ds[3 * j], ds[3 * j + 1], ds[3 * j + 2]);
+                            let v = l.js * dsj + l.ju * ds[ns - 1];
+                            wd += l.jf.transpose() * v;
+                        }
                     }
                     for a in 0..NF {
                         if !sys.active[a] {
@@ -531,32 +751,36 @@ impl<'a> Problem<'a> {
                         }
                     }
                     gd += sys.g.dot(&dx);
-                    for (l, j) in &lins {
-                        let dsj = Vector3::new(ds[3 * j], ds[3 * j + 1], ds[3 * j + 2]);
-                        let v = l.jf * dx + l.js * dsj + l.ju * ds[ns - 1];
-                        jd2 += v.norm_squared();
-                    }
-                    for (_, jac) in prior(&st.coef[f], self.set.volume) {
-                        let v: f64 = jac.iter().map(|&(a, da)| da * dx[a]).sum();
-                        jd2 += v * v;
-                    }
+                    dd += dx.component_mul(&sys.damp).dot(&dx);
                     steps.push(dx);
                 }
-                (steps, gd, jd2)
+                (steps, gd, dd)
             })
             .collect();
         let mut frame_steps = Vec::with_capacity(self.frames.len());
         let mut gd = tot.gs.dot(&ds);
-        let mut jd2 = 0.0;
-        for (st_, g_, j_) in per {
+        let mut dd = 0.0;
+        for a in 0..ns {
+            dd += lambda * diag_shape(&tot.hss, tot.huu, a).max(DAMP_FLOOR) * ds[a] * ds[a];
+        }
+        for (st_, g_, d_) in per {
             frame_steps.extend(st_);
             gd += g_;
-            jd2 += j_;
+            dd += d_;
         }
+        // (H + λD)δ = −g − Aᵀμ with Aδ_s = c gives the model decrease
+        // −gᵀδ − ½δᵀHδ = −½gᵀδ + ½λδᵀDδ + ½μᵀc.
+        if std::env::var_os("QUADRIG_FIT_TIMING").is_some() {
+            eprintln!(
+                "step: groups {t1:?} reduced {t2:?} total {:?}",
+                t0.elapsed()
+            );
+        }
+        let predicted = -0.5 * gd + 0.5 * dd + 0.5 * mu.dot(&cc);
         Some(Step {
             frame_steps,
             ds,
-            predicted: -(gd + 0.5 * jd2),
+            predicted,
             bounds_active: tot.bounds_active,
             gproj,
         })
@@ -616,6 +840,63 @@ fn state_norm(st: &State, frames: &[usize]) -> f64 {
     }
     n2 += st.shape.iter().map(|p| p.norm_squared()).sum::<f64>();
     n2.sqrt()
+}
+
+/// Move the state along the exact per-axis scaling gauge (module docs) to
+/// Σ_i ln Γkk,i = 0, then renormalise the RMS radius. Returns false (and
+/// leaves the state alone) if the result would leave the bounds.
+pub fn gauge_centre(st: &mut State, frames: &[usize], bound: f64, volume: bool) -> bool {
+    if frames.is_empty() {
+        return false;
+    }
+    let n = frames.len() as f64;
+    let mut a = [0.0f64; 3];
+    for (q, k) in [0usize, 3, GAMMA_33].iter().enumerate() {
+        a[q] = (frames.iter().map(|&f| st.coef[f][*k].ln()).sum::<f64>() / n).exp();
+    }
+    if a.iter().all(|v| (v - 1.0).abs() < 1e-15) {
+        return false;
+    }
+    let mut out = st.clone();
+    for p in out.shape.iter_mut() {
+        for d in 0..3 {
+            p[d] *= a[d];
+        }
+    }
+    let n2 = out.shape.len() as f64;
+    let rho = (out.shape.iter().map(|p| p.norm_squared()).sum::<f64>() / n2).sqrt();
+    for p in out.shape.iter_mut() {
+        *p /= rho;
+    }
+    out.sigma *= rho;
+    let div = [
+        a[0],
+        a[1],
+        a[2],
+        a[0] * a[0] / rho,
+        a[1] * a[1] / rho,
+        a[2] * a[2] / rho,
+        a[0] * a[1] / rho,
+        a[1] * a[2] / rho,
+        a[2] * a[0] / rho,
+    ];
+    for &f in frames {
+        let c = &mut out.coef[f];
+        for k in 0..18 {
+            c[k] /= div[COEFFICIENT_POSITIONS[k].1];
+        }
+        if volume {
+            c[GAMMA_33] = 1.0 / (c[0] * c[3]);
+        }
+        for (k, v) in c.iter().enumerate() {
+            let (lo, hi) = bounds(k, bound);
+            if *v < lo || *v > hi {
+                return false;
+            }
+        }
+    }
+    *st = out;
+    true
 }
 
 /// Initialise the coefficients of every solvable frame by linear least
@@ -718,7 +999,11 @@ pub fn solve(
         if accepted {
             let old = cost;
             *st = trial;
-            cost = new_cost;
+            if gauge_centre(st, &pb.frames, set.bound, set.volume) {
+                cost = pb.cost(st);
+            } else {
+                cost = new_cost;
+            }
             lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
             lambda = lambda.max(1e-15);
             nu = 2.0;

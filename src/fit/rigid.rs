@@ -25,7 +25,7 @@ pub fn fit_rigid(s: &Samples) -> State {
     } else {
         kabsch_init(s)
     };
-    procrustes_refine(s, &mut st, 200, 1e-14);
+    procrustes_refine(s, &mut st, 30, 1e-12);
     st.normalise_rigid();
     st
 }
@@ -44,13 +44,25 @@ fn svd_factorization(s: &Samples) -> Option<State> {
             }
         }
     }
-    let svd = w.svd(true, true);
-    let (u, vt) = (svd.u?, svd.v_t?);
-    // nalgebra sorts singular values in decreasing order.
-    let sv = &svd.singular_values;
-    if sv.len() < 3 || sv[2] <= 1e-12 * sv[0] {
+    // Rank-3 truncated SVD (eqs. 3–5) through the P×P Gram matrix W̃ᵀW̃ =
+    // V Σ² Vᵀ (much cheaper than an SVD of the 3F×P matrix): V₃, Σ₃ from its
+    // top eigenpairs, U₃Σ₃ = W̃V₃.
+    let gram = w.transpose() * &w;
+    let eig = gram.symmetric_eigen();
+    let mut order: Vec<usize> = (0..np).collect();
+    order.sort_by(|&a, &b| {
+        eig.eigenvalues[b]
+            .partial_cmp(&eig.eigenvalues[a])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let ev = |k: usize| eig.eigenvalues[order[k]].max(0.0);
+    if np < 3 || ev(2) <= 1e-24 * ev(0) || ev(0) <= 0.0 {
         return None;
     }
+    let sv = [ev(0).sqrt(), ev(1).sqrt(), ev(2).sqrt()];
+    let vt = DMatrix::from_fn(3, np, |k, j| eig.eigenvectors[(j, order[k])]);
+    let wv = &w * vt.transpose();
+    let u = DMatrix::from_fn(3 * nv, 3, |r, k| wv[(r, k)] / sv[k]);
     let sq = Vector3::new(sv[0].sqrt(), sv[1].sqrt(), sv[2].sqrt());
     let mhat =
         |row: usize| -> Matrix3<f64> { Matrix3::from_fn(|a, b| u[(3 * row + a, b)] * sq[b]) };

@@ -8,7 +8,7 @@
 //! 3. motion step (eq. 14): the 12-vector m_i (eq. 15) by weighted least
 //!    squares with S_j (eq. 16); the 3×3 block is projected to the nearest
 //!    rotation and t_i re-solved for that rotation, so the motion stays rigid;
-//! 4. repeat until ‖E‖_F changes by less than 1e-8 relative (at most 100
+//! 4. repeat until ‖E‖_F changes by less than 1e-6 relative (at most 30
 //!    iterations). Only visible samples of solvable frames take part.
 //!
 //! The weights live in capture (world) axes as in the paper.
@@ -17,12 +17,18 @@ use crate::fit::data::{Samples, State};
 use crate::fit::linalg::nearest_rotation;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
+/// The alternation re-weights as it goes and need not settle quickly on
+/// deforming data (‖E‖ keeps creeping up by ~1e-5 per iteration on the cube);
+/// it stops at a relative change of 1e-6 or after 30 iterations.
+const MAX_ITERATIONS: usize = 30;
+const TOLERANCE: f64 = 1e-6;
+
 pub fn fit_weighted(s: &Samples, rigid: &State) -> State {
     let mut st = rigid.clone();
     let np = s.markers;
     let mut last = f64::INFINITY;
     let mut weights = vec![Matrix3::identity(); np];
-    for _ in 0..100 {
+    for _it in 0..MAX_ITERATIONS {
         // 1. residuals and weights (eqs. 11–12)
         let mut mean = vec![Vector3::zeros(); np];
         let mut cnt = vec![0usize; np];
@@ -37,7 +43,7 @@ pub fn fit_weighted(s: &Samples, rigid: &State) -> State {
             }
         }
         let enorm = enorm.sqrt();
-        if (last.is_finite() && (last - enorm).abs() <= 1e-8 * last) || enorm < 1e-14 {
+        if (last.is_finite() && (last - enorm).abs() <= TOLERANCE * last) || enorm < 1e-14 {
             break;
         }
         last = enorm;

@@ -173,9 +173,14 @@ impl PySegmentFit {
             .motion
             .rotations
             .iter()
-            .map(|m| (0..3).map(|a| (0..3).map(|b| m[(a, b)]).collect()).collect())
+            .map(|m| {
+                (0..3)
+                    .map(|a| (0..3).map(|b| m[(a, b)]).collect())
+                    .collect()
+            })
             .collect();
-        let vec3 = |v: &[Vector3<f64>]| -> Vec<[f64; 3]> { v.iter().map(|x| [x.x, x.y, x.z]).collect() };
+        let vec3 =
+            |v: &[Vector3<f64>]| -> Vec<[f64; 3]> { v.iter().map(|x| [x.x, x.y, x.z]).collect() };
         d.set_item("model", model_name(f.model))?;
         d.set_item("frame", frame_name(f.options.frame))?;
         d.set_item("volume", f.options.volume)?;
@@ -187,7 +192,10 @@ impl PySegmentFit {
         d.set_item("scale", f.scale)?;
         d.set_item(
             "coefficients",
-            f.coefficients.iter().map(|c| c.to_vec()).collect::<Vec<_>>(),
+            f.coefficients
+                .iter()
+                .map(|c| c.to_vec())
+                .collect::<Vec<_>>(),
         )?;
         d.set_item("coefficient_names", COEFFICIENT_NAMES.to_vec())?;
         d.set_item("error_percent", f.error_percent)?;
@@ -262,7 +270,9 @@ fn synthetic_cube<'py>(
         )));
     }
     if !(noise.is_finite() && noise >= 0.0) {
-        return Err(PyValueError::new_err(format!("noise must be >= 0, got {noise}")));
+        return Err(PyValueError::new_err(format!(
+            "noise must be >= 0, got {noise}"
+        )));
     }
     if !(0.0..1.0).contains(&missing) {
         return Err(PyValueError::new_err(format!(
