@@ -250,20 +250,12 @@ pub fn fit_segment_with(
 ) -> Result<SegmentFit> {
     check_options(options)?;
     let s = data::Samples::new(positions)?;
-    let t0 = std::time::Instant::now();
     let mut st = rigid::fit_rigid(&s);
-    let dbg = std::env::var_os("QUADRIG_FIT_TIMING").is_some();
-    if dbg {
-        eprintln!("rigid {:?}", t0.elapsed());
-    }
     frame::orient(&s, &mut st, options.frame);
     let mut lm = None;
     if options.model != Model::Rigid {
         st = weighted::fit_weighted(&s, &st);
         frame::orient(&s, &mut st, options.frame);
-        if dbg {
-            eprintln!("weighted {:?}", t0.elapsed());
-        }
     }
     if options.model == Model::Quadratic {
         let set = quadratic::LmSettings {
@@ -283,13 +275,7 @@ pub fn fit_segment_with(
         quadratic::init_coefficients(&s, &mut st, &set);
         let frames: Vec<usize> = s.valid_frames().collect();
         quadratic::gauge_centre(&mut st, &frames, options.bound, options.volume);
-        if dbg {
-            eprintln!("init {:?}", t0.elapsed());
-        }
         let res = quadratic::solve(&s, &mut st, &set, progress)?;
-        if dbg {
-            eprintln!("lm {:?}", t0.elapsed());
-        }
         // The RMS constraint holds at convergence; remove any residual
         // deviation exactly (pure rescaling) and stay feasible.
         st.rescale_exact();

@@ -1,0 +1,104 @@
+"""quadrig.fit_segment and quadrig.synthetic_cube from Python."""
+
+import json
+
+import numpy as np
+import pytest
+
+import quadrig
+
+
+@pytest.fixture(scope="module")
+def cube():
+    return quadrig.synthetic_cube(frames=60, deformation=0.2, seed=3)
+
+
+def test_synthetic_cube_arrays(cube):
+    assert cube["positions"].shape == (60, 156, 3)
+    assert cube["clean"].shape == (60, 156, 3)
+    assert cube["rotations"].shape == (60, 3, 3)
+    assert cube["translations"].shape == (60, 3)
+    assert cube["coefficients"].shape == (60, 18)
+    assert cube["rest_shape"].shape == (156, 3)
+    np.testing.assert_allclose(cube["rotations"][0], np.eye(3), atol=1e-12)
+    c = cube["coefficients"]
+    np.testing.assert_allclose(c[:, 0] * c[:, 3] * c[:, 5], 1.0, atol=1e-12)
+    again = quadrig.synthetic_cube(frames=60, deformation=0.2, seed=3)
+    np.testing.assert_array_equal(again["positions"], cube["positions"])
+    holes = quadrig.synthetic_cube(frames=50, missing=0.2, gap=10, seed=1)
+    assert np.isnan(holes["positions"]).any() and not np.isnan(holes["clean"]).any()
+
+
+def test_fit_models(cube):
+    errors = {}
+    for model in ("rigid", "weighted", "quadratic"):
+        fit = quadrig.fit_segment(cube["positions"], model=model, frame="first")
+        assert fit.model == model
+        assert fit.rotations.shape == (60, 3, 3)
+        assert fit.translations.shape == (60, 3)
+        assert fit.rest_shape.shape == (156, 3)
+        assert fit.coefficients.shape == (60, 18)
+        assert fit.reconstruction.shape == (60, 156, 3)
+        assert fit.coefficient_names == list(quadrig.COEFFICIENT_NAMES)
+        assert fit.unsolved_frames == []
+        errors[model] = fit.error_percent
+    assert errors["quadratic"] < 1.0 < errors["rigid"]
+    assert errors["quadratic"] < errors["weighted"]
+
+
+def test_reconstruction_follows_convention(cube):
+    fit = quadrig.fit_segment(cube["positions"], frame="first")
+    assert fit.converged and fit.iterations > 0
+    assert {"iteration", "cost", "step_norm", "damping", "bounds_active", "accepted"} <= set(
+        fit.summary[0]
+    )
+    s = fit.rest_shape / fit.scale
+    x, y, z = s.T
+    basis = np.stack([x, y, z, x * x, y * y, z * z, x * y, y * z, z * x], axis=1)
+    rows = [0, 0, 0, 1, 1, 2, 0, 0, 1, 1, 2, 2, 0, 0, 1, 1, 2, 2]
+    cols = [0, 1, 2, 1, 2, 2, 4, 5, 3, 5, 3, 4, 6, 8, 6, 7, 7, 8]
+    i = 7
+    m = np.zeros((3, 9))
+    m[rows, cols] = fit.coefficients[i]
+    w = (fit.rotations[i] @ (fit.scale * m @ basis.T)).T + fit.translations[i]
+    np.testing.assert_allclose(w, fit.reconstruction[i], atol=1e-10)
+    np.testing.assert_allclose(w, cube["positions"][i], atol=1e-6)
+
+
+def test_to_dict_is_json(cube):
+    fit = quadrig.fit_segment(cube["positions"], model="rigid")
+    d = fit.to_dict()
+    text = json.dumps(d)
+    assert "coefficients" in json.loads(text)
+    assert d["model"] == "rigid"
+
+
+def test_options_and_missing_data():
+    c = quadrig.synthetic_cube(frames=40, deformation=0.3, missing=0.1, gap=5, seed=2)
+    fit = quadrig.fit_segment(
+        c["positions"], frame="optimal", volume=False, bound=0.4, max_iterations=20
+    )
+    assert np.abs(fit.coefficients[:, [1, 2, 4] + list(range(6, 18))]).max() <= 0.4
+    assert not np.isnan(fit.reconstruction).any()
+
+
+def test_bad_input():
+    good = quadrig.synthetic_cube(frames=5, seed=0)["positions"]
+    with pytest.raises(TypeError, match="dtype"):
+        quadrig.fit_segment(good.astype(np.float32))
+    with pytest.raises(TypeError):
+        quadrig.fit_segment([[1.0, 2.0, 3.0]])
+    with pytest.raises(ValueError, match="shape"):
+        quadrig.fit_segment(np.zeros((5, 4, 2)))
+    with pytest.raises(ValueError, match="at least 3 markers"):
+        quadrig.fit_segment(good[:, :2])
+    with pytest.raises(ValueError, match="empty"):
+        quadrig.fit_segment(np.full((4, 5, 3), np.nan))
+    with pytest.raises(ValueError, match="model"):
+        quadrig.fit_segment(good, model="cubic")
+    with pytest.raises(ValueError, match="frame"):
+        quadrig.fit_segment(good, frame="last")
+    with pytest.raises(ValueError, match="bound"):
+        quadrig.fit_segment(good, bound=-1.0)
+    with pytest.raises(ValueError, match="deformation"):
+        quadrig.synthetic_cube(deformation=2.0)
