@@ -183,7 +183,7 @@ impl State {
     pub fn rescale_exact(&mut self) {
         let n = self.shape.len() as f64;
         let rho = (self.shape.iter().map(|s| s.norm_squared()).sum::<f64>() / n).sqrt();
-        if !(rho > 0.0) || rho == 1.0 {
+        if rho.is_nan() || rho <= 0.0 || rho == 1.0 {
             return;
         }
         for s in self.shape.iter_mut() {

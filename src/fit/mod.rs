@@ -32,12 +32,26 @@
 //! `coefficients[i]` holds the 18 entries in the order of `COEFFICIENT_NAMES`
 //! (Γ as values, so the rigid case is Γ = I, Ω = Λ = 0).
 
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod coeffs;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod data;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod frame;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod linalg;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod quadratic;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod rigid;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod weighted;
 
 use crate::error::{Error, Result};

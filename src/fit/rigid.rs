@@ -92,7 +92,7 @@ fn svd_factorization(s: &Samples) -> Option<State> {
     let qm = Matrix3::new(q[0], q[1], q[2], q[1], q[3], q[4], q[2], q[4], q[5]);
     let eig = qm.symmetric_eigen();
     let emax = eig.eigenvalues.max();
-    if !(emax > 0.0) {
+    if emax.is_nan() || emax <= 0.0 {
         return None;
     }
     let d = eig.eigenvalues.map(|e| e.max(1e-12 * emax).sqrt());

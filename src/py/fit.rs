@@ -264,7 +264,7 @@ fn synthetic_cube<'py>(
     if frames == 0 {
         return Err(PyValueError::new_err("frames must be at least 1"));
     }
-    if !(deformation.is_finite() && deformation >= 0.0 && deformation < 1.0) {
+    if !(0.0..1.0).contains(&deformation) {
         return Err(PyValueError::new_err(format!(
             "deformation must be in [0, 1), got {deformation}"
         )));

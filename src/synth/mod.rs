@@ -3,6 +3,8 @@
 //! Randomness comes from a small deterministic PRNG (SplitMix64), so the
 //! library needs no random-number dependency and a seed fixes everything.
 
+// Index loops mirror the construction.
+#[allow(clippy::needless_range_loop)]
 pub mod cube;
 
 /// SplitMix64 (Steele, Lea & Flood 2014): tiny, fast, good enough for test
