@@ -32,12 +32,26 @@
 //! `coefficients[i]` holds the 18 entries in the order of `COEFFICIENT_NAMES`
 //! (Γ as values, so the rigid case is Γ = I, Ω = Λ = 0).
 
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod coeffs;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod data;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod frame;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod linalg;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod quadratic;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod rigid;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod weighted;
 
 use crate::error::{Error, Result};
@@ -270,8 +284,11 @@ pub fn fit_segment_with(
             function_tolerance: options.tolerance,
             step_tolerance: options.tolerance,
             gradient_tolerance: options.tolerance,
+            dense_schur: false,
         };
         quadratic::init_coefficients(&s, &mut st, &set);
+        let frames: Vec<usize> = s.valid_frames().collect();
+        quadratic::gauge_centre(&mut st, &frames, options.bound, options.volume);
         let res = quadratic::solve(&s, &mut st, &set, progress)?;
         // The RMS constraint holds at convergence; remove any residual
         // deviation exactly (pure rescaling) and stay feasible.

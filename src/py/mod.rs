@@ -8,6 +8,7 @@ mod body;
 mod capture;
 mod convert;
 mod export;
+mod fit;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -16,5 +17,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     body::register(m)?;
     capture::register(m)?;
     export::register(m)?;
+    fit::register(m)?;
     Ok(())
 }

@@ -4,6 +4,8 @@
 //! library needs no random-number dependency and a seed fixes everything.
 
 pub mod chain;
+// Index loops mirror the construction.
+#[allow(clippy::needless_range_loop)]
 pub mod cube;
 pub mod rng;
 
