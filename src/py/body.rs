@@ -292,6 +292,17 @@ impl PyBody {
     /// JSON-serialisable report (`quadrig::report::body_report`): per
     /// segment error %, iterations, coefficient ranges; joints with
     /// residuals; tree; warnings.
+    /// Every segment's fit, by name, as `SegmentFit` objects (rotations,
+    /// translations, rest shape, coefficients, reconstruction, error).
+    #[getter]
+    fn segments<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (name, fit) in &self.inner.segments {
+            d.set_item(name, super::fit::PySegmentFit::wrap(fit.clone()))?;
+        }
+        Ok(d)
+    }
+
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let text = crate::report::body_report(&self.inner, self.units).to_string();
         py.import("json")?.call_method1("loads", (text,))

@@ -83,6 +83,13 @@ pub struct PySegmentFit {
     inner: SegmentFit,
 }
 
+impl PySegmentFit {
+    /// Wrap a core fit (used by `Body.segments`).
+    pub fn wrap(inner: SegmentFit) -> Self {
+        PySegmentFit { inner }
+    }
+}
+
 #[pymethods]
 impl PySegmentFit {
     /// (F, 3, 3) rotation of each frame (local → capture).

@@ -8,7 +8,7 @@ mod body;
 mod capture;
 mod convert;
 mod export;
-mod fit;
+pub(crate) mod fit;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
