@@ -127,7 +127,7 @@ fn missing_samples_and_gaps() {
     let q = fit(&c.positions, Model::Quadratic);
     let e = error_vs(&c.clean, &q);
     println!(
-        "20% missing + 30-frame gaps, d=0.3: rigid {:.4}% quadratic {:.4}% (visible) {e:.4}% (all samples vs truth)",
+        "20% missing + 30-frame gaps, d=0.3: rigid {:.4}% quadratic {:.2e}% (visible) {e:.2e}% (all samples vs truth)",
         r.error_percent, q.error_percent
     );
     assert!(e < 2.0, "{e}");

@@ -412,9 +412,12 @@ impl<'a> Problem<'a> {
             .map(|g| {
                 let mut c = 0.0;
                 for &f in &self.frames[g.clone()] {
+                    let m = deformation_matrix(&st.coef[f]) * st.sigma;
+                    let (r, t) = (st.rot[f], st.trans[f]);
                     for k in self.s.range(f) {
                         let j = self.s.marker[k] as usize;
-                        c += (st.predict(f, j) - self.s.w[k]).norm_squared();
+                        let b = SVector::<f64, 9>::from(basis(&st.shape[j]));
+                        c += (r * (m * b) + t - self.s.w[k]).norm_squared();
                     }
                 }
                 c
@@ -427,7 +430,8 @@ impl<'a> Problem<'a> {
     fn group_pass(&self, st: &State, lambda: f64, g: std::ops::Range<usize>) -> Option<GroupSum> {
         let (np, ns) = (self.s.markers, self.ns);
         let mut out = GroupSum {
-            s: DMatrix::zeros(ns, ns),
+            // Allocated only when the group has incomplete frames.
+            s: DMatrix::zeros(0, 0),
             rhs: DVector::zeros(ns),
             hss: vec![Matrix3::zeros(); np],
             hsu: vec![Vector3::zeros(); np],
@@ -456,8 +460,11 @@ impl<'a> Problem<'a> {
             }
         }
         let frames = &self.frames[g];
-        let mut yc = DMatrix::<f64>::zeros(NF * BATCH, ns);
-        let mut zc = DVector::<f64>::zeros(NF * BATCH);
+        let incomplete =
+            self.set.dense_schur || frames.iter().any(|&f| self.s.range(f).len() != np);
+        let (yr, ycn) = if incomplete { (NF * BATCH, ns) } else { (0, 0) };
+        let mut yc = DMatrix::<f64>::zeros(yr, ycn);
+        let mut zc = DVector::<f64>::zeros(yr);
         // Incomplete frames are batched BATCH at a time into one GEMM.
         let mut slot = 0usize;
         let flush =
@@ -465,6 +472,9 @@ impl<'a> Problem<'a> {
                 let rows = NF * slot;
                 let yb = yc.rows(0, rows);
                 let ybt = yb.transpose();
+                if out.s.nrows() == 0 {
+                    out.s = DMatrix::zeros(ns, ns);
+                }
                 out.s.gemm(-1.0, &ybt, &yb, 1.0);
                 out.rhs.gemv(1.0, &ybt, &zc.rows(0, rows), 1.0);
                 yc.fill(0.0);
@@ -646,7 +656,13 @@ impl<'a> Problem<'a> {
         let mut tot = it.next()??;
         for p in it {
             let p = p?;
-            tot.s += &p.s;
+            if p.s.nrows() > 0 {
+                if tot.s.nrows() == 0 {
+                    tot.s = p.s;
+                } else {
+                    tot.s += &p.s;
+                }
+            }
             tot.rhs += &p.rhs;
             for j in 0..tot.hss.len() {
                 tot.hss[j] += p.hss[j];
@@ -663,7 +679,11 @@ impl<'a> Problem<'a> {
         }
         let ns = self.ns;
         // S = H_ss(damped) − Σ YᵀY; rhs = −g_s + Σ Yᵀz
-        let mut s = tot.s;
+        let mut s = if tot.s.nrows() == 0 {
+            DMatrix::zeros(ns, ns)
+        } else {
+            tot.s
+        };
         let xm = monomial_matrix(&st.shape);
         let tx = DMatrix::from_fn(NC, NC, |a, b| tot.t[(a, b)]) * &xm;
         s.gemm(-1.0, &xm.transpose(), &tx, 1.0);

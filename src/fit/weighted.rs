@@ -8,7 +8,7 @@
 //! 3. motion step (eq. 14): the 12-vector m_i (eq. 15) by weighted least
 //!    squares with S_j (eq. 16); the 3×3 block is projected to the nearest
 //!    rotation and t_i re-solved for that rotation, so the motion stays rigid;
-//! 4. repeat until ‖E‖_F changes by less than 1e-6 relative (at most 30
+//! 4. repeat until ‖E‖_F changes by less than 1e-6 relative (at most 20
 //!    iterations). Only visible samples of solvable frames take part.
 //!
 //! The weights live in capture (world) axes as in the paper.
@@ -19,8 +19,8 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// The alternation re-weights as it goes and need not settle quickly on
 /// deforming data (‖E‖ keeps creeping up by ~1e-5 per iteration on the cube);
-/// it stops at a relative change of 1e-6 or after 30 iterations.
-const MAX_ITERATIONS: usize = 30;
+/// it stops at a relative change of 1e-6 or after 20 iterations.
+const MAX_ITERATIONS: usize = 20;
 const TOLERANCE: f64 = 1e-6;
 
 pub fn fit_weighted(s: &Samples, rigid: &State) -> State {
