@@ -96,11 +96,14 @@ pub enum Model {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum LocalFrame {
-    /// Principal axes of the rest shape, sign-fixed (default).
+    /// Principal axes of the rest shape, sign-fixed (default); the quadratic
+    /// LM keeps the rest shape on its principal axes (see `frame`).
     Principal,
-    /// Axes of the shape as seen in its first valid frame.
+    /// Axes of the shape as seen in its first valid frame: R of the first
+    /// solvable frame is the identity.
     First,
-    /// Orientation of the local axes fitted too (3 shared parameters).
+    /// Orientation of the local axes fitted too (3 shared parameters),
+    /// started from `Principal`; a local optimum.
     Optimal,
 }
 
