@@ -44,13 +44,16 @@ def py_c3d(path: Path) -> None:
 def main() -> None:
     path = Path(sys.argv[1]) if len(sys.argv) > 1 else largest()
     print(f"{path.name}: {path.stat().st_size / 1e6:.2f} MB")
-    q = median_time(lambda: quadrig.read(path), 20)
-    print(f"quadrig.read  {q * 1e3:8.2f} ms")
+    q = median_time(lambda: quadrig.read(path).positions, 20)
+    print(f"quadrig.read  {q * 1e3:8.2f} ms  (including the numpy positions array)")
     if path.suffix.lower() == ".c3d":
         e = median_time(lambda: ezc3d.c3d(str(path)), 5)
         print(f"ezc3d.c3d     {e * 1e3:8.2f} ms  ({e / q:.0f}x quadrig)")
-        c = median_time(lambda: py_c3d(path), 3)
-        print(f"py-c3d        {c * 1e3:8.2f} ms  ({c / q:.0f}x quadrig)")
+        try:
+            c = median_time(lambda: py_c3d(path), 3)
+            print(f"py-c3d        {c * 1e3:8.2f} ms  ({c / q:.0f}x quadrig)")
+        except (AssertionError, ValueError) as e:
+            print(f"py-c3d        fails: {str(e).splitlines()[0]}")
 
 
 if __name__ == "__main__":
