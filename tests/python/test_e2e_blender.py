@@ -40,8 +40,9 @@ def error_percent(positions, recon):
 
 @pytest.fixture(scope="module")
 def leg():
-    c = quadrig.synthetic_chain(kind="leg", frames=120, soft_tissue_mm=12.0, noise=0.0, seed=5)
-    c["positions_m"] = c["positions"] * 1e-3  # Blender works in metres
+    c = quadrig.synthetic_chain(kind="leg", frames=120, soft_tissue_mm=12.0, noise=0.3, seed=5)
+    # Blender works in metres and keys in float32: the core gets exactly these.
+    c["positions_m"] = (c["positions"] * 1e-3).astype(np.float32).astype(np.float64)
     return c
 
 
@@ -84,9 +85,10 @@ def test_synthetic_leg_fit_reproduces_the_core(qr, scene, leg):
             evaluated[f] = _world_vertices(bpy, obj)[: len(idx)]
         # The Blender rig is the fit: to 1e-4 of the capture's size, every frame.
         assert np.abs(evaluated - recon).max() < 1e-4 * size
-        # ...and so it has the core's error, measured on the Blender meshes.
+        # ...and so it has the core's error, measured on the Blender meshes
+        # (Blender evaluates in float32: ~1e-7 relative, 1e-3 points is ample).
         assert error_percent(leg["positions_m"][:, idx], evaluated) == pytest.approx(
-            fit.error_percent, rel=1e-3)
+            fit.error_percent, rel=1e-3, abs=1e-3)
 
 
 def test_synthetic_leg_bones_sit_on_the_true_joints(qr, scene, leg):
