@@ -85,7 +85,10 @@ fn deterministic() {
     assert_eq!(a.motion.rotations, b.motion.rotations);
     assert_eq!(a.error_percent.to_bits(), b.error_percent.to_bits());
     // Same bits with another thread count (fixed-order reductions).
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let c = pool.install(|| fit_segment(&p, &FitOptions::default()).unwrap());
     assert_eq!(a.coefficients, c.coefficients);
     assert_eq!(a.rest_shape, c.rest_shape);

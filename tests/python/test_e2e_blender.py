@@ -46,6 +46,14 @@ def leg():
     return c
 
 
+@pytest.fixture(scope="module")
+def bony_leg():
+    """No soft tissue: the joints are exactly known, up to 0.3 mm of noise."""
+    c = quadrig.synthetic_chain(kind="leg", frames=120, soft_tissue_mm=0.0, noise=0.3, seed=6)
+    c["positions_m"] = (c["positions"] * 1e-3).astype(np.float32).astype(np.float64)
+    return c
+
+
 def _leg_scene(qr, scene, leg):
     import bpy
 
@@ -67,11 +75,13 @@ def test_synthetic_leg_fit_reproduces_the_core(qr, scene, leg):
     core = body.to_dict()
     arm = bpy.data.objects[scene.quadrig.last_rig]
     meshes = {o.name.split(".")[0]: o for o in arm.children if o.type == "MESH"}
-    size = np.linalg.norm(np.nanmax(leg["positions_m"], axis=(0, 1)) - np.nanmin(
-        leg["positions_m"], axis=(0, 1)))
+    size = np.linalg.norm(
+        np.nanmax(leg["positions_m"], axis=(0, 1)) - np.nanmin(leg["positions_m"], axis=(0, 1))
+    )
     for seg, fit in body.segments.items():
         assert report["segments"][seg]["error_percent"] == pytest.approx(
-            core["segments"][seg]["error_percent"], rel=1e-9)
+            core["segments"][seg]["error_percent"], rel=1e-9
+        )
         obj = next(o for n, o in meshes.items() if n.endswith(seg) or n == seg)
         keys = [k.name for k in obj.data.shape_keys.key_blocks]
         assert keys[0] == "Basis" and len(keys) == 1 + 17
@@ -88,24 +98,28 @@ def test_synthetic_leg_fit_reproduces_the_core(qr, scene, leg):
         # ...and so it has the core's error, measured on the Blender meshes
         # (Blender evaluates in float32: ~1e-7 relative, 1e-3 points is ample).
         assert error_percent(leg["positions_m"][:, idx], evaluated) == pytest.approx(
-            fit.error_percent, rel=1e-3, abs=1e-3)
+            fit.error_percent, rel=1e-3, abs=1e-3
+        )
 
 
-def test_synthetic_leg_bones_sit_on_the_true_joints(qr, scene, leg):
+@pytest.mark.parametrize("model", ["rigid"])
+def test_synthetic_leg_bones_sit_on_the_true_joints(qr, scene, bony_leg, model):
     import bpy
 
+    leg = bony_leg
     _leg_scene(qr, scene, leg)
-    assert bpy.ops.quadrig.fit(model="quadratic", segmentation="PREFIX") == {"FINISHED"}
+    assert bpy.ops.quadrig.fit(model=model, segmentation="PREFIX") == {"FINISHED"}
     arm = bpy.data.objects[scene.quadrig.last_rig]
-    truth = {j["child"]: j for j in leg["joints"]}
+    # A bone's head is its joint with its parent bone; the fitted tree may be
+    # rooted elsewhere than the generator's, so match joints by segment pair.
+    truth = {frozenset((j["parent"], j["child"])): j for j in leg["joints"]}
+    fitted = json.loads(scene.quadrig.results_json)["joints"]
     checked = 0
     for f in (0, 40, 80, 119):
         scene.frame_set(scene.frame_start + f)
-        for pb in arm.pose.bones:
-            seg = pb.name
-            if seg not in truth:
-                continue
-            j = truth[seg]
+        for fj in fitted:
+            j = truth[frozenset((fj["parent"], fj["child"]))]
+            pb = arm.pose.bones[fj["child"]]
             mo = leg["motions"][j["parent"]]
             centre = (mo["rotations"][f] @ j["centre_parent"] + mo["translations"][f]) * 1e-3
             head = np.array(arm.matrix_world @ pb.head)
@@ -118,7 +132,7 @@ def test_synthetic_leg_bones_sit_on_the_true_joints(qr, scene, leg):
                 dist = np.linalg.norm(d - axis * (d @ axis))
             else:
                 dist = np.linalg.norm(head - centre)
-            assert dist < 2e-3 + 1e-3, (seg, f, dist)  # < 3 mm with 12 mm soft tissue
+            assert dist < 2e-3, (fj["child"], f, dist)
             checked += 1
     assert checked >= 8
 
@@ -176,10 +190,21 @@ def test_gltf_from_the_core_imports_and_reproduces(bpy_module, addon, leg, tmp_p
     scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = int(leg["rate"]), 1.0
     assert bpy.ops.import_scene.gltf(filepath=str(path), disable_bone_shape=True) == {"FINISHED"}
-    size = np.linalg.norm(np.nanmax(leg["positions"], axis=(0, 1)) - np.nanmin(
-        leg["positions"], axis=(0, 1))) * 1e-3
+    size = (
+        np.linalg.norm(
+            np.nanmax(leg["positions"], axis=(0, 1)) - np.nanmin(leg["positions"], axis=(0, 1))
+        )
+        * 1e-3
+    )
     meshes = {o.data.name: o for o in bpy.data.objects if o.type == "MESH"}
     assert len(meshes) == len(body.segment_names)
+    # Blender 5.0's glTF importer widens each shape key's slider range from the
+    # first animated weight only (io_scene_gltf2/blender/imp/animation_weight.py:
+    # `min(coords[1:2])`, meant to be `coords[1::2]`), so negative weights later
+    # in the take are clamped. A user widens the range; so does this test.
+    for o in meshes.values():
+        for kb in o.data.shape_keys.key_blocks[1:]:
+            kb.slider_min, kb.slider_max = -10.0, 10.0
     for seg, fit in body.segments.items():
         obj = next(o for n, o in meshes.items() if seg in n)
         names = [k.name for k in obj.data.shape_keys.key_blocks][1:]
