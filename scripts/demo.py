@@ -2,8 +2,12 @@
 throw-away user folder and run it on a bundled capture: import the markers,
 fit the rig, export glTF, render a preview, save a .blend. Prints what it did.
 
-Usage: scripts/demo [capture file]   (default: the STA ground-truth walking trial)
-Writes into out/.
+Usage: scripts/demo [capture file [segments.json]]
+Default: the bundled Qualisys walking sample tests/data/qtm_walking_hybrid_1_1.c3d
+(c3d.org sample 26) with its segment map. A segments JSON ({segment: [labels]})
+is applied the way a user would: one child collection per segment; without
+one, the add-on finds segments by label prefix.
+Writes out/<name>.blend, out/<name>.glb, out/<name>.png and out/<name>.txt.
 """
 
 import glob
@@ -14,14 +18,6 @@ import sys
 import tempfile
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-
-
-def shared_dir() -> pathlib.Path:
-    env = os.environ.get("QUADRIG_SHARED")
-    for cand in (env, ROOT.parent / "shared", "/work/shared"):
-        if cand and pathlib.Path(cand, "data").is_dir():
-            return pathlib.Path(cand)
-    raise SystemExit("the shared data folder (../shared/data) was not found; set QUADRIG_SHARED")
 
 
 def main(argv) -> int:
@@ -39,16 +35,28 @@ def main(argv) -> int:
 
     print(f"quadrig {quadrig.__version__} installed in Blender {bpy.app.version_string}")
     capture = (
-        pathlib.Path(argv[0])
-        if argv
-        else shared_dir() / "data" / "groundtruth" / "sta_OTTAWA_walking.trc"
+        pathlib.Path(argv[0]) if argv else ROOT / "tests" / "data" / "qtm_walking_hybrid_1_1.c3d"
     )
+    seg_file = pathlib.Path(argv[1]) if len(argv) > 1 else capture.with_suffix(".segments.json")
+    name = capture.stem
     out = ROOT / "out"
     out.mkdir(exist_ok=True)
 
-    bpy.ops.quadrig.import_markers(filepath=str(capture))
+    if bpy.ops.quadrig.import_markers(filepath=str(capture)) != {"FINISHED"}:
+        raise SystemExit(f"could not import {capture}")
     scene = bpy.context.scene
     coll = scene.quadrig.source
+    if seg_file.is_file():
+        mapping = json.loads(seg_file.read_text())
+        by_label = {o.get("quadrig_label", o.name): o for o in coll.objects}
+        for seg, labels in mapping.items():
+            child = bpy.data.collections.new(seg)
+            coll.children.link(child)
+            for lab in labels:
+                obj = by_label[lab]
+                coll.objects.unlink(obj)
+                child.objects.link(obj)
+        print(f"segments from {seg_file.name}: one child collection each")
     fps = scene.render.fps / scene.render.fps_base
     print(
         f"imported {len(coll.objects)} markers from {capture.name}: frames "
@@ -58,25 +66,36 @@ def main(argv) -> int:
     for s in scene.quadrig.segments:
         print(f"  segment {s.name}: {s.marker_count} markers {s.warning}")
 
-    gltf = out / "quadrig_rig.glb"
-    bpy.ops.quadrig.fit(export_gltf=str(gltf))
+    gltf = out / f"{name}.glb"
+    if bpy.ops.quadrig.fit(export_gltf=str(gltf)) != {"FINISHED"}:
+        raise SystemExit("the fit failed")
     res = json.loads(scene.quadrig.results_json)
-    print(f"rig {scene.quadrig.last_rig}, glTF {gltf}")
-    for name, seg in res.get("segments", {}).items():
-        print(
-            f"  {name}: error {seg.get('error_percent')}%, {seg.get('iterations')} iterations, "
-            f"converged {seg.get('converged')}"
+    lines = [f"quadrig {quadrig.__version__}: {capture.name}, rig {scene.quadrig.last_rig}"]
+    for seg_name, seg in res.get("segments", {}).items():
+        lines.append(
+            f"  segment {seg_name:<10} {len(seg['markers'])} markers  error "
+            f"{seg['error_percent']:6.3f}%  {seg['iterations']} iterations"
+            + ("" if seg["converged"] else "  (not converged)")
+            + (f"  {len(seg['unsolved_frames'])} unsolved frames" if seg["unsolved_frames"] else "")
         )
     for j in res.get("joints", []):
-        print(
-            f"  joint {j.get('parent')} -> {j.get('child')}: {j.get('kind')}, "
-            f"residual {j.get('residual')}"
+        lines.append(
+            f"  joint {j['parent']} -> {j['child']}: {j['kind']}, residual "
+            f"{j['residual'] * 1000:.1f} mm over {j['frames_used']} frames"
+            + ("  (degenerate)" if j["degenerate"] else "")
         )
+    for w in res.get("warnings", []):
+        lines.append(f"  warning: {w}")
+    report = "\n".join(lines)
+    print(report)
+    (out / f"{name}.txt").write_text(report + "\n")
 
-    bpy.ops.quadrig.render_preview(filepath=str(out / "quadrig_preview.png"), resolution=512)
-    blend = out / "quadrig_demo.blend"
+    scene.frame_set((scene.frame_start + scene.frame_end) // 2)
+    png = out / f"{name}.png"
+    bpy.ops.quadrig.render_preview(filepath=str(png), resolution=512)
+    blend = out / f"{name}.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
-    print(f"preview {out / 'quadrig_preview.png'}, scene {blend}")
+    print(f"wrote {blend}, {gltf}, {png}, {out / (name + '.txt')}")
     return 0
 
 

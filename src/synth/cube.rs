@@ -109,9 +109,9 @@ fn signal(rng: &mut SplitMix64, n: usize) -> Vec<f64> {
     let comps: Vec<(f64, f64, f64)> = (0..3)
         .map(|_| {
             (
-                0.5 + 2.5 * rng.uniform(),
-                2.0 * PI * rng.uniform(),
-                0.3 + 0.7 * rng.uniform(),
+                0.5 + 2.5 * rng.next_f64(),
+                2.0 * PI * rng.next_f64(),
+                0.3 + 0.7 * rng.next_f64(),
             )
         })
         .collect();
@@ -223,7 +223,7 @@ pub fn synthetic_cube(o: &CubeOptions) -> CubeData {
     if o.missing > 0.0 {
         for i in 0..n {
             for j in 0..np {
-                if rng.uniform() < o.missing {
+                if rng.next_f64() < o.missing {
                     positions.set(i, j, None);
                 }
             }

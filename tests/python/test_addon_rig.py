@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import world_vertices
 
 TOL = 1e-6
 
@@ -14,17 +15,6 @@ def _source(bpy, scene, name="markers"):
     coll = bpy.data.collections.new(name)
     scene.collection.children.link(coll)
     return coll
-
-
-def _world_vertices(bpy, obj):
-    deps = bpy.context.evaluated_depsgraph_get()
-    ev = obj.evaluated_get(deps)
-    me = ev.to_mesh()
-    co = np.empty(3 * len(me.vertices))
-    me.vertices.foreach_get("co", co)
-    ev.to_mesh_clear()
-    m = np.array(ev.matrix_world)
-    return co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
 
 
 def _counts(bpy):
@@ -43,7 +33,7 @@ def _check_motion(bpy, scene, rig, rigdata, start):
             got = np.array(arm.pose.bones[b["name"]].matrix)
             np.testing.assert_allclose(got, b["pose"][i], atol=TOL, err_msg=b["name"])
         for m in rig["meshes"]:
-            got = _world_vertices(bpy, bpy.data.objects[m["name"]])
+            got = world_vertices(bpy, bpy.data.objects[m["name"]])
             np.testing.assert_allclose(
                 got, rigdata.world(rig, m, i), atol=TOL, err_msg=f"{m['name']} frame {i}"
             )

@@ -8,21 +8,10 @@ import pathlib
 import numpy as np
 import pytest
 import quadrig
+from helpers import world_vertices
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
 QTM = DATA / "qtm_walking_hybrid_1_1.c3d"
-
-
-def _world_vertices(bpy, obj):
-    dg = bpy.context.evaluated_depsgraph_get()
-    ev = obj.evaluated_get(dg)
-    me = ev.to_mesh()
-    co = np.empty(3 * len(me.vertices))
-    me.vertices.foreach_get("co", co)
-    m = np.array(ev.matrix_world)
-    ev.to_mesh_clear()
-    co = co.reshape(-1, 3)
-    return co @ m[:3, :3].T + m[:3, 3]
 
 
 def error_percent(positions, recon):
@@ -92,7 +81,7 @@ def test_synthetic_leg_fit_reproduces_the_core(qr, scene, leg):
         evaluated = np.empty_like(recon)
         for f in range(recon.shape[0]):
             scene.frame_set(scene.frame_start + f)
-            evaluated[f] = _world_vertices(bpy, obj)[: len(idx)]
+            evaluated[f] = world_vertices(bpy, obj)[: len(idx)]
         # The Blender rig is the fit: to 1e-4 of the capture's size, every frame.
         assert np.abs(evaluated - recon).max() < 1e-4 * size
         # ...and so it has the core's error, measured on the Blender meshes
@@ -212,7 +201,7 @@ def test_gltf_from_the_core_imports_and_reproduces(bpy_module, addon, leg, tmp_p
         recon = fit.reconstruction * 1e-3
         for f in (0, 30, 77, 119):
             scene.frame_set(f)
-            got = _world_vertices(bpy, obj)[: recon.shape[1]]
+            got = world_vertices(bpy, obj)[: recon.shape[1]]
             assert np.abs(got - recon[f]).max() < 1e-4 * size, (seg, f)
 
 
