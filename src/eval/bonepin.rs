@@ -1,0 +1,198 @@
+//! The bone-pin study (STA open data, sta_OTTAWA_walking): segment fits of
+//! the skin markers scored against the true bone motion, and the knee joint
+//! from skin markers against the knee computed from the true bone poses.
+
+use super::joint_compare::{axis_vs_reference, centre_vs_reference};
+use super::relative::{relative_motion_errors, MotionErrors};
+use super::segments::SegmentMap;
+use super::truth::read_truth_poses;
+use crate::capture::Capture;
+use crate::error::{Error, Result};
+use crate::fit::{fit_segment, FitOptions, Model};
+use crate::joints::{estimate_joint, Joint, JointChoice, JointKind, JointOptions};
+use crate::motion::RigidMotion;
+use std::path::Path;
+
+pub const MODELS: [Model; 3] = [Model::Rigid, Model::Weighted, Model::Quadratic];
+
+#[derive(Clone, Debug)]
+pub struct MotionRow {
+    pub segment: String,
+    pub model: Model,
+    pub error_percent: f64,
+    pub errors: MotionErrors,
+}
+
+#[derive(Clone, Debug)]
+pub struct KneeRow {
+    pub model: Model,
+    /// Universal centre: mean distance (mm) in the true thigh frame from
+    /// the universal centre of the true bone poses, and its part
+    /// perpendicular to the true hinge axis.
+    pub universal_centre: f64,
+    pub universal_centre_perp: f64,
+    /// Hinge: mean axis angle (degrees) and mean distance (mm) of the true
+    /// hinge centre from the fitted axis line, in the true thigh frame.
+    pub hinge_axis_deg: f64,
+    pub hinge_line_distance: f64,
+    pub frames: usize,
+}
+
+pub struct BonePin {
+    pub motion: Vec<MotionRow>,
+    pub knee: Vec<KneeRow>,
+    /// The knee from the true bone poses (universal, hinge).
+    pub true_universal: Joint,
+    pub true_hinge: Joint,
+}
+
+fn truth_of<'a>(t: &'a [(String, RigidMotion)], name: &str) -> Result<&'a RigidMotion> {
+    t.iter()
+        .find(|(n, _)| n == name)
+        .map(|(_, m)| m)
+        .ok_or_else(|| Error::invalid(format!("truth poses have no segment {name:?}")))
+}
+
+/// Run the study. `map` is the segment map of the TRC (segments `R_thigh`,
+/// `R_shank`), `truth_csv` the pose file.
+pub fn run(capture: &Capture, map: &SegmentMap, truth_csv: &Path) -> Result<BonePin> {
+    let truth = read_truth_poses(truth_csv)?;
+    let cols = map.columns(capture)?;
+    let col = |n: &str| {
+        cols.iter()
+            .find(|c| c.0 == n)
+            .map(|c| c.1.clone())
+            .ok_or_else(|| Error::invalid(format!("{}: no segment {n:?}", map.file)))
+    };
+    let (thigh_cols, shank_cols) = (col("R_thigh")?, col("R_shank")?);
+    let (t_thigh, t_shank) = (truth_of(&truth, "R_thigh")?, truth_of(&truth, "R_shank")?);
+    if t_thigh.frames() != capture.frames() {
+        return Err(Error::invalid(format!(
+            "truth has {} frames, {} has {}",
+            t_thigh.frames(),
+            capture.source,
+            capture.frames()
+        )));
+    }
+    let jo = JointOptions::default();
+    let true_universal = estimate_joint(
+        "R_thigh",
+        t_thigh,
+        "R_shank",
+        t_shank,
+        JointChoice::Forced(JointKind::Universal),
+        &jo,
+    )?;
+    let true_hinge = estimate_joint(
+        "R_thigh",
+        t_thigh,
+        "R_shank",
+        t_shank,
+        JointChoice::Forced(JointKind::Hinge),
+        &jo,
+    )?;
+    let true_axis = true_hinge.axis_parent;
+    let (mut motion, mut knee) = (Vec::new(), Vec::new());
+    for model in MODELS {
+        let opts = FitOptions {
+            model,
+            ..FitOptions::default()
+        };
+        let ft = fit_segment(&capture.positions.select(&thigh_cols), &opts)?;
+        let fs = fit_segment(&capture.positions.select(&shank_cols), &opts)?;
+        for (name, fit, tr) in [("R_thigh", &ft, t_thigh), ("R_shank", &fs, t_shank)] {
+            motion.push(MotionRow {
+                segment: name.to_string(),
+                model,
+                error_percent: fit.error_percent,
+                errors: relative_motion_errors(&fit.motion, tr)?,
+            });
+        }
+        let ju = estimate_joint(
+            "R_thigh",
+            &ft.motion,
+            "R_shank",
+            &fs.motion,
+            JointChoice::Forced(JointKind::Universal),
+            &jo,
+        )?;
+        let jh = estimate_joint(
+            "R_thigh",
+            &ft.motion,
+            "R_shank",
+            &fs.motion,
+            JointChoice::Forced(JointKind::Hinge),
+            &jo,
+        )?;
+        let cu = centre_vs_reference(
+            &ju,
+            &ft.motion,
+            &fs.motion,
+            &true_universal,
+            t_thigh,
+            true_axis.as_ref(),
+        );
+        let (ang, dist) = axis_vs_reference(&jh, &ft.motion, &fs.motion, &true_hinge, t_thigh)
+            .unwrap_or((f64::NAN, f64::NAN));
+        knee.push(KneeRow {
+            model,
+            universal_centre: cu.mean,
+            universal_centre_perp: cu.mean_perpendicular.unwrap_or(f64::NAN),
+            hinge_axis_deg: ang,
+            hinge_line_distance: dist,
+            frames: cu.frames,
+        });
+    }
+    Ok(BonePin {
+        motion,
+        knee,
+        true_universal,
+        true_hinge,
+    })
+}
+
+pub fn format(b: &BonePin) -> String {
+    let mut s = String::from(
+        "bone-pin relative motion (frame i vs first frame; translation of the true bone origin)\n",
+    );
+    s += &format!(
+        "{:<8} {:<10} {:>7} {:>9} {:>9} {:>9} {:>9} {:>6}\n",
+        "segment", "model", "err%", "meanRot°", "maxRot°", "meanT mm", "maxT mm", "frames"
+    );
+    for r in &b.motion {
+        s += &format!(
+            "{:<8} {:<10} {:>7.3} {:>9.3} {:>9.3} {:>9.2} {:>9.2} {:>6}\n",
+            r.segment,
+            format!("{:?}", r.model),
+            r.error_percent,
+            r.errors.mean_rotation_deg,
+            r.errors.max_rotation_deg,
+            r.errors.mean_translation,
+            r.errors.max_translation,
+            r.errors.frames
+        );
+    }
+    let (u, h) = (&b.true_universal, &b.true_hinge);
+    s += &format!(
+        "true knee from bone poses: universal residual {:.2} mm (conditioning {:.3}, degenerate {}), \
+         hinge off-axis {:.2}°, rotation {:.1}°\n",
+        u.residual, u.conditioning, u.degenerate, h.off_axis_deg, h.rotation_deg
+    );
+    s += "knee from skin markers vs knee from bone poses (true thigh bone frame)\n";
+    s += &format!(
+        "{:<10} {:>12} {:>14} {:>12} {:>14} {:>6}\n",
+        "model", "univ c mm", "univ c ⊥ax mm", "hinge ax °", "true c→axis mm", "frames"
+    );
+    for k in &b.knee {
+        s += &format!(
+            "{:<10} {:>12.2} {:>14.2} {:>12.2} {:>14.2} {:>6}\n",
+            format!("{:?}", k.model),
+            k.universal_centre,
+            k.universal_centre_perp,
+            k.hinge_axis_deg,
+            k.hinge_line_distance,
+            k.frames
+        );
+    }
+    s
+}
