@@ -84,30 +84,37 @@ fn run() -> quadrig::Result<()> {
             ("L_shank", "LKJC_CGM_2.4"),
             ("R_shank", "RKJC_CGM_2.4"),
         ] {
-            prow.push(file_joints::compare_joint(&body, model, &cap, child, label)?);
+            prow.push(file_joints::compare_joint(
+                &body, model, &cap, child, label,
+            )?);
         }
     }
     print!("{}", file_joints::format_points(&prow));
 
-    println!("\n== automatic tree (no parents given, quadratic fits)");
+    println!("\n== automatic tree (no parents given)");
     for stem in ["qtm_walking_hybrid_1_1", "vicon_pycgm2_cgm24_walking01"] {
         let map = SegmentMap::load(&segment_map_dir().join(format!("{stem}.json")))?;
         let cap = quadrig::io::read(data.join(&map.file))?;
-        let (body, expected) = file_joints::auto_tree(&cap, &map)?;
-        let got = file_joints::undirected(&body.tree());
-        println!(
-            "{stem}: root {}, {} edges, matches expected: {}",
-            body.root,
-            got.len(),
-            got == expected
-        );
-        for j in &body.joints {
+        for model in bonepin::MODELS {
+            let (body, expected) = file_joints::auto_tree(&cap, &map, model)?;
+            let got = file_joints::undirected(&body.tree());
             println!(
-                "  {:<18} {:<9} residual {:>6.2} mm",
-                j.name(),
-                j.kind.as_str(),
-                j.residual
+                "{stem} ({model:?} fits): root {}, {} edges, topology as expected: {}",
+                body.root,
+                got.len(),
+                got == expected
             );
+            for j in &body.joints {
+                println!(
+                    "  joint {:<18} {:<9} residual {:>6.2} mm",
+                    j.name(),
+                    j.kind.as_str(),
+                    j.residual
+                );
+            }
+            for d in file_joints::diagnose_edges(&body, &expected) {
+                println!("  expected edge {d}");
+            }
         }
     }
     println!("\ntotal {:.1} s", t0.elapsed().as_secs_f64());

@@ -36,7 +36,10 @@ fn error_vs(truth: &Positions, fit: &SegmentFit) -> f64 {
     let (mut num, mut den) = (0.0, 0.0);
     for f in 0..truth.frames() {
         let n = truth.markers();
-        let c = (0..n).map(|j| truth.get(f, j).unwrap()).sum::<nalgebra::Vector3<f64>>() / n as f64;
+        let c = (0..n)
+            .map(|j| truth.get(f, j).unwrap())
+            .sum::<nalgebra::Vector3<f64>>()
+            / n as f64;
         for j in 0..n {
             let t = truth.get(f, j).unwrap();
             num += (t - rec.get(f, j).unwrap()).norm_squared();
@@ -58,7 +61,11 @@ fn noise_free_quadratic_beats_weighted_and_rigid() {
             "| {d} | {:.4} | {:.4} | {:.2e} | {} |",
             r.error_percent, w.error_percent, q.error_percent, q.iterations
         );
-        assert!(q.error_percent < 1.0, "d={d}: quadratic {}", q.error_percent);
+        assert!(
+            q.error_percent < 1.0,
+            "d={d}: quadratic {}",
+            q.error_percent
+        );
         assert!(q.error_percent < w.error_percent && q.error_percent < r.error_percent);
         assert!(q.converged);
     }
@@ -75,7 +82,11 @@ fn noisy_quadratic_reaches_the_noise_floor() {
         "noise 0.01: floor {floor:.4}%  quadratic vs data {:.4}%  vs clean truth {vs_clean:.4}%",
         q.error_percent
     );
-    assert!(q.error_percent <= 1.5 * floor, "{} vs floor {floor}", q.error_percent);
+    assert!(
+        q.error_percent <= 1.5 * floor,
+        "{} vs floor {floor}",
+        q.error_percent
+    );
     assert!(vs_clean < floor);
 }
 
@@ -162,7 +173,11 @@ fn truth_in_fit_gauge(c: &CubeData) -> (Vec<[f64; 18]>, Vec<nalgebra::Vector3<f6
         })
         .collect();
     let scale = c.scale * rho;
-    (coefs, shape.iter().map(|p| p / rho * scale).collect(), scale)
+    (
+        coefs,
+        shape.iter().map(|p| p / rho * scale).collect(),
+        scale,
+    )
 }
 
 #[test]
@@ -183,7 +198,10 @@ fn recovers_truth_in_first_frame_gauge() {
         .zip(&c.rotations)
         .map(|(a, b)| (a - b).norm())
         .fold(0.0, f64::max);
-    println!("max coefficient error {worst:.3e}, rotation error {rot:.3e}, scale {} vs {scale}", q.scale);
+    println!(
+        "max coefficient error {worst:.3e}, rotation error {rot:.3e}, scale {} vs {scale}",
+        q.scale
+    );
     assert!(rot < 1e-6);
     assert!(worst < 1e-5);
     assert!((q.scale - scale).abs() < 1e-6 * scale);

@@ -21,7 +21,11 @@ fn data(frames: usize, d: f64) -> Positions {
 fn bounds_and_volume_hold_with_tight_bounds() {
     // d = 0.3 truth with bound 0.1: many coefficients end on a bound.
     let p = data(30, 0.3);
-    for frame in [LocalFrame::Principal, LocalFrame::First, LocalFrame::Optimal] {
+    for frame in [
+        LocalFrame::Principal,
+        LocalFrame::First,
+        LocalFrame::Optimal,
+    ] {
         let o = FitOptions {
             bound: 0.1,
             frame,
@@ -30,7 +34,10 @@ fn bounds_and_volume_hold_with_tight_bounds() {
         };
         let f = fit_segment(&p, &o).unwrap();
         let active = f.summary.last().map(|s| s.bounds_active).unwrap_or(0);
-        println!("{frame:?}: error {:.3}% bounds active {active}", f.error_percent);
+        println!(
+            "{frame:?}: error {:.3}% bounds active {active}",
+            f.error_percent
+        );
         assert!(active > 0);
         for c in &f.coefficients {
             for (k, v) in c.iter().enumerate() {
@@ -93,7 +100,10 @@ fn unsolved_frames_are_flagged_and_interpolated() {
     assert!(!f.motion.valid[10] && !f.motion.valid[11] && f.motion.valid[12]);
     let r = f.motion.rotations[10];
     assert!((r.transpose() * r - nalgebra::Matrix3::identity()).norm() < 1e-12);
-    assert!((f.motion.translations[10] - f.motion.translations[9]).norm() < (f.motion.translations[12] - f.motion.translations[9]).norm() + 1e-12);
+    assert!(
+        (f.motion.translations[10] - f.motion.translations[9]).norm()
+            < (f.motion.translations[12] - f.motion.translations[9]).norm() + 1e-12
+    );
     assert_eq!(f.coefficients[10], quadrig::fit::RIGID_COEFFICIENTS);
 }
 

@@ -44,10 +44,7 @@ pub fn compare_joint(
     };
     let (p, c) = (motion(&j.parent)?, motion(&j.child)?);
     let (what, cmp) = match j.kind {
-        JointKind::Universal => (
-            "centre",
-            centre_vs_points(j, p, c, &capture.positions, col),
-        ),
+        JointKind::Universal => ("centre", centre_vs_points(j, p, c, &capture.positions, col)),
         JointKind::Hinge => (
             "axis",
             axis_vs_points(j, p, c, &capture.positions, col)
@@ -81,7 +78,7 @@ pub fn fit_map_body(
         &capture.positions,
         &capture.labels,
         map.spec(),
-        map.parents.as_deref(),
+        map.body_parents().as_deref(),
         JointTypes::Forced(kinds.iter().map(|(c, k)| (c.to_string(), *k)).collect()),
         &opts,
     )
@@ -103,16 +100,25 @@ pub fn undirected(edges: &[(String, String)]) -> Vec<(String, String)> {
     v
 }
 
-/// The automatic tree (no parents, default options) of `map`'s segments:
-/// (its edges, the expected edges of the map), both undirected and sorted.
-pub fn auto_tree(capture: &Capture, map: &SegmentMap) -> Result<(Body, Vec<(String, String)>)> {
+/// The automatic tree (no parents, default joint options) of `map`'s
+/// segments fitted with `model` (other fit options default): the body and
+/// the expected edges of the map (undirected, sorted; compare with
+/// `undirected(&body.tree())`).
+pub fn auto_tree(
+    capture: &Capture,
+    map: &SegmentMap,
+    model: Model,
+) -> Result<(Body, Vec<(String, String)>)> {
     let body = fit_body(
         &capture.positions,
         &capture.labels,
         map.spec(),
         None,
         JointTypes::Auto,
-        &FitOptions::default(),
+        &FitOptions {
+            model,
+            ..FitOptions::default()
+        },
     )?;
     let expected = undirected(map.parents.as_deref().unwrap_or(&[]));
     Ok((body, expected))
@@ -136,4 +142,40 @@ pub fn format_points(rows: &[PointRow]) -> String {
         );
     }
     s
+}
+
+/// For each expected (parent, child) edge: the universal residual, the
+/// larger segment size and their ratio (what the automatic tree tests
+/// against `max_relative_residual`), the frames in common and the relative
+/// rotation spread.
+pub fn diagnose_edges(body: &Body, expected: &[(String, String)]) -> Vec<String> {
+    let opts = crate::joints::JointOptions::default();
+    expected
+        .iter()
+        .filter_map(|(a, b)| {
+            let (ia, ib) = (body.segment_index(a)?, body.segment_index(b)?);
+            let (fa, fb) = (&body.segments[ia].1, &body.segments[ib].1);
+            let j = crate::joints::estimate_joint(
+                a,
+                &fa.motion,
+                b,
+                &fb.motion,
+                crate::joints::JointChoice::Forced(JointKind::Universal),
+                &opts,
+            );
+            let size = crate::body::segment_size(fa).max(crate::body::segment_size(fb));
+            Some(match j {
+                Ok(j) => format!(
+                    "{a}-{b}: residual {:.2}, size {:.1}, relative {:.3} (max {}), frames {}, rotation {:.1}°",
+                    j.residual,
+                    size,
+                    j.residual / size,
+                    opts.max_relative_residual,
+                    j.frames_used,
+                    j.rotation_deg
+                ),
+                Err(e) => format!("{a}-{b}: {e}"),
+            })
+        })
+        .collect()
 }

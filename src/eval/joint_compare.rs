@@ -84,7 +84,12 @@ pub fn axis_vs_reference(
     let (mut ang, mut dist) = (0.0, 0.0);
     for &i in &frames {
         let a = ref_parent.rotations[i].transpose() * world_axis(fit, fit_parent, i)?;
-        ang += a.normalize().dot(&ra.normalize()).abs().clamp(0.0, 1.0).acos();
+        ang += a
+            .normalize()
+            .dot(&ra.normalize())
+            .abs()
+            .clamp(0.0, 1.0)
+            .acos();
         let c = to_local(ref_parent, i, &fit.centre_world[i]);
         dist += point_line_distance(&reference.centre_parent, &c, &a);
     }

@@ -24,7 +24,9 @@ pub fn read_truth_poses(path: &Path) -> Result<Vec<(String, RigidMotion)>> {
         if cols.len() != 14 {
             return Err(bad(&format!("{} columns, expected 14", cols.len())));
         }
-        let frame: usize = cols[0].parse().map_err(|_| bad("frame is not an integer"))?;
+        let frame: usize = cols[0]
+            .parse()
+            .map_err(|_| bad("frame is not an integer"))?;
         if frame == 0 {
             return Err(bad("frames are 1-based, got 0"));
         }
