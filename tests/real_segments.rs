@@ -1,6 +1,6 @@
-//! Segment accuracy on the shared real files (issue: "on every segment with
-//! >= 4 markers of the shared files: quadratic error below weighted error;
-//! report the numbers"). Segment maps: tests/data/segments/*.json.
+//! Segment accuracy on the shared real files. Issue: "on every segment with
+//! at least 4 markers of the shared files: quadratic error below weighted
+//! error; report the numbers". Segment maps: tests/data/segments/*.json.
 //!
 //! Speed: the test fits every segment four times (rigid, weighted,
 //! quadratic principal, quadratic optimal). To stay fast, files longer than
