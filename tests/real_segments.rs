@@ -53,4 +53,18 @@ fn quadratic_below_weighted_on_every_real_segment() {
         "quadratic not below weighted:\n{}",
         bad.join("\n")
     );
+    // Control: the rigid 8-marker box of ezc3d_vicon_upperlimb. Every model
+    // must reproduce a rigid object almost exactly (bound: 1 % error).
+    let bx = rows
+        .iter()
+        .find(|r| r.file == "ezc3d_vicon_upperlimb.c3d" && r.segment == "box")
+        .expect("box control segment");
+    for (m, e) in [
+        ("rigid", bx.rigid),
+        ("weighted", bx.weighted),
+        ("quadratic principal", bx.quadratic_principal),
+        ("quadratic optimal", bx.quadratic_optimal),
+    ] {
+        assert!(e < 1.0, "rigid box: {m} error {e:.3} %");
+    }
 }

@@ -152,3 +152,18 @@ fn summarise(d: &[f64], dp: &[f64], perp: bool) -> CentreComparison {
         mean_perpendicular: perp.then(|| dp.iter().sum::<f64>() / n),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn point_line_distance_is_perpendicular() {
+        let d = point_line_distance(
+            &Vector3::new(3.0, 4.0, 7.0),
+            &Vector3::new(0.0, 0.0, 1.0),
+            &Vector3::new(0.0, 0.0, 5.0),
+        );
+        assert!((d - 5.0).abs() < 1e-12);
+    }
+}
