@@ -1,11 +1,11 @@
 """The fit operator ``quadrig.fit``: gathering, validation, the core call,
 writing, errors, background job, undo, glTF export.
 
-STUB CORE: ``quadrig.fit_body`` is not on this branch yet, so these tests
-replace the single core call ``fitting._fit(positions, labels, segments,
-options)`` with ``_StubCore`` (returns a synthetic rig dict). Integrator:
-the ``stub_core`` fixture is the only place to switch to the real core
-(drop the monkeypatch and build markers that fit_body accepts).
+These are unit tests of the bpy layer: the single core call
+``fitting._fit(positions, labels, segments, options)`` is replaced by
+``_StubCore`` (a synthetic rig dict) so that every path (errors, background
+job, Esc, undo/redo, overrides) can be driven deterministically. The real
+core, end to end, is tested in ``test_e2e_blender.py``.
 """
 
 import json
@@ -35,7 +35,7 @@ class _StubCore:
 @pytest.fixture
 def stub_core(qr, rigdata, monkeypatch):
     stub = _StubCore(rigdata)
-    monkeypatch.setattr(qr.fitting, "_fit", stub)  # STUB CORE (see module docstring)
+    monkeypatch.setattr(qr.fitting, "_fit", stub)  # the bpy layer alone (module docstring)
     return stub
 
 

@@ -1,68 +1,53 @@
-"""Operator wiring that needs the core's reader (stubbed here) and the panel's
+"""Operator wiring with the core's reader (real files) and the panel's
 draw code (run against a recording layout that checks every property name)."""
+
+import pathlib
 
 import numpy as np
 import pytest
 
-
-class _FakeCapture:
-    """Stands in for ``quadrig.read``'s Capture (contract A). STUB CORE:
-    the integrator adds a test with a real file when the reader lands."""
-
-    def __init__(self, positions, units="mm"):
-        self.labels = ["LASI", "RASI", "*3"]
-        self.positions = positions
-        self.rate = 200.0
-        self.units = units
-        self.first_frame = 10
-        self.warnings = ["1 marker without a label"]
-        self.source = "trial.c3d"
-
-    def to_meters(self):
-        return _FakeCapture(self.positions * 0.001, "m")
+DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
+EB015 = DATA / "c3dorg_eb015pi_intel_int.c3d"
 
 
-def test_import_operator_calls_reader(scene, monkeypatch):
+def _marker(coll, label):
+    return next(o for o in coll.objects if o.get("quadrig_label", o.name) == label)
+
+
+def test_import_operator_reads_a_real_file(scene):
     import bpy
     import quadrig
 
-    pos = np.arange(4 * 3 * 3, dtype=float).reshape(4, 3, 3)
-    pos[1, 0] = np.nan
-    seen = []
-
-    def read(path):
-        seen.append(path)
-        return _FakeCapture(pos)
-
-    monkeypatch.setattr(quadrig, "read", read, raising=False)  # STUB CORE
-    res = bpy.ops.quadrig.import_markers(filepath="/data/trial.c3d", include_unlabeled=False)
-    assert res == {"FINISHED"} and seen == ["/data/trial.c3d"]
-    coll = bpy.data.collections["trial"]
+    cap = quadrig.read(str(EB015))
+    res = bpy.ops.quadrig.import_markers(filepath=str(EB015), include_unlabeled=True)
+    assert res == {"FINISHED"}
+    coll = bpy.data.collections[EB015.stem]
     assert scene.quadrig.source == coll
-    assert sorted(o.name for o in coll.objects) == ["LASI", "RASI"]
-    assert (scene.frame_start, scene.frame_end, scene.render.fps) == (10, 13, 200)
-    lasi = bpy.data.objects["LASI"]
-    assert lasi.animation_data.action is not None
-    scene.frame_set(12)
-    assert tuple(lasi.location) == pytest.approx(tuple(pos[2, 0] * 0.001), rel=1e-6)
-    # Without scaling the file's millimetres stay as they are.
-    bpy.ops.quadrig.import_markers(filepath="/data/trial.c3d", scale_to_metres=False)
-    rasi = bpy.data.collections["trial.001"].objects[0]
-    scene.frame_set(10)
-    assert tuple(rasi.location) == pytest.approx(tuple(pos[0, 0]), rel=1e-6)
+    assert len(coll.objects) == len(cap.labels)
+    assert scene.frame_start == cap.first_frame
+    assert scene.frame_end == cap.first_frame + cap.frames - 1
+    assert scene.render.fps / scene.render.fps_base == pytest.approx(cap.rate)
+    scale = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}[cap.units]
+    obj = _marker(coll, cap.labels[0])
+    seen = [f for f in range(cap.frames) if not np.isnan(cap.positions[f, 0, 0])]
+    for f in seen[:: max(1, len(seen) // 7)]:
+        scene.frame_set(cap.first_frame + f)
+        assert tuple(obj.location) == pytest.approx(tuple(cap.positions[f, 0] * scale), abs=1e-6)
+    # Without scaling the file's units stay as they are.
+    bpy.ops.quadrig.import_markers(filepath=str(EB015), scale_to_metres=False)
+    obj2 = _marker(bpy.data.collections[EB015.stem + ".001"], cap.labels[0])
+    scene.frame_set(cap.first_frame + seen[0])
+    assert tuple(obj2.location) == pytest.approx(tuple(cap.positions[seen[0], 0]), rel=1e-6)
 
 
-def test_import_operator_reports_reader_errors(scene, monkeypatch):
+def test_import_operator_reports_reader_errors(scene, tmp_path):
     import bpy
-    import quadrig
 
-    def read(path):
-        raise ValueError(f"{path}: not a C3D file")
-
-    monkeypatch.setattr(quadrig, "read", read, raising=False)  # STUB CORE
+    bad = tmp_path / "broken.c3d"
+    bad.write_bytes(b"\x02\x00not a c3d file at all" * 3)
     n = len(bpy.data.collections)
-    with pytest.raises(RuntimeError, match="not a C3D file"):
-        bpy.ops.quadrig.import_markers(filepath="/x.c3d")
+    with pytest.raises(RuntimeError, match="broken.c3d"):
+        bpy.ops.quadrig.import_markers(filepath=str(bad))
     assert len(bpy.data.collections) == n
 
 
