@@ -1,0 +1,76 @@
+"""The ``quadrig`` command line: info, fit (one take, a folder in parallel,
+failures kept apart), exit codes."""
+
+import json
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
+QTM = DATA / "qtm_walking_hybrid_1_1.c3d"
+
+
+def run(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "quadrig.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
+
+
+def test_console_script_is_installed():
+    exe = shutil.which("quadrig", path=str(pathlib.Path(sys.executable).parent))
+    assert exe is not None
+    out = subprocess.run([exe, "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and "info" in out.stdout and "fit" in out.stdout
+
+
+def test_info_prints_labels_frames_rate_units_gaps():
+    r = run("info", QTM)
+    assert r.returncode == 0, r.stderr
+    assert "25 markers, 672 frames at 240 Hz" in r.stdout
+    assert "units mm" in r.stdout
+    assert "R_THIGH_1" in r.stdout and "longest gap" in r.stdout
+
+
+def test_fit_one_take_writes_glb_and_report(tmp_path):
+    r = run("fit", QTM, "--segments", QTM.with_suffix(".segments.json"), "--out", tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    glb = tmp_path / "rig.glb"
+    assert glb.read_bytes()[:4] == b"glTF"
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert set(report["segments"]) == set(json.loads(QTM.with_suffix(".segments.json").read_text()))
+    assert report["capture"]["frames"] == 672 and report["capture"]["units"] == "mm"
+    assert "1 of 1 takes fitted" in r.stdout
+
+
+def test_fit_a_folder_keeps_going_past_a_bad_file(tmp_path):
+    takes = tmp_path / "takes"
+    takes.mkdir()
+    for name in ("walk_a.c3d", "walk_b.c3d"):
+        shutil.copy(QTM, takes / name)
+    (takes / "broken.c3d").write_bytes(b"\x02\x50" + b"\x00" * 10)
+    out = tmp_path / "out"
+    segments = QTM.with_suffix(".segments.json")
+    r = run("fit", takes, "--out", out, "--model", "rigid", "--segments", segments, "--jobs", 2)
+    assert r.returncode == 1
+    assert "FAILED" in r.stdout and "broken.c3d" in r.stdout
+    assert "2 of 3 takes fitted, 1 failed" in r.stdout
+    for take in ("walk_a", "walk_b"):
+        assert (out / take / "rig.glb").is_file() and (out / take / "report.json").is_file()
+    assert not (out / "broken").exists()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [("fit", "no-such-file.c3d"), ("fit", QTM, "--segments", "nope.json"), ("frobnicate",)],
+)
+def test_bad_usage_exits_2_with_a_message(args):
+    r = run(*args)
+    assert r.returncode == 2
+    assert "error" in r.stderr
