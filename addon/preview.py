@@ -43,7 +43,9 @@ def render_preview(context, filepath, resolution=256, engine="BLENDER_WORKBENCH"
         rig = bpy.data.objects.get(scene.quadrig.last_rig)
     if rig is None:
         raise ValueError("no rig to render: fit one first")
-    coords = _coords(context, rig_objects(rig))
+    objs = rig_objects(rig)
+    # Frame the segment meshes (what renders); the bones only if there are none.
+    coords = _coords(context, objs[1:]) or _coords(context, objs[:1])
     if not coords:
         raise ValueError(f"'{rig.name}' has nothing to frame")
 
@@ -57,6 +59,8 @@ def render_preview(context, filepath, resolution=256, engine="BLENDER_WORKBENCH"
         "film_transparent": r.film_transparent,
     }
     saved_format = r.image_settings.file_format
+    shading = scene.display.shading
+    saved_shading = (shading.light, shading.color_type, shading.show_object_outline)
     saved_camera = scene.camera
     cam_data = bpy.data.cameras.new("quadrig_preview_camera")
     cam_data.type = "ORTHO"
@@ -85,6 +89,8 @@ def render_preview(context, filepath, resolution=256, engine="BLENDER_WORKBENCH"
         r.resolution_percentage = 100
         r.film_transparent = False
         r.image_settings.file_format = "PNG"
+        # One colour per segment, studio light, outlines: readable at a glance.
+        shading.light, shading.color_type, shading.show_object_outline = "STUDIO", "RANDOM", True
         r.filepath = filepath
         os.makedirs(os.path.dirname(os.path.abspath(filepath)), exist_ok=True)
         bpy.ops.render.render(write_still=True)
@@ -93,6 +99,7 @@ def render_preview(context, filepath, resolution=256, engine="BLENDER_WORKBENCH"
         for k, v in saved.items():
             setattr(r, k, v)
         r.image_settings.file_format = saved_format
+        shading.light, shading.color_type, shading.show_object_outline = saved_shading
         bpy.data.objects.remove(cam)
         bpy.data.cameras.remove(cam_data)
         if light_obj is not None:
