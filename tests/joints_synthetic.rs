@@ -408,10 +408,10 @@ fn invalid_frames_are_skipped() {
 }
 
 /// Rigid-based vs quadratic-based centre errors with soft tissue, averaged
-/// over 10 seeds. Ignored until the quadratic segment fit replaces the
-/// Kabsch stub (with the stub both fits are rigid and equal).
+/// over 10 seeds. Passes with the default (automatic) prior toward rigid;
+/// unregularised, the quadratic fit is far worse (leg 11.8 mm vs rigid
+/// 3.1 mm, see `Regularization`).
 #[test]
-#[ignore]
 fn quadratic_beats_rigid_with_soft_tissue() {
     let mut results = Vec::new();
     for (kind, root) in [(ChainKind::Leg, "pelvis"), (ChainKind::Arm, "thorax")] {
@@ -444,5 +444,89 @@ fn quadratic_beats_rigid_with_soft_tissue() {
             quad < rigid,
             "{kind:?}: quadratic {quad} mm not below rigid {rigid} mm"
         );
+    }
+}
+
+fn fit_opts(
+    chain: &SyntheticChain,
+    root: &str,
+    fit: FitOptions,
+    types: JointTypes,
+    parents: Option<&[(String, String)]>,
+) -> Body {
+    let opts = BodyOptions {
+        fit,
+        root: Some(root.to_string()),
+        ..Default::default()
+    };
+    fit_body_with(
+        &chain.positions,
+        &chain.labels,
+        SegmentSpec::Prefix,
+        parents,
+        types,
+        &opts,
+    )
+    .unwrap()
+}
+
+/// Measurement (not a check): QUADRIG_REG="0,0.01,auto" sweeps ρ.
+#[test]
+#[ignore]
+fn measure_regularization() {
+    let regs = std::env::var("QUADRIG_REG").unwrap_or("auto".into());
+    let soft: f64 = std::env::var("QUADRIG_SOFT").map_or(15.0, |v| v.parse().unwrap());
+    let noise: f64 = std::env::var("QUADRIG_NOISE").map_or(0.2, |v| v.parse().unwrap());
+    let mut cases: Vec<(String, FitOptions)> = vec![(
+        "rigid".into(),
+        FitOptions {
+            model: Model::Rigid,
+            ..Default::default()
+        },
+    )];
+    for r in regs.split(',') {
+        let reg = if r == "auto" {
+            quadrig::fit::Regularization::Auto
+        } else {
+            quadrig::fit::Regularization::Fixed(r.parse().unwrap())
+        };
+        cases.push((
+            format!("quad {r}"),
+            FitOptions {
+                regularization: reg,
+                ..Default::default()
+            },
+        ));
+    }
+    for (kind, root) in [(ChainKind::Leg, "pelvis"), (ChainKind::Arm, "thorax")] {
+        for (name, o) in &cases {
+            let mut per: Vec<f64> = Vec::new();
+            let mut wrong = 0;
+            let mut axis = 0.0;
+            for seed in 0..10 {
+                let c = chain(kind, seed, soft, noise);
+                let tp = true_parents(&c);
+                let b = fit_opts(&c, root, o.clone(), true_types(&c), Some(&tp));
+                let e = errors(&c, &b);
+                if per.is_empty() {
+                    per = vec![0.0; e.centre.len()];
+                }
+                for (q, (_, v)) in e.centre.iter().enumerate() {
+                    per[q] += v / 10.0;
+                }
+                axis += e.axis.iter().map(|a| a.1).sum::<f64>() / 10.0;
+                let ba = fit_opts(&c, root, o.clone(), JointTypes::Auto, Some(&tp));
+                for t in &c.joints {
+                    let j = ba.joint_of_child(&t.child).unwrap();
+                    if j.kind != t.kind {
+                        wrong += 1;
+                    }
+                }
+            }
+            println!(
+                "{kind:?} soft {soft} noise {noise} {name}: centre errors {per:.2?} mean {:.2} mm, hinge axis {axis:.2} deg, misclassified {wrong}/20",
+                per.iter().sum::<f64>() / per.len() as f64
+            );
+        }
     }
 }

@@ -65,13 +65,17 @@ pub fn project(c: &mut [f64; 18], b: f64, volume: bool) {
 /// Per-frame linear least squares for [Γ Ω Λ] and a translation correction
 /// given the rigid pose and rest shape: each row of the deformation matrix is
 /// independent: v_j[r] = Σ_c D[r,c] s̃_j[c] + τ_r with v_j = Rᵀ(w_j − t)/σ.
-/// A small ridge (1e-6·n) towards the rigid values keeps ill-posed frames
-/// rigid. Returns (coefficients before projection, τ).
-pub fn linear_init(points: &[Vector3<f64>], targets: &[Vector3<f64>]) -> ([f64; 18], Vector3<f64>) {
+/// A ridge ((1e-6 + ρ)·n, ρ the LM prior weight) towards the rigid values
+/// keeps ill-posed frames rigid. Returns (coefficients before projection, τ).
+pub fn linear_init(
+    points: &[Vector3<f64>],
+    targets: &[Vector3<f64>],
+    prior: f64,
+) -> ([f64; 18], Vector3<f64>) {
     let mut coef = RIGID_COEFFICIENTS;
     let mut tau = Vector3::zeros();
     let n = points.len();
-    let ridge = 1e-6 * n as f64;
+    let ridge = (1e-6 + prior) * n as f64;
     for row in 0..3 {
         let ks: Vec<usize> = (0..18)
             .filter(|&k| COEFFICIENT_POSITIONS[k].0 == row)

@@ -119,7 +119,51 @@ pub struct FitOptions {
     /// LM stops when the relative cost decrease, the relative step norm or
     /// the projected gradient (max norm, normalised units) falls below it.
     pub tolerance: f64,
+    /// Tikhonov prior pulling the deformation toward rigid (quadratic model
+    /// only); see `Regularization`.
+    pub regularization: Regularization,
 }
+
+/// Weight of the prior ½ ρ n_i Σ_k (c_ik − c_rigid,k)² added to the LM cost
+/// for every solvable frame i (n_i visible markers, normalised units, the 17
+/// free coefficients). ρ is relative to the data: a coefficient's data
+/// curvature is about n_i · (its basis moment), ≈ n_i/3 for Γ, so ρ = 0.01
+/// weights the prior like 3 % of the data on each mode.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub enum Regularization {
+    /// ρ from the segment's marker count P (see `Regularization::weight`).
+    Auto,
+    /// This ρ (0: unregularised, the paper's eq. 25).
+    Fixed(f64),
+}
+
+impl Regularization {
+    /// Relative weight ρ for a segment of `markers` markers.
+    pub fn weight(&self, markers: usize) -> f64 {
+        match *self {
+            Regularization::Fixed(v) => v,
+            Regularization::Auto => auto_weight(markers),
+        }
+    }
+}
+
+/// The automatic rule: ρ = 0.1 up to 8 markers (3P ≤ 24 measurements per
+/// frame for 23 per-frame parameters: under-determined without a prior),
+/// falling linearly to 0 at 20 markers (dense segments, e.g. the paper's
+/// cube, are unregularised). Measured on the synthetic chains (10 seeds,
+/// 300 frames, 4–8 markers per segment, soft tissue 15 mm, noise 0.2 mm;
+/// mean joint-centre error, rigid-model fit in brackets): leg ρ = 0 11.83,
+/// 0.001 3.99, 0.01 3.11, 0.1 2.78, 1 2.97 mm (3.12); arm ρ = 0 6.85,
+/// 0.001 3.46, 0.01 2.86, 0.1 2.68, 1 2.77 mm (2.88). Unregularised, 3 of
+/// 20 knees/elbows were classified universal; with ρ ≥ 0.001 none.
+fn auto_weight(markers: usize) -> f64 {
+    let p = markers as f64;
+    AUTO_WEIGHT * ((AUTO_DENSE - p) / (AUTO_DENSE - AUTO_SPARSE)).clamp(0.0, 1.0)
+}
+
+const AUTO_WEIGHT: f64 = 0.1;
+const AUTO_SPARSE: f64 = 8.0;
+const AUTO_DENSE: f64 = 20.0;
 
 impl Default for FitOptions {
     fn default() -> Self {
@@ -130,6 +174,7 @@ impl Default for FitOptions {
             bound: 0.5,
             max_iterations: 100,
             tolerance: 1e-10,
+            regularization: Regularization::Auto,
         }
     }
 }
@@ -288,10 +333,13 @@ pub fn fit_segment_with(
             step_tolerance: options.tolerance,
             gradient_tolerance: options.tolerance,
             dense_schur: false,
+            prior: options.regularization.weight(s.markers),
         };
         quadratic::init_coefficients(&s, &mut st, &set);
         let frames: Vec<usize> = s.valid_frames().collect();
-        quadratic::gauge_centre(&mut st, &frames, options.bound, options.volume);
+        if set.prior == 0.0 {
+            quadratic::gauge_centre(&mut st, &frames, options.bound, options.volume);
+        }
         let res = quadratic::solve(&s, &mut st, &set, progress)?;
         // The RMS constraint holds at convergence; remove any residual
         // deviation exactly (pure rescaling) and stay feasible.
@@ -316,6 +364,13 @@ fn check_options(o: &FitOptions) -> Result<()> {
             "bound must be below 1 with the volume constraint (Γ diagonal must stay positive), got {}",
             o.bound
         )));
+    }
+    if let Regularization::Fixed(v) = o.regularization {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(Error::invalid(format!(
+                "regularization must be a non-negative finite number, got {v}"
+            )));
+        }
     }
     if !(o.tolerance.is_finite() && o.tolerance >= 0.0) {
         return Err(Error::invalid(format!(

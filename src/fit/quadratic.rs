@@ -49,6 +49,16 @@
 //! rayon in a fixed number of contiguous groups whose partial sums are added
 //! in group order, so results do not depend on the thread count or schedule.
 //!
+//! Prior toward rigid (`FitOptions::regularization`). With the 3–8 markers
+//! of real segments a frame has 9–24 measurements for 23 parameters, so the
+//! unregularised fit interpolates noise and soft tissue exactly and the
+//! deformation absorbs rigid motion (the rigid component R_i, t_i that
+//! joints are computed from drifts). Extra residuals √λ_i (c_ik − c_rigid,k)
+//! over the free coefficients, λ_i = ρ n_i (n_i visible markers), add
+//! λ_i to the diagonal of the frame block and λ_i (c − c_rigid) to its
+//! gradient: the Schur structure is unchanged. The prior also fixes the
+//! per-axis scaling gauge, so `gauge_centre` is only used when ρ = 0.
+//!
 //! Bounds: projected LM with an active set. A coefficient at a bound whose
 //! gradient points outwards is held fixed for the step (its row and column
 //! are removed from the frame block); the trial point is then projected onto
@@ -61,7 +71,10 @@
 use crate::fit::coeffs::{bounds, project};
 use crate::fit::data::{Samples, State};
 use crate::fit::linalg::{exp_so3, skew};
-use crate::fit::{basis, deformation_matrix, IterationSummary, COEFFICIENT_POSITIONS, GAMMA_33};
+use crate::fit::{
+    basis, deformation_matrix, IterationSummary, COEFFICIENT_POSITIONS, GAMMA_33,
+    RIGID_COEFFICIENTS,
+};
 use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, Vector3};
 use rayon::prelude::*;
 
@@ -91,6 +104,9 @@ pub struct LmSettings {
     /// Use the general (dense W_i) Schur path for every frame; the structured
     /// path for complete frames gives the same step (tested).
     pub dense_schur: bool,
+    /// Relative prior weight ρ (`Regularization`): the cost gains
+    /// ½ ρ n_i Σ_k (c_ik − c_rigid,k)² per frame over the free coefficients.
+    pub prior: f64,
 }
 
 pub struct LmResult {
@@ -412,6 +428,7 @@ impl<'a> Problem<'a> {
             .map(|g| {
                 let mut c = 0.0;
                 for &f in &self.frames[g.clone()] {
+                    c += 2.0 * self.prior_cost(st, f);
                     let m = deformation_matrix(&st.coef[f]) * st.sigma;
                     let (r, t) = (st.rot[f], st.trans[f]);
                     for k in self.s.range(f) {
@@ -424,6 +441,34 @@ impl<'a> Problem<'a> {
             })
             .collect();
         0.5 * parts.iter().sum::<f64>()
+    }
+
+    /// Prior weight λ_i = ρ n_i of frame f (0 when unregularised).
+    #[inline]
+    fn prior_weight(&self, f: usize) -> f64 {
+        self.set.prior * self.s.range(f).len() as f64
+    }
+
+    /// Free coefficient slots (Γ33 is dependent under the volume constraint).
+    #[inline]
+    fn free(&self, k: usize) -> bool {
+        !(self.set.volume && k == GAMMA_33)
+    }
+
+    /// ½ λ_i Σ_k (c_ik − c_rigid,k)² over the free coefficients.
+    fn prior_cost(&self, st: &State, f: usize) -> f64 {
+        let w = self.prior_weight(f);
+        if w == 0.0 {
+            return 0.0;
+        }
+        let c = &st.coef[f];
+        let mut sum = 0.0;
+        for k in 0..18 {
+            if self.free(k) {
+                sum += (c[k] - RIGID_COEFFICIENTS[k]).powi(2);
+            }
+        }
+        0.5 * w * sum
     }
 
     /// Linearise, damp, eliminate the frame blocks of one group.
@@ -517,6 +562,18 @@ impl<'a> Problem<'a> {
                 if !complete {
                     let mut col = yc.fixed_view_mut::<NF, 1>(row0, ns - 1);
                     col += wsig;
+                }
+                // Prior residuals √λ_i (c_k − c_rigid,k): per-frame diagonal
+                // terms of the frame block and gradient (no coupling).
+                let pw = self.prior_weight(f);
+                if pw > 0.0 {
+                    for k in 0..18 {
+                        if self.free(k) {
+                            h[(6 + k, 6 + k)] += pw;
+                            gv[6 + k] += pw * (st.coef[f][k] - RIGID_COEFFICIENTS[k]);
+                        }
+                    }
+                    out.cost += self.prior_cost(st, f);
                 }
                 // Active set: fixed slots and coefficients held at a bound.
                 let mut active = [true; NF];
@@ -926,7 +983,7 @@ pub fn init_coefficients(s: &Samples, st: &mut State, set: &LmSettings) {
             pts.push(st.shape[s.marker[k] as usize]);
             tg.push(rt * (s.w[k] - st.trans[f]) / st.sigma);
         }
-        let (mut c, tau) = crate::fit::coeffs::linear_init(&pts, &tg);
+        let (mut c, tau) = crate::fit::coeffs::linear_init(&pts, &tg, set.prior);
         project(&mut c, set.bound, set.volume);
         st.coef[f] = c;
         st.trans[f] += st.rot[f] * tau * st.sigma;
@@ -1010,7 +1067,8 @@ pub fn solve(
         if accepted {
             let old = cost;
             *st = trial;
-            if gauge_centre(st, &pb.frames, set.bound, set.volume) {
+            // The prior breaks the scaling gauge (it fixes it instead).
+            if set.prior == 0.0 && gauge_centre(st, &pb.frames, set.bound, set.volume) {
                 cost = pb.cost(st);
             } else {
                 cost = new_cost;
@@ -1077,6 +1135,7 @@ mod tests {
             step_tolerance: 1e-10,
             gradient_tolerance: 1e-10,
             dense_schur: dense,
+            prior: 0.0,
         };
         init_coefficients(&s, &mut st, &set);
         // Perturb the shape off its constraints a little.

@@ -5,7 +5,7 @@
 use super::convert::{positions_from_py, positions_to_py, to_pyerr};
 use crate::body::{fit_body_with, Body as CoreBody, BodyOptions, JointTypes, SegmentSpec};
 use crate::capture::Units;
-use crate::fit::{FitOptions, Model, SegmentFit, COEFFICIENT_NAMES};
+use crate::fit::{FitOptions, Model, Regularization, SegmentFit, COEFFICIENT_NAMES};
 use crate::joints::{Joint, JointKind};
 use crate::rig::Rig;
 use crate::rig_build::build_rig;
@@ -350,6 +350,17 @@ impl PyBody {
     }
 }
 
+/// `regularization=None` is the automatic rule; a number is a fixed ρ ≥ 0.
+fn parse_regularization(v: Option<f64>) -> PyResult<Regularization> {
+    match v {
+        None => Ok(Regularization::Auto),
+        Some(x) if x.is_finite() && x >= 0.0 => Ok(Regularization::Fixed(x)),
+        Some(x) => Err(PyValueError::new_err(format!(
+            "regularization must be None (automatic) or a non-negative number, got {x}"
+        ))),
+    }
+}
+
 fn parse_model(s: &str) -> PyResult<Model> {
     match s {
         "rigid" => Ok(Model::Rigid),
@@ -424,10 +435,12 @@ fn parse_joint_types(obj: &Bound<'_, PyAny>) -> PyResult<JointTypes> {
     Ok(JointTypes::Forced(out))
 }
 
-/// Fit every segment, the skeleton tree and its joints.
+/// Fit every segment, the skeleton tree and its joints. `regularization`: as
+/// in `fit_segment` (None: automatic prior toward rigid for sparse segments).
 #[pyfunction]
 #[pyo3(signature = (positions, labels, segments=None, parents=None, joint_types=None,
-                    model="quadratic", volume=true, bound=0.5, root=None, units=None))]
+                    model="quadratic", volume=true, bound=0.5, root=None, units=None,
+                    regularization=None))]
 #[allow(clippy::too_many_arguments)]
 fn fit_body(
     py: Python<'_>,
@@ -441,6 +454,7 @@ fn fit_body(
     bound: f64,
     root: Option<String>,
     units: Option<&str>,
+    regularization: Option<f64>,
 ) -> PyResult<PyBody> {
     let pos = positions_from_py(positions, "positions")?;
     let spec = segments.map_or(Ok(SegmentSpec::Prefix), parse_segments)?;
@@ -470,6 +484,7 @@ fn fit_body(
             model: parse_model(model)?,
             volume,
             bound,
+            regularization: parse_regularization(regularization)?,
             ..Default::default()
         },
         root,

@@ -1,7 +1,9 @@
 //! Python bindings of the segment fit (`quadrig.fit_segment`,
 //! `quadrig.SegmentFit`) and the synthetic cube (`quadrig.synthetic_cube`).
 
-use crate::fit::{self, FitOptions, LocalFrame, Model, SegmentFit, COEFFICIENT_NAMES};
+use crate::fit::{
+    self, FitOptions, LocalFrame, Model, Regularization, SegmentFit, COEFFICIENT_NAMES,
+};
 use crate::py::convert::{positions_from_py, positions_to_py, to_pyerr};
 use crate::synth::cube::{synthetic_cube as make_cube, CubeOptions};
 use nalgebra::{Matrix3, Vector3};
@@ -17,6 +19,17 @@ fn parse_model(s: &str) -> PyResult<Model> {
         "rigid" => Ok(Model::Rigid),
         _ => Err(PyValueError::new_err(format!(
             "model must be 'quadratic', 'weighted' or 'rigid', got {s:?}"
+        ))),
+    }
+}
+
+/// `regularization=None` is the automatic rule; a number is a fixed ρ ≥ 0.
+fn parse_regularization(v: Option<f64>) -> PyResult<Regularization> {
+    match v {
+        None => Ok(Regularization::Auto),
+        Some(x) if x.is_finite() && x >= 0.0 => Ok(Regularization::Fixed(x)),
+        Some(x) => Err(PyValueError::new_err(format!(
+            "regularization must be None (automatic) or a non-negative number, got {x}"
         ))),
     }
 }
@@ -192,6 +205,10 @@ impl PySegmentFit {
         d.set_item("frame", frame_name(f.options.frame))?;
         d.set_item("volume", f.options.volume)?;
         d.set_item("bound", f.options.bound)?;
+        match f.options.regularization {
+            Regularization::Auto => d.set_item("regularization", "auto")?,
+            Regularization::Fixed(v) => d.set_item("regularization", v)?,
+        }
         d.set_item("rotations", rot)?;
         d.set_item("translations", vec3(&f.motion.translations))?;
         d.set_item("valid", f.motion.valid.clone())?;
@@ -225,9 +242,11 @@ impl PySegmentFit {
 }
 
 /// Fit one body segment: positions (frames, markers, 3) float64, NaN where
-/// missing. The fit runs without the GIL.
+/// missing. `regularization`: None for the automatic prior toward rigid
+/// (strong below ~8 markers, off from 20), or a fixed relative weight ρ ≥ 0
+/// (0: unregularised). The fit runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (positions, model="quadratic", frame="principal", volume=true, bound=0.5, max_iterations=100, tolerance=1e-10))]
+#[pyo3(signature = (positions, model="quadratic", frame="principal", volume=true, bound=0.5, max_iterations=100, tolerance=1e-10, regularization=None))]
 #[allow(clippy::too_many_arguments)]
 fn fit_segment(
     py: Python<'_>,
@@ -238,6 +257,7 @@ fn fit_segment(
     bound: f64,
     max_iterations: usize,
     tolerance: f64,
+    regularization: Option<f64>,
 ) -> PyResult<PySegmentFit> {
     let p = positions_from_py(positions, "positions")?;
     let opts = FitOptions {
@@ -247,6 +267,7 @@ fn fit_segment(
         bound,
         max_iterations,
         tolerance,
+        regularization: parse_regularization(regularization)?,
     };
     let inner = py
         .detach(|| fit::fit_segment(&p, &opts))
