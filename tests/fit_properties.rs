@@ -1,7 +1,8 @@
 //! Bounds, volume constraint, determinism, unsolved frames, bad input.
 
 use quadrig::fit::{
-    coefficient_bounds, fit_segment, fit_segment_with, FitOptions, LocalFrame, Model, GAMMA_33,
+    coefficient_bounds, fit_segment, fit_segment_with, FitOptions, LocalFrame, Model,
+    Regularization, GAMMA_33,
 };
 use quadrig::markers::Positions;
 use quadrig::synth::cube::{synthetic_cube, CubeOptions};
@@ -85,7 +86,10 @@ fn deterministic() {
     assert_eq!(a.motion.rotations, b.motion.rotations);
     assert_eq!(a.error_percent.to_bits(), b.error_percent.to_bits());
     // Same bits with another thread count (fixed-order reductions).
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let c = pool.install(|| fit_segment(&p, &FitOptions::default()).unwrap());
     assert_eq!(a.coefficients, c.coefficients);
     assert_eq!(a.rest_shape, c.rest_shape);
@@ -149,4 +153,87 @@ fn progress_callback_can_cancel() {
         ..Default::default()
     };
     assert!(fit_segment_with(&p, &o, &|_, _| false).is_ok());
+}
+
+/// Mean angle (degrees) between the fit's and the truth's relative rotations
+/// R_i R_0ᵀ (the local frames differ).
+fn relative_rotation_error(
+    fit: &quadrig::motion::RigidMotion,
+    truth: &quadrig::motion::RigidMotion,
+) -> f64 {
+    let n = fit.rotations.len();
+    let mut e = 0.0;
+    for i in 0..n {
+        let a = fit.rotations[i] * fit.rotations[0].transpose();
+        let b = truth.rotations[i] * truth.rotations[0].transpose();
+        let c = a * b.transpose();
+        e += ((c.trace() - 1.0) / 2.0)
+            .clamp(-1.0, 1.0)
+            .acos()
+            .to_degrees();
+    }
+    e / n as f64
+}
+
+#[test]
+fn sparse_segments_are_regularised_toward_rigid() {
+    assert_eq!(Regularization::Auto.weight(4), 0.1);
+    assert_eq!(Regularization::Auto.weight(8), 0.1);
+    assert!(Regularization::Auto.weight(14) > 0.0 && Regularization::Auto.weight(14) < 0.1);
+    assert_eq!(Regularization::Auto.weight(20), 0.0);
+    assert_eq!(Regularization::Auto.weight(156), 0.0);
+    use quadrig::synth::chain::{synthetic_chain, ChainOptions};
+    let c = synthetic_chain(&ChainOptions {
+        frames: 150,
+        soft_tissue_mm: 15.0,
+        noise_mm: 0.3,
+        seed: 4,
+        markers_per_segment: Some(4),
+        ..Default::default()
+    })
+    .unwrap();
+    let s = c.segments.iter().position(|n| n == "shank").unwrap();
+    let idx: Vec<usize> = (0..c.labels.len())
+        .filter(|&j| c.labels[j].starts_with("shank_"))
+        .collect();
+    let mut p = Positions::missing(150, idx.len());
+    for f in 0..150 {
+        for (q, &j) in idx.iter().enumerate() {
+            p.set(f, q, c.positions.get(f, j));
+        }
+    }
+    let fit = |r| {
+        fit_segment(
+            &p,
+            &FitOptions {
+                regularization: r,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    };
+    let free = fit(Regularization::Fixed(0.0));
+    let auto = fit(Regularization::Auto);
+    let (ef, ea) = (
+        relative_rotation_error(&free.motion, &c.motions[s]),
+        relative_rotation_error(&auto.motion, &c.motions[s]),
+    );
+    println!(
+        "4 markers: unregularised error {:.2e}% rotation {ef:.3}°, auto error {:.3}% rotation {ea:.3}°",
+        free.error_percent, auto.error_percent
+    );
+    // Unregularised, 12 measurements per frame are interpolated exactly.
+    assert!(free.error_percent < 1e-3, "{}", free.error_percent);
+    // The prior leaves a residual and a rigid component closer to the bone.
+    assert!(auto.error_percent > 1e-2, "{}", auto.error_percent);
+    assert!(ea < ef, "auto {ea}° vs unregularised {ef}°");
+    assert!(auto.converged);
+    let bad = fit_segment(
+        &p,
+        &FitOptions {
+            regularization: Regularization::Fixed(-1.0),
+            ..Default::default()
+        },
+    );
+    assert!(bad.unwrap_err().to_string().contains("regularization"));
 }

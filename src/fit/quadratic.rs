@@ -1111,7 +1111,7 @@ mod tests {
     use crate::fit::data::Samples;
     use crate::synth::cube::{synthetic_cube, CubeOptions};
 
-    fn setup(dense: bool) -> (Samples, State, LmSettings) {
+    fn setup(dense: bool, prior: f64) -> (Samples, State, LmSettings) {
         let mut c = synthetic_cube(&CubeOptions {
             frames: 4,
             deformation: 0.3,
@@ -1135,7 +1135,7 @@ mod tests {
             step_tolerance: 1e-10,
             gradient_tolerance: 1e-10,
             dense_schur: dense,
-            prior: 0.0,
+            prior,
         };
         init_coefficients(&s, &mut st, &set);
         // Perturb the shape off its constraints a little.
@@ -1178,7 +1178,7 @@ mod tests {
 
     #[test]
     fn frame_jacobian_matches_finite_differences() {
-        let (s, st, set) = setup(false);
+        let (s, st, set) = setup(false, 0.0);
         let f = 1;
         let d = deformation_matrix(&st.coef[f]);
         for k in s.range(f).take(20) {
@@ -1201,8 +1201,8 @@ mod tests {
 
     /// One damped step by the Schur complement equals the dense KKT solve
     /// of the full normal equations (the test oracle ignores all structure).
-    fn check_against_dense(dense_schur: bool) {
-        let (s, st, set) = setup(dense_schur);
+    fn check_against_dense(dense_schur: bool, prior: f64) {
+        let (s, st, set) = setup(dense_schur, prior);
         let pb = Problem::new(&s, &set);
         let lambda = 1e-3;
         let step = pb.step(&st, lambda).unwrap();
@@ -1222,6 +1222,15 @@ mod tests {
                 row.view_mut((0, n - 1), (3, 1)).copy_from(&l.ju);
                 jt_j += row.transpose() * &row;
                 g += row.transpose() * DVector::from_column_slice(l.r.as_slice());
+            }
+            // Prior residuals √λ_i (c_k − c_rigid,k), λ_i = ρ n_i.
+            let lam = prior * s.range(f).len() as f64;
+            for k in 0..18 {
+                if k != GAMMA_33 {
+                    let a = NF * q + 6 + k;
+                    jt_j[(a, a)] += lam;
+                    g[a] += lam * (st.coef[f][k] - RIGID_COEFFICIENTS[k]);
+                }
             }
         }
         // Same fixed slots as the solver (no bound is active here).
@@ -1279,11 +1288,17 @@ mod tests {
 
     #[test]
     fn structured_schur_step_matches_dense_solve() {
-        check_against_dense(false);
+        check_against_dense(false, 0.0);
+    }
+
+    #[test]
+    fn regularised_step_matches_dense_solve() {
+        check_against_dense(false, 0.05);
+        check_against_dense(true, 0.05);
     }
 
     #[test]
     fn general_schur_step_matches_dense_solve() {
-        check_against_dense(true);
+        check_against_dense(true, 0.0);
     }
 }
