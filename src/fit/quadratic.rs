@@ -49,6 +49,16 @@
 //! rayon in a fixed number of contiguous groups whose partial sums are added
 //! in group order, so results do not depend on the thread count or schedule.
 //!
+//! Prior toward rigid (`FitOptions::regularization`). With the 3–8 markers
+//! of real segments a frame has 9–24 measurements for 23 parameters, so the
+//! unregularised fit interpolates noise and soft tissue exactly and the
+//! deformation absorbs rigid motion (the rigid component R_i, t_i that
+//! joints are computed from drifts). Extra residuals √λ_i (c_ik − c_rigid,k)
+//! over the free coefficients, λ_i = ρ n_i (n_i visible markers), add
+//! λ_i to the diagonal of the frame block and λ_i (c − c_rigid) to its
+//! gradient: the Schur structure is unchanged. The prior also fixes the
+//! per-axis scaling gauge, so `gauge_centre` is only used when ρ = 0.
+//!
 //! Bounds: projected LM with an active set. A coefficient at a bound whose
 //! gradient points outwards is held fixed for the step (its row and column
 //! are removed from the frame block); the trial point is then projected onto
@@ -61,7 +71,10 @@
 use crate::fit::coeffs::{bounds, project};
 use crate::fit::data::{Samples, State};
 use crate::fit::linalg::{exp_so3, skew};
-use crate::fit::{basis, deformation_matrix, IterationSummary, COEFFICIENT_POSITIONS, GAMMA_33};
+use crate::fit::{
+    basis, deformation_matrix, IterationSummary, COEFFICIENT_POSITIONS, GAMMA_33,
+    RIGID_COEFFICIENTS,
+};
 use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, Vector3};
 use rayon::prelude::*;
 
@@ -91,6 +104,9 @@ pub struct LmSettings {
     /// Use the general (dense W_i) Schur path for every frame; the structured
     /// path for complete frames gives the same step (tested).
     pub dense_schur: bool,
+    /// Relative prior weight ρ (`Regularization`): the cost gains
+    /// ½ ρ n_i Σ_k (c_ik − c_rigid,k)² per frame over the free coefficients.
+    pub prior: f64,
 }
 
 pub struct LmResult {
@@ -412,6 +428,7 @@ impl<'a> Problem<'a> {
             .map(|g| {
                 let mut c = 0.0;
                 for &f in &self.frames[g.clone()] {
+                    c += 2.0 * self.prior_cost(st, f);
                     let m = deformation_matrix(&st.coef[f]) * st.sigma;
                     let (r, t) = (st.rot[f], st.trans[f]);
                     for k in self.s.range(f) {
@@ -424,6 +441,34 @@ impl<'a> Problem<'a> {
             })
             .collect();
         0.5 * parts.iter().sum::<f64>()
+    }
+
+    /// Prior weight λ_i = ρ n_i of frame f (0 when unregularised).
+    #[inline]
+    fn prior_weight(&self, f: usize) -> f64 {
+        self.set.prior * self.s.range(f).len() as f64
+    }
+
+    /// Free coefficient slots (Γ33 is dependent under the volume constraint).
+    #[inline]
+    fn free(&self, k: usize) -> bool {
+        !(self.set.volume && k == GAMMA_33)
+    }
+
+    /// ½ λ_i Σ_k (c_ik − c_rigid,k)² over the free coefficients.
+    fn prior_cost(&self, st: &State, f: usize) -> f64 {
+        let w = self.prior_weight(f);
+        if w == 0.0 {
+            return 0.0;
+        }
+        let c = &st.coef[f];
+        let mut sum = 0.0;
+        for k in 0..18 {
+            if self.free(k) {
+                sum += (c[k] - RIGID_COEFFICIENTS[k]).powi(2);
+            }
+        }
+        0.5 * w * sum
     }
 
     /// Linearise, damp, eliminate the frame blocks of one group.
@@ -517,6 +562,18 @@ impl<'a> Problem<'a> {
                 if !complete {
                     let mut col = yc.fixed_view_mut::<NF, 1>(row0, ns - 1);
                     col += wsig;
+                }
+                // Prior residuals √λ_i (c_k − c_rigid,k): per-frame diagonal
+                // terms of the frame block and gradient (no coupling).
+                let pw = self.prior_weight(f);
+                if pw > 0.0 {
+                    for k in 0..18 {
+                        if self.free(k) {
+                            h[(6 + k, 6 + k)] += pw;
+                            gv[6 + k] += pw * (st.coef[f][k] - RIGID_COEFFICIENTS[k]);
+                        }
+                    }
+                    out.cost += self.prior_cost(st, f);
                 }
                 // Active set: fixed slots and coefficients held at a bound.
                 let mut active = [true; NF];
@@ -926,7 +983,7 @@ pub fn init_coefficients(s: &Samples, st: &mut State, set: &LmSettings) {
             pts.push(st.shape[s.marker[k] as usize]);
             tg.push(rt * (s.w[k] - st.trans[f]) / st.sigma);
         }
-        let (mut c, tau) = crate::fit::coeffs::linear_init(&pts, &tg);
+        let (mut c, tau) = crate::fit::coeffs::linear_init(&pts, &tg, set.prior);
         project(&mut c, set.bound, set.volume);
         st.coef[f] = c;
         st.trans[f] += st.rot[f] * tau * st.sigma;
@@ -1010,7 +1067,8 @@ pub fn solve(
         if accepted {
             let old = cost;
             *st = trial;
-            if gauge_centre(st, &pb.frames, set.bound, set.volume) {
+            // The prior breaks the scaling gauge (it fixes it instead).
+            if set.prior == 0.0 && gauge_centre(st, &pb.frames, set.bound, set.volume) {
                 cost = pb.cost(st);
             } else {
                 cost = new_cost;
@@ -1053,7 +1111,7 @@ mod tests {
     use crate::fit::data::Samples;
     use crate::synth::cube::{synthetic_cube, CubeOptions};
 
-    fn setup(dense: bool) -> (Samples, State, LmSettings) {
+    fn setup(dense: bool, prior: f64) -> (Samples, State, LmSettings) {
         let mut c = synthetic_cube(&CubeOptions {
             frames: 4,
             deformation: 0.3,
@@ -1077,6 +1135,7 @@ mod tests {
             step_tolerance: 1e-10,
             gradient_tolerance: 1e-10,
             dense_schur: dense,
+            prior,
         };
         init_coefficients(&s, &mut st, &set);
         // Perturb the shape off its constraints a little.
@@ -1119,7 +1178,7 @@ mod tests {
 
     #[test]
     fn frame_jacobian_matches_finite_differences() {
-        let (s, st, set) = setup(false);
+        let (s, st, set) = setup(false, 0.0);
         let f = 1;
         let d = deformation_matrix(&st.coef[f]);
         for k in s.range(f).take(20) {
@@ -1142,8 +1201,8 @@ mod tests {
 
     /// One damped step by the Schur complement equals the dense KKT solve
     /// of the full normal equations (the test oracle ignores all structure).
-    fn check_against_dense(dense_schur: bool) {
-        let (s, st, set) = setup(dense_schur);
+    fn check_against_dense(dense_schur: bool, prior: f64) {
+        let (s, st, set) = setup(dense_schur, prior);
         let pb = Problem::new(&s, &set);
         let lambda = 1e-3;
         let step = pb.step(&st, lambda).unwrap();
@@ -1163,6 +1222,15 @@ mod tests {
                 row.view_mut((0, n - 1), (3, 1)).copy_from(&l.ju);
                 jt_j += row.transpose() * &row;
                 g += row.transpose() * DVector::from_column_slice(l.r.as_slice());
+            }
+            // Prior residuals √λ_i (c_k − c_rigid,k), λ_i = ρ n_i.
+            let lam = prior * s.range(f).len() as f64;
+            for k in 0..18 {
+                if k != GAMMA_33 {
+                    let a = NF * q + 6 + k;
+                    jt_j[(a, a)] += lam;
+                    g[a] += lam * (st.coef[f][k] - RIGID_COEFFICIENTS[k]);
+                }
             }
         }
         // Same fixed slots as the solver (no bound is active here).
@@ -1220,11 +1288,17 @@ mod tests {
 
     #[test]
     fn structured_schur_step_matches_dense_solve() {
-        check_against_dense(false);
+        check_against_dense(false, 0.0);
+    }
+
+    #[test]
+    fn regularised_step_matches_dense_solve() {
+        check_against_dense(false, 0.05);
+        check_against_dense(true, 0.05);
     }
 
     #[test]
     fn general_schur_step_matches_dense_solve() {
-        check_against_dense(true);
+        check_against_dense(true, 0.0);
     }
 }
