@@ -1,155 +1,393 @@
-//! Weighted factorization (paper Sec. 2.3, eqs. 10–16).
+//! Weighted factorization (paper Sec. 2.3, eqs. 10–16), constrained to
+//! rigid motions and made monotone.
 //!
-//! Alternation started from the rigid fit:
-//! 1. residuals E_j (eq. 11) of each marker against the current rigid
-//!    reconstruction, C_j = cov(E_j)⁻¹ (eq. 12), regularised as
-//!    cov(E_j) + (1e-3·tr(cov(E_j))/3 + 1e-12)·I (normalised units);
-//! 2. shape step (eq. 13): s_j = (Σ_i R_iᵀC_jR_i)⁻¹ Σ_i R_iᵀC_j(w_ij − t_i);
-//! 3. motion step (eq. 14): the 12-vector m_i (eq. 15) by weighted least
-//!    squares with S_j (eq. 16); the 3×3 block is projected to the nearest
-//!    rotation and t_i re-solved for that rotation, so the motion stays rigid;
-//! 4. repeat until ‖E‖_F changes by less than 1e-6 relative (at most 20
-//!    iterations). Only visible samples of solvable frames take part.
+//! The paper alternates a shape step (eq. 13) and a motion step (eq. 14)
+//! that solves a general 12-parameter affine m_i (eqs. 15–16) per frame,
+//! with weights C_j = cov(E_j)⁻¹ (eqs. 11–12). As written this is unsound
+//! for small clusters: with 4 visible markers the affine m_i is exactly
+//! determined (3 markers: under-determined), the shape and the affine
+//! motions share a GL(3) gauge along which the alternation drifts, and the
+//! projection of the drifted 3×3 block to a rotation then destroys the fit
+//! (measured: 20–300 % error on 3–4 marker clusters where the rigid fit has
+//! 1–6 %). Here instead, with σ·s_j written s_j and e_ij = w_ij − R_i s_j − t_i
+//! (the negative of E_j of eq. 11):
 //!
-//! The weights live in capture (world) axes as in the paper.
+//! * Objective. Φ(θ) = Σ_j n_j log det A_j(θ), with
+//!   A_j = S_j + (ε·tr(S_j)/3 + ε₀)·I and S_j = (1/n_j) Σ_i e_ij e_ijᵀ the
+//!   residual covariance of marker j (eq. 12's cov(E_j), taken about zero:
+//!   under the model the residuals have zero mean). This is the
+//!   per-marker-Gaussian negative log-likelihood with the covariances
+//!   profiled out; ε (relative, 1e-2) bounds the anisotropy of a weight,
+//!   ε₀ (absolute) bounds the weight of a marker that fits very well. ε₀ is
+//!   the noise variance per coordinate, estimated once at the rigid start
+//!   from second differences over consecutive frames of the rigid residuals
+//!   (white noise survives them, smooth soft-tissue motion does not), and
+//!   floored at 1e-2 of the mean rigid residual variance (so the weights
+//!   differ at most ~100-fold) and at 1e-24.
+//! * Weights (eq. 12). log det is concave, so with A_j linear in S_j,
+//!   Φ(θ) ≤ Φ(θ_k) + Σ_{i,j} e_ijᵀ C_j e_ij − const, with
+//!   C_j = A_j⁻¹ + (ε/3)·tr(A_j⁻¹)·I evaluated at θ_k: the weighted cost
+//!   J(θ) = Σ_{i,j} e_ijᵀ C_j e_ij is a majoriser (MM). Every step that
+//!   lowers J at fixed C lowers Φ, so the alternation is monotone in Φ
+//!   (C_j → cov(E_j)⁻¹ as ε, ε₀ → 0, the paper's eq. 12).
+//! * Shape step (eq. 13) with the rigid R_i:
+//!   s_j = (Σ_i R_iᵀ C_j R_i)⁻¹ Σ_i R_iᵀ C_j (w_ij − t_i), the exact minimiser
+//!   of J over s_j.
+//! * Motion step (eq. 14 restricted to rotations; the registration by t_i,
+//!   step 2 of the paper's algorithm, is part of it): per frame,
+//!   min over R_i ∈ SO(3), t_i of Σ_j e_ijᵀ C_j e_ij. Started from the better
+//!   (in J) of the current pose and the weighted Kabsch pose with the scalar
+//!   weights tr(C_j)/3 (closed form), then up to `GN_STEPS` Gauss–Newton
+//!   steps on (δ, t) with R ← exp([δ]×) R and t re-solved in closed form,
+//!   t = (Σ C_j)⁻¹ Σ C_j (w_ij − R s_j); a step is kept only if it lowers the
+//!   frame's cost (halved up to 8 times), so J never increases.
+//! * Stop (paper step 5) when Φ decreases by less than `TOLERANCE` per
+//!   sample (a relative change of the determinants) or after
+//!   `MAX_ITERATIONS`; the iterate with the lowest Φ is returned, and since
+//!   the alternation starts at the rigid fit, Φ(result) ≤ Φ(rigid start).
+//!
+//! Only visible samples of solvable frames take part. The weights live in
+//! capture (world) axes as in the paper.
 
 use crate::fit::data::{Samples, State};
-use crate::fit::linalg::nearest_rotation;
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use crate::fit::linalg::{exp_so3, nearest_rotation, skew};
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
 
-/// The alternation re-weights as it goes and need not settle quickly on
-/// deforming data (‖E‖ keeps creeping up by ~1e-5 per iteration on the cube);
-/// it stops at a relative change of 1e-6 or after 20 iterations.
-const MAX_ITERATIONS: usize = 20;
-const TOLERANCE: f64 = 1e-6;
+const MAX_ITERATIONS: usize = 50;
+/// Stop when Φ decreases by less than this per visible sample.
+const TOLERANCE: f64 = 1e-7;
+/// Relative regularisation ε of each covariance (anisotropy bound).
+const EPS_REL: f64 = 1e-2;
+/// ε₀ is at least this fraction of the mean rigid residual variance.
+const EPS_FLOOR: f64 = 1e-2;
+/// Gauss–Newton steps per frame and motion step.
+const GN_STEPS: usize = 5;
 
 pub fn fit_weighted(s: &Samples, rigid: &State) -> State {
+    fit_weighted_traced(s, rigid).0
+}
+
+/// The fit and Φ at the rigid start and after every iteration.
+pub(crate) fn fit_weighted_traced(s: &Samples, rigid: &State) -> (State, Vec<f64>) {
     let mut st = rigid.clone();
-    let np = s.markers;
-    let mut last = f64::INFINITY;
-    let mut weights = vec![Matrix3::identity(); np];
-    for _it in 0..MAX_ITERATIONS {
-        // 1. residuals and weights (eqs. 11–12)
-        let mut mean = vec![Vector3::zeros(); np];
-        let mut cnt = vec![0usize; np];
-        let mut enorm = 0.0;
-        for f in s.valid_frames() {
-            for k in s.range(f) {
-                let j = s.marker[k] as usize;
-                let e = st.rot[f] * st.shape[j] * st.sigma + st.trans[f] - s.w[k];
-                mean[j] += e;
-                cnt[j] += 1;
-                enorm += e.norm_squared();
-            }
+    let eps0 = noise_floor(s, &st);
+    let (mut phi, mut weights) = objective(s, &st, eps0);
+    let mut trace = vec![phi];
+    let mut best = (phi, st.clone());
+    let n = s.valid_frames().map(|f| s.range(f).len()).sum::<usize>() as f64;
+    for _ in 0..MAX_ITERATIONS {
+        // Common normalisation of the weights (J's minimiser is invariant).
+        let mt = weights.iter().map(|c| c.trace()).sum::<f64>() / (3 * weights.len()) as f64;
+        if mt.is_finite() && mt > 0.0 {
+            weights.iter_mut().for_each(|c| *c /= mt);
         }
-        let enorm = enorm.sqrt();
-        if (last.is_finite() && (last - enorm).abs() <= TOLERANCE * last) || enorm < 1e-14 {
+        shape_step(s, &mut st, &weights);
+        motion_step(s, &mut st, &weights);
+        let (p, w) = objective(s, &st, eps0);
+        trace.push(p);
+        if !p.is_finite() {
             break;
         }
-        last = enorm;
-        for j in 0..np {
-            mean[j] /= cnt[j].max(1) as f64;
+        let decrease = phi - p;
+        phi = p;
+        weights = w;
+        if p < best.0 {
+            best = (p, st.clone());
         }
-        let mut cov = vec![Matrix3::zeros(); np];
-        for f in s.valid_frames() {
-            for k in s.range(f) {
-                let j = s.marker[k] as usize;
-                let e = st.rot[f] * st.shape[j] * st.sigma + st.trans[f] - s.w[k] - mean[j];
-                cov[j] += e * e.transpose();
-            }
+        if decrease < TOLERANCE * n {
+            break;
         }
-        for j in 0..np {
-            let c = cov[j] / cnt[j].max(1) as f64;
-            let eps = 1e-3 * c.trace() / 3.0 + 1e-12;
-            weights[j] = (c + Matrix3::identity() * eps)
-                .try_inverse()
-                .unwrap_or_else(Matrix3::identity);
-        }
-        // Common normalisation of the weights (the solution is invariant to it).
-        let mt = weights.iter().map(|c| c.trace()).sum::<f64>() / (3 * np) as f64;
-        weights.iter_mut().for_each(|c| *c /= mt);
+    }
+    let mut out = best.1;
+    out.normalise_rigid();
+    (out, trace)
+}
 
-        // 2. shape step (eq. 13)
-        let mut lhs = vec![Matrix3::zeros(); np];
-        let mut rhs = vec![Vector3::zeros(); np];
-        for f in s.valid_frames() {
-            let r = st.rot[f] * st.sigma;
+/// Rigid residual e_ij = w_ij − σR_i s_j − t_i.
+#[inline]
+fn residual(s: &Samples, st: &State, f: usize, k: usize) -> Vector3<f64> {
+    let j = s.marker[k] as usize;
+    s.w[k] - st.rot[f] * st.shape[j] * st.sigma - st.trans[f]
+}
+
+/// ε₀: noise variance per coordinate from second differences of the
+/// residuals over consecutive valid frames (E|Δ²e|² = 18σ² for white noise
+/// of variance σ² per coordinate), floored (see the module docs).
+fn noise_floor(s: &Samples, st: &State) -> f64 {
+    let np = s.markers;
+    let mut per_frame: Vec<Vec<Option<Vector3<f64>>>> = Vec::with_capacity(s.frames);
+    let (mut var_sum, mut var_n) = (0.0, 0usize);
+    for f in 0..s.frames {
+        let mut row = vec![None; np];
+        if s.valid[f] {
             for k in s.range(f) {
-                let j = s.marker[k] as usize;
-                let rc = r.transpose() * weights[j];
-                lhs[j] += rc * r;
-                rhs[j] += rc * (s.w[k] - st.trans[f]);
+                let e = residual(s, st, f, k);
+                var_sum += e.norm_squared();
+                var_n += 1;
+                row[s.marker[k] as usize] = Some(e);
             }
         }
+        per_frame.push(row);
+    }
+    let (mut d2, mut dn) = (0.0, 0usize);
+    for f in 1..s.frames.saturating_sub(1) {
         for j in 0..np {
-            if let Some(x) = lhs[j].lu().solve(&rhs[j]) {
-                st.shape[j] = x;
-            }
-        }
-        // 3. motion step (eqs. 14–16). With h_j = [s_j; 1] and m ordered as in
-        // eq. 15, Σ_j S_jᵀC_jS_j has entries Σ_j C_j[a,b]·h_j[c]·h_j[d]; it is
-        // assembled once for all markers and corrected per frame for the
-        // markers missing there.
-        let contrib = |j: usize, a: &mut SMatrix<f64, 12, 12>, sign: f64| {
-            let sj = st.shape[j] * st.sigma;
-            let h = [sj.x, sj.y, sj.z, 1.0];
-            let c = &weights[j];
-            for ra in 0..3 {
-                for rb in 0..3 {
-                    let cab = c[(ra, rb)] * sign;
-                    for (hc, &vc) in h.iter().enumerate() {
-                        for (hd, &vd) in h.iter().enumerate() {
-                            a[(4 * ra + hc, 4 * rb + hd)] += cab * vc * vd;
-                        }
-                    }
-                }
-            }
-        };
-        let mut a_all = SMatrix::<f64, 12, 12>::zeros();
-        let mut c_all = Matrix3::zeros();
-        for j in 0..np {
-            contrib(j, &mut a_all, 1.0);
-            c_all += weights[j];
-        }
-        for f in s.valid_frames() {
-            let mut a = a_all;
-            let mut csum = c_all;
-            let mut b = SVector::<f64, 12>::zeros();
-            let mut next = 0usize;
-            for k in s.range(f) {
-                let j = s.marker[k] as usize;
-                for miss in next..j {
-                    contrib(miss, &mut a, -1.0);
-                    csum -= weights[miss];
-                }
-                next = j + 1;
-                let sj = st.shape[j] * st.sigma;
-                let cw = weights[j] * s.w[k];
-                for ra in 0..3 {
-                    b[4 * ra] += sj.x * cw[ra];
-                    b[4 * ra + 1] += sj.y * cw[ra];
-                    b[4 * ra + 2] += sj.z * cw[ra];
-                    b[4 * ra + 3] += cw[ra];
-                }
-            }
-            for miss in next..np {
-                contrib(miss, &mut a, -1.0);
-                csum -= weights[miss];
-            }
-            let Some(m) = a.lu().solve(&b) else { continue };
-            let aff = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
-            let r = nearest_rotation(&aff);
-            let mut tb = Vector3::zeros();
-            for k in s.range(f) {
-                let j = s.marker[k] as usize;
-                tb += weights[j] * (s.w[k] - r * st.shape[j] * st.sigma);
-            }
-            if let Some(t) = csum.lu().solve(&tb) {
-                st.rot[f] = r;
-                st.trans[f] = t;
+            if let (Some(a), Some(b), Some(c)) =
+                (per_frame[f - 1][j], per_frame[f][j], per_frame[f + 1][j])
+            {
+                d2 += (a - 2.0 * b + c).norm_squared();
+                dn += 1;
             }
         }
     }
-    st.normalise_rigid();
-    st
+    let noise = if dn > 0 { d2 / (18.0 * dn as f64) } else { 0.0 };
+    let mean_var = var_sum / (3.0 * var_n.max(1) as f64);
+    noise.max(EPS_FLOOR * mean_var).max(1e-24)
+}
+
+/// Φ = Σ_j n_j log det A_j and the MM weights C_j at the current state.
+fn objective(s: &Samples, st: &State, eps0: f64) -> (f64, Vec<Matrix3<f64>>) {
+    let np = s.markers;
+    let mut cov = vec![Matrix3::zeros(); np];
+    let mut cnt = vec![0usize; np];
+    for f in s.valid_frames() {
+        for k in s.range(f) {
+            let j = s.marker[k] as usize;
+            let e = residual(s, st, f, k);
+            cov[j] += e * e.transpose();
+            cnt[j] += 1;
+        }
+    }
+    let mut phi = 0.0;
+    let mut weights = vec![Matrix3::identity(); np];
+    for j in 0..np {
+        if cnt[j] == 0 {
+            continue;
+        }
+        let sj = cov[j] / cnt[j] as f64;
+        let a = sj + Matrix3::identity() * (EPS_REL * sj.trace() / 3.0 + eps0);
+        let Some(ai) = a.try_inverse() else {
+            return (f64::NAN, weights);
+        };
+        phi += cnt[j] as f64 * a.determinant().ln();
+        weights[j] = ai + Matrix3::identity() * (EPS_REL / 3.0 * ai.trace());
+        // Exact symmetry for the solves below.
+        weights[j] = (weights[j] + weights[j].transpose()) * 0.5;
+    }
+    (phi, weights)
+}
+
+/// Eq. 13 with rigid R_i: the exact weighted least-squares rest point.
+fn shape_step(s: &Samples, st: &mut State, c: &[Matrix3<f64>]) {
+    let np = s.markers;
+    let mut lhs = vec![Matrix3::zeros(); np];
+    let mut rhs = vec![Vector3::zeros(); np];
+    for f in s.valid_frames() {
+        let r = st.rot[f] * st.sigma;
+        for k in s.range(f) {
+            let j = s.marker[k] as usize;
+            let rc = r.transpose() * c[j];
+            lhs[j] += rc * r;
+            rhs[j] += rc * (s.w[k] - st.trans[f]);
+        }
+    }
+    for j in 0..np {
+        if let Some(x) = lhs[j].cholesky().map(|l| l.solve(&rhs[j])) {
+            if x.iter().all(|v| v.is_finite()) {
+                st.shape[j] = x;
+            }
+        }
+    }
+}
+
+/// Eq. 14 restricted to rigid motions, frame by frame (see the module docs).
+fn motion_step(s: &Samples, st: &mut State, c: &[Matrix3<f64>]) {
+    let mut pts: Vec<(Vector3<f64>, Vector3<f64>, Matrix3<f64>)> = Vec::new();
+    for f in s.valid_frames() {
+        pts.clear();
+        for k in s.range(f) {
+            let j = s.marker[k] as usize;
+            pts.push((st.shape[j] * st.sigma, s.w[k], c[j]));
+        }
+        if let Some((r, t)) = frame_pose(&pts, &st.rot[f], &st.trans[f]) {
+            st.rot[f] = r;
+            st.trans[f] = t;
+        }
+    }
+}
+
+/// Weighted cost of one frame's pose over (shape point, sample, weight).
+fn frame_cost(
+    pts: &[(Vector3<f64>, Vector3<f64>, Matrix3<f64>)],
+    r: &Matrix3<f64>,
+    t: &Vector3<f64>,
+) -> f64 {
+    pts.iter()
+        .map(|(sp, w, c)| {
+            let e = w - r * sp - t;
+            e.dot(&(c * e))
+        })
+        .sum()
+}
+
+/// t minimising the frame cost for a given R.
+fn best_translation(
+    pts: &[(Vector3<f64>, Vector3<f64>, Matrix3<f64>)],
+    r: &Matrix3<f64>,
+) -> Option<Vector3<f64>> {
+    let mut csum = Matrix3::zeros();
+    let mut b = Vector3::zeros();
+    for (sp, w, c) in pts {
+        csum += c;
+        b += c * (w - r * sp);
+    }
+    csum.cholesky().map(|l| l.solve(&b))
+}
+
+/// Pose of one frame no worse (in the weighted cost) than (r0, t0).
+fn frame_pose(
+    pts: &[(Vector3<f64>, Vector3<f64>, Matrix3<f64>)],
+    r0: &Matrix3<f64>,
+    t0: &Vector3<f64>,
+) -> Option<(Matrix3<f64>, Vector3<f64>)> {
+    let mut r = *r0;
+    let mut t = *t0;
+    let mut cost = frame_cost(pts, &r, &t);
+    let consider =
+        |rc: Matrix3<f64>, r: &mut Matrix3<f64>, t: &mut Vector3<f64>, cost: &mut f64| {
+            if let Some(tc) = best_translation(pts, &rc) {
+                let cc = frame_cost(pts, &rc, &tc);
+                if cc < *cost {
+                    (*r, *t, *cost) = (rc, tc, cc);
+                }
+            }
+        };
+    // The current rotation with its optimal t, and the scalar-weight Kabsch.
+    consider(r, &mut r, &mut t, &mut cost);
+    if let Some(rk) = weighted_kabsch(pts) {
+        consider(rk, &mut r, &mut t, &mut cost);
+    }
+    // Gauss–Newton on (δ, Δt): e_j(δ) ≈ e_j + [R s_j]× δ − Δt.
+    for _ in 0..GN_STEPS {
+        let mut h = Matrix6::<f64>::zeros();
+        let mut g = Vector6::<f64>::zeros();
+        for (sp, w, c) in pts {
+            let rs = r * sp;
+            let e = w - rs - t;
+            let mut jac = nalgebra::SMatrix::<f64, 3, 6>::zeros();
+            jac.fixed_view_mut::<3, 3>(0, 0).copy_from(&skew(&rs));
+            jac.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&(-Matrix3::identity()));
+            let jc = jac.transpose() * c;
+            h += jc * jac;
+            g += jc * e;
+        }
+        let Some(step) = h.cholesky().map(|l| -l.solve(&g)) else {
+            break;
+        };
+        let delta = Vector3::new(step[0], step[1], step[2]);
+        if !(delta.norm() > 1e-12) {
+            break;
+        }
+        let mut lambda = 1.0;
+        let mut improved = false;
+        for _ in 0..8 {
+            let rc = exp_so3(&(delta * lambda)) * r;
+            if let Some(tc) = best_translation(pts, &rc) {
+                let cc = frame_cost(pts, &rc, &tc);
+                if cc < cost {
+                    (r, t, cost) = (rc, tc, cc);
+                    improved = true;
+                    break;
+                }
+            }
+            lambda *= 0.5;
+        }
+        if !improved {
+            break;
+        }
+    }
+    Some((r, t))
+}
+
+/// Closed-form weighted Procrustes with the scalar weights tr(C_j)/3.
+fn weighted_kabsch(pts: &[(Vector3<f64>, Vector3<f64>, Matrix3<f64>)]) -> Option<Matrix3<f64>> {
+    let wsum: f64 = pts.iter().map(|p| p.2.trace()).sum();
+    if !(wsum > 0.0) {
+        return None;
+    }
+    let cs = pts.iter().map(|p| p.0 * p.2.trace()).sum::<Vector3<f64>>() / wsum;
+    let cw = pts.iter().map(|p| p.1 * p.2.trace()).sum::<Vector3<f64>>() / wsum;
+    let mut hm = Matrix3::zeros();
+    for (sp, w, c) in pts {
+        hm += (w - cw) * (sp - cs).transpose() * c.trace();
+    }
+    if !hm.iter().all(|v| v.is_finite()) || hm.norm() == 0.0 {
+        return None;
+    }
+    Some(nearest_rotation(&hm))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fit::rigid::fit_rigid;
+    use crate::markers::Positions;
+    use crate::synth::SplitMix64;
+
+    /// 4-marker cluster, marker 3 deforming by up to `d`, noise `noise`.
+    fn cluster(frames: usize, d: f64, noise: f64, seed: u64) -> Positions {
+        let mut rng = SplitMix64::new(seed);
+        let shape = [
+            Vector3::new(60.0, 0.0, 10.0),
+            Vector3::new(-40.0, 30.0, 0.0),
+            Vector3::new(-10.0, -50.0, 20.0),
+            Vector3::new(5.0, 10.0, -45.0),
+        ];
+        let mut p = Positions::missing(frames, 4);
+        for f in 0..frames {
+            let u = f as f64 / frames as f64;
+            let r = exp_so3(&Vector3::new(
+                1.5 * u,
+                (5.0 * u).sin(),
+                0.3 * (3.0 * u).cos(),
+            ));
+            let t = Vector3::new(300.0 * u, 20.0 * (4.0 * u).sin(), 900.0);
+            for (j, x) in shape.iter().enumerate() {
+                let mut y = *x;
+                if j == 3 {
+                    y += Vector3::new(1.0, 0.5, -0.7) * d * (7.0 * u).sin();
+                }
+                let n = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * noise;
+                p.set(f, j, Some(r * y + t + n));
+            }
+        }
+        p
+    }
+
+    #[test]
+    fn objective_is_monotone_and_below_the_rigid_start() {
+        for seed in 1..4 {
+            let p = cluster(200, 15.0, 0.3, seed);
+            let s = Samples::new(&p).unwrap();
+            let rigid = fit_rigid(&s);
+            let (out, trace) = fit_weighted_traced(&s, &rigid);
+            assert!(trace.len() >= 2);
+            for w in trace.windows(2) {
+                assert!(w[1] <= w[0] + 1e-9 * w[0].abs(), "Φ increased: {trace:?}");
+            }
+            let eps0 = noise_floor(&s, &rigid);
+            let (p_out, _) = objective(&s, &out, eps0);
+            assert!(
+                p_out <= trace[0],
+                "Φ {p_out} above the rigid start {}",
+                trace[0]
+            );
+            assert!(trace[0] - p_out > 1.0, "no progress: {trace:?}");
+            for r in &out.rot {
+                assert!((r.transpose() * r - Matrix3::identity()).norm() < 1e-10);
+                assert!((r.determinant() - 1.0).abs() < 1e-10);
+            }
+        }
+    }
 }

@@ -1,0 +1,70 @@
+//! Rigid vs weighted error (%) on every segment (>= 3 markers) of the shared
+//! real files, plus the weighted fit's relative bone-motion error on the
+//! bone-pin file.
+//!
+//! `cargo run --release --example weighted_table [-- --stride N]`
+
+use quadrig::eval::{accuracy, segment_map_dir, segments::SegmentMap, shared_data_dir};
+use quadrig::fit::{fit_segment, FitOptions, LocalFrame, Model};
+use std::time::Instant;
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> quadrig::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let stride = args
+        .iter()
+        .position(|a| a == "--stride")
+        .and_then(|k| args.get(k + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1usize);
+    let data = shared_data_dir();
+    let maps = SegmentMap::load_dir(&segment_map_dir())?;
+    let t0 = Instant::now();
+    println!(
+        "{:<38} {:<14} {:>3} {:>6} {:>6} {:>8} {:>8} {:>6}",
+        "file", "segment", "mk", "frames", "miss%", "rigid%", "wtd%", "w/r"
+    );
+    let opts = |model| FitOptions {
+        model,
+        frame: LocalFrame::Principal,
+        ..FitOptions::default()
+    };
+    for map in &maps {
+        let cap = quadrig::io::read(data.join(&map.file))?;
+        for (name, cols) in map.columns(&cap)? {
+            if cols.len() < 3 {
+                continue;
+            }
+            let p = accuracy::subsample(&cap.positions.select(&cols), stride);
+            let (r, w) = match (
+                fit_segment(&p, &opts(Model::Rigid)),
+                fit_segment(&p, &opts(Model::Weighted)),
+            ) {
+                (Ok(r), Ok(w)) => (r.error_percent, w.error_percent),
+                (Err(e), _) | (_, Err(e)) => {
+                    println!("{:<38} {:<14} error: {e}", map.file_name(), name);
+                    continue;
+                }
+            };
+            println!(
+                "{:<38} {:<14} {:>3} {:>6} {:>6.1} {:>8.3} {:>8.3} {:>6.2}",
+                map.file_name(),
+                name,
+                cols.len(),
+                p.frames(),
+                accuracy::missing_percent(&p),
+                r,
+                w,
+                w / r
+            );
+        }
+    }
+    println!("total {:.1} s", t0.elapsed().as_secs_f64());
+    Ok(())
+}
