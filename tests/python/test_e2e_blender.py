@@ -91,7 +91,7 @@ def test_synthetic_leg_fit_reproduces_the_core(qr, scene, leg):
         )
 
 
-@pytest.mark.parametrize("model", ["rigid"])
+@pytest.mark.parametrize("model", ["rigid", "quadratic"])
 def test_synthetic_leg_bones_sit_on_the_true_joints(qr, scene, bony_leg, model):
     import bpy
 
