@@ -90,7 +90,13 @@ def main(argv) -> int:
     print(report)
     (out / f"{name}.txt").write_text(report + "\n")
 
-    scene.frame_set((scene.frame_start + scene.frame_end) // 2)
+    # Render a frame where every segment was solved, nearest the middle.
+    unsolved = set()
+    for seg in res.get("segments", {}).values():
+        unsolved.update(seg["unsolved_frames"])
+    n = scene.frame_end - scene.frame_start + 1
+    good = [i for i in range(n) if i not in unsolved] or list(range(n))
+    scene.frame_set(scene.frame_start + min(good, key=lambda i: abs(i - n // 2)))
     png = out / f"{name}.png"
     bpy.ops.quadrig.render_preview(filepath=str(png), resolution=512)
     blend = out / f"{name}.blend"
