@@ -1,9 +1,11 @@
 //! Rigid vs weighted error (%) on every segment (>= 3 markers) of the shared
 //! real files, plus the weighted fit's relative bone-motion error on the
-//! bone-pin file.
+//! bone-pin file (rigid vs weighted).
 //!
 //! `cargo run --release --example weighted_table [-- --stride N]`
 
+use quadrig::eval::relative::relative_motion_errors;
+use quadrig::eval::truth::read_truth_poses;
 use quadrig::eval::{accuracy, segment_map_dir, segments::SegmentMap, shared_data_dir};
 use quadrig::fit::{fit_segment, FitOptions, LocalFrame, Model};
 use std::time::Instant;
@@ -65,6 +67,25 @@ fn run() -> quadrig::Result<()> {
             );
         }
     }
-    println!("total {:.1} s", t0.elapsed().as_secs_f64());
+    println!("table {:.1} s", t0.elapsed().as_secs_f64());
+
+    println!("\n== bone pins (sta_OTTAWA_walking): relative motion vs the bone, mean / max");
+    let map = SegmentMap::load(&segment_map_dir().join("sta_OTTAWA_walking.json"))?;
+    let cap = quadrig::io::read(data.join(&map.file))?;
+    let truth = read_truth_poses(&data.join("groundtruth/sta_OTTAWA_walking_truth_poses.csv"))?;
+    for (name, cols) in map.columns(&cap)? {
+        let Some((_, t)) = truth.iter().find(|(n, _)| *n == name) else {
+            continue;
+        };
+        let p = cap.positions.select(&cols);
+        for model in [Model::Rigid, Model::Weighted] {
+            let f = fit_segment(&p, &opts(model))?;
+            let e = relative_motion_errors(&f.motion, t)?;
+            println!(
+                "{name:<8} {model:<8?} rotation {:.3}° / {:.3}°  translation {:.3} / {:.3} mm",
+                e.mean_rotation_deg, e.max_rotation_deg, e.mean_translation, e.max_translation
+            );
+        }
+    }
     Ok(())
 }
