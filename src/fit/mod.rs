@@ -155,7 +155,12 @@ impl Regularization {
 /// mean joint-centre error, rigid-model fit in brackets): leg ρ = 0 11.83,
 /// 0.001 3.99, 0.01 3.11, 0.1 2.78, 1 2.97 mm (3.12); arm ρ = 0 6.85,
 /// 0.001 3.46, 0.01 2.86, 0.1 2.68, 1 2.77 mm (2.88). Unregularised, 3 of
-/// 20 knees/elbows were classified universal; with ρ ≥ 0.001 none.
+/// 20 knees/elbows were classified universal; with ρ ≥ 0.001 none. Soft
+/// 10 mm / noise 0.5 mm, ρ = 0.03, 0.1, 0.3: leg 1.94, 1.87, 1.91 (2.10),
+/// arm 1.86, 1.81, 1.83 (1.94); soft 20 mm / noise 0.3 mm: leg 3.92, 3.81,
+/// 3.88 (4.21), arm 3.72, 3.65, 3.67 (3.88). Bone pins (OTTAWA walking, 4
+/// markers, relative rotation vs bone): thigh rigid 5.49°, ρ = 0 7.76°,
+/// ρ = 0.1 5.49°; shank rigid 3.77°, ρ = 0 4.55°, ρ = 0.1 4.00°, ρ = 1 3.78°.
 fn auto_weight(markers: usize) -> f64 {
     let p = markers as f64;
     AUTO_WEIGHT * ((AUTO_DENSE - p) / (AUTO_DENSE - AUTO_SPARSE)).clamp(0.0, 1.0)
