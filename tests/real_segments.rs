@@ -40,7 +40,9 @@ fn quadratic_below_weighted_on_every_real_segment() {
     );
     let bad: Vec<String> = rows
         .iter()
-        .filter(|r| !(r.quadratic_principal < r.weighted))
+        .filter(|r| {
+            r.quadratic_principal.partial_cmp(&r.weighted) != Some(std::cmp::Ordering::Less)
+        })
         .map(|r| {
             format!(
                 "{} {}: quadratic {:.4} % >= weighted {:.4} %",

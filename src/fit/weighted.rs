@@ -286,7 +286,8 @@ fn frame_pose(
             break;
         };
         let delta = Vector3::new(step[0], step[1], step[2]);
-        if !(delta.norm() > 1e-12) {
+        let size = delta.norm();
+        if size.is_nan() || size <= 1e-12 {
             break;
         }
         let mut lambda = 1.0;
@@ -313,7 +314,7 @@ fn frame_pose(
 /// Closed-form weighted Procrustes with the scalar weights tr(C_j)/3.
 fn weighted_kabsch(pts: &[(Vector3<f64>, Vector3<f64>, Matrix3<f64>)]) -> Option<Matrix3<f64>> {
     let wsum: f64 = pts.iter().map(|p| p.2.trace()).sum();
-    if !(wsum > 0.0) {
+    if wsum.is_nan() || wsum <= 0.0 {
         return None;
     }
     let cs = pts.iter().map(|p| p.0 * p.2.trace()).sum::<Vector3<f64>>() / wsum;
