@@ -470,13 +470,17 @@ fn fit_opts(
     .unwrap()
 }
 
-/// Measurement (not a check): QUADRIG_REG="0,0.01,auto" sweeps ρ.
+/// Measurement (not a check): QUADRIG_REG="0,0.01,auto" sweeps ρ;
+/// QUADRIG_SOFT, QUADRIG_NOISE (mm) and QUADRIG_MARKERS (per segment) set the chains.
 #[test]
 #[ignore]
 fn measure_regularization() {
     let regs = std::env::var("QUADRIG_REG").unwrap_or("auto".into());
     let soft: f64 = std::env::var("QUADRIG_SOFT").map_or(15.0, |v| v.parse().unwrap());
     let noise: f64 = std::env::var("QUADRIG_NOISE").map_or(0.2, |v| v.parse().unwrap());
+    let markers: Option<usize> = std::env::var("QUADRIG_MARKERS")
+        .ok()
+        .map(|v| v.parse().unwrap());
     let mut cases: Vec<(String, FitOptions)> = vec![(
         "rigid".into(),
         FitOptions {
@@ -504,7 +508,16 @@ fn measure_regularization() {
             let mut wrong = 0;
             let mut axis = 0.0;
             for seed in 0..10 {
-                let c = chain(kind, seed, soft, noise);
+                let c = synthetic_chain(&ChainOptions {
+                    kind,
+                    frames: 300,
+                    soft_tissue_mm: soft,
+                    noise_mm: noise,
+                    seed,
+                    markers_per_segment: markers,
+                    ..Default::default()
+                })
+                .unwrap();
                 let tp = true_parents(&c);
                 let b = fit_opts(&c, root, o.clone(), true_types(&c), Some(&tp));
                 let e = errors(&c, &b);
