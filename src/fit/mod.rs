@@ -158,7 +158,10 @@ impl Regularization {
 /// 20 knees/elbows were classified universal; with ρ ≥ 0.001 none. Soft
 /// 10 mm / noise 0.5 mm, ρ = 0.03, 0.1, 0.3: leg 1.94, 1.87, 1.91 (2.10),
 /// arm 1.86, 1.81, 1.83 (1.94); soft 20 mm / noise 0.3 mm: leg 3.92, 3.81,
-/// 3.88 (4.21), arm 3.72, 3.65, 3.67 (3.88). Bone pins (OTTAWA walking, 4
+/// 3.88 (4.21), arm 3.72, 3.65, 3.67 (3.88). Soft 15 / noise 0.2 with 4
+/// markers on every segment, ρ = 0.03, 0.1, 0.3, 1: leg 4.24, 4.12, 4.32,
+/// 4.59 (4.86), arm 3.24, 3.25, 3.47, 3.75 (4.02); with 8 markers, ρ = 0.03,
+/// 0.1, 0.3: leg 2.54, 2.60, 2.72 (3.02), arm 2.37, 2.42, 2.52 (2.75). Bone pins (OTTAWA walking, 4
 /// markers, relative rotation vs bone): thigh rigid 5.49°, ρ = 0 7.76°,
 /// ρ = 0.1 5.49°; shank rigid 3.77°, ρ = 0 4.55°, ρ = 0.1 4.00°, ρ = 1 3.78°.
 fn auto_weight(markers: usize) -> f64 {
