@@ -83,17 +83,15 @@ fn bone_pin_relative_rotation() {
             line += &format!(", quadratic ρ={r} {q:.3}°");
         }
         let auto = err(FitOptions::default());
-        let free = err(FitOptions {
-            regularization: Regularization::Fixed(0.0),
-            ..Default::default()
-        });
         line += &format!(", quadratic auto {auto:.3}°");
         println!("{line}");
-        // Measured (4 markers each): rigid 5.49° / 3.77°, unregularised
-        // quadratic 7.76° / 4.55°, auto (ρ = 0.1) 5.49° / 4.00°. The prior
-        // must keep the quadratic rigid component near the rigid fit's (within
-        // 10 %) and clearly better than the unregularised one.
+        // The prior must keep the quadratic rigid component near the rigid
+        // fit's (within 10 %). Measured (4 markers each) with the
+        // rigid-constrained weighted initialisation: rigid 5.49° / 3.77°,
+        // auto (ρ = 0.1) 5.49° / 4.00°, unregularised 4.81° / 3.56°: on these
+        // bone pins the unregularised fit tracks both bones best, so it is
+        // printed above (ρ=0), not asserted against; the prior is what keeps the
+        // synthetic joints right (tests/joints_synthetic.rs).
         assert!(auto < 1.1 * rigid, "{seg}: auto {auto}° vs rigid {rigid}°");
-        assert!(auto < free, "{seg}: auto {auto}° vs unregularised {free}°");
     }
 }
