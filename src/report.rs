@@ -8,14 +8,6 @@ use crate::capture::Units;
 use crate::fit::{coefficient_bounds, Model, COEFFICIENT_NAMES};
 use serde_json::{json, Value};
 
-fn model_name(m: Model) -> &'static str {
-    match m {
-        Model::Rigid => "rigid",
-        Model::Weighted => "weighted",
-        Model::Quadratic => "quadratic",
-    }
-}
-
 /// Finite floats as numbers, NaN and infinities as null (JSON has neither).
 fn num(v: f64) -> Value {
     if v.is_finite() {
@@ -58,7 +50,7 @@ pub fn body_report(body: &Body, units: Option<Units>) -> Value {
         segments.insert(
             name.clone(),
             json!({
-                "model": model_name(fit.model),
+                "model": fit.model.as_str(),
                 "markers": body.markers[i],
                 "frames": fit.coefficients.len(),
                 "error_percent": num(fit.error_percent),

@@ -94,6 +94,17 @@ pub enum Model {
     Quadratic,
 }
 
+impl Model {
+    /// "rigid", "weighted" or "quadratic", as the Python API and reports spell it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Model::Rigid => "rigid",
+            Model::Weighted => "weighted",
+            Model::Quadratic => "quadratic",
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum LocalFrame {
     /// Principal axes of the rest shape, sign-fixed (default); the quadratic

@@ -5,7 +5,7 @@
 use super::convert::{positions_from_py, positions_to_py, to_pyerr};
 use crate::body::{fit_body_with, Body as CoreBody, BodyOptions, JointTypes, SegmentSpec};
 use crate::capture::Units;
-use crate::fit::{FitOptions, Model, Regularization, SegmentFit, COEFFICIENT_NAMES};
+use crate::fit::{FitOptions, SegmentFit, COEFFICIENT_NAMES};
 use crate::joints::{Joint, JointKind};
 use crate::rig::Rig;
 use crate::rig_build::build_rig;
@@ -14,6 +14,8 @@ use nalgebra::{Isometry3, Matrix3, Vector3};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::exceptions::{PyKeyError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
+
+use super::fit::{parse_model, parse_regularization};
 use pyo3::types::{PyDict, PyList};
 
 fn array<'py>(py: Python<'py>, data: Vec<f64>, shape: Vec<usize>) -> PyResult<Bound<'py, PyAny>> {
@@ -49,14 +51,6 @@ fn isos<'py>(py: Python<'py>, v: &[Isometry3<f64>]) -> PyResult<Bound<'py, PyAny
     array(py, flat, vec![v.len(), 4, 4])
 }
 
-fn model_name(m: Model) -> &'static str {
-    match m {
-        Model::Rigid => "rigid",
-        Model::Weighted => "weighted",
-        Model::Quadratic => "quadratic",
-    }
-}
-
 fn segment_dict<'py>(
     py: Python<'py>,
     name: &str,
@@ -65,7 +59,7 @@ fn segment_dict<'py>(
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("name", name)?;
-    d.set_item("model", model_name(fit.model))?;
+    d.set_item("model", fit.model.as_str())?;
     d.set_item("markers", markers.to_vec())?;
     d.set_item("rotations", mats(py, &fit.motion.rotations)?)?;
     d.set_item("translations", vecs(py, &fit.motion.translations)?)?;
@@ -347,28 +341,6 @@ impl PyBody {
             self.inner.joints.len(),
             self.inner.warnings.len()
         )
-    }
-}
-
-/// `regularization=None` is the automatic rule; a number is a fixed ρ ≥ 0.
-fn parse_regularization(v: Option<f64>) -> PyResult<Regularization> {
-    match v {
-        None => Ok(Regularization::Auto),
-        Some(x) if x.is_finite() && x >= 0.0 => Ok(Regularization::Fixed(x)),
-        Some(x) => Err(PyValueError::new_err(format!(
-            "regularization must be None (automatic) or a non-negative number, got {x}"
-        ))),
-    }
-}
-
-fn parse_model(s: &str) -> PyResult<Model> {
-    match s {
-        "rigid" => Ok(Model::Rigid),
-        "weighted" => Ok(Model::Weighted),
-        "quadratic" => Ok(Model::Quadratic),
-        _ => Err(PyValueError::new_err(format!(
-            "model must be \"rigid\", \"weighted\" or \"quadratic\", got {s:?}"
-        ))),
     }
 }
 

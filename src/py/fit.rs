@@ -12,7 +12,7 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-fn parse_model(s: &str) -> PyResult<Model> {
+pub(crate) fn parse_model(s: &str) -> PyResult<Model> {
     match s {
         "quadratic" => Ok(Model::Quadratic),
         "weighted" => Ok(Model::Weighted),
@@ -24,7 +24,7 @@ fn parse_model(s: &str) -> PyResult<Model> {
 }
 
 /// `regularization=None` is the automatic rule; a number is a fixed ρ ≥ 0.
-fn parse_regularization(v: Option<f64>) -> PyResult<Regularization> {
+pub(crate) fn parse_regularization(v: Option<f64>) -> PyResult<Regularization> {
     match v {
         None => Ok(Regularization::Auto),
         Some(x) if x.is_finite() && x >= 0.0 => Ok(Regularization::Fixed(x)),
@@ -42,14 +42,6 @@ fn parse_frame(s: &str) -> PyResult<LocalFrame> {
         _ => Err(PyValueError::new_err(format!(
             "frame must be 'principal', 'first' or 'optimal', got {s:?}"
         ))),
-    }
-}
-
-fn model_name(m: Model) -> &'static str {
-    match m {
-        Model::Quadratic => "quadratic",
-        Model::Weighted => "weighted",
-        Model::Rigid => "rigid",
     }
 }
 
@@ -162,7 +154,7 @@ impl PySegmentFit {
     }
     #[getter]
     fn model(&self) -> &'static str {
-        model_name(self.inner.model)
+        self.inner.model.as_str()
     }
     #[getter]
     fn frame(&self) -> &'static str {
@@ -201,7 +193,7 @@ impl PySegmentFit {
             .collect();
         let vec3 =
             |v: &[Vector3<f64>]| -> Vec<[f64; 3]> { v.iter().map(|x| [x.x, x.y, x.z]).collect() };
-        d.set_item("model", model_name(f.model))?;
+        d.set_item("model", f.model.as_str())?;
         d.set_item("frame", frame_name(f.options.frame))?;
         d.set_item("volume", f.options.volume)?;
         d.set_item("bound", f.options.bound)?;
@@ -232,7 +224,7 @@ impl PySegmentFit {
     fn __repr__(&self) -> String {
         format!(
             "SegmentFit(model={:?}, frames={}, markers={}, error_percent={:.4}, converged={})",
-            model_name(self.inner.model),
+            self.inner.model.as_str(),
             self.inner.coefficients.len(),
             self.inner.rest_shape.len(),
             self.inner.error_percent,
