@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.sparse import lil_matrix
+from scipy.sparse import coo_matrix
 
 # Row and column of each of the 18 entries in [Γ Ω Λ] (src/fit/mod.rs).
 POSITIONS = [
@@ -107,16 +107,20 @@ class Problem:
         return (self.model(x) - self.w)[self.vis].ravel()
 
     def sparsity(self):
-        rows = int(self.vis.sum()) * 3
-        js = lil_matrix((rows, self.x0.size), dtype=np.int8)
-        r = 0
-        shape0 = self.nf * self.per_frame
-        for i in range(self.nf):
-            for j in np.flatnonzero(self.vis[i]):
-                js[r : r + 3, i * self.per_frame : (i + 1) * self.per_frame] = 1
-                js[r : r + 3, shape0 + 3 * j : shape0 + 3 * j + 3] = 1
-                r += 3
-        return js
+        """Jacobian pattern: each visible sample's 3 rows depend on its frame's
+        parameters and its marker's 3 rest-shape coordinates (vectorised; the
+        same pattern as a row-by-row build, which is slow at 500 x 156)."""
+        fi, mj = np.nonzero(self.vis)  # row order of residuals(): frame-major
+        rows = np.arange(3 * len(fi)).reshape(-1, 3)
+        pf = self.per_frame
+        shape0 = self.nf * pf
+        frame_cols = fi[:, None] * pf + np.arange(pf)[None, :]
+        shape_cols = shape0 + 3 * mj[:, None] + np.arange(3)[None, :]
+        cols = np.concatenate([frame_cols, shape_cols], axis=1)  # (n, pf + 3)
+        r = np.repeat(rows, cols.shape[1], axis=1).ravel()
+        c = np.tile(cols, (1, 3)).ravel()
+        data = np.ones(r.size, dtype=np.int8)
+        return coo_matrix((data, (r, c)), shape=(rows.size, self.x0.size)).tocsr()
 
     def solve(self, max_nfev=None, ftol=1e-10):
         res = least_squares(
