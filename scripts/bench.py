@@ -186,8 +186,14 @@ def case_segment(args):
     import quadrig
 
     pos = np.load(DATA / args.file)
-    t_weighted, _ = best(lambda: quadrig.fit_segment(pos, model="weighted"), args.repeat)
-    t, q = best(lambda: quadrig.fit_segment(pos), args.repeat)
+    # frame="first": the generator's local axes are those of the first frame
+    # (R_0 = I). The quadratic model is not invariant to rotating the local
+    # axes, so with the default principal axes the truth is not in the model
+    # (measured on 40 x 1,000: 1.7 % error, 19 iterations instead of 6).
+    t_weighted, _ = best(
+        lambda: quadrig.fit_segment(pos, model="weighted", frame="first"), args.repeat
+    )
+    t, q = best(lambda: quadrig.fit_segment(pos, frame="first"), args.repeat)
     return dict(
         frames=pos.shape[0],
         markers=pos.shape[1],
@@ -209,12 +215,12 @@ def body_result(body, t, pos, extra):
         markers=pos.shape[1],
         fit_body_s=t,
         segments=len(segs),
-        joints=len(body.joints()),
-        joint_kinds=sorted({j["kind"] for j in body.joints()}),
+        joints=len(body.joints),
+        joint_kinds=sorted({j["kind"] for j in body.joints}),
         max_segment_error_percent=max(errors.values()),
         segment_errors=errors,
-        tree=body.tree(),
-        warnings=body.warnings(),
+        tree=body.tree,
+        warnings=body.warnings,
         input_bytes=pos.nbytes,
         **extra,
     )
@@ -237,14 +243,23 @@ def case_body_cmu(args):
 def case_body_synth(args):
     import quadrig
 
-    pos = np.load(DATA / "body350.npy")
-    meta = json.loads((DATA / "body350.json").read_text())
+    stem = "body350" if args.frames == 10_000 else f"body350x{args.frames}"
+    if not (DATA / f"{stem}.npy").exists():
+        import synth_body
+
+        b = synth_body.body(args.frames, segments=20, markers=350, deformation=0.02, seed=3)
+        np.save(DATA / f"{stem}.npy", b["positions"])
+        (DATA / f"{stem}.json").write_text(
+            json.dumps({k: b[k] for k in ("labels", "segments", "parents")})
+        )
+    pos = np.load(DATA / f"{stem}.npy")
+    meta = json.loads((DATA / f"{stem}.json").read_text())
     t, body = best(
         lambda: quadrig.fit_body(pos, meta["labels"], segments=meta["segments"]),
         args.repeat,
     )
     true_edges = {tuple(sorted(e)) for e in meta["parents"].items()}
-    found = {tuple(sorted(e)) for e in body.tree()}
+    found = {tuple(sorted(e)) for e in body.tree}
     return body_result(body, t, pos, dict(tree_edges_correct=len(true_edges & found)))
 
 
@@ -295,6 +310,7 @@ def main(argv):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--scipy-cap", type=int, default=None, help="max_nfev for 500 frames")
+    ap.add_argument("--body-frames", type=int, default=10_000, help="synthetic body frames")
     a = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     md = []
@@ -326,7 +342,7 @@ def main(argv):
     # 1. Paper's case.
     log("== 1. paper's cube case")
     pq = {f: both("paper_quadrig", frames=f, repeat=3) for f in (100, 500)}
-    cap = a.scipy_cap or (60 if a.quick else 400)
+    cap = a.scipy_cap or (20 if a.quick else 100)
     log(f"   scipy 100 frames (full), 500 frames (max_nfev={cap})")
     ps = {
         100: run_case("paper_scipy", frames=100, max_nfev=10_000),
@@ -391,10 +407,10 @@ def main(argv):
     # 2. Frames.
     log("== 2. frames scaling")
     fr = {
-        f: both("segment", file=f"seg40x{f}.npy", repeat=3 if f < 50_000 else 1) for f in SEG_FRAMES
+        f: both("segment", file=f"seg40x{f}.npy", repeat=2 if f < 5_000 else 1) for f in SEG_FRAMES
     }
     results["frames"] = fr
-    emit("## 2. Scaling in frames: 40-marker segment, d = 0.3, quadratic, default frame")
+    emit('## 2. Scaling in frames: 40-marker segment, d = 0.3, quadratic, frame="first"')
     emit()
     emit(
         table(
@@ -416,9 +432,9 @@ def main(argv):
 
     # 3. Markers.
     log("== 3. markers scaling")
-    mk = {m: both("segment", file=f"seg{m}x{MARKER_FRAMES}.npy", repeat=3) for m in SEG_MARKERS}
+    mk = {m: both("segment", file=f"seg{m}x{MARKER_FRAMES}.npy", repeat=2) for m in SEG_MARKERS}
     results["markers"] = mk
-    emit(f"## 3. Scaling in markers: {MARKER_FRAMES} frames, d = 0.3, quadratic")
+    emit(f'## 3. Scaling in markers: {MARKER_FRAMES} frames, d = 0.3, quadratic, frame="first"')
     emit()
     emit(
         table(
@@ -441,7 +457,7 @@ def main(argv):
     # 4. Bodies.
     log("== 4. bodies")
     bc = both("body_cmu", repeat=2)
-    bs = both("body_synth", repeat=1)
+    bs = both("body_synth", frames=a.body_frames, repeat=1)
     results["bodies"] = {"cmu": bc, "synth": bs}
     emit("## 4. Full body (quadrig.fit_body: all segments, tree, joints)")
     emit()
