@@ -72,7 +72,10 @@ fn shared() -> PathBuf {
 fn reader(c: &mut Criterion) {
     let path = shared().join("data/c3d/cmu_01_01.c3d");
     if !path.is_file() {
-        eprintln!("skipping the C3D reader bench: {} not found", path.display());
+        eprintln!(
+            "skipping the C3D reader bench: {} not found",
+            path.display()
+        );
         return;
     }
     let mut g = c.benchmark_group("io");
