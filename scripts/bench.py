@@ -314,6 +314,7 @@ def main(argv):
     a = ap.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
     md = []
+    results = {}
 
     def log(s):
         print(s, file=sys.stderr, flush=True)
@@ -321,11 +322,14 @@ def main(argv):
     def emit(s=""):
         print(s, flush=True)
         md.append(s)
+        # Keep what is done so far if a later case fails or is stopped.
+        (OUT / "tables.md").write_text("\n".join(md) + "\n")
+        (OUT / "results.json").write_text(json.dumps(results, indent=1, default=str))
 
     log("== preparing data")
     prepare(log)
     load0 = os.getloadavg()
-    results = {"machine": machine(), "load_start": load0}
+    results.update(machine=machine(), load_start=load0)
     threads_1 = not a.quick
 
     log("== baseline (imports only)")
@@ -512,7 +516,10 @@ def main(argv):
     mem_cases = [("paper quadrig 500", pq[500]["default"]), ("paper SciPy 500", ps[500])]
     mem_cases += [(f"segment 40 × {f}", r["default"]) for f, r in fr.items()]
     mem_cases += [(f"segment {m} × {MARKER_FRAMES}", r["default"]) for m, r in mk.items()]
-    mem_cases += [("body CMU", bc["default"]), ("body synthetic 350 × 10,000", bs["default"])]
+    mem_cases += [
+        ("body CMU", bc["default"]),
+        (f"body synthetic 350 × {a.body_frames}", bs["default"]),
+    ]
     rows = []
     for name, r in mem_cases:
         inp = mb(r["input_bytes"])
