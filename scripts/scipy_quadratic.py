@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.sparse import coo_matrix
+from synth_body import basis, rodrigues  # the same numpy pieces as the generator
 
 # Row and column of each of the 18 entries in [Γ Ω Λ] (src/fit/mod.rs).
 POSITIONS = [
@@ -41,24 +42,6 @@ POSITIONS = [
 ]
 GAMMA_33 = 5
 DIAGONAL = (0, 3, 5)
-
-
-def basis(s):
-    x, y, z = s[:, 0], s[:, 1], s[:, 2]
-    return np.stack([x, y, z, x * x, y * y, z * z, x * y, y * z, z * x], axis=1)  # (P, 9)
-
-
-def rodrigues(w):
-    """(F,3) rotation vectors -> (F,3,3)."""
-    th = np.linalg.norm(w, axis=1)[:, None, None]
-    k = np.zeros((len(w), 3, 3))
-    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    k[:, 1, 0], k[:, 2, 0], k[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    small = th < 1e-12
-    th_safe = np.where(small, 1.0, th)
-    a = np.where(small, 1.0, np.sin(th_safe) / th_safe)
-    b = np.where(small, 0.5, (1 - np.cos(th_safe)) / th_safe**2)
-    return np.eye(3) + a * k + b * (k @ k)
 
 
 class Problem:
