@@ -127,8 +127,15 @@ pub struct FitOptions {
     /// Half-width of the bounds around the rigid values (paper: 0.5).
     pub bound: f64,
     pub max_iterations: usize,
-    /// LM stops when the relative cost decrease, the relative step norm or
-    /// the projected gradient (max norm, normalised units) falls below it.
+    /// LM stops when the relative cost decrease falls below `tolerance`,
+    /// the relative step norm below `tolerance`·1e-2 or the projected
+    /// gradient (max norm, normalised units) below `tolerance`·1e-4 — the
+    /// ratios of Ceres Solver's defaults (function 1e-6, parameter 1e-8,
+    /// gradient 1e-10). On CMU 01_01's 11 segments 1e-6 stops after 81 LM
+    /// iterations in all instead of 132 at 1e-10, with every segment's
+    /// error equal to 4 significant digits and joint residuals within
+    /// 0.02 mm; noise-free synthetic data still converge to round-off (the
+    /// relative decrease stays near 1 until then).
     pub tolerance: f64,
     /// Tikhonov prior pulling the deformation toward rigid (quadratic model
     /// only); see `Regularization`.
@@ -192,7 +199,7 @@ impl Default for FitOptions {
             volume: true,
             bound: 0.5,
             max_iterations: 100,
-            tolerance: 1e-10,
+            tolerance: 1e-6,
             regularization: Regularization::Auto,
         }
     }
@@ -335,7 +342,12 @@ pub fn fit_segment_with(
     frame::orient(&s, &mut st, options.frame);
     let mut lm = None;
     if options.model != Model::Rigid {
-        st = weighted::fit_weighted(&s, &st);
+        let budget = if options.model == Model::Weighted {
+            weighted::MAX_ITERATIONS
+        } else {
+            weighted::WARM_START_ITERATIONS
+        };
+        st = weighted::fit_weighted(&s, &st, budget);
         frame::orient(&s, &mut st, options.frame);
     }
     if options.model == Model::Quadratic {
@@ -349,9 +361,9 @@ pub fn fit_segment_with(
             principal: options.frame == LocalFrame::Principal,
             max_iterations: options.max_iterations,
             function_tolerance: options.tolerance,
-            step_tolerance: options.tolerance,
-            gradient_tolerance: options.tolerance,
-            dense_schur: false,
+            step_tolerance: options.tolerance * 1e-2,
+            gradient_tolerance: options.tolerance * 1e-4,
+            dense_schur: quadratic::structured_path_slower(s.markers),
             prior: options.regularization.weight(s.markers),
         };
         quadratic::init_coefficients(&s, &mut st, &set);

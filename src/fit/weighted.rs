@@ -37,14 +37,30 @@
 //!   step 2 of the paper's algorithm, is part of it): per frame,
 //!   min over R_i ∈ SO(3), t_i of Σ_j e_ijᵀ C_j e_ij. Started from the better
 //!   (in J) of the current pose and the weighted Kabsch pose with the scalar
-//!   weights tr(C_j)/3 (closed form), then up to `GN_STEPS` Gauss–Newton
-//!   steps on (δ, t) with R ← exp([δ]×) R and t re-solved in closed form,
-//!   t = (Σ C_j)⁻¹ Σ C_j (w_ij − R s_j); a step is kept only if it lowers the
-//!   frame's cost (halved up to 8 times), so J never increases.
+//!   weights tr(C_j)/3 (closed form), then a few (`GN_STEPS_FIRST`, later
+//!   `GN_STEPS`) Gauss–Newton steps on (δ, t) with R ← exp([δ]×) R and t
+//!   re-solved in closed form, t = (Σ C_j)⁻¹ Σ C_j (w_ij − R s_j) (with
+//!   (Σ C_j)⁻¹ once per frame); a step is kept only if it lowers the frame's
+//!   cost (halved up to 8 times), so J never increases.
+//!   The closed-form candidate is only tried in the first alternation (the
+//!   weights then change most from the rigid start); later ones start from
+//!   the previous pose, which is already near the optimum of the new
+//!   weights. Frames are independent: the motion step runs them in
+//!   parallel (rayon), each frame's arithmetic is the same for any
+//!   schedule, so results do not depend on the thread count.
 //! * Stop (paper step 5) when Φ decreases by less than `TOLERANCE` per
-//!   sample (a relative change of the determinants) or after
-//!   `MAX_ITERATIONS`; the iterate with the lowest Φ is returned, and since
+//!   sample (a relative change of the determinants) or after the
+//!   iteration budget; the iterate with the lowest Φ is returned, and since
 //!   the alternation starts at the rigid fit, Φ(result) ≤ Φ(rigid start).
+//!   MM converges linearly: on CMU 01_01's 3–5 marker segments (2,751
+//!   frames) Φ/n falls by 1.7–4.5 in all, by 86–98 % of that within 5
+//!   alternations and is still moving by ~1e-4 per sample at 50. As the
+//!   weighted model's own result it runs `MAX_ITERATIONS`; as the start of
+//!   the quadratic LM (which re-optimises every one of these parameters)
+//!   `WARM_START_ITERATIONS` suffice (see `crate::fit::fit_segment_with`):
+//!   on those 11 segments the quadratic fits from 5 and from 50
+//!   alternations have the same error to 4 digits on 10 of them (head:
+//!   1.953 % from 5, 1.964 % from 50) and joint residuals within 0.05 mm.
 //!
 //! Only visible samples of solvable frames take part. The weights live in
 //! capture (world) axes as in the paper.
@@ -52,37 +68,51 @@
 use crate::fit::data::{Samples, State};
 use crate::fit::linalg::{exp_so3, nearest_rotation, skew};
 use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use rayon::prelude::*;
 
-const MAX_ITERATIONS: usize = 50;
+pub const MAX_ITERATIONS: usize = 50;
+/// Budget when the weighted fit only starts the quadratic LM.
+pub const WARM_START_ITERATIONS: usize = 5;
 /// Stop when Φ decreases by less than this per visible sample.
 const TOLERANCE: f64 = 1e-7;
 /// Relative regularisation ε of each covariance (anisotropy bound).
 const EPS_REL: f64 = 1e-2;
 /// ε₀ is at least this fraction of the mean rigid residual variance.
 const EPS_FLOOR: f64 = 1e-2;
-/// Gauss–Newton steps per frame and motion step.
-const GN_STEPS: usize = 5;
+/// Gauss–Newton steps per frame and motion step: in the first alternation
+/// (which may jump to the closed-form pose) and in later ones.
+const GN_STEPS_FIRST: usize = 5;
+/// Later alternations start from the previous pose; 2 steps reach the same
+/// Φ as 5 to 3e-4 per sample on CMU 01_01 after 50 alternations, at 55 %
+/// of the cost.
+const GN_STEPS: usize = 2;
 
-pub fn fit_weighted(s: &Samples, rigid: &State) -> State {
-    fit_weighted_traced(s, rigid).0
+/// The weighted fit from the rigid one, at most `max_iterations`
+/// alternations.
+pub fn fit_weighted(s: &Samples, rigid: &State, max_iterations: usize) -> State {
+    fit_weighted_traced(s, rigid, max_iterations).0
 }
 
 /// The fit and Φ at the rigid start and after every iteration.
-pub(crate) fn fit_weighted_traced(s: &Samples, rigid: &State) -> (State, Vec<f64>) {
+pub(crate) fn fit_weighted_traced(
+    s: &Samples,
+    rigid: &State,
+    max_iterations: usize,
+) -> (State, Vec<f64>) {
     let mut st = rigid.clone();
     let eps0 = noise_floor(s, &st);
     let (mut phi, mut weights) = objective(s, &st, eps0);
     let mut trace = vec![phi];
     let mut best = (phi, st.clone());
     let n = s.valid_frames().map(|f| s.range(f).len()).sum::<usize>() as f64;
-    for _ in 0..MAX_ITERATIONS {
+    for it in 0..max_iterations {
         // Common normalisation of the weights (J's minimiser is invariant).
         let mt = weights.iter().map(|c| c.trace()).sum::<f64>() / (3 * weights.len()) as f64;
         if mt.is_finite() && mt > 0.0 {
             weights.iter_mut().for_each(|c| *c /= mt);
         }
         shape_step(s, &mut st, &weights);
-        motion_step(s, &mut st, &weights);
+        motion_step(s, &mut st, &weights, it == 0);
         let (p, w) = objective(s, &st, eps0);
         trace.push(p);
         if !p.is_finite() {
@@ -200,20 +230,26 @@ fn shape_step(s: &Samples, st: &mut State, c: &[Matrix3<f64>]) {
     }
 }
 
-/// Eq. 14 restricted to rigid motions, frame by frame (see the module docs).
-fn motion_step(s: &Samples, st: &mut State, c: &[Matrix3<f64>]) {
-    let mut pts: Vec<(Vector3<f64>, Vector3<f64>, Matrix3<f64>)> = Vec::new();
-    for f in s.valid_frames() {
-        pts.clear();
-        for k in s.range(f) {
-            let j = s.marker[k] as usize;
-            pts.push((st.shape[j] * st.sigma, s.w[k], c[j]));
-        }
-        if let Some((r, t)) = frame_pose(&pts, &st.rot[f], &st.trans[f]) {
-            st.rot[f] = r;
-            st.trans[f] = t;
-        }
-    }
+/// Eq. 14 restricted to rigid motions, frame by frame (see the module docs);
+/// `closed_form`: also try the scalar-weight Kabsch pose.
+fn motion_step(s: &Samples, st: &mut State, c: &[Matrix3<f64>], closed_form: bool) {
+    let (shape, sigma) = (&st.shape, st.sigma);
+    st.rot
+        .par_iter_mut()
+        .zip(st.trans.par_iter_mut())
+        .enumerate()
+        .filter(|(f, _)| s.valid[*f])
+        .for_each_init(Vec::new, |pts, (f, (rot, trans))| {
+            pts.clear();
+            for k in s.range(f) {
+                let j = s.marker[k] as usize;
+                pts.push((shape[j] * sigma, s.w[k], c[j]));
+            }
+            if let Some((r, t)) = frame_pose(pts, rot, trans, closed_form) {
+                *rot = r;
+                *trans = t;
+            }
+        });
 }
 
 /// Weighted cost of one frame's pose over (shape point, sample, weight).
@@ -230,18 +266,34 @@ fn frame_cost(
         .sum()
 }
 
-/// t minimising the frame cost for a given R.
-fn best_translation(
-    pts: &[(Vector3<f64>, Vector3<f64>, Matrix3<f64>)],
-    r: &Matrix3<f64>,
-) -> Option<Vector3<f64>> {
-    let mut csum = Matrix3::zeros();
-    let mut b = Vector3::zeros();
-    for (sp, w, c) in pts {
-        csum += c;
-        b += c * (w - r * sp);
+/// t minimising the frame cost for a given R:
+/// t = (Σ C_j)⁻¹ Σ C_j (w_j − R s_j), with (Σ C_j)⁻¹ and Σ C_j w_j fixed for
+/// the frame (`TranslationSolver`).
+struct TranslationSolver {
+    csum_inv: Matrix3<f64>,
+    cw: Vector3<f64>,
+}
+
+impl TranslationSolver {
+    fn new(pts: &[(Vector3<f64>, Vector3<f64>, Matrix3<f64>)]) -> Option<Self> {
+        let mut csum = Matrix3::zeros();
+        let mut cw = Vector3::zeros();
+        for (_, w, c) in pts {
+            csum += c;
+            cw += c * w;
+        }
+        let csum_inv = csum.cholesky()?.inverse();
+        Some(TranslationSolver { csum_inv, cw })
     }
-    csum.cholesky().map(|l| l.solve(&b))
+
+    fn solve(
+        &self,
+        pts: &[(Vector3<f64>, Vector3<f64>, Matrix3<f64>)],
+        r: &Matrix3<f64>,
+    ) -> Vector3<f64> {
+        let crs: Vector3<f64> = pts.iter().map(|(sp, _, c)| c * (r * sp)).sum();
+        self.csum_inv * (self.cw - crs)
+    }
 }
 
 /// Pose of one frame no worse (in the weighted cost) than (r0, t0).
@@ -249,26 +301,34 @@ fn frame_pose(
     pts: &[(Vector3<f64>, Vector3<f64>, Matrix3<f64>)],
     r0: &Matrix3<f64>,
     t0: &Vector3<f64>,
+    closed_form: bool,
 ) -> Option<(Matrix3<f64>, Vector3<f64>)> {
     let mut r = *r0;
     let mut t = *t0;
     let mut cost = frame_cost(pts, &r, &t);
+    let ts = TranslationSolver::new(pts)?;
     let consider =
         |rc: Matrix3<f64>, r: &mut Matrix3<f64>, t: &mut Vector3<f64>, cost: &mut f64| {
-            if let Some(tc) = best_translation(pts, &rc) {
-                let cc = frame_cost(pts, &rc, &tc);
-                if cc < *cost {
-                    (*r, *t, *cost) = (rc, tc, cc);
-                }
+            let tc = ts.solve(pts, &rc);
+            let cc = frame_cost(pts, &rc, &tc);
+            if cc < *cost {
+                (*r, *t, *cost) = (rc, tc, cc);
             }
         };
     // The current rotation with its optimal t, and the scalar-weight Kabsch.
     consider(r, &mut r, &mut t, &mut cost);
-    if let Some(rk) = weighted_kabsch(pts) {
-        consider(rk, &mut r, &mut t, &mut cost);
+    if closed_form {
+        if let Some(rk) = weighted_kabsch(pts) {
+            consider(rk, &mut r, &mut t, &mut cost);
+        }
     }
     // Gauss–Newton on (δ, Δt): e_j(δ) ≈ e_j + [R s_j]× δ − Δt.
-    for _ in 0..GN_STEPS {
+    let steps = if closed_form {
+        GN_STEPS_FIRST
+    } else {
+        GN_STEPS
+    };
+    for _ in 0..steps {
         let mut h = Matrix6::<f64>::zeros();
         let mut g = Vector6::<f64>::zeros();
         for (sp, w, c) in pts {
@@ -294,13 +354,12 @@ fn frame_pose(
         let mut improved = false;
         for _ in 0..8 {
             let rc = exp_so3(&(delta * lambda)) * r;
-            if let Some(tc) = best_translation(pts, &rc) {
-                let cc = frame_cost(pts, &rc, &tc);
-                if cc < cost {
-                    (r, t, cost) = (rc, tc, cc);
-                    improved = true;
-                    break;
-                }
+            let tc = ts.solve(pts, &rc);
+            let cc = frame_cost(pts, &rc, &tc);
+            if cc < cost {
+                (r, t, cost) = (rc, tc, cc);
+                improved = true;
+                break;
             }
             lambda *= 0.5;
         }
@@ -372,7 +431,7 @@ mod tests {
             let p = cluster(200, 15.0, 0.3, seed);
             let s = Samples::new(&p).unwrap();
             let rigid = fit_rigid(&s);
-            let (out, trace) = fit_weighted_traced(&s, &rigid);
+            let (out, trace) = fit_weighted_traced(&s, &rigid, MAX_ITERATIONS);
             assert!(trace.len() >= 2);
             for w in trace.windows(2) {
                 assert!(w[1] <= w[0] + 1e-9 * w[0].abs(), "Φ increased: {trace:?}");

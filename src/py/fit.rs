@@ -238,7 +238,7 @@ impl PySegmentFit {
 /// (strong below ~8 markers, off from 20), or a fixed relative weight ρ ≥ 0
 /// (0: unregularised). The fit runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (positions, model="quadratic", frame="principal", volume=true, bound=0.5, max_iterations=100, tolerance=1e-10, regularization=None))]
+#[pyo3(signature = (positions, model="quadratic", frame="principal", volume=true, bound=0.5, max_iterations=100, tolerance=1e-6, regularization=None))]
 #[allow(clippy::too_many_arguments)]
 fn fit_segment(
     py: Python<'_>,
