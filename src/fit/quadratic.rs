@@ -109,6 +109,13 @@ pub struct LmSettings {
     pub prior: f64,
 }
 
+/// The structured path for complete frames (`fast_frame`) works on the NC
+/// monomial columns of the coupling instead of the 3P+1 shape columns; for
+/// segments with 3P+1 ≤ NC (up to 20 markers) the general path is cheaper.
+pub fn structured_path_slower(markers: usize) -> bool {
+    3 * markers < NC
+}
+
 pub struct LmResult {
     pub iterations: usize,
     pub converged: bool,
@@ -120,7 +127,11 @@ struct Problem<'a> {
     set: &'a LmSettings,
     frames: Vec<usize>,
     groups: Vec<std::ops::Range<usize>>,
+    /// Frames per group (the last group may be shorter).
+    per: usize,
     ns: usize,
+    /// Keep the frame factors between the passes (see `FACTOR_BUDGET`).
+    store: bool,
 }
 
 /// K = ∂s̃/∂ŝ (9×3) for the basis order [x y z x² y² z² xy yz zx].
@@ -313,7 +324,10 @@ fn fast_frame(
     qk: &SMatrix<f64, 30, 30>,
     mono: &[[usize; 4]; 10],
     out: &mut GroupSum,
-) -> (Mf, Vf, SMatrix<f64, NF, NC>) {
+    h: &mut Mf,
+    gv: &mut Vf,
+    n: &mut SMatrix<f64, NF, NC>,
+) {
     let sig = st.sigma;
     let ns = pb.ns;
     let a = frame_jacobian_factors(st, f, d, pb.set.volume);
@@ -349,9 +363,23 @@ fn fast_frame(
         out.cost += 0.5 * r.norm_squared();
     }
     let at = a.transpose();
-    let h = at * (qk * a);
-    let gv = at * gr;
-    let wsig = at * gu;
+    h.copy_from(&(at * (qk * a)));
+    gv.copy_from(&(at * gr));
+    coupling_factor(st, d, &a, mono, n);
+    n.set_column(NC - 1, &(at * gu));
+}
+
+/// The coupling factor N_i (24×NC, W_i = N_i X) of a complete frame from
+/// its stacked Jacobian factors A, without its σ column (the last one,
+/// Aᵀ Σ_j φ_j⊗u_j, which needs the samples: see `fast_frame`).
+fn coupling_factor(
+    st: &State,
+    d: &SMatrix<f64, 3, 9>,
+    a: &SMatrix<f64, 30, NF>,
+    mono: &[[usize; 4]; 10],
+    n: &mut SMatrix<f64, NF, NC>,
+) {
+    let sig = st.sigma;
     // Shape Jacobian σ D K(ŝ) = Σ_n ψ_n B_n.
     let k0 = dbasis(&Vector3::zeros());
     let mut bn = [Matrix3::zeros(); 4];
@@ -361,7 +389,7 @@ fn fast_frame(
         e[c] = 1.0;
         bn[c + 1] = (d * (dbasis(&e) - k0)) * sig;
     }
-    let mut n = SMatrix::<f64, NF, NC>::zeros();
+    n.fill(0.0);
     for m in 0..10 {
         let am = a.fixed_view::<3, NF>(3 * m, 0).transpose();
         for (q, b) in bn.iter().enumerate() {
@@ -370,20 +398,184 @@ fn fast_frame(
             blk += am * b;
         }
     }
-    n.set_column(NC - 1, &wsig);
-    (h, gv, n)
 }
 
-/// What each frame contributes, kept between the Schur pass and the
-/// back-substitution.
+/// Non-zero columns of row r of a sample's 3×24 frame Jacobian (see
+/// `linearise`): the two rotation columns of [u]× row r, translation 3+r,
+/// the coefficients acting on coordinate r and, under the volume
+/// constraint, Γ11 and Γ22 in row 2 (through Γ33 = 1/(Γ11Γ22)). At most 12
+/// of 24, so JᵀJ is accumulated per row on these only.
+#[derive(Clone, Copy)]
+struct RowPattern {
+    n: usize,
+    idx: [usize; 12],
+}
+
+fn row_patterns(volume: bool) -> [RowPattern; 3] {
+    let mut out = [RowPattern { n: 0, idx: [0; 12] }; 3];
+    for (r, p) in out.iter_mut().enumerate() {
+        let mut cols: Vec<usize> = (0..3).filter(|&c| c != r).collect();
+        cols.push(3 + r);
+        for (k, &(row, _)) in COEFFICIENT_POSITIONS.iter().enumerate() {
+            if row == r && !(volume && k == GAMMA_33) {
+                cols.push(6 + k);
+            }
+        }
+        if volume && r == 2 {
+            cols.push(6);
+            cols.push(6 + 3);
+        }
+        cols.sort_unstable();
+        cols.dedup();
+        p.n = cols.len();
+        p.idx[..cols.len()].copy_from_slice(&cols);
+    }
+    out
+}
+
+/// Per-row Gram sums Σ v vᵀ (packed lower triangles) of a frame's samples
+/// over their row patterns; scattered into H once per frame.
+struct RowGram {
+    g: [[f64; 78]; 3],
+}
+
+impl RowGram {
+    fn new() -> Self {
+        RowGram { g: [[0.0; 78]; 3] }
+    }
+
+    #[inline]
+    fn add(&mut self, pat: &[RowPattern; 3], jf: &Jf) {
+        for (r, p) in pat.iter().enumerate() {
+            let mut v = [0.0f64; 12];
+            for (a, &c) in p.idx[..p.n].iter().enumerate() {
+                v[a] = jf[(r, c)];
+            }
+            let g = &mut self.g[r];
+            let mut o = 0;
+            for a in 0..p.n {
+                let va = v[a];
+                for (gb, vb) in g[o..o + a + 1].iter_mut().zip(&v[..a + 1]) {
+                    *gb += va * vb;
+                }
+                o += a + 1;
+            }
+        }
+    }
+
+    /// Lower triangle of H += the sums (pattern indices are increasing).
+    fn scatter(&self, pat: &[RowPattern; 3], h: &mut Mf) {
+        for (r, p) in pat.iter().enumerate() {
+            let mut o = 0;
+            for a in 0..p.n {
+                for b in 0..=a {
+                    h[(p.idx[a], p.idx[b])] += self.g[r][o];
+                    o += 1;
+                }
+            }
+        }
+    }
+}
+
+/// Y ← L⁻¹Y in place for the `cols` columns of a 24-row block of a
+/// column-major buffer (`ld` its leading dimension, the block starting at
+/// `off`): column-oriented forward substitution on contiguous slices
+/// (nalgebra's `solve_lower_triangular_mut` on a dynamic view was 21 % of
+/// an LM step on small segments).
+fn forward_solve_block(l: &Mf, y: &mut [f64], ld: usize, off: usize, cols: usize) {
+    let ls = l.as_slice();
+    let mut inv = [0.0f64; NF];
+    for (k, v) in inv.iter_mut().enumerate() {
+        *v = 1.0 / ls[k * NF + k];
+    }
+    for c in 0..cols {
+        let col = &mut y[c * ld + off..c * ld + off + NF];
+        for k in 0..NF {
+            let v = col[k] * inv[k];
+            col[k] = v;
+            if v != 0.0 {
+                let lk = &ls[k * NF + k + 1..(k + 1) * NF];
+                for (ci, li) in col[k + 1..].iter_mut().zip(lk) {
+                    *ci -= li * v;
+                }
+            }
+        }
+    }
+}
+
+/// In-place lower Cholesky factor of a symmetric positive definite frame
+/// block (upper triangle zeroed); false if it is not positive definite.
+/// Written here because nalgebra's `Cholesky::new` takes the matrix by value
+/// and returns a new one: two 4.6 kB copies per frame and pass, measured at
+/// ~15 % of an LM step on 3–5 marker segments.
+fn cholesky_in_place(a: &mut Mf) -> bool {
+    // Left-looking, column-oriented: column j of L from the lower part of
+    // column j of A minus Σ_{k<j} L[j,k]·L[j.., k], on contiguous slices.
+    let m = a.as_mut_slice();
+    let mut col = [0.0f64; NF];
+    for j in 0..NF {
+        col[j..].copy_from_slice(&m[j * NF + j..(j + 1) * NF]);
+        for k in 0..j {
+            let lk = &m[k * NF..(k + 1) * NF];
+            let ljk = lk[j];
+            if ljk != 0.0 {
+                for (c, l) in col[j..].iter_mut().zip(&lk[j..]) {
+                    *c -= ljk * l;
+                }
+            }
+        }
+        let d = col[j];
+        if d.is_nan() || d <= 0.0 {
+            return false;
+        }
+        let d = d.sqrt();
+        let inv = 1.0 / d;
+        let out = &mut m[j * NF..(j + 1) * NF];
+        out[..j].fill(0.0);
+        out[j] = d;
+        for (o, c) in out[j + 1..].iter_mut().zip(&col[j + 1..]) {
+            *o = c * inv;
+        }
+    }
+    true
+}
+
+/// A frame's damped, factored system, kept from the Schur pass for the
+/// back-substitution when it fits the memory budget (`FACTOR_BUDGET`),
+/// recomputed there otherwise.
+#[derive(Clone)]
 struct FrameSys {
     chol: SMatrix<f64, NF, NF>,
     g: Vf,
     active: [bool; NF],
     /// λ·diag added to the frame block.
     damp: Vf,
-    /// Coupling factor of a complete frame (W_i = N X); None: recompute.
-    n: Option<Box<SMatrix<f64, NF, NC>>>,
+}
+
+impl FrameSys {
+    fn empty() -> Self {
+        FrameSys {
+            chol: Mf::zeros(),
+            g: Vf::zeros(),
+            active: [false; NF],
+            damp: Vf::zeros(),
+        }
+    }
+}
+
+/// Keep the per-frame factors between the two passes of a step while they
+/// take at most this many bytes (≈ 5 kB per frame: 13,000 frames); longer
+/// takes recompute each frame's system in the back-substitution (one more
+/// linearisation and 24×24 Cholesky per frame and step) so that memory
+/// stays O(1) per frame beyond the data and the state.
+const FACTOR_BUDGET: usize = 64 << 20;
+
+/// What one frame's linearisation shares with every other frame of a pass.
+struct PassCtx {
+    /// Q⊗I₃ with Q = Σ_j φ_jφ_jᵀ over the rest shape (complete frames).
+    qk: SMatrix<f64, 30, 30>,
+    mono: [[usize; 4]; 10],
+    rows: [RowPattern; 3],
 }
 
 /// Shape-side sums of one group.
@@ -396,11 +588,29 @@ struct GroupSum {
     gs: DVector<f64>,
     cost: f64,
     bounds_active: usize,
-    frames: Vec<Option<FrameSys>>,
     gproj: f64,
     /// Σ NᵀH⁻¹N and Σ NᵀH⁻¹g over complete frames.
     t: SMatrix<f64, NC, NC>,
     v: SVector<f64, NC>,
+}
+
+impl GroupSum {
+    fn new(np: usize, ns: usize) -> Self {
+        GroupSum {
+            // Allocated only when the group has incomplete frames.
+            s: DMatrix::zeros(0, 0),
+            rhs: DVector::zeros(ns),
+            hss: vec![Matrix3::zeros(); np],
+            hsu: vec![Vector3::zeros(); np],
+            huu: 0.0,
+            gs: DVector::zeros(ns),
+            cost: 0.0,
+            bounds_active: 0,
+            gproj: 0.0,
+            t: SMatrix::zeros(),
+            v: SVector::zeros(),
+        }
+    }
 }
 
 impl<'a> Problem<'a> {
@@ -412,12 +622,15 @@ impl<'a> Problem<'a> {
             .map(|g| (g * per).min(frames.len())..((g + 1) * per).min(frames.len()))
             .filter(|r| !r.is_empty())
             .collect();
+        let store = frames.len() * std::mem::size_of::<FrameSys>() <= FACTOR_BUDGET;
         Problem {
             s,
             set,
             frames,
             groups,
+            per: per.max(1),
             ns: 3 * s.markers + 1,
+            store,
         }
     }
 
@@ -471,25 +684,7 @@ impl<'a> Problem<'a> {
         0.5 * w * sum
     }
 
-    /// Linearise, damp, eliminate the frame blocks of one group.
-    fn group_pass(&self, st: &State, lambda: f64, g: std::ops::Range<usize>) -> Option<GroupSum> {
-        let (np, ns) = (self.s.markers, self.ns);
-        let mut out = GroupSum {
-            // Allocated only when the group has incomplete frames.
-            s: DMatrix::zeros(0, 0),
-            rhs: DVector::zeros(ns),
-            hss: vec![Matrix3::zeros(); np],
-            hsu: vec![Vector3::zeros(); np],
-            huu: 0.0,
-            gs: DVector::zeros(ns),
-            cost: 0.0,
-            bounds_active: 0,
-            frames: Vec::with_capacity(g.len()),
-            gproj: 0.0,
-            t: SMatrix::zeros(),
-            v: SVector::zeros(),
-        };
-        let mono = mono_table();
+    fn pass_ctx(&self, st: &State) -> PassCtx {
         let mut q = SMatrix::<f64, 10, 10>::zeros();
         for p in &st.shape {
             let b = basis(p);
@@ -504,9 +699,156 @@ impl<'a> Problem<'a> {
                 }
             }
         }
+        PassCtx {
+            qk,
+            mono: mono_table(),
+            rows: row_patterns(self.set.volume),
+        }
+    }
+
+    /// Frame f takes the structured path (all markers visible).
+    #[inline]
+    fn complete(&self, f: usize) -> bool {
+        !self.set.dense_schur && self.s.range(f).len() == self.s.markers
+    }
+
+    /// Linearise frame f, add the prior, fix the active set, damp and factor
+    /// its 24×24 block. Shape-side sums go to `out`. The coupling block W_i
+    /// of an incomplete frame is added to rows `row0..row0+24` of `yc`
+    /// (inactive rows zeroed); a complete frame returns its factor N_i
+    /// instead (inactive rows zeroed).
+    #[allow(clippy::too_many_arguments)]
+    fn frame_factor(
+        &self,
+        st: &State,
+        lambda: f64,
+        f: usize,
+        ctx: &PassCtx,
+        out: &mut GroupSum,
+        yc: &mut DMatrix<f64>,
+        row0: usize,
+        sys: &mut FrameSys,
+        nfac: &mut SMatrix<f64, NF, NC>,
+    ) -> bool {
+        let ns = self.ns;
+        let d = deformation_matrix(&st.coef[f]);
+        let complete = self.complete(f);
+        let h = &mut sys.chol;
+        let gv = &mut sys.g;
+        if complete {
+            fast_frame(self, st, f, &d, &ctx.qk, &ctx.mono, out, h, gv, nfac);
+        } else {
+            h.fill(0.0);
+            gv.fill(0.0);
+            let mut gram = RowGram::new();
+            let mut wsig = Vf::zeros();
+            for k in self.s.range(f) {
+                let j = self.s.marker[k] as usize;
+                let l = linearise(st, f, &d, &self.s.w[k], j, self.set.volume);
+                let jft = l.jf.transpose();
+                gram.add(&ctx.rows, &l.jf);
+                *gv += jft * l.r;
+                let wb = jft * l.js;
+                let mut blk = yc.fixed_view_mut::<NF, 3>(row0, 3 * j);
+                blk += wb;
+                wsig += jft * l.ju;
+                let jst = l.js.transpose();
+                out.hss[j] += jst * l.js;
+                out.hsu[j] += jst * l.ju;
+                out.huu += l.ju.norm_squared();
+                let gsj = jst * l.r;
+                for c in 0..3 {
+                    out.gs[3 * j + c] += gsj[c];
+                }
+                out.gs[ns - 1] += l.ju.dot(&l.r);
+                out.cost += 0.5 * l.r.norm_squared();
+            }
+            let mut col = yc.fixed_view_mut::<NF, 1>(row0, ns - 1);
+            col += wsig;
+            gram.scatter(&ctx.rows, h);
+        }
+        // Prior residuals √λ_i (c_k − c_rigid,k): per-frame diagonal
+        // terms of the frame block and gradient (no coupling).
+        let pw = self.prior_weight(f);
+        if pw > 0.0 {
+            for k in 0..18 {
+                if self.free(k) {
+                    h[(6 + k, 6 + k)] += pw;
+                    gv[6 + k] += pw * (st.coef[f][k] - RIGID_COEFFICIENTS[k]);
+                }
+            }
+            out.cost += self.prior_cost(st, f);
+        }
+        // Active set: fixed slots and coefficients held at a bound.
+        let active = &mut sys.active;
+        *active = [true; NF];
+        if self.set.fix_rotation == Some(f) {
+            active[0] = false;
+            active[1] = false;
+            active[2] = false;
+        }
+        if self.set.volume {
+            active[6 + GAMMA_33] = false;
+        }
+        for k in 0..18 {
+            if !active[6 + k] {
+                continue;
+            }
+            let (lo, hi) = bounds(k, self.set.bound);
+            let v = st.coef[f][k];
+            let gk = gv[6 + k];
+            let tol = 1e-12 * (1.0 + v.abs());
+            if (v <= lo + tol && gk > 0.0) || (v >= hi - tol && gk < 0.0) {
+                active[6 + k] = false;
+                out.bounds_active += 1;
+            }
+        }
+        if self.set.volume {
+            // Γ33 is dependent: count it when it sits on a bound.
+            let (lo, hi) = bounds(GAMMA_33, self.set.bound);
+            let v = st.coef[f][GAMMA_33];
+            if v <= lo + 1e-12 || v >= hi - 1e-12 {
+                out.bounds_active += 1;
+            }
+        }
+        let damp = &mut sys.damp;
+        damp.fill(0.0);
+        for a in 0..NF {
+            if active[a] {
+                out.gproj = out.gproj.max(gv[a].abs());
+                damp[a] = lambda * h[(a, a)].max(DAMP_FLOOR);
+                h[(a, a)] += damp[a];
+            } else {
+                for b in 0..NF {
+                    h[(a, b)] = 0.0;
+                    h[(b, a)] = 0.0;
+                }
+                h[(a, a)] = 1.0;
+                gv[a] = 0.0;
+                if complete {
+                    nfac.row_mut(a).fill(0.0);
+                } else {
+                    yc.view_mut((row0 + a, 0), (1, ns)).fill(0.0);
+                }
+            }
+        }
+        cholesky_in_place(h)
+    }
+
+    /// Linearise, damp, eliminate the frame blocks of one group; the frame
+    /// factors go to `keep` (one slot per frame of the group) if given.
+    fn group_pass(
+        &self,
+        st: &State,
+        lambda: f64,
+        g: std::ops::Range<usize>,
+        mut keep: Option<&mut [FrameSys]>,
+    ) -> Option<GroupSum> {
+        let ns = self.ns;
+        let mut out = GroupSum::new(self.s.markers, ns);
+        let ctx = self.pass_ctx(st);
         let frames = &self.frames[g];
-        let incomplete =
-            self.set.dense_schur || frames.iter().any(|&f| self.s.range(f).len() != np);
+        let incomplete = frames.iter().any(|&f| !self.complete(f));
         let (yr, ycn) = if incomplete { (NF * BATCH, ns) } else { (0, 0) };
         let mut yc = DMatrix::<f64>::zeros(yr, ycn);
         let mut zc = DVector::<f64>::zeros(yr);
@@ -516,152 +858,92 @@ impl<'a> Problem<'a> {
             |yc: &mut DMatrix<f64>, zc: &mut DVector<f64>, slot: usize, out: &mut GroupSum| {
                 let rows = NF * slot;
                 let yb = yc.rows(0, rows);
-                let ybt = yb.transpose();
                 if out.s.nrows() == 0 {
                     out.s = DMatrix::zeros(ns, ns);
                 }
-                out.s.gemm(-1.0, &ybt, &yb, 1.0);
-                out.rhs.gemv(1.0, &ybt, &zc.rows(0, rows), 1.0);
+                out.s.gemm_tr(-1.0, &yb, &yb, 1.0);
+                out.rhs.gemv_tr(1.0, &yb, &zc.rows(0, rows), 1.0);
                 yc.fill(0.0);
                 zc.fill(0.0);
             };
-        {
-            for &f in frames.iter() {
-                let d = deformation_matrix(&st.coef[f]);
-                let row0 = NF * slot;
-                let complete = !self.set.dense_schur && self.s.range(f).len() == np;
-                let (mut h, mut gv, mut nfac) = if complete {
-                    let (h, gv, n) = fast_frame(self, st, f, &d, &qk, &mono, &mut out);
-                    (h, gv, Some(Box::new(n)))
-                } else {
-                    (Mf::zeros(), Vf::zeros(), None)
-                };
-                let mut wsig = Vf::zeros();
-                let samples = if complete { 0..0 } else { self.s.range(f) };
-                for k in samples {
-                    let j = self.s.marker[k] as usize;
-                    let l = linearise(st, f, &d, &self.s.w[k], j, self.set.volume);
-                    let jft = l.jf.transpose();
-                    h += jft * l.jf;
-                    gv += jft * l.r;
-                    let wb = jft * l.js;
-                    let mut blk = yc.fixed_view_mut::<NF, 3>(row0, 3 * j);
-                    blk += wb;
-                    wsig += jft * l.ju;
-                    let jst = l.js.transpose();
-                    out.hss[j] += jst * l.js;
-                    out.hsu[j] += jst * l.ju;
-                    out.huu += l.ju.norm_squared();
-                    let gsj = jst * l.r;
-                    for c in 0..3 {
-                        out.gs[3 * j + c] += gsj[c];
-                    }
-                    out.gs[ns - 1] += l.ju.dot(&l.r);
-                    out.cost += 0.5 * l.r.norm_squared();
-                }
-                if !complete {
-                    let mut col = yc.fixed_view_mut::<NF, 1>(row0, ns - 1);
-                    col += wsig;
-                }
-                // Prior residuals √λ_i (c_k − c_rigid,k): per-frame diagonal
-                // terms of the frame block and gradient (no coupling).
-                let pw = self.prior_weight(f);
-                if pw > 0.0 {
-                    for k in 0..18 {
-                        if self.free(k) {
-                            h[(6 + k, 6 + k)] += pw;
-                            gv[6 + k] += pw * (st.coef[f][k] - RIGID_COEFFICIENTS[k]);
-                        }
-                    }
-                    out.cost += self.prior_cost(st, f);
-                }
-                // Active set: fixed slots and coefficients held at a bound.
-                let mut active = [true; NF];
-                if self.set.fix_rotation == Some(f) {
-                    active[0] = false;
-                    active[1] = false;
-                    active[2] = false;
-                }
-                if self.set.volume {
-                    active[6 + GAMMA_33] = false;
-                }
-                for k in 0..18 {
-                    if !active[6 + k] {
-                        continue;
-                    }
-                    let (lo, hi) = bounds(k, self.set.bound);
-                    let v = st.coef[f][k];
-                    let gk = gv[6 + k];
-                    let tol = 1e-12 * (1.0 + v.abs());
-                    if (v <= lo + tol && gk > 0.0) || (v >= hi - tol && gk < 0.0) {
-                        active[6 + k] = false;
-                        out.bounds_active += 1;
-                    }
-                }
-                if self.set.volume {
-                    // Γ33 is dependent: count it when it sits on a bound.
-                    let (lo, hi) = bounds(GAMMA_33, self.set.bound);
-                    let v = st.coef[f][GAMMA_33];
-                    if v <= lo + 1e-12 || v >= hi - 1e-12 {
-                        out.bounds_active += 1;
-                    }
-                }
-                let mut damp = Vf::zeros();
-                for a in 0..NF {
-                    if active[a] {
-                        out.gproj = out.gproj.max(gv[a].abs());
-                        damp[a] = lambda * h[(a, a)].max(DAMP_FLOOR);
-                        h[(a, a)] += damp[a];
-                    } else {
-                        for b in 0..NF {
-                            h[(a, b)] = 0.0;
-                            h[(b, a)] = 0.0;
-                        }
-                        h[(a, a)] = 1.0;
-                        gv[a] = 0.0;
-                        if let Some(n) = nfac.as_mut() {
-                            n.row_mut(a).fill(0.0);
-                        } else {
-                            yc.view_mut((row0 + a, 0), (1, ns)).fill(0.0);
-                        }
-                    }
-                }
-                let chol = nalgebra::Cholesky::new(h)?;
-                let l = chol.l();
-                let z = l.solve_lower_triangular(&gv)?;
-                if let Some(n) = nfac.as_ref() {
-                    let y = l.solve_lower_triangular(n.as_ref())?;
-                    let yt = y.transpose();
-                    out.t += yt * y;
-                    out.v += yt * z;
-                } else {
-                    let mut yv = yc.view_mut((row0, 0), (NF, ns));
-                    if !l.solve_lower_triangular_mut(&mut yv) {
-                        return None;
-                    }
-                    zc.fixed_rows_mut::<NF>(row0).copy_from(&z);
-                }
-                let slow = nfac.is_none();
-                out.frames.push(Some(FrameSys {
-                    chol: l,
-                    g: gv,
-                    active,
-                    damp,
-                    n: nfac,
-                }));
-                if slow {
-                    slot += 1;
-                    if slot == BATCH {
-                        flush(&mut yc, &mut zc, slot, &mut out);
-                        slot = 0;
-                    }
-                }
+        let mut scratch = FrameSys::empty();
+        let mut nfac = SMatrix::<f64, NF, NC>::zeros();
+        for (q, &f) in frames.iter().enumerate() {
+            let row0 = NF * slot;
+            let sys = match keep.as_deref_mut() {
+                Some(k) => &mut k[q],
+                None => &mut scratch,
+            };
+            if !self.frame_factor(st, lambda, f, &ctx, &mut out, &mut yc, row0, sys, &mut nfac) {
+                return None;
             }
-            if slot > 0 {
-                flush(&mut yc, &mut zc, slot, &mut out);
+            let l = &sys.chol;
+            let z = l.solve_lower_triangular(&sys.g)?;
+            if self.complete(f) {
+                if !l.solve_lower_triangular_mut(&mut nfac) {
+                    return None;
+                }
+                out.t.gemm_tr(1.0, &nfac, &nfac, 1.0);
+                out.v.gemv_tr(1.0, &nfac, &z, 1.0);
+            } else {
+                let ld = yc.nrows();
+                forward_solve_block(l, yc.as_mut_slice(), ld, row0, ns);
+                zc.fixed_rows_mut::<NF>(row0).copy_from(&z);
+                slot += 1;
+                if slot == BATCH {
+                    flush(&mut yc, &mut zc, slot, &mut out);
+                    slot = 0;
+                }
             }
         }
+        if slot > 0 {
+            flush(&mut yc, &mut zc, slot, &mut out);
+        }
         Some(out)
+    }
+
+    /// W_i δ of frame f for the back-substitution (δ = [δs; δσ], `xds` = X δ
+    /// for complete frames), recomputing what the Schur pass did not keep.
+    fn coupling_times(
+        &self,
+        st: &State,
+        f: usize,
+        ds: &DVector<f64>,
+        xds: &SVector<f64, NC>,
+        ctx: &PassCtx,
+    ) -> Vf {
+        let d = deformation_matrix(&st.coef[f]);
+        if self.complete(f) {
+            let a = frame_jacobian_factors(st, f, &d, self.set.volume);
+            let mut n = SMatrix::<f64, NF, NC>::zeros();
+            coupling_factor(st, &d, &a, &ctx.mono, &mut n);
+            // σ column Aᵀ Σ_j φ_j⊗u_j.
+            let mut gu = SVector::<f64, 30>::zeros();
+            for k in self.s.range(f) {
+                let b = basis(&st.shape[self.s.marker[k] as usize]);
+                let u = d * SVector::<f64, 9>::from(b);
+                for e in 0..3 {
+                    gu[e] += u[e];
+                }
+                for (m, bm) in b.iter().enumerate() {
+                    for e in 0..3 {
+                        gu[3 * (m + 1) + e] += bm * u[e];
+                    }
+                }
+            }
+            n.set_column(NC - 1, &(a.transpose() * gu));
+            return n * xds;
+        }
+        let ns = self.ns;
+        let mut wd = Vf::zeros();
+        for k in self.s.range(f) {
+            let j = self.s.marker[k] as usize;
+            let l = linearise(st, f, &d, &self.s.w[k], j, self.set.volume);
+            let dsj = Vector3::new(ds[3 * j], ds[3 * j + 1], ds[3 * j + 2]);
+            let v = l.js * dsj + l.ju * ds[ns - 1];
+            wd += l.jf.transpose() * v;
+        }
+        wd
     }
 
     /// Constraint rows A (k×ns) and right-hand sides c with A δ = c.
@@ -703,12 +985,21 @@ impl<'a> Problem<'a> {
 
     /// One damped step: (frame steps, shape step, gᵀδ, |Jδ|², summary bits).
     #[allow(clippy::type_complexity)]
-    fn step(&self, st: &State, lambda: f64) -> Option<Step> {
-        let parts: Vec<Option<GroupSum>> = self
-            .groups
-            .par_iter()
-            .map(|g| self.group_pass(st, lambda, g.clone()))
-            .collect();
+    /// `ws`: one slot per frame when `self.store`, else empty.
+    fn step(&self, st: &State, lambda: f64, ws: &mut [FrameSys]) -> Option<Step> {
+        let parts: Vec<Option<GroupSum>> = if self.store {
+            self.groups
+                .par_iter()
+                .zip(ws.par_chunks_mut(self.per))
+                .map(|(g, k)| self.group_pass(st, lambda, g.clone(), Some(k)))
+                .collect()
+        } else {
+            self.groups
+                .par_iter()
+                .map(|g| self.group_pass(st, lambda, g.clone(), None))
+                .collect()
+        };
+        let ws: &[FrameSys] = ws;
         let mut it = parts.into_iter();
         let mut tot = it.next()??;
         for p in it {
@@ -729,7 +1020,6 @@ impl<'a> Problem<'a> {
             tot.gs += &p.gs;
             tot.cost += p.cost;
             tot.bounds_active += p.bounds_active;
-            tot.frames.extend(p.frames);
             tot.gproj = tot.gproj.max(p.gproj);
             tot.t += p.t;
             tot.v += p.v;
@@ -784,30 +1074,48 @@ impl<'a> Problem<'a> {
         // W_i δs = N_i (X δs) for complete frames.
         let xds = &xm * &ds;
         let xds = SVector::<f64, NC>::from_column_slice(xds.as_slice());
-        let per: Vec<(Vec<Vf>, f64, f64)> = self
+        let per: Option<Vec<(Vec<Vf>, f64, f64)>> = self
             .groups
             .par_iter()
             .enumerate()
             .map(|(gi, g)| {
-                let first = self.groups[..gi].iter().map(|r| r.len()).sum::<usize>();
+                let first = gi * self.per;
                 let mut steps = Vec::with_capacity(g.len());
                 let mut gd = 0.0;
                 let mut dd = 0.0;
+                let ctx = self.pass_ctx(st);
+                // Recompute mode: scratch sums and coupling rows.
+                let mut scratch = GroupSum::new(if self.store { 0 } else { self.s.markers }, ns);
+                let mut yc = DMatrix::<f64>::zeros(if self.store { 0 } else { NF }, ns);
+                let mut owned = FrameSys::empty();
+                let mut nfac = SMatrix::<f64, NF, NC>::zeros();
                 for (q, &f) in self.frames[g.clone()].iter().enumerate() {
-                    let sys = tot.frames[first + q].as_ref().unwrap();
-                    let mut wd = Vf::zeros();
-                    if let Some(n) = sys.n.as_ref() {
-                        wd = n.as_ref() * xds;
+                    let mut wd;
+                    let sys = if self.store {
+                        wd = self.coupling_times(st, f, &ds, &xds, &ctx);
+                        &ws[first + q]
                     } else {
-                        let d = deformation_matrix(&st.coef[f]);
-                        for k in self.s.range(f) {
-                            let j = self.s.marker[k] as usize;
-                            let l = linearise(st, f, &d, &self.s.w[k], j, self.set.volume);
-                            let dsj = Vector3::new(ds[3 * j], ds[3 * j + 1], ds[3 * j + 2]);
-                            let v = l.js * dsj + l.ju * ds[ns - 1];
-                            wd += l.jf.transpose() * v;
+                        yc.fill(0.0);
+                        if !self.frame_factor(
+                            st,
+                            lambda,
+                            f,
+                            &ctx,
+                            &mut scratch,
+                            &mut yc,
+                            0,
+                            &mut owned,
+                            &mut nfac,
+                        ) {
+                            return None;
                         }
-                    }
+                        wd = if self.complete(f) {
+                            nfac * xds
+                        } else {
+                            Vf::from_iterator((&yc * &ds).iter().copied())
+                        };
+                        &owned
+                    };
                     for a in 0..NF {
                         if !sys.active[a] {
                             wd[a] = 0.0;
@@ -828,9 +1136,10 @@ impl<'a> Problem<'a> {
                     dd += dx.component_mul(&sys.damp).dot(&dx);
                     steps.push(dx);
                 }
-                (steps, gd, dd)
+                Some((steps, gd, dd))
             })
             .collect();
+        let per = per?;
         let mut frame_steps = Vec::with_capacity(self.frames.len());
         let mut gd = tot.gs.dot(&ds);
         let mut dd = 0.0;
@@ -999,6 +1308,11 @@ pub fn solve(
     progress: &dyn Fn(usize, f64) -> bool,
 ) -> crate::Result<LmResult> {
     let pb = Problem::new(s, set);
+    let mut ws = if pb.store {
+        vec![FrameSys::empty(); pb.frames.len()]
+    } else {
+        Vec::new()
+    };
     let (_, den) = crate::fit::data::residual_norms(s, st);
     let tiny = 1e-30 * den.max(f64::MIN_POSITIVE);
     let mut cost = pb.cost(st);
@@ -1016,7 +1330,7 @@ pub fn solve(
     }
     while iterations < set.max_iterations {
         iterations += 1;
-        let step = match pb.step(st, lambda) {
+        let step = match pb.step(st, lambda, &mut ws) {
             Some(s) => s,
             None => {
                 // Not positive definite at this damping: damp harder.
@@ -1205,7 +1519,8 @@ mod tests {
         let (s, st, set) = setup(dense_schur, prior);
         let pb = Problem::new(&s, &set);
         let lambda = 1e-3;
-        let step = pb.step(&st, lambda).unwrap();
+        let mut ws = vec![FrameSys::empty(); pb.frames.len()];
+        let step = pb.step(&st, lambda, &mut ws).unwrap();
         let nfr = pb.frames.len();
         let ns = pb.ns;
         let n = NF * nfr + ns;
