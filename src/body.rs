@@ -3,11 +3,12 @@
 //! rigid component of each segment's fit, Sec. 3 intro).
 
 use crate::error::{Error, Result};
-use crate::fit::{fit_segment, FitOptions, SegmentFit};
+use crate::fit::{fit_segment_with, FitOptions, SegmentFit};
 use crate::joints::{
     build_tree, estimate_joint, Joint, JointChoice, JointKind, JointOptions, TreeEdge,
 };
 use crate::markers::Positions;
+pub use crate::progress::{FitProgress, Stage};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
@@ -209,6 +210,69 @@ pub fn fit_body_with(
     joint_types: JointTypes,
     options: &BodyOptions,
 ) -> Result<Body> {
+    let progress = FitProgress::new();
+    fit_body_observed(
+        positions,
+        labels,
+        segments,
+        parents,
+        joint_types,
+        options,
+        &progress,
+    )
+}
+
+/// As `fit_body_with`, reporting into `progress` (segments, LM iterations,
+/// joints, stage) and stopping with `Error::Cancelled` soon after
+/// `progress.cancel()`: segments not yet begun are skipped, running ones
+/// stop after their current LM iteration (rigid and weighted stages run to
+/// their end), and the flag is checked again before the tree and before each
+/// joint. A cancel that arrives after the last joint does not discard the
+/// finished body.
+pub fn fit_body_observed(
+    positions: &Positions,
+    labels: &[String],
+    segments: SegmentSpec,
+    parents: Option<&[(String, String)]>,
+    joint_types: JointTypes,
+    options: &BodyOptions,
+    progress: &FitProgress,
+) -> Result<Body> {
+    let out = fit_body_stages(
+        positions,
+        labels,
+        segments,
+        parents,
+        joint_types,
+        options,
+        progress,
+    );
+    progress.set_stage(match &out {
+        Ok(_) => Stage::Done,
+        Err(Error::Cancelled) => Stage::Cancelled,
+        Err(_) => Stage::Failed,
+    });
+    out
+}
+
+/// `Err(Cancelled)` once the fit was asked to stop.
+fn check_cancel(progress: &FitProgress) -> Result<()> {
+    if progress.is_cancelled() {
+        Err(Error::Cancelled)
+    } else {
+        Ok(())
+    }
+}
+
+fn fit_body_stages(
+    positions: &Positions,
+    labels: &[String],
+    segments: SegmentSpec,
+    parents: Option<&[(String, String)]>,
+    joint_types: JointTypes,
+    options: &BodyOptions,
+    progress: &FitProgress,
+) -> Result<Body> {
     if labels.len() != positions.markers() {
         return Err(Error::invalid(format!(
             "{} labels for {} marker columns",
@@ -221,12 +285,26 @@ pub fn fit_body_with(
     }
     let mut warnings = Vec::new();
     let groups = resolve_segments(labels, segments, &mut warnings)?;
-    let fits: Vec<SegmentFit> = groups
+    progress.begin(groups.len());
+    check_cancel(progress)?;
+    let fits = groups
         .par_iter()
         .map(|(name, idx, _)| {
-            fit_segment(&positions.select(idx), &options.fit).map_err(|e| with_segment(e, name))
+            // A segment not begun before the cancel is never begun.
+            check_cancel(progress)?;
+            progress.segment_started(name);
+            let fit = fit_segment_with(&positions.select(idx), &options.fit, &|_, _| {
+                progress.iteration()
+            })
+            .map_err(|e| with_segment(e, name))?;
+            progress.segment_done();
+            Ok(fit)
         })
-        .collect::<Result<Vec<_>>>()?;
+        .collect::<Result<Vec<SegmentFit>>>();
+    // Whichever segment failed first, a cancelled fit reports the cancel.
+    check_cancel(progress)?;
+    let fits = fits?;
+    progress.set_stage(Stage::Tree);
     let names: Vec<String> = groups.iter().map(|g| g.0.clone()).collect();
     for (name, fit) in names.iter().zip(&fits) {
         if !fit.unsolved_frames.is_empty() {
@@ -248,6 +326,7 @@ pub fn fit_body_with(
         &options.joints,
     )?;
     warnings.extend(tree.warnings.iter().cloned());
+    check_cancel(progress)?;
 
     // Joint type per edge.
     let mut forced: HashMap<(usize, usize), JointKind> = HashMap::new();
@@ -275,10 +354,13 @@ pub fn fit_body_with(
             forced.insert((e.parent, e.child), *kind);
         }
     }
+    progress.set_stage(Stage::Joints);
+    progress.set_joints_total(tree.edges.len());
     let joints: Vec<Joint> = tree
         .edges
         .par_iter()
         .map(|e| {
+            check_cancel(progress)?;
             let choice = forced
                 .get(&(e.parent, e.child))
                 .map_or(JointChoice::Auto, |k| JointChoice::Forced(*k));
@@ -290,6 +372,7 @@ pub fn fit_body_with(
                 choice,
                 &options.joints,
             )
+            .inspect(|_| progress.joint_done())
         })
         .collect::<Result<Vec<_>>>()?;
     for j in &joints {

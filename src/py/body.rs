@@ -3,10 +3,11 @@
 //! dict the Blender add-on writes, and `synthetic_chain(...)`.
 
 use super::convert::{positions_from_py, positions_to_py, to_pyerr};
-use crate::body::{fit_body_with, Body as CoreBody, BodyOptions, JointTypes, SegmentSpec};
+use crate::body::{fit_body_observed, Body as CoreBody, BodyOptions, JointTypes, SegmentSpec};
 use crate::capture::Units;
 use crate::fit::{FitOptions, SegmentFit, COEFFICIENT_NAMES};
 use crate::joints::{Joint, JointKind};
+use crate::progress::FitProgress;
 use crate::rig::Rig;
 use crate::rig_build::build_rig;
 use crate::synth::chain::{synthetic_chain as make_chain, ChainKind, ChainOptions};
@@ -409,10 +410,13 @@ fn parse_joint_types(obj: &Bound<'_, PyAny>) -> PyResult<JointTypes> {
 
 /// Fit every segment, the skeleton tree and its joints. `regularization`: as
 /// in `fit_segment` (None: automatic prior toward rigid for sparse segments).
+/// `progress`: a `FitProgress` to poll from another thread and to cancel
+/// with (the GIL is released during the fit); a cancelled fit raises
+/// `quadrig.Cancelled`.
 #[pyfunction]
 #[pyo3(signature = (positions, labels, segments=None, parents=None, joint_types=None,
                     model="quadratic", volume=true, bound=0.5, root=None, units=None,
-                    regularization=None))]
+                    regularization=None, progress=None))]
 #[allow(clippy::too_many_arguments)]
 fn fit_body(
     py: Python<'_>,
@@ -427,6 +431,7 @@ fn fit_body(
     root: Option<String>,
     units: Option<&str>,
     regularization: Option<f64>,
+    progress: Option<&Bound<'_, super::progress::PyFitProgress>>,
 ) -> PyResult<PyBody> {
     let pos = positions_from_py(positions, "positions")?;
     let spec = segments.map_or(Ok(SegmentSpec::Prefix), parse_segments)?;
@@ -462,8 +467,22 @@ fn fit_body(
         root,
         ..Default::default()
     };
+    let progress = progress.map_or_else(
+        || std::sync::Arc::new(FitProgress::new()),
+        |p| p.get().inner.clone(),
+    );
     let body = py
-        .detach(|| fit_body_with(&pos, &labels, spec, parents.as_deref(), jt, &options))
+        .detach(|| {
+            fit_body_observed(
+                &pos,
+                &labels,
+                spec,
+                parents.as_deref(),
+                jt,
+                &options,
+                &progress,
+            )
+        })
         .map_err(to_pyerr)?;
     Ok(PyBody { inner: body, units })
 }

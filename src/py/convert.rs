@@ -11,7 +11,7 @@ pub fn to_pyerr(e: crate::Error) -> PyErr {
     match e {
         InvalidInput(_) | Format { .. } | Unsolvable(_) => PyValueError::new_err(e.to_string()),
         Io { .. } => pyo3::exceptions::PyOSError::new_err(e.to_string()),
-        Cancelled => pyo3::exceptions::PyKeyboardInterrupt::new_err("cancelled"),
+        Cancelled => super::progress::Cancelled::new_err("the fit was cancelled"),
     }
 }
 

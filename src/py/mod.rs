@@ -9,6 +9,7 @@ mod capture;
 mod convert;
 mod export;
 pub(crate) mod fit;
+mod progress;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -18,5 +19,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     capture::register(m)?;
     export::register(m)?;
     fit::register(m)?;
+    progress::register(m)?;
     Ok(())
 }
