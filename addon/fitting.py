@@ -5,7 +5,10 @@
 2. ``_fit`` (any thread): the single call into the quadrig core;
 3. ``finish`` (main thread): write the rig, store the results.
 
-An error in 1 or 2 leaves the scene exactly as it was.
+An error in 1 or 2, or a cancel, leaves the scene exactly as it was. Step 2
+runs in a ``FitJob`` thread whose ``quadrig.FitProgress`` the main thread
+polls (progress bar) and cancels (the core then stops within one
+Levenberg-Marquardt iteration and raises ``quadrig.Cancelled``).
 """
 
 import json
@@ -122,11 +125,26 @@ def prepare(context, settings, source=None):
     )
 
 
-def _fit(positions, labels, segments, options):
+def new_progress():
+    """A fresh ``quadrig.FitProgress`` (one per fit: a cancel is final)."""
+    import quadrig
+
+    return quadrig.FitProgress()
+
+
+def is_cancelled_error(error):
+    """True for the core's ``quadrig.Cancelled``."""
+    import quadrig
+
+    return isinstance(error, quadrig.Cancelled)
+
+
+def _fit(positions, labels, segments, options, progress=None):
     """The single call into the quadrig core: returns (rig dict, report dict).
 
-    Runs in a background thread for the modal operator (``fit_body`` releases
-    the GIL). Tests replace this function where the core is not available."""
+    Runs in a ``FitJob`` thread (``fit_body`` releases the GIL); ``progress``
+    is the job's ``quadrig.FitProgress``. Tests replace this function where
+    the core is not available."""
     import quadrig
 
     body = quadrig.fit_body(
@@ -139,15 +157,17 @@ def _fit(positions, labels, segments, options):
         volume=options["volume"],
         bound=options["bound"],
         root=options["root"],
+        progress=progress,
     )
     rig = body.rig(options["name"], options["rate"], options["unit_to_metres"])
     return rig, body.to_dict()
 
 
-def run_core(inp):
-    """``_fit`` on a ``FitInput``; core errors become ``FitError``."""
+def run_core(inp, progress=None):
+    """``_fit`` on a ``FitInput``; core errors become ``FitError``
+    (``quadrig.Cancelled`` is passed on as it is)."""
     try:
-        return _fit(inp.positions, inp.labels, inp.segments, inp.options)
+        return _fit(inp.positions, inp.labels, inp.segments, inp.options, progress)
     except (ValueError, TypeError) as e:
         raise FitError(str(e)) from None
 
@@ -239,20 +259,24 @@ def summary(report_json):
 
 
 class FitJob:
-    """``run_core`` in a background thread. ``cancel()`` only marks the result
-    as unwanted: the thread runs to its end and its result is dropped."""
+    """``run_core`` in a background thread, reporting into ``progress`` (a
+    ``quadrig.FitProgress``, polled by the main thread). ``cancel()`` stops
+    the core: it raises ``quadrig.Cancelled`` within one LM iteration, the
+    thread ends and nothing is written. ``runner(inp, progress)`` replaces
+    ``run_core`` in tests."""
 
-    def __init__(self, inp, runner=None):
+    def __init__(self, inp, runner=None, progress=None):
         self.inp = inp
         self.result = None
         self.error = None
         self.cancelled = False
+        self.progress = new_progress() if progress is None else progress
         self._runner = runner or run_core
         self._thread = threading.Thread(target=self._run, name="quadrig-fit", daemon=True)
 
     def _run(self):
         try:
-            self.result = self._runner(self.inp)
+            self.result = self._runner(self.inp, self.progress)
         except Exception as e:  # reported in the main thread
             self.error = e
 
@@ -268,4 +292,20 @@ class FitJob:
         return self.done()
 
     def cancel(self):
+        """Stop the core; the result, if any, is dropped."""
         self.cancelled = True
+        self.progress.cancel()
+
+    def status(self):
+        """A one-line account of the progress, for the status bar."""
+        p = self.progress
+        total = p.segments_total or len(self.inp.segments)
+        if self.cancelled:
+            return f"QuadRig: cancelling... ({p.segments_done} of {total} segments fitted)"
+        if p.stage in ("tree", "joints", "done"):
+            return f"QuadRig: {total} segments fitted, estimating joints... (Esc to cancel)"
+        current = f", last begun {p.segment}" if p.segment else ""
+        return (
+            f"QuadRig: fitting segments {p.segments_done}/{total}{current}, "
+            f"{p.iterations} LM iterations (Esc to cancel)"
+        )

@@ -13,6 +13,13 @@ def _core():
     return quadrig
 
 
+# How often the fit's progress is polled; how long Esc waits for the core to
+# stop before the operator keeps waiting on its timer instead.
+POLL_SECONDS = 0.1
+CANCEL_WAIT_SECONDS = 1.0
+CANCEL_EVENTS = {"ESC", "RIGHTMOUSE"}
+
+
 def _source_collection(context):
     props = context.scene.quadrig
     return props.source or context.collection
@@ -99,7 +106,8 @@ class QUADRIG_OT_find_segments(bpy.types.Operator):
 
 class QUADRIG_OT_fit(bpy.types.Operator):
     """Fit segments, joints and soft-tissue deformations to the markers and build a rig.
-    In the UI the fit runs in the background (Esc cancels, the scene stays unchanged)"""
+    In the UI the fit runs in the background with a progress bar (Esc or right-click
+    cancels it, the scene stays unchanged)"""
 
     bl_idname = "quadrig.fit"
     bl_label = "Fit Rig"
@@ -165,23 +173,45 @@ class QUADRIG_OT_fit(bpy.types.Operator):
         self.report({"INFO"}, f"{arm.name}: {fitting.summary(context.scene.quadrig.results_json)}")
         return {"FINISHED"}
 
+    def _cancelled(self, job):
+        self.report(
+            {"WARNING"},
+            f"Fit cancelled after {job.progress.segments_done} of "
+            f"{len(job.inp.segments)} segments; the scene is unchanged",
+        )
+        return {"CANCELLED"}
+
+    def _result(self, context, job):
+        """The operator's end once the job's thread has ended."""
+        if job.cancelled or fitting.is_cancelled_error(job.error):
+            return self._cancelled(job)
+        if job.error is not None:
+            msg = str(job.error) or type(job.error).__name__
+            self.report({"ERROR"}, msg)
+            return {"CANCELLED"}
+        return self._finish(context, job.inp, job.result)
+
     def execute(self, context):
+        """Headless (and scripts): the same job as the modal path, waited for
+        here, its progress shown with the window manager's progress calls.
+        Ctrl-C (KeyboardInterrupt) cancels the core before it is raised on."""
         inp = self._prepare(context)
         if inp is None:
             return {"CANCELLED"}
         wm = context.window_manager
-        wm.progress_begin(0, 3)
+        job = fitting.FitJob(inp).start()
+        wm.progress_begin(0.0, 1.0)
         try:
-            wm.progress_update(1)
-            try:
-                result = fitting.run_core(inp)
-            except fitting.FitError as e:
-                self.report({"ERROR"}, str(e))
-                return {"CANCELLED"}
-            wm.progress_update(2)
-            return self._finish(context, inp, result)
+            while not job.wait(POLL_SECONDS):
+                wm.progress_update(job.progress.fraction)
+            wm.progress_update(job.progress.fraction)
+        except BaseException:
+            job.cancel()
+            job.wait()
+            raise
         finally:
             wm.progress_end()
+        return self._result(context, job)
 
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
@@ -191,11 +221,17 @@ class QUADRIG_OT_fit(bpy.types.Operator):
             return {"CANCELLED"}
         wm = context.window_manager
         self._job = fitting.FitJob(inp).start()
-        self._timer = wm.event_timer_add(0.1, window=context.window)
+        self._timer = wm.event_timer_add(POLL_SECONDS, window=context.window)
         wm.modal_handler_add(self)
-        wm.progress_begin(0, 1)
-        context.workspace.status_text_set("QuadRig: fitting... (Esc to cancel)")
+        wm.progress_begin(0.0, 1.0)
+        self._update(context)
         return {"RUNNING_MODAL"}
+
+    def _update(self, context):
+        job = self._job
+        context.window_manager.progress_update(job.progress.fraction)
+        if context.workspace is not None:
+            context.workspace.status_text_set(job.status())
 
     def _stop(self, context):
         wm = context.window_manager
@@ -203,27 +239,33 @@ class QUADRIG_OT_fit(bpy.types.Operator):
             wm.event_timer_remove(self._timer)
             self._timer = None
         wm.progress_end()
-        context.workspace.status_text_set(None)
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
 
     def modal(self, context, event):
         job = self._job
-        if event.type == "ESC":
-            job.cancel()  # the thread's result is dropped; nothing was written
+        if event.type in CANCEL_EVENTS and event.value == "PRESS" and not job.cancelled:
+            job.cancel()  # the core stops within one LM iteration
+            job.wait(CANCEL_WAIT_SECONDS)
+        if job.cancelled:
+            if not job.done():  # still finishing its current iteration
+                self._update(context)
+                return {"RUNNING_MODAL"}
             self._stop(context)
-            self.report({"WARNING"}, "Fit cancelled; the scene is unchanged")
-            return {"CANCELLED"}
-        if event.type != "TIMER" or not job.done():
+            return self._cancelled(job)
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        self._update(context)
+        if not job.done():
             return {"PASS_THROUGH"}
         self._stop(context)
-        if job.error is not None:
-            msg = str(job.error) or type(job.error).__name__
-            self.report({"ERROR"}, msg)
-            return {"CANCELLED"}
-        return self._finish(context, job.inp, job.result)
+        return self._result(context, job)
 
     def cancel(self, context):
+        """Blender ends the operator (file load, window closed): stop the core."""
         if self._job is not None:
             self._job.cancel()
+            self._job.wait(CANCEL_WAIT_SECONDS)
         self._stop(context)
 
 

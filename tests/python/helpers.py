@@ -14,3 +14,33 @@ def world_vertices(bpy, obj):
     ev.to_mesh_clear()
     m = np.array(ev.matrix_world)
     return co.reshape(-1, 3) @ m[:3, :3].T + m[:3, 3]
+
+
+class FakeModalOp:
+    """Stands in for a running ``QUADRIG_OT_fit`` (headless bpy cannot run a
+    modal operator): the class's methods, bound to this object."""
+
+    def __init__(self, op_cls, job):
+        self._op_cls, self._job, self._timer = op_cls, job, None
+        self.reports = []
+
+    def report(self, kind, msg):
+        self.reports.append((kind, msg))
+
+    def modal(self, context, event_type, value="PRESS"):
+        import types
+
+        event = types.SimpleNamespace(type=event_type, value=value)
+        return self._op_cls.modal(self, context, event)
+
+    def __getattr__(self, name):
+        return getattr(self._op_cls, name).__get__(self)
+
+
+def datablock_counts(bpy):
+    """Number of data-blocks of every kind in bpy.data."""
+    kinds = (
+        "actions armatures cameras collections images lights materials meshes objects "
+        "scenes shape_keys texts worlds node_groups"
+    ).split()
+    return {k: len(getattr(bpy.data, k)) for k in kinds}

@@ -14,6 +14,7 @@ import re
 
 import numpy as np
 import pytest
+from helpers import FakeModalOp
 
 
 class _StubCore:
@@ -24,8 +25,9 @@ class _StubCore:
         self.calls = []
         self.error = None
 
-    def __call__(self, positions, labels, segments, options):
+    def __call__(self, positions, labels, segments, options, progress=None):
         self.calls.append((positions, labels, segments, options))
+        self.progress = progress
         if self.error is not None:
             raise self.error
         rig = self.rigdata.rig(frames=positions.shape[0], name=options["name"])
@@ -158,9 +160,9 @@ def test_fit_job_in_background_thread(scene, qr, stub_core):
     inp = qr.fitting.prepare(bpy.context, qr.fitting.FitSettings())
     gate = threading.Event()
 
-    def slow(i):
+    def slow(i, progress):
         gate.wait(5)
-        return qr.fitting.run_core(i)
+        return qr.fitting.run_core(i, progress)
 
     job = qr.fitting.FitJob(inp, runner=slow).start()
     assert not job.done()
@@ -168,12 +170,17 @@ def test_fit_job_in_background_thread(scene, qr, stub_core):
     assert job.wait(5) and job.error is None
     rig, report = job.result
     assert rig["frames"] == 5
+    # The core call gets the job's progress object.
+    import quadrig
+
+    assert isinstance(job.progress, quadrig.FitProgress)
+    assert stub_core.progress is job.progress
     # A cancelled job: the result is dropped by the operator, nothing written.
     before = _snapshot(bpy)
     job = qr.fitting.FitJob(inp).start()
     job.cancel()
     job.wait(5)
-    assert job.cancelled and _snapshot(bpy) == before
+    assert job.cancelled and job.progress.cancelled and _snapshot(bpy) == before
     # Errors in the thread are kept for the main thread.
     stub_core.error = ValueError("boom")
     job = qr.fitting.FitJob(inp).start()
@@ -270,47 +277,37 @@ def test_fit_from_marker_armature(scene, qr, stub_core):
 
 def test_modal_steps_cancel_and_finish(scene, qr, stub_core):
     """The modal operator's event handling, driven by hand (headless bpy has
-    no event loop): Esc drops the job's result and leaves the scene as it was;
-    a timer event after the job ended writes the rig."""
-    import types
-
+    no event loop): Esc or right-click cancels the job and leaves the scene as
+    it was; a timer event after the job ended writes the rig."""
     import bpy
 
     _marker_scene(qr, scene)
     op_cls = bpy.types.QUADRIG_OT_fit
-    reports = []
-
-    def fake_op(job):
-        return types.SimpleNamespace(
-            _job=job,
-            _timer=None,
-            report=lambda kind, msg: reports.append((kind, msg)),
-            _stop=lambda ctx: op_cls._stop(types.SimpleNamespace(_timer=None), ctx),
-            _finish=lambda ctx, inp, res: op_cls._finish(fake_self, ctx, inp, res),
-        )
-
     inp = qr.fitting.prepare(bpy.context, qr.fitting.FitSettings())
     before = _snapshot(bpy)
-    fake_self = fake_op(qr.fitting.FitJob(inp).start())
-    assert fake_self._job.wait(5)
-    assert op_cls.modal(fake_self, bpy.context, types.SimpleNamespace(type="ESC")) == {"CANCELLED"}
-    assert fake_self._job.cancelled and _snapshot(bpy) == before
-    assert reports[-1] == ({"WARNING"}, "Fit cancelled; the scene is unchanged")
+    for key in ("ESC", "RIGHTMOUSE"):
+        op = FakeModalOp(op_cls, qr.fitting.FitJob(inp).start())
+        assert op._job.wait(5)
+        assert op.modal(bpy.context, key, "RELEASE") == {"PASS_THROUGH"}  # presses only
+        assert op.modal(bpy.context, key) == {"CANCELLED"}
+        assert op._job.cancelled and op._job.progress.cancelled and _snapshot(bpy) == before
+        assert op.reports[-1] == (
+            {"WARNING"},
+            "Fit cancelled after 0 of 2 segments; the scene is unchanged",
+        )
 
-    fake_self = fake_op(qr.fitting.FitJob(inp).start())
-    fake_self._job.wait(5)
-    mouse = types.SimpleNamespace(type="MOUSEMOVE")
-    assert op_cls.modal(fake_self, bpy.context, mouse) == {"PASS_THROUGH"}
+    op = FakeModalOp(op_cls, qr.fitting.FitJob(inp).start())
+    op._job.wait(5)
+    assert op.modal(bpy.context, "MOUSEMOVE") == {"PASS_THROUGH"}
     assert _snapshot(bpy) == before
-    timer = types.SimpleNamespace(type="TIMER")
-    assert op_cls.modal(fake_self, bpy.context, timer) == {"FINISHED"}
+    assert op.modal(bpy.context, "TIMER") == {"FINISHED"}
     assert "walk_rig" in bpy.data.objects
 
     stub_core.error = ValueError("segment thigh: no frames")
-    fake_self = fake_op(qr.fitting.FitJob(inp).start())
-    fake_self._job.wait(5)
-    assert op_cls.modal(fake_self, bpy.context, timer) == {"CANCELLED"}
-    assert reports[-1] == ({"ERROR"}, "segment thigh: no frames")
+    op = FakeModalOp(op_cls, qr.fitting.FitJob(inp).start())
+    op._job.wait(5)
+    assert op.modal(bpy.context, "TIMER") == {"CANCELLED"}
+    assert op.reports[-1] == ({"ERROR"}, "segment thigh: no frames")
 
 
 def test_fit_needs_a_source(scene, qr):
