@@ -20,6 +20,14 @@ CANCEL_WAIT_SECONDS = 1.0
 CANCEL_EVENTS = {"ESC", "RIGHTMOUSE"}
 
 
+def _undo_push(message):
+    """An explicit undo step (headless only: the UI pushes its own)."""
+    try:
+        bpy.ops.ed.undo_push(message=message)
+    except RuntimeError:  # no undo in this context: nothing to restore later
+        pass
+
+
 def _source_collection(context):
     props = context.scene.quadrig
     return props.source or context.collection
@@ -211,7 +219,16 @@ class QUADRIG_OT_fit(bpy.types.Operator):
             raise
         finally:
             wm.progress_end()
-        return self._result(context, job)
+        # Background mode pushes no undo steps of its own (and keeps no undo
+        # stack until a push makes one): push the scene before the rig is
+        # written and after, so that `bpy.ops.ed.undo()` restores it exactly.
+        undo = bpy.app.background and job.error is None and not job.cancelled
+        if undo:
+            _undo_push("Before Fit Rig")
+        result = self._result(context, job)
+        if undo and result == {"FINISHED"}:
+            _undo_push(self.bl_label)
+        return result
 
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:

@@ -189,28 +189,38 @@ def test_fit_job_in_background_thread(scene, qr, stub_core):
 
 
 def test_undo_after_fit_restores_scene(scene, qr, stub_core):
-    """Undo works headless with a window override, but in background mode
-    Blender does not push an undo step when an UNDO operator finishes (checked
-    in bpy 5.0.1: undo then goes back past the operator). The test pushes the
-    step the UI would push after the fit, then undoes it."""
+    """Background mode pushes no undo steps and has no undo stack until a push
+    makes one (bpy 5.0.1: ``ed.undo`` fails its poll, "Undo disabled at startup
+    in background-mode"). So the operator, headless, pushes "Before Fit Rig"
+    and "Fit Rig" itself: a plain ``ed.undo()`` after the fit restores the
+    scene exactly, with no manual ``ed.undo_push``."""
     import bpy
 
     _marker_scene(qr, scene)
-    win = bpy.context.window_manager.windows[0]
-    with bpy.context.temp_override(window=win):
-        bpy.ops.ed.undo_push(message="markers")
-        before = _snapshot(bpy)
-        assert bpy.ops.quadrig.fit() == {"FINISHED"}
-        bpy.ops.ed.undo_push(message="Fit Rig")  # what the UI does after an UNDO operator
-        assert "walk_rig" in bpy.data.objects
-        assert bpy.ops.ed.undo() == {"FINISHED"}
-        assert "walk_rig" not in bpy.data.objects
-        assert _snapshot(bpy) == before
-        # Redo brings the rig back, in full.
-        assert bpy.ops.ed.redo() == {"FINISHED"}
+    before = _snapshot(bpy)
+    assert bpy.ops.quadrig.fit() == {"FINISHED"}
+    assert "walk_rig" in bpy.data.objects
+    assert bpy.ops.ed.undo() == {"FINISHED"}
+    assert "walk_rig" not in bpy.data.objects
+    assert _snapshot(bpy) == before  # the source's fit id included
+    # Redo brings the rig back, in full.
+    assert bpy.ops.ed.redo() == {"FINISHED"}
     arm = bpy.data.objects["walk_rig"]
     assert [b.name for b in arm.data.bones] == ["pelvis", "thigh"]
     assert len(bpy.data.objects["thigh"].data.shape_keys.key_blocks) == 4
+    # A change made between two fits survives undoing the second one.
+    bpy.data.objects.new("note", None)
+    between = _snapshot(bpy)
+    assert bpy.ops.quadrig.fit(model="rigid") == {"FINISHED"}
+    assert bpy.ops.ed.undo() == {"FINISHED"}
+    assert _snapshot(bpy) == between
+    # A fit that fails changes nothing and pushes nothing: the undone fit
+    # can still be redone (a push would have cleared the redo steps).
+    stub_core.error = ValueError("segment thigh: too few frames")
+    with pytest.raises(RuntimeError, match="too few frames"):
+        bpy.ops.quadrig.fit()
+    assert _snapshot(bpy) == between
+    assert bpy.ops.ed.redo() == {"FINISHED"}
 
 
 def test_hinge_limits_follow_scene_setting(scene, qr, stub_core):
