@@ -1,6 +1,7 @@
 """The main job in headless Blender: install the built extension in a
 throw-away user folder and run it on a bundled capture: import the markers,
-fit the rig, export glTF, render a preview, save a .blend. Prints what it did.
+fit the rig, export glTF, save a .blend, render a picture (``demo_render``:
+per-segment skin, bones, markers, the gait, a floor). Prints what it did.
 
 Usage: scripts/demo [capture file [segments.json]]
 Default: the bundled Qualisys walking sample tests/data/qtm_walking_hybrid_1_1.c3d
@@ -16,13 +17,18 @@ import os
 import pathlib
 import sys
 import tempfile
+import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def main(argv) -> int:
+    t0 = time.monotonic()
     os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="quadrig-demo-")
     import bpy
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import demo_render
 
     zips = sorted(glob.glob(str(ROOT / "dist" / "quadrig-*.zip")))
     if not zips:
@@ -90,18 +96,38 @@ def main(argv) -> int:
     print(report)
     (out / f"{name}.txt").write_text(report + "\n")
 
-    # Render a frame where every segment was solved, nearest the middle.
+    blend = out / f"{name}.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+
+    # Render a frame where every segment was solved, nearest the middle, with
+    # two earlier ones (0.3 s apart) as faint copies: the gait.
     unsolved = set()
     for seg in res.get("segments", {}).values():
         unsolved.update(seg["unsolved_frames"])
     n = scene.frame_end - scene.frame_start + 1
     good = [i for i in range(n) if i not in unsolved] or list(range(n))
-    scene.frame_set(scene.frame_start + min(good, key=lambda i: abs(i - n // 2)))
+    frame = min(good, key=lambda i: abs(i - n // 2))
+    step = max(1, round(0.3 * fps))
+    ghosts = []
+    for k in (2, 1):
+        g = min(good, key=lambda i, k=k: abs(i - (frame - k * step)))
+        if g < frame and g not in ghosts and abs(g - (frame - k * step)) < step // 3:
+            ghosts.append(g)
+    arm = bpy.data.objects[scene.quadrig.last_rig]
     png = out / f"{name}.png"
-    bpy.ops.quadrig.render_preview(filepath=str(png), resolution=512)
-    blend = out / f"{name}.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    t1 = time.monotonic()
+    demo_render.render_showcase(
+        bpy.context,
+        arm,
+        coll,
+        str(png),
+        scene.frame_start + frame,
+        ghosts=[scene.frame_start + g for g in ghosts],
+        walk_frames=[scene.frame_start + i for i in good[:: max(1, len(good) // 20)]],
+    )
+    print(f"rendered frame {scene.frame_start + frame} in {time.monotonic() - t1:.1f} s")
     print(f"wrote {blend}, {gltf}, {png}, {out / (name + '.txt')}")
+    print(f"demo took {time.monotonic() - t0:.1f} s")
     return 0
 
 
