@@ -365,6 +365,8 @@ def render_showcase(
     r.film_transparent = False
     scene.view_settings.view_transform = "AgX"
     r.image_settings.file_format = "PNG"
+    r.image_settings.color_mode = "RGB"
+    r.image_settings.compression = 90
     r.filepath = filepath
     os.makedirs(os.path.dirname(os.path.abspath(filepath)), exist_ok=True)
     bpy.ops.render.render(write_still=True)
