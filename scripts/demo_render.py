@@ -4,8 +4,9 @@ Per segment a translucent skin (the convex hull of the segment's fitted
 markers and of rings around its bone, smoothed), in a colour of its own; the
 bones as sticks with a ball at every joint; the captured markers as white
 dots; a few fainter copies of the skin at earlier frames (the gait); a
-ground plane; a perspective camera from the side of the walking direction;
-Cycles at a low sample count with denoising (a few seconds on 2 cores).
+checkered floor; a perspective camera from the side of the walking
+direction; Workbench with studio light (a few seconds headless; ``engine=
+"CYCLES"`` also works, with alpha-blended skins, but takes ~50 s on 2 cores).
 
 Everything made here lives in its own collection; ``render_showcase`` is
 meant to run after the .blend was saved (the skin is one frame's hull, not
