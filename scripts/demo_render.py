@@ -1,7 +1,8 @@
 """The demo's picture: one frame of a fitted rig as a small scene.
 
-Per segment a translucent skin (the convex hull of the segment's fitted
-markers and of rings around its bone, smoothed), in a colour of its own; the
+Per segment a translucent skin (the convex hull of a tapered capsule along
+its bone, of its child joints and, for a root or leaf segment, of its fitted
+markers), in a colour of its own; the
 bones as sticks with a ball at every joint; the captured markers as white
 dots; a few fainter copies of the skin at earlier frames (the gait); a
 checkered floor; a perspective camera from the side of the walking
