@@ -36,9 +36,14 @@ impl Samples {
         if nf == 0 {
             return Err(Error::invalid("positions have no frames"));
         }
+        // Exact capacity: growing by doubling would hold up to 3× the
+        // samples while reallocating (the largest buffer of a long take).
+        let visible = (0..nf)
+            .map(|f| (0..np).filter(|&p| pos.get(f, p).is_some()).count())
+            .sum::<usize>();
         let mut start = Vec::with_capacity(nf + 1);
-        let mut marker = Vec::new();
-        let mut w = Vec::new();
+        let mut marker = Vec::with_capacity(visible);
+        let mut w = Vec::with_capacity(visible);
         start.push(0);
         for f in 0..nf {
             for p in 0..np {

@@ -17,7 +17,7 @@
 
 use crate::fit::data::{Samples, State};
 use crate::fit::linalg::{kabsch_centred, nearest_rotation};
-use nalgebra::{DMatrix, Matrix3, Matrix6, Vector3, Vector6};
+use nalgebra::{DMatrix, DMatrixViewMut, Matrix3, Matrix6, Vector3, Vector6};
 
 pub fn fit_rigid(s: &Samples) -> State {
     let mut st = if s.complete() {
@@ -30,24 +30,41 @@ pub fn fit_rigid(s: &Samples) -> State {
     st
 }
 
+/// Frames per block of W̃ when accumulating its Gram matrix.
+const GRAM_BLOCK: usize = 1024;
+
+/// The registered (centroid-subtracted, eq. 2) 3×P block of frame f.
+fn registered_block(s: &Samples, f: usize, out: &mut DMatrixViewMut<f64>) {
+    let c = s.frame_centroid(f);
+    for k in s.range(f) {
+        let d = s.w[k] - c;
+        let j = s.marker[k] as usize;
+        for a in 0..3 {
+            out[(a, j)] = d[a];
+        }
+    }
+}
+
 fn svd_factorization(s: &Samples) -> Option<State> {
     let frames: Vec<usize> = s.valid_frames().collect();
     let (nv, np) = (frames.len(), s.markers);
-    let mut w = DMatrix::<f64>::zeros(3 * nv, np);
-    for (row, &f) in frames.iter().enumerate() {
-        let c = s.frame_centroid(f);
-        for k in s.range(f) {
-            let d = s.w[k] - c;
-            let j = s.marker[k] as usize;
-            for a in 0..3 {
-                w[(3 * row + a, j)] = d[a];
-            }
-        }
-    }
     // Rank-3 truncated SVD (eqs. 3–5) through the P×P Gram matrix W̃ᵀW̃ =
     // V Σ² Vᵀ (much cheaper than an SVD of the 3F×P matrix): V₃, Σ₃ from its
-    // top eigenpairs, U₃Σ₃ = W̃V₃.
-    let gram = w.transpose() * &w;
+    // top eigenpairs, U₃Σ₃ = W̃V₃. W̃ is never formed whole: its Gram matrix
+    // is summed over blocks of GRAM_BLOCK frames and U₃ is computed frame by
+    // frame (a 50,000 × 40 take would need 2 × 48 MB for W̃ and its
+    // transpose).
+    let mut gram = DMatrix::<f64>::zeros(np, np);
+    let mut block = DMatrix::<f64>::zeros(3 * GRAM_BLOCK.min(nv), np);
+    for chunk in frames.chunks(GRAM_BLOCK) {
+        block.fill(0.0);
+        for (row, &f) in chunk.iter().enumerate() {
+            registered_block(s, f, &mut block.view_mut((3 * row, 0), (3, np)));
+        }
+        let rows = 3 * chunk.len();
+        let b = block.rows(0, rows);
+        gram.gemm_tr(1.0, &b, &b, 1.0);
+    }
     let eig = gram.symmetric_eigen();
     let mut order: Vec<usize> = (0..np).collect();
     order.sort_by(|&a, &b| {
@@ -61,11 +78,15 @@ fn svd_factorization(s: &Samples) -> Option<State> {
     }
     let sv = [ev(0).sqrt(), ev(1).sqrt(), ev(2).sqrt()];
     let vt = DMatrix::from_fn(3, np, |k, j| eig.eigenvectors[(j, order[k])]);
-    let wv = &w * vt.transpose();
-    let u = DMatrix::from_fn(3 * nv, 3, |r, k| wv[(r, k)] / sv[k]);
     let sq = Vector3::new(sv[0].sqrt(), sv[1].sqrt(), sv[2].sqrt());
-    let mhat =
-        |row: usize| -> Matrix3<f64> { Matrix3::from_fn(|a, b| u[(3 * row + a, b)] * sq[b]) };
+    // M̂_i = U₃,i Σ₃^½ = (W̃_i V₃) Σ₃^-½.
+    let mut wi = DMatrix::<f64>::zeros(3, np);
+    let mut mhat = |row: usize| -> Matrix3<f64> {
+        wi.fill(0.0);
+        registered_block(s, frames[row], &mut wi.view_mut((0, 0), (3, np)));
+        let wv = &wi * vt.transpose();
+        Matrix3::from_fn(|a, b| wv[(a, b)] / sv[b] * sq[b])
+    };
     // Metric upgrade: least squares for the 6 entries of Q = AAᵀ.
     let mut ata = Matrix6::<f64>::zeros();
     let mut atb = Vector6::<f64>::zeros();

@@ -145,10 +145,16 @@ fn residual(s: &Samples, st: &State, f: usize, k: usize) -> Vector3<f64> {
 /// of variance σ² per coordinate), floored (see the module docs).
 fn noise_floor(s: &Samples, st: &State) -> f64 {
     let np = s.markers;
-    let mut per_frame: Vec<Vec<Option<Vector3<f64>>>> = Vec::with_capacity(s.frames);
+    // Residuals of the last three frames only (rolling), so the memory is
+    // O(P) whatever the length of the take.
+    let mut window: [Vec<Option<Vector3<f64>>>; 3] =
+        [vec![None; np], vec![None; np], vec![None; np]];
     let (mut var_sum, mut var_n) = (0.0, 0usize);
+    let (mut d2, mut dn) = (0.0, 0usize);
     for f in 0..s.frames {
-        let mut row = vec![None; np];
+        window.rotate_left(1);
+        let row = &mut window[2];
+        row.iter_mut().for_each(|e| *e = None);
         if s.valid[f] {
             for k in s.range(f) {
                 let e = residual(s, st, f, k);
@@ -157,16 +163,12 @@ fn noise_floor(s: &Samples, st: &State) -> f64 {
                 row[s.marker[k] as usize] = Some(e);
             }
         }
-        per_frame.push(row);
-    }
-    let (mut d2, mut dn) = (0.0, 0usize);
-    for f in 1..s.frames.saturating_sub(1) {
-        for j in 0..np {
-            if let (Some(a), Some(b), Some(c)) =
-                (per_frame[f - 1][j], per_frame[f][j], per_frame[f + 1][j])
-            {
-                d2 += (a - 2.0 * b + c).norm_squared();
-                dn += 1;
+        if f >= 2 {
+            for j in 0..np {
+                if let (Some(a), Some(b), Some(c)) = (window[0][j], window[1][j], window[2][j]) {
+                    d2 += (a - 2.0 * b + c).norm_squared();
+                    dn += 1;
+                }
             }
         }
     }
