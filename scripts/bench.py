@@ -124,6 +124,14 @@ def prepare(log):
 # ---------------------------------------------------------------- cases
 
 
+# Alternations of the weighted factorization that start quadrig's quadratic
+# LM (its default, FitOptions.weighted_iterations = None → 5 for the
+# quadratic model). Passed explicitly so that the weighted fit timed as
+# "weighted start" and handed to SciPy is exactly the state quadrig's LM
+# starts from.
+WARM = 5
+
+
 def case_baseline(args):
     import quadrig  # noqa: F401
 
@@ -136,8 +144,16 @@ def case_paper_quadrig(args):
     pos = np.load(DATA / f"cube{args.frames}.npy")
     rep = args.repeat
     t_rigid, _ = best(lambda: quadrig.fit_segment(pos, model="rigid", frame="first"), rep)
-    t_weighted, w = best(lambda: quadrig.fit_segment(pos, model="weighted", frame="first"), rep)
-    t_total, q = best(lambda: quadrig.fit_segment(pos, model="quadratic", frame="first"), rep)
+    t_weighted, w = best(
+        lambda: quadrig.fit_segment(pos, model="weighted", frame="first", weighted_iterations=WARM),
+        rep,
+    )
+    t_total, q = best(
+        lambda: quadrig.fit_segment(
+            pos, model="quadratic", frame="first", weighted_iterations=WARM
+        ),
+        rep,
+    )
     return dict(
         frames=pos.shape[0],
         markers=pos.shape[1],
@@ -159,7 +175,7 @@ def case_paper_scipy(args):
     import scipy_quadratic
 
     pos = np.load(DATA / f"cube{args.frames}.npy")
-    w = quadrig.fit_segment(pos, model="weighted", frame="first")
+    w = quadrig.fit_segment(pos, model="weighted", frame="first", weighted_iterations=WARM)
     pb = scipy_quadratic.Problem(pos, w.rotations, w.translations, w.rest_shape, w.scale)
     t = time.perf_counter()
     res = pb.solve(max_nfev=args.max_nfev)
@@ -191,9 +207,18 @@ def case_segment(args):
     # axes, so with the default principal axes the truth is not in the model
     # (measured on 40 x 1,000: 1.7 % error, 19 iterations instead of 6).
     t_weighted, _ = best(
-        lambda: quadrig.fit_segment(pos, model="weighted", frame="first"), args.repeat
+        lambda: quadrig.fit_segment(pos, model="weighted", frame="first", weighted_iterations=WARM),
+        args.repeat,
     )
-    t, q = best(lambda: quadrig.fit_segment(pos, frame="first"), args.repeat)
+    # regularization=0: these segments are noise-free with d = 0.3, the
+    # paper's unregularised eq. 25 (the automatic prior toward rigid would
+    # act on the 10-marker one: 7.3 % instead of 9e-10 %).
+    t, q = best(
+        lambda: quadrig.fit_segment(
+            pos, frame="first", weighted_iterations=WARM, regularization=0.0
+        ),
+        args.repeat,
+    )
     return dict(
         frames=pos.shape[0],
         markers=pos.shape[1],
@@ -400,7 +425,8 @@ def main(argv):
     for f in (100, 500):
         q = pq[f]["default"]
         emit(
-            f"- {f} frames, quadrig stages: rigid {q['rigid_s']:.3f} s, weighted (incl. rigid) "
+            f"- {f} frames, quadrig stages: rigid {q['rigid_s']:.3f} s, weighted start "
+            f"({WARM} alternations, incl. rigid) "
             f"{q['weighted_s']:.3f} s (error {q['weighted_error_percent']:.2f} %), "
             f"quadratic total {q['total_s']:.3f} s; SciPy started from the same weighted fit "
             f"(error {ps[f]['start_error_percent']:.2f} %), SciPy status {ps[f]['status']}: "
@@ -418,7 +444,7 @@ def main(argv):
     emit()
     emit(
         table(
-            ["frames", "wall s", "µs/frame", "weighted-only s", "LM iterations", "error %"],
+            ["frames", "wall s", "µs/frame", "weighted start s", "LM iterations", "error %"],
             [
                 [
                     f,

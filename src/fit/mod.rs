@@ -140,6 +140,12 @@ pub struct FitOptions {
     /// Tikhonov prior pulling the deformation toward rigid (quadratic model
     /// only); see `Regularization`.
     pub regularization: Regularization,
+    /// Alternations of the weighted factorization (Sec. 2.3). None: 50 for
+    /// the weighted model (`weighted::MAX_ITERATIONS`), 5 when it only
+    /// starts the quadratic LM (`weighted::WARM_START_ITERATIONS`, see
+    /// `crate::fit::weighted` for why that suffices). Setting it makes a
+    /// weighted fit reproduce the quadratic model's starting point exactly.
+    pub weighted_iterations: Option<usize>,
 }
 
 /// Weight of the prior ½ ρ n_i Σ_k (c_ik − c_rigid,k)² added to the LM cost
@@ -201,6 +207,7 @@ impl Default for FitOptions {
             max_iterations: 100,
             tolerance: 1e-6,
             regularization: Regularization::Auto,
+            weighted_iterations: None,
         }
     }
 }
@@ -342,11 +349,10 @@ pub fn fit_segment_with(
     frame::orient(&s, &mut st, options.frame);
     let mut lm = None;
     if options.model != Model::Rigid {
-        let budget = if options.model == Model::Weighted {
-            weighted::MAX_ITERATIONS
-        } else {
-            weighted::WARM_START_ITERATIONS
-        };
+        let budget = options.weighted_iterations.unwrap_or(match options.model {
+            Model::Weighted => weighted::MAX_ITERATIONS,
+            _ => weighted::WARM_START_ITERATIONS,
+        });
         st = weighted::fit_weighted(&s, &st, budget);
         frame::orient(&s, &mut st, options.frame);
     }

@@ -236,9 +236,12 @@ impl PySegmentFit {
 /// Fit one body segment: positions (frames, markers, 3) float64, NaN where
 /// missing. `regularization`: None for the automatic prior toward rigid
 /// (strong below ~8 markers, off from 20), or a fixed relative weight ρ ≥ 0
-/// (0: unregularised). The fit runs without the GIL.
+/// (0: unregularised). `weighted_iterations`: alternations of the weighted
+/// factorization (None: 50 for model="weighted", 5 as the quadratic
+/// model's start; with model="weighted" and 5 it returns exactly the state
+/// the quadratic LM starts from). The fit runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (positions, model="quadratic", frame="principal", volume=true, bound=0.5, max_iterations=100, tolerance=1e-6, regularization=None))]
+#[pyo3(signature = (positions, model="quadratic", frame="principal", volume=true, bound=0.5, max_iterations=100, tolerance=1e-6, regularization=None, weighted_iterations=None))]
 #[allow(clippy::too_many_arguments)]
 fn fit_segment(
     py: Python<'_>,
@@ -250,6 +253,7 @@ fn fit_segment(
     max_iterations: usize,
     tolerance: f64,
     regularization: Option<f64>,
+    weighted_iterations: Option<usize>,
 ) -> PyResult<PySegmentFit> {
     let p = positions_from_py(positions, "positions")?;
     let opts = FitOptions {
@@ -260,6 +264,7 @@ fn fit_segment(
         max_iterations,
         tolerance,
         regularization: parse_regularization(regularization)?,
+        weighted_iterations,
     };
     let inner = py
         .detach(|| fit::fit_segment(&p, &opts))

@@ -101,3 +101,22 @@ def test_bad_input():
         quadrig.fit_segment(good, bound=-1.0)
     with pytest.raises(ValueError, match="deformation"):
         quadrig.synthetic_cube(deformation=2.0)
+
+
+def test_weighted_iterations():
+    """weighted_iterations=0 leaves the rigid fit; the quadratic model's
+    default start is 5 alternations (the state the SciPy benchmark is handed)."""
+    pos = quadrig.synthetic_cube(frames=60, deformation=0.2, noise=0.01, seed=4)["positions"]
+    rigid = quadrig.fit_segment(pos, model="rigid", frame="first")
+    w0 = quadrig.fit_segment(pos, model="weighted", frame="first", weighted_iterations=0)
+    np.testing.assert_allclose(w0.rotations, rigid.rotations, atol=1e-12)
+    np.testing.assert_allclose(w0.rest_shape, rigid.rest_shape, atol=1e-9)
+    w5 = quadrig.fit_segment(pos, model="weighted", frame="first", weighted_iterations=5)
+    assert np.abs(w5.rotations - rigid.rotations).max() > 1e-6
+    q = quadrig.fit_segment(pos, frame="first")
+    q5 = quadrig.fit_segment(pos, frame="first", weighted_iterations=5)
+    q50 = quadrig.fit_segment(pos, frame="first", weighted_iterations=50)
+    np.testing.assert_array_equal(q.coefficients, q5.coefficients)
+    assert not np.array_equal(q.coefficients, q50.coefficients)
+    with pytest.raises(OverflowError):
+        quadrig.fit_segment(pos, weighted_iterations=-1)
