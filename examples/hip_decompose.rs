@@ -10,8 +10,14 @@ use quadrig::fit::Model;
 use quadrig::joints::JointKind;
 
 fn main() -> quadrig::Result<()> {
-    let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data/segments/vicon_pycgm2_cgm24_walking01.json");
+    // `-- path/to/map.json`: another segment map of the same file.
+    let p = std::env::args().nth(1).map_or_else(
+        || {
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                .join("tests/data/segments/vicon_pycgm2_cgm24_walking01.json")
+        },
+        std::path::PathBuf::from,
+    );
     let map = SegmentMap::load(&p)?;
     let cap = quadrig::io::read(quadrig::eval::shared_data_dir().join(&map.file))?;
     let col = |l: &str| cap.index_of(l).expect(l);

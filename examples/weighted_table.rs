@@ -11,20 +11,11 @@ use quadrig::fit::{fit_segment, FitOptions, LocalFrame, Model};
 use std::time::Instant;
 
 fn main() {
-    if let Err(e) = run() {
-        eprintln!("error: {e}");
-        std::process::exit(1);
-    }
+    quadrig::eval::run_example(run);
 }
 
 fn run() -> quadrig::Result<()> {
-    let args: Vec<String> = std::env::args().collect();
-    let stride = args
-        .iter()
-        .position(|a| a == "--stride")
-        .and_then(|k| args.get(k + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1usize);
+    let stride = quadrig::eval::stride_from_args();
     let data = shared_data_dir();
     let maps = SegmentMap::load_dir(&segment_map_dir())?;
     let t0 = Instant::now();

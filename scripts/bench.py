@@ -327,6 +327,26 @@ def table(header, rows):
     return "\n".join(lines)
 
 
+def segment_table(cases, key, extra_header, extra):
+    """Table of segment cases (default threads), keyed by frames or markers,
+    with one case-specific column `extra(key, result)`."""
+    header = [key, "wall s", "µs/frame", extra_header, "LM iterations", "error %"]
+    rows = []
+    for k, r in cases.items():
+        d = r["default"]
+        rows.append(
+            [
+                k,
+                f"{d['total_s']:.3f}",
+                f"{d['us_per_frame']:.1f}",
+                extra(k, d),
+                d["iterations"],
+                f"{d['error_percent']:.2e}",
+            ]
+        )
+    return table(header, rows)
+
+
 def mb(b):
     return b / 2**20
 
@@ -442,22 +462,7 @@ def main(argv):
     results["frames"] = fr
     emit('## 2. Scaling in frames: 40-marker segment, d = 0.3, quadratic, frame="first"')
     emit()
-    emit(
-        table(
-            ["frames", "wall s", "µs/frame", "weighted start s", "LM iterations", "error %"],
-            [
-                [
-                    f,
-                    f"{r['default']['total_s']:.3f}",
-                    f"{r['default']['us_per_frame']:.1f}",
-                    f"{r['default']['weighted_s']:.3f}",
-                    r["default"]["iterations"],
-                    f"{r['default']['error_percent']:.2e}",
-                ]
-                for f, r in fr.items()
-            ],
-        )
-    )
+    emit(segment_table(fr, "frames", "weighted start s", lambda f, r: f"{r['weighted_s']:.3f}"))
     emit()
 
     # 3. Markers.
@@ -467,19 +472,8 @@ def main(argv):
     emit(f'## 3. Scaling in markers: {MARKER_FRAMES} frames, d = 0.3, quadratic, frame="first"')
     emit()
     emit(
-        table(
-            ["markers", "wall s", "µs/frame", "µs/(frame·marker)", "LM iterations", "error %"],
-            [
-                [
-                    m,
-                    f"{r['default']['total_s']:.3f}",
-                    f"{r['default']['us_per_frame']:.1f}",
-                    f"{r['default']['us_per_frame'] / m:.2f}",
-                    r["default"]["iterations"],
-                    f"{r['default']['error_percent']:.2e}",
-                ]
-                for m, r in mk.items()
-            ],
+        segment_table(
+            mk, "markers", "µs/(frame·marker)", lambda m, r: f"{r['us_per_frame'] / m:.2f}"
         )
     )
     emit()

@@ -32,3 +32,23 @@ pub fn shared_data_dir() -> PathBuf {
 pub fn segment_map_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/segments")
 }
+
+/// `--stride N` on the command line (default 1): every N-th frame, for the
+/// evaluation examples.
+pub fn stride_from_args() -> usize {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == "--stride")
+        .and_then(|k| args.get(k + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1)
+}
+
+/// Run an evaluation example: its error on stderr and exit status 1 on
+/// failure.
+pub fn run_example(run: impl FnOnce() -> crate::Result<()>) {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
