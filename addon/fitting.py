@@ -34,6 +34,7 @@ class FitSettings:
     joint_types: str = "auto"  # "auto" | "hinge" | "universal"
     segmentation: str = "AUTO"  # segments.METHODS
     enforce_hinge_limits: bool = False
+    hull_skin: bool = True  # meshes get their markers' convex hull as faces
     export_gltf: str = ""  # a file path, or "" for none
 
 
@@ -226,6 +227,8 @@ def finish(context, inp, rig, report):
         rigwriter.validate_rig(rig)
     except rigwriter.RigError as e:
         raise FitError(f"the core returned an invalid rig: {e}") from None
+    if not inp.settings.hull_skin:
+        rig = dict(rig, meshes=[dict(m, faces=[]) for m in rig["meshes"]])
     full = dict(report or {})
     full["segmentation"] = inp.segmentation.method
     full["addon_warnings"] = inp.segmentation.problems()

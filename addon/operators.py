@@ -128,6 +128,7 @@ class QUADRIG_OT_fit(bpy.types.Operator):
     joint_types: EnumProperty(name="Joints", items=props.JOINT_ITEMS)
     segmentation: EnumProperty(name="Segments", items=props.SEGMENTATION_ITEMS)
     enforce_hinge_limits: BoolProperty(name="Enforce Hinge Limits", default=False)
+    hull_skin: BoolProperty(name="Hull Skin", default=True)
     export_gltf: StringProperty(
         name="Export glTF",
         description="Also write the rig to this glTF file (empty: none)",
@@ -147,7 +148,7 @@ class QUADRIG_OT_fit(bpy.types.Operator):
     def _settings(self, context):
         p = context.scene.quadrig
         s = fitting.FitSettings()
-        for name in ("model", "volume", "bound", "joint_types", "segmentation"):
+        for name in ("model", "volume", "bound", "joint_types", "segmentation", "hull_skin"):
             value = (
                 getattr(self, name) if self.properties.is_property_set(name) else getattr(p, name)
             )

@@ -98,6 +98,7 @@ class QUADRIG_PT_main(bpy.types.Panel):
         row.prop(props, "bound")
         box.prop(props, "joint_types")
         box.prop(props, "enforce_hinge_limits")
+        box.prop(props, "hull_skin")
         row = box.row()
         row.prop(props, "export_gltf", text="")
         sub = row.row()

@@ -92,6 +92,14 @@ class QuadrigSceneProps(bpy.types.PropertyGroup):
         default=False,
         update=_update_hinge_limits,
     )
+    hull_skin: BoolProperty(
+        name="Hull Skin",
+        description=(
+            "Give each segment's mesh the convex hull of its rest-shape markers as faces; "
+            "off: vertices only, one per marker (the shape keys are the same)"
+        ),
+        default=True,
+    )
     export_gltf: BoolProperty(name="Export glTF", default=False)
     gltf_path: StringProperty(name="glTF File", subtype="FILE_PATH", default="//quadrig_rig.glb")
     # Find Segments results.

@@ -237,6 +237,32 @@ def test_hinge_limits_follow_scene_setting(scene, qr, stub_core):
     assert not c.mute
 
 
+def test_hull_skin_option(scene, qr, stub_core):
+    """Hull skin on (default): the meshes carry the core's hull faces; off (scene
+    setting or operator override): vertices only, same vertices and shape keys."""
+    import bpy
+
+    _marker_scene(qr, scene)
+    bpy.ops.quadrig.fit()
+    meshes = [o for o in bpy.data.objects if o.type == "MESH"]
+    # The stub rig gives the root mesh faces and the other none.
+    assert any(len(o.data.polygons) > 0 for o in meshes)
+    polys = {o.name: len(o.data.polygons) for o in meshes}
+    verts = {o.name: len(o.data.vertices) for o in meshes}
+    keys = {o.name: [k.name for k in o.data.shape_keys.key_blocks] for o in meshes}
+    bpy.ops.quadrig.fit(hull_skin=False)
+    meshes = [o for o in bpy.data.objects if o.type == "MESH"]
+    assert all(len(o.data.polygons) == 0 for o in meshes)
+    assert {o.name: len(o.data.vertices) for o in meshes} == verts
+    assert {o.name: [k.name for k in o.data.shape_keys.key_blocks] for o in meshes} == keys
+    scene.quadrig.hull_skin = False
+    bpy.ops.quadrig.fit()
+    assert all(len(o.data.polygons) == 0 for o in bpy.data.objects if o.type == "MESH")
+    scene.quadrig.hull_skin = True
+    bpy.ops.quadrig.fit()
+    assert {o.name: len(o.data.polygons) for o in bpy.data.objects if o.type == "MESH"} == polys
+
+
 def test_fit_exports_gltf(scene, qr, stub_core, tmp_path):
     import bpy
 
