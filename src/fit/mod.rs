@@ -178,7 +178,9 @@ impl Regularization {
 /// 300 frames, 4–8 markers per segment, soft tissue 15 mm, noise 0.2 mm;
 /// mean joint-centre error, rigid-model fit in brackets): leg ρ = 0 11.83,
 /// 0.001 3.99, 0.01 3.11, 0.1 2.78, 1 2.97 mm (3.12); arm ρ = 0 6.85,
-/// 0.001 3.46, 0.01 2.86, 0.1 2.68, 1 2.77 mm (2.88). Unregularised, 3 of
+/// 0.001 3.46, 0.01 2.86, 0.1 2.68, 1 2.77 mm (2.88) (measured at
+/// tolerance 1e-10; at the default 1e-6, ρ = 0.1: leg 2.79, arm 2.68 mm,
+/// rigid 3.12 / 2.88 — `tests/joints_synthetic.rs`). Unregularised, 3 of
 /// 20 knees/elbows were classified universal; with ρ ≥ 0.001 none. Soft
 /// 10 mm / noise 0.5 mm, ρ = 0.03, 0.1, 0.3: leg 1.94, 1.87, 1.91 (2.10),
 /// arm 1.86, 1.81, 1.83 (1.94); soft 20 mm / noise 0.3 mm: leg 3.92, 3.81,
