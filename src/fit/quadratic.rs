@@ -1601,6 +1601,30 @@ mod tests {
         );
     }
 
+    /// Long takes recompute each frame's factor in the back-substitution
+    /// (`FACTOR_BUDGET`): the step must equal the one from kept factors, on
+    /// complete (structured) and incomplete (general) frames, with and
+    /// without the prior and the general path forced.
+    #[test]
+    fn recomputed_factors_give_the_same_step() {
+        for (dense, prior) in [(false, 0.0), (false, 0.1), (true, 0.0)] {
+            let (s, st, set) = setup(dense, prior);
+            let mut pb = Problem::new(&s, &set);
+            assert!(pb.store);
+            let mut ws = vec![FrameSys::empty(); pb.frames.len()];
+            let kept = pb.step(&st, 1e-3, &mut ws).unwrap();
+            pb.store = false;
+            let redone = pb.step(&st, 1e-3, &mut []).unwrap();
+            let scale = kept.ds.amax().max(1e-300);
+            assert!((&kept.ds - &redone.ds).amax() <= 1e-12 * scale);
+            for (a, b) in kept.frame_steps.iter().zip(&redone.frame_steps) {
+                assert!((a - b).amax() <= 1e-12 * (1.0 + a.amax()), "{a} vs {b}");
+            }
+            assert!((kept.predicted - redone.predicted).abs() <= 1e-12 * kept.predicted.abs());
+            assert_eq!(kept.bounds_active, redone.bounds_active);
+        }
+    }
+
     #[test]
     fn structured_schur_step_matches_dense_solve() {
         check_against_dense(false, 0.0);
