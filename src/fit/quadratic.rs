@@ -48,6 +48,13 @@
 //! each frame step is back-substituted. Frames are processed in parallel with
 //! rayon in a fixed number of contiguous groups whose partial sums are added
 //! in group order, so results do not depend on the thread count or schedule.
+//! Two paths build a frame's coupling: the general one per sample (W_i has
+//! the 3P+1 shape columns; segments of up to 20 markers, and incomplete
+//! frames) and a structured one for complete frames of larger segments
+//! (W_i = N_i X through the NC = 61 monomial columns, independent of P; see
+//! `fast_frame`). The frame factors L_i are kept for the back-substitution
+//! within `FACTOR_BUDGET` and recomputed there beyond it (long takes), so
+//! memory stays O(1) per frame beyond the data and the state.
 //!
 //! Prior toward rigid (`FitOptions::regularization`). With the 3–8 markers
 //! of real segments a frame has 9–24 measurements for 23 parameters, so the
