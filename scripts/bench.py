@@ -149,8 +149,10 @@ def case_paper_quadrig(args):
         rep,
     )
     t_total, q = best(
+        # tolerance=1e-10: the SciPy baseline's ftol/gtol (quadrig's default
+        # 1e-6 stops one iteration earlier here, at 5e-11 % instead of 1e-13 %).
         lambda: quadrig.fit_segment(
-            pos, model="quadratic", frame="first", weighted_iterations=WARM
+            pos, model="quadratic", frame="first", weighted_iterations=WARM, tolerance=1e-10
         ),
         rep,
     )
