@@ -347,16 +347,8 @@ fn fast_frame(
         let b = basis(&p);
         let u = d * SVector::<f64, 9>::from(b);
         let r = u * sig + rt * (st.trans[f] - pb.s.w[k]);
-        for e in 0..3 {
-            gr[e] += r[e];
-            gu[e] += u[e];
-        }
-        for (m, bm) in b.iter().enumerate() {
-            for e in 0..3 {
-                gr[3 * (m + 1) + e] += bm * r[e];
-                gu[3 * (m + 1) + e] += bm * u[e];
-            }
-        }
+        add_phi_kron(&mut gr, &b, &r);
+        add_phi_kron(&mut gu, &b, &u);
         let js = (d * dbasis(&p)) * sig;
         let jst = js.transpose();
         out.hss[j] += jst * js;
@@ -374,6 +366,19 @@ fn fast_frame(
     gv.copy_from(&(at * gr));
     coupling_factor(st, d, &a, mono, n);
     n.set_column(NC - 1, &(at * gu));
+}
+
+/// g += φ ⊗ v with φ = [1, s̃] (s̃ = `b`, the basis at a rest point).
+#[inline]
+fn add_phi_kron(g: &mut SVector<f64, 30>, b: &[f64; 9], v: &Vector3<f64>) {
+    for e in 0..3 {
+        g[e] += v[e];
+    }
+    for (m, bm) in b.iter().enumerate() {
+        for e in 0..3 {
+            g[3 * (m + 1) + e] += bm * v[e];
+        }
+    }
 }
 
 /// The coupling factor N_i (24×NC, W_i = N_i X) of a complete frame from
@@ -929,14 +934,7 @@ impl<'a> Problem<'a> {
             for k in self.s.range(f) {
                 let b = basis(&st.shape[self.s.marker[k] as usize]);
                 let u = d * SVector::<f64, 9>::from(b);
-                for e in 0..3 {
-                    gu[e] += u[e];
-                }
-                for (m, bm) in b.iter().enumerate() {
-                    for e in 0..3 {
-                        gu[3 * (m + 1) + e] += bm * u[e];
-                    }
-                }
+                add_phi_kron(&mut gu, &b, &u);
             }
             n.set_column(NC - 1, &(a.transpose() * gu));
             return n * xds;

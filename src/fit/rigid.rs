@@ -79,19 +79,22 @@ fn svd_factorization(s: &Samples) -> Option<State> {
     let sv = [ev(0).sqrt(), ev(1).sqrt(), ev(2).sqrt()];
     let vt = DMatrix::from_fn(3, np, |k, j| eig.eigenvectors[(j, order[k])]);
     let sq = Vector3::new(sv[0].sqrt(), sv[1].sqrt(), sv[2].sqrt());
-    // M̂_i = U₃,i Σ₃^½ = (W̃_i V₃) Σ₃^-½.
+    // M̂_i = U₃,i Σ₃^½ = (W̃_i V₃) Σ₃^-½, once per frame (3×3 each).
     let mut wi = DMatrix::<f64>::zeros(3, np);
-    let mut mhat = |row: usize| -> Matrix3<f64> {
-        wi.fill(0.0);
-        registered_block(s, frames[row], &mut wi.view_mut((0, 0), (3, np)));
-        let wv = &wi * vt.transpose();
-        Matrix3::from_fn(|a, b| wv[(a, b)] / sv[b] * sq[b])
-    };
+    let mhat: Vec<Matrix3<f64>> = frames
+        .iter()
+        .map(|&f| {
+            wi.fill(0.0);
+            registered_block(s, f, &mut wi.view_mut((0, 0), (3, np)));
+            let wv = &wi * vt.transpose();
+            Matrix3::from_fn(|a, b| wv[(a, b)] / sv[b] * sq[b])
+        })
+        .collect();
     // Metric upgrade: least squares for the 6 entries of Q = AAᵀ.
     let mut ata = Matrix6::<f64>::zeros();
     let mut atb = Vector6::<f64>::zeros();
     for row in 0..nv {
-        let m = mhat(row);
+        let m = mhat[row];
         for a in 0..3 {
             for b in a..3 {
                 let (ma, mb) = (m.row(a), m.row(b));
@@ -118,7 +121,7 @@ fn svd_factorization(s: &Samples) -> Option<State> {
     }
     let d = eig.eigenvalues.map(|e| e.max(1e-12 * emax).sqrt());
     let mut a = eig.eigenvectors * Matrix3::from_diagonal(&d);
-    if (mhat(0) * a).determinant() < 0.0 {
+    if (mhat[0] * a).determinant() < 0.0 {
         a = -a;
     }
     let ainv = a.try_inverse()?;
@@ -127,7 +130,7 @@ fn svd_factorization(s: &Samples) -> Option<State> {
         .collect();
     let mut st = State::rigid(s.frames, shape);
     for (row, &f) in frames.iter().enumerate() {
-        st.rot[f] = nearest_rotation(&(mhat(row) * a));
+        st.rot[f] = nearest_rotation(&(mhat[row] * a));
         st.trans[f] = s.frame_centroid(f);
     }
     Some(st)
