@@ -27,6 +27,10 @@ class ImportOptions:
     empty_size: display size of the empties, in metres.
     hide_gaps: key the empties hidden (viewport and render) where the marker is missing.
     set_scene: set the scene frame range and frame rate from the file.
+    modeled: also import modeled markers (computed positions the file stores
+        as points, e.g. joint centres) as plain-axes empties tagged
+        ``quadrig_kind = "modeled"``, which are never used as markers. Other
+        model outputs (angles, forces, moments, powers) are never imported.
     """
 
     scale: float = 1.0
@@ -36,6 +40,7 @@ class ImportOptions:
     empty_size: float = 0.02
     hide_gaps: bool = True
     set_scene: bool = True
+    modeled: bool = False
 
 
 def _axis(positions, up_axis):
@@ -69,13 +74,18 @@ def _key_gaps(action, obj, frames, valid):
         anim.write_curve(action, obj, path, 0, frames[change], hidden[change], "CONSTANT")
 
 
-def create_marker_empties(context, name, labels, positions, rate, first_frame, options=None):
+def create_marker_empties(
+    context, name, labels, positions, rate, first_frame, options=None, kinds=None
+):
     """A new collection ``name`` (``name.001`` if taken) with one empty per
     marker, its location keyed at every frame where the marker is present.
 
     labels: P strings; positions: (F, P, 3) float, NaN where missing; frame i
     is scene frame ``first_frame + i``. Missing samples stay unkeyed (read
-    back as missing by ``markers.sample_markers``). Returns the collection.
+    back as missing by ``markers.sample_markers``). kinds: P point kinds
+    (``Capture.kinds``; None: all markers); only "marker" columns (and
+    "modeled" ones with ``options.modeled``) are imported. Returns the
+    collection.
     """
     opts = options or ImportOptions()
     positions = np.asarray(positions, dtype=np.float64)
@@ -93,13 +103,21 @@ def create_marker_empties(context, name, labels, positions, rate, first_frame, o
     coll = bpy.data.collections.new(name)
     scene.collection.children.link(coll)
     coll["quadrig_source"] = name
+    kinds = list(kinds) if kinds is not None else ["marker"] * len(labels)
+    if len(kinds) != len(labels):
+        raise ValueError(f"{len(kinds)} kinds for {len(labels)} labels")
     for p, label in enumerate(labels):
+        kind = kinds[p]
+        if kind != "marker" and not (kind == "modeled" and opts.modeled):
+            continue
         if not opts.include_unlabeled and markers.is_unlabeled(label):
             continue
         obj = bpy.data.objects.new(label or f"unlabeled_{p}", None)
-        obj.empty_display_type = "SPHERE"
+        obj.empty_display_type = "SPHERE" if kind == "marker" else "PLAIN_AXES"
         obj.empty_display_size = opts.empty_size
         obj["quadrig_label"] = label
+        if kind != "marker":
+            obj["quadrig_kind"] = kind
         coll.objects.link(obj)
         track = xyz[:, p, :]
         valid = ~np.isnan(track).any(axis=1)
@@ -161,6 +179,13 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
         description="Key the empties hidden where the marker is missing",
         default=True,
     )
+    modeled: BoolProperty(
+        name="Modeled Markers",
+        description="Also import computed positions stored in the file (joint centres, "
+        "virtual markers) as plain-axes empties; they are never fitted as markers. "
+        "Angles, forces, moments and powers are never imported",
+        default=False,
+    )
 
     def execute(self, context):
         import quadrig
@@ -178,17 +203,36 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
             interpolation=self.interpolation,
             empty_size=self.empty_size,
             hide_gaps=self.hide_gaps,
+            modeled=self.modeled,
         )
         name = os.path.splitext(os.path.basename(self.filepath))[0]
+        kinds = list(cap.kinds)
         coll = create_marker_empties(
-            context, name, list(cap.labels), cap.positions, cap.rate, cap.first_frame, opts
+            context,
+            name,
+            list(cap.labels),
+            cap.positions,
+            cap.rate,
+            cap.first_frame,
+            opts,
+            kinds=kinds,
         )
         for w in cap.warnings:
             self.report({"WARNING"}, w)
         context.scene.quadrig.source = coll
+        n_markers = sum(1 for o in coll.objects if "quadrig_kind" not in o)
+        extra = ""
+        if self.modeled and n_markers < len(coll.objects):
+            extra += f", {len(coll.objects) - n_markers} modeled markers"
+        outputs = {k: n for k, n in cap.kind_counts().items() if k != "marker"}
+        if self.modeled:
+            outputs.pop("modeled", None)
+        if outputs:
+            extra += " (model outputs not imported: "
+            extra += ", ".join(f"{n} {k}" for k, n in outputs.items()) + ")"
         self.report(
             {"INFO"},
-            f"{len(coll.objects)} markers, {cap.positions.shape[0]} frames at {cap.rate:g} fps",
+            f"{n_markers} markers{extra}, {cap.positions.shape[0]} frames at {cap.rate:g} fps",
         )
         return {"FINISHED"}
 

@@ -54,9 +54,12 @@ def location_fcurves(obj):
 
 def marker_empties(collection, recursive=True):
     """Empties of a collection (and, if ``recursive``, its children) with keyed
-    locations, sorted by name."""
+    locations, sorted by name; modeled markers imported from a file (tagged
+    ``quadrig_kind``: computed positions, not measurements) are left out."""
     objs = collection.all_objects if recursive else collection.objects
-    objs = [o for o in objs if o.type == "EMPTY" and location_fcurves(o)]
+    objs = [
+        o for o in objs if o.type == "EMPTY" and "quadrig_kind" not in o and location_fcurves(o)
+    ]
     return sorted(objs, key=lambda o: o.name)
 
 

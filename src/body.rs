@@ -146,6 +146,32 @@ fn resolve_segments(
                     skipped.join(", ")
                 ));
             }
+            // Groups found by prefix that cannot be fitted are skipped (the
+            // caller named no segment); an explicit segment that small is an
+            // error below.
+            let (small, out): (Vec<Group>, Vec<Group>) =
+                out.into_iter().partition(|g| g.1.len() < 3);
+            if !small.is_empty() {
+                warnings.push(format!(
+                    "{} prefix group(s) with fewer than 3 markers skipped: {}",
+                    small.len(),
+                    small
+                        .iter()
+                        .map(|g| format!("{} ({})", g.0, g.2.join(", ")))
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                ));
+            }
+            if out.is_empty() {
+                return Err(Error::invalid(format!(
+                    "no segments: no group of at least 3 markers shares a segment prefix \
+                     (labels like R_thigh_M01, R_thigh_M02, R_thigh_M03 make segment R_thigh; \
+                     {} of {} labels have no prefix); name the segments explicitly \
+                     ({{segment: [marker labels]}})",
+                    skipped.len(),
+                    labels.len()
+                )));
+            }
             out
         }
         SegmentSpec::Explicit(list) => {

@@ -39,6 +39,61 @@ impl Units {
     }
 }
 
+/// What a point column of a capture holds. C3D files written by gait
+/// software store model outputs as "points" beside the markers: angles,
+/// forces, moments, powers and scalars (not positions) and modeled markers
+/// (computed positions such as joint centres); they are listed by label in
+/// the POINT group (`POINT:TYPE_GROUPS`, or the standard `POINT:ANGLES`,
+/// `FORCES`, `MOMENTS`, `POWERS`, `SCALARS`, `REACTIONS`,
+/// `MODELED_MARKERS`). Everything else is a `Marker`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PointKind {
+    /// A measured marker trajectory (and any point the file does not
+    /// classify).
+    Marker,
+    /// A computed position (joint centre, virtual marker).
+    Modeled,
+    Angle,
+    Force,
+    Moment,
+    Power,
+    Scalar,
+    Reaction,
+}
+
+impl PointKind {
+    pub const ALL: [PointKind; 8] = [
+        PointKind::Marker,
+        PointKind::Modeled,
+        PointKind::Angle,
+        PointKind::Force,
+        PointKind::Moment,
+        PointKind::Power,
+        PointKind::Scalar,
+        PointKind::Reaction,
+    ];
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PointKind::Marker => "marker",
+            PointKind::Modeled => "modeled",
+            PointKind::Angle => "angle",
+            PointKind::Force => "force",
+            PointKind::Moment => "moment",
+            PointKind::Power => "power",
+            PointKind::Scalar => "scalar",
+            PointKind::Reaction => "reaction",
+        }
+    }
+    pub fn parse(s: &str) -> Option<PointKind> {
+        PointKind::ALL.into_iter().find(|k| k.as_str() == s)
+    }
+    /// Positions in the capture's length unit (markers and modeled markers).
+    pub fn is_position(self) -> bool {
+        matches!(self, PointKind::Marker | PointKind::Modeled)
+    }
+}
+
 /// An event stored in the file (C3D EVENT group).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Event {
@@ -54,6 +109,8 @@ pub struct Capture {
     pub labels: Vec<String>,
     /// (F, P, 3) in `units`, NaN where missing.
     pub positions: Positions,
+    /// What each column holds (one per label); all `Marker` for TRC.
+    pub kinds: Vec<PointKind>,
     /// Frames per second.
     pub rate: f64,
     pub units: Units,
@@ -89,6 +146,71 @@ impl Capture {
         }
         out.units = Units::Metres;
         out
+    }
+
+    /// Columns holding measured markers (`PointKind::Marker`).
+    pub fn marker_columns(&self) -> Vec<usize> {
+        (0..self.labels.len())
+            .filter(|&c| {
+                self.kinds.get(c).copied().unwrap_or(PointKind::Marker) == PointKind::Marker
+            })
+            .collect()
+    }
+
+    /// Number of columns of each kind present, in `PointKind::ALL` order.
+    pub fn kind_counts(&self) -> Vec<(PointKind, usize)> {
+        PointKind::ALL
+            .into_iter()
+            .map(|k| (k, self.kinds.iter().filter(|&&x| x == k).count()))
+            .filter(|&(_, n)| n > 0)
+            .collect()
+    }
+
+    /// The same take restricted to `columns` (in that order): labels,
+    /// kinds, positions, residuals and camera masks.
+    pub fn select(&self, columns: &[usize]) -> Capture {
+        let (frames, markers) = (self.frames(), self.markers());
+        fn pick<T: Copy>(v: &[T], frames: usize, markers: usize, columns: &[usize]) -> Vec<T> {
+            (0..frames)
+                .flat_map(|f| columns.iter().map(move |&c| v[f * markers + c]))
+                .collect()
+        }
+        Capture {
+            labels: columns.iter().map(|&c| self.labels[c].clone()).collect(),
+            positions: self.positions.select(columns),
+            kinds: columns.iter().map(|&c| self.kinds[c]).collect(),
+            residuals: self
+                .residuals
+                .as_deref()
+                .map(|v| pick(v, frames, markers, columns)),
+            camera_masks: self
+                .camera_masks
+                .as_deref()
+                .map(|v| pick(v, frames, markers, columns)),
+            ..self.clone_header()
+        }
+    }
+
+    /// Only the measured markers (see `PointKind`): what segment discovery
+    /// and fitting should see by default.
+    pub fn markers_only(&self) -> Capture {
+        self.select(&self.marker_columns())
+    }
+
+    fn clone_header(&self) -> Capture {
+        Capture {
+            labels: Vec::new(),
+            positions: Positions::missing(self.frames(), 0),
+            kinds: Vec::new(),
+            rate: self.rate,
+            units: self.units,
+            first_frame: self.first_frame,
+            residuals: None,
+            camera_masks: None,
+            events: self.events.clone(),
+            warnings: self.warnings.clone(),
+            source: self.source.clone(),
+        }
     }
 
     /// Index of a marker by exact label.

@@ -203,12 +203,36 @@ fn clear_errors() {
     assert!(e.contains("no segments"), "{e}");
     let e = err(&c, &c.labels[1..], SegmentSpec::Prefix, None);
     assert!(e.contains("labels for"), "{e}");
-    // A prefix segment with 2 markers is named.
+    // A prefix group with 2 markers is skipped with a warning naming it
+    // (found, not asked for); the rest is fitted.
     let mut labels = c.labels.clone();
     labels[0] = "hand_M01".into();
     labels[1] = "hand_M02".into();
-    let e = err(&c, &labels, SegmentSpec::Prefix, None);
-    assert!(e.contains("\"hand\""), "{e}");
+    let body = fit_body(
+        &c.positions,
+        &labels,
+        SegmentSpec::Prefix,
+        None,
+        JointTypes::Auto,
+        &rigid(),
+    )
+    .unwrap();
+    assert!(body.segment_index("hand").is_none());
+    assert!(body.segment_index("thigh").is_some());
+    assert!(
+        body.warnings
+            .iter()
+            .any(|w| w.contains("fewer than 3") && w.contains("hand (hand_M01, hand_M02)")),
+        "{:?}",
+        body.warnings
+    );
+    // No label with a prefix: the error says what the convention is.
+    let bare: Vec<String> = (0..c.labels.len()).map(|i| format!("M{i}")).collect();
+    let e = err(&c, &bare, SegmentSpec::Prefix, None);
+    assert!(
+        e.contains("no segments") && e.contains("R_thigh_M01"),
+        "{e}"
+    );
     // Duplicate labels, duplicate membership, bad parents.
     let mut dup = c.labels.clone();
     dup[1] = dup[0].clone();

@@ -74,14 +74,20 @@ def cmd_info(args) -> int:
             f"{path}: {p} markers, {f} frames at {cap.rate:g} Hz ({f / cap.rate:.2f} s), "
             f"units {cap.units}, first frame {cap.first_frame}"
         )
+        counts = cap.kind_counts()
+        if set(counts) != {"marker"}:
+            print("  points: " + ", ".join(f"{n} {k}" for k, n in counts.items()))
         for w in cap.warnings:
             print(f"  warning: {w}")
         missing = np.isnan(cap.positions[:, :, 0])
         width = max((len(label) for label in cap.labels), default=5)
-        print(f"  {'marker':<{width}}  missing  gaps  longest gap")
-        for j, label in enumerate(cap.labels):
+        print(f"  {'marker':<{width}}  kind      missing  gaps  longest gap")
+        for j, (label, kind) in enumerate(zip(cap.labels, cap.kinds, strict=True)):
             n, longest = _gaps(missing[:, j])
-            print(f"  {label:<{width}}  {100 * missing[:, j].mean():6.1f}%  {n:4d}  {longest:5d}")
+            print(
+                f"  {label:<{width}}  {kind:<8}  {100 * missing[:, j].mean():6.1f}%  "
+                f"{n:4d}  {longest:5d}"
+            )
     return status
 
 
@@ -105,6 +111,11 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
 
     t0 = time.perf_counter()
     cap = quadrig.read(str(path))
+    skipped = cap.markers - len(cap.select_kinds().labels)
+    if segments == "prefix":
+        # Model outputs stored as points (angles, forces, joint centres)
+        # are not markers: segments are found among the markers only.
+        cap = cap.select_kinds()
     body = quadrig.fit_body(
         cap.positions,
         cap.labels,
@@ -123,6 +134,7 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
         "file": str(path),
         "frames": int(cap.positions.shape[0]),
         "markers": len(cap.labels),
+        "model_outputs_skipped": skipped if segments == "prefix" else 0,
         "rate": cap.rate,
         "units": cap.units,
     }
@@ -253,7 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["auto", "Z", "Y"],
         help="the capture's up axis (auto: Y for .trc, OpenSim's convention; Z for .c3d)",
     )
-    fit.add_argument("--out", default="quadrig-out", help="output folder (default quadrig-out)")
+    fit.add_argument(
+        "-o", "--out", default="quadrig-out", help="output folder (default quadrig-out)"
+    )
     fit.add_argument("--jobs", type=int, default=0, help="takes in parallel (default: cores)")
     fit.set_defaults(func=cmd_fit)
     return ap

@@ -19,9 +19,10 @@ mod processor;
 pub use params::{decode_label, Group, ParamData, Parameter, Parameters};
 pub use processor::Processor;
 
-use crate::capture::{Capture, Event, Units};
+use crate::capture::{Capture, Event, PointKind, Units};
 use crate::error::{Error, Result};
 use crate::markers::Positions;
+use std::collections::HashMap;
 use std::path::Path;
 
 /// Everything read from a C3D file: the capture plus the raw parameters.
@@ -247,6 +248,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         ));
         raw_labels.resize(points, String::new());
     }
+    let kinds = point_kinds(&parameters, &raw_labels, &mut warnings);
     let labels = super::unique_labels(raw_labels, &mut warnings);
 
     let units = match get("POINT", "UNITS").and_then(|p| p.strings().into_iter().next()) {
@@ -297,6 +299,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         capture: Capture {
             labels,
             positions,
+            kinds,
             rate,
             units,
             first_frame: first_frame as i64,
@@ -312,6 +315,90 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         scale,
         analog_words_per_frame: h.analog_words,
     })
+}
+
+/// The standard POINT parameters listing model outputs by label, and the
+/// kind of point each lists (used when the file has no TYPE_GROUPS).
+const STANDARD_TYPE_GROUPS: [(&str, PointKind); 7] = [
+    ("ANGLES", PointKind::Angle),
+    ("FORCES", PointKind::Force),
+    ("MOMENTS", PointKind::Moment),
+    ("POWERS", PointKind::Power),
+    ("SCALARS", PointKind::Scalar),
+    ("REACTIONS", PointKind::Reaction),
+    ("MODELED_MARKERS", PointKind::Modeled),
+];
+
+/// Kind of a type named in POINT:TYPE_GROUPS ("ANGLE", "MODELED_MARKER",
+/// ...; singular or plural).
+fn kind_of_type(name: &str) -> Option<PointKind> {
+    let n = name.trim().to_ascii_uppercase();
+    let n = n.strip_suffix('S').unwrap_or(&n);
+    Some(match n {
+        "ANGLE" => PointKind::Angle,
+        "FORCE" => PointKind::Force,
+        "MOMENT" => PointKind::Moment,
+        "POWER" => PointKind::Power,
+        "SCALAR" => PointKind::Scalar,
+        "REACTION" => PointKind::Reaction,
+        "MODELED_MARKER" | "MODELLED_MARKER" => PointKind::Modeled,
+        _ => return None,
+    })
+}
+
+/// What each point holds (see `PointKind`): the labels listed in the POINT
+/// parameters named by POINT:TYPE_GROUPS (pairs of parameter name and type
+/// name, as Vicon Nexus writes them) or, without it, the standard ones;
+/// each parameter continued in NAME2, NAME3, ... like LABELS. Labels are
+/// matched as stored (trimmed, before duplicates are renamed).
+fn point_kinds(params: &Parameters, raw: &[String], warnings: &mut Vec<String>) -> Vec<PointKind> {
+    let mut groups: Vec<(String, PointKind)> = Vec::new();
+    if let Some(p) = params.get("POINT", "TYPE_GROUPS") {
+        let names = p.strings();
+        for pair in names.chunks(2) {
+            let param = pair[0].trim().to_ascii_uppercase();
+            let kind = pair
+                .get(1)
+                .and_then(|t| kind_of_type(t))
+                .or_else(|| kind_of_type(&param));
+            match kind {
+                Some(k) if !param.is_empty() => groups.push((param, k)),
+                _ => warnings.push(format!(
+                    "POINT:TYPE_GROUPS names an unknown point type {pair:?}; its points are read as markers"
+                )),
+            }
+        }
+    }
+    for (param, kind) in STANDARD_TYPE_GROUPS {
+        if !groups.iter().any(|(g, _)| g == param) {
+            groups.push((param.to_string(), kind));
+        }
+    }
+    let mut kind_of: HashMap<String, PointKind> = HashMap::new();
+    for (param, kind) in &groups {
+        for k in 1.. {
+            let name = if k == 1 {
+                param.clone()
+            } else {
+                format!("{param}{k}")
+            };
+            let Some(p) = params.get("POINT", &name) else {
+                break;
+            };
+            for label in p.strings().into_iter().filter(|l| !l.is_empty()) {
+                kind_of.entry(label).or_insert(*kind);
+            }
+        }
+    }
+    raw.iter()
+        .map(|l| {
+            if l.is_empty() {
+                PointKind::Marker
+            } else {
+                kind_of.get(l).copied().unwrap_or(PointKind::Marker)
+            }
+        })
+        .collect()
 }
 
 /// EVENT:LABELS / CONTEXTS / TIMES (minutes, seconds pairs), first

@@ -266,6 +266,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
     }
     let positions = Positions::new(frames, markers, data).map_err(|e| format!("internal: {e}"))?;
     Ok(Capture {
+        kinds: vec![crate::capture::PointKind::Marker; labels.len()],
         labels,
         positions,
         rate,

@@ -2,9 +2,9 @@
 //! and the `Capture` class.
 
 use super::convert::{positions_to_py, to_pyerr};
-use crate::capture::Capture;
+use crate::capture::{Capture, PointKind};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
-use pyo3::exceptions::PyRuntimeError;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
@@ -100,6 +100,47 @@ impl PyCapture {
     #[getter]
     fn source(&self) -> String {
         self.inner.source.clone()
+    }
+    /// What each column holds: "marker", or a model output stored as a
+    /// point ("modeled" positions such as joint centres; "angle", "force",
+    /// "moment", "power", "scalar", "reaction"), from the C3D POINT
+    /// parameters (TYPE_GROUPS). All "marker" for TRC.
+    #[getter]
+    fn kinds(&self) -> Vec<&'static str> {
+        self.inner.kinds.iter().map(|k| k.as_str()).collect()
+    }
+    /// Number of columns of each kind present, e.g. {"marker": 100, "angle": 24}.
+    fn kind_counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (k, n) in self.inner.kind_counts() {
+            d.set_item(k.as_str(), n)?;
+        }
+        Ok(d)
+    }
+    /// A new Capture with only the given kinds of columns (default: the
+    /// measured markers), in file order. Raises ValueError on an unknown kind.
+    #[pyo3(signature = (kinds=None))]
+    fn select_kinds(&self, kinds: Option<Vec<String>>) -> PyResult<PyCapture> {
+        let wanted = match kinds {
+            None => vec![PointKind::Marker],
+            Some(v) => v
+                .iter()
+                .map(|s| {
+                    PointKind::parse(s).ok_or_else(|| {
+                        PyValueError::new_err(format!(
+                            "unknown point kind {s:?}; expected one of {}",
+                            PointKind::ALL.map(|k| k.as_str()).join(", ")
+                        ))
+                    })
+                })
+                .collect::<PyResult<_>>()?,
+        };
+        let cols: Vec<usize> = (0..self.inner.markers())
+            .filter(|&c| wanted.contains(&self.inner.kinds[c]))
+            .collect();
+        Ok(PyCapture {
+            inner: self.inner.select(&cols),
+        })
     }
     /// A new Capture with coordinates (and residuals) in metres.
     fn to_meters(&self) -> PyCapture {

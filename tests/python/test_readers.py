@@ -225,3 +225,54 @@ def test_bad_input_errors(tmp_path):
         quadrig.read_c3d(tmp_path / "nothere.c3d")
     with pytest.raises(ValueError, match="take.xyz"):
         quadrig.read(tmp_path / "take.xyz")
+
+
+def _ezc3d_kinds(path: Path) -> list[str]:
+    """Point kinds from the file's POINT parameters as ezc3d reads them:
+    TYPE_GROUPS pairs (parameter, type), labels listed in each parameter."""
+    c = ezc3d.c3d(str(path))
+    p = c["parameters"]["POINT"]
+    n = int(p["USED"]["value"][0])
+    labels = [s.strip() for s in p["LABELS"]["value"]][:n]
+    kind_of = {}
+    groups = p.get("TYPE_GROUPS", {}).get("value", [])
+    singular = {"MODELED_MARKER": "modeled"}
+    for param, typ in zip(groups[::2], groups[1::2], strict=True):
+        kind = singular.get(typ.strip(), typ.strip().lower())
+        for label in p[param.strip()]["value"]:
+            kind_of.setdefault(label.strip(), kind)
+    return [kind_of.get(lab, "marker") if lab else "marker" for lab in labels]
+
+
+@pytest.mark.parametrize("name", NON_MIPS)
+def test_point_kinds_against_ezc3d(name):
+    path = DATA / "c3d" / name
+    cap = quadrig.read(str(path))
+    assert cap.kinds == _ezc3d_kinds(path)
+
+
+def test_model_outputs_are_selected_out():
+    cap = quadrig.read(str(DATA / "c3d" / "vicon_pycgm2_cgm24_walking01.c3d"))
+    counts = cap.kind_counts()
+    assert counts == {
+        "marker": 100,
+        "modeled": 8,
+        "angle": 24,
+        "force": 14,
+        "moment": 13,
+        "power": 12,
+    }
+    markers = cap.select_kinds()
+    assert markers.markers == 100 and set(markers.kinds) == {"marker"}
+    assert "LASI" in markers.labels and "LHipAngles" not in markers.labels
+    j = cap.labels.index("LASI")
+    np.testing.assert_array_equal(
+        markers.positions[:, markers.labels.index("LASI")], cap.positions[:, j]
+    )
+    assert markers.residuals.shape == (cap.frames, 100)
+    centres = cap.select_kinds(["modeled"])
+    assert centres.labels[:2] == ["LHJC_CGM_2.4", "RHJC_CGM_2.4"]
+    with pytest.raises(ValueError, match='unknown point kind "joint"'):
+        cap.select_kinds(["joint"])
+    trc = quadrig.read(str(DATA / "trc" / "opensim_rajagopal_markers_walk.trc"))
+    assert set(trc.kinds) == {"marker"} and trc.kind_counts() == {"marker": trc.markers}
