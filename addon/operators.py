@@ -2,6 +2,7 @@
 
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
+from bpy_extras.io_utils import ImportHelper
 
 from . import fitting, markers, props, segments
 
@@ -84,31 +85,74 @@ class QUADRIG_OT_find_segments(bpy.types.Operator):
         return True
 
     def execute(self, context):
-        scene = context.scene
-        p = scene.quadrig
+        return _list_segments(self, context)
+
+
+def _list_segments(op, context):
+    """Find the segments of the scene's marker source and list them in the
+    panel (``QUADRIG_OT_find_segments``), reporting through ``op``."""
+    scene = context.scene
+    p = scene.quadrig
+    try:
+        src = segments.gather(fitting.source_of(context), scene.frame_start, scene.frame_end)
+        seg = segments.find_segments(src, p.segmentation)
+    except segments.SourceError as e:
+        op.report({"ERROR"}, str(e))
+        return {"CANCELLED"}
+    p.segments.clear()
+    for s in seg.segments:
+        item = p.segments.add()
+        item.name = s.name
+        item.parent = s.parent or ""
+        item.marker_count = len(s.markers)
+        item.markers = ", ".join(s.markers)
+        item.warning = "; ".join(s.warnings)
+    p.segments_method = seg.method
+    p.segments_unassigned = len(seg.unassigned)
+    for w in seg.problems():
+        op.report({"WARNING"}, w)
+    op.report(
+        {"INFO"},
+        f"{len(seg.segments)} segments by {seg.method.lower()}, "
+        f"{len(seg.unassigned)} markers unassigned",
+    )
+    return {"FINISHED"}
+
+
+class QUADRIG_OT_group_by_map(bpy.types.Operator, ImportHelper):
+    """Group the marker empties into one child collection per segment, as a segment map
+    file (JSON: {segment: [marker labels]}, optionally with parents) lists them"""
+
+    bl_idname = "quadrig.group_by_map"
+    bl_label = "Group by Segment Map"
+    bl_options = {"REGISTER", "UNDO"}
+
+    filename_ext = ".json"
+    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
+
+    @classmethod
+    def poll(cls, context):
+        p = context.scene.quadrig
+        if p.source_kind != "COLLECTION" or p.source is None:
+            cls.poll_message_set("Set the markers to a collection of marker empties first")
+            return False
+        return True
+
+    def execute(self, context):
+        from quadrig import segment_map
+
+        p = context.scene.quadrig
         try:
-            src = segments.gather(fitting.source_of(context), scene.frame_start, scene.frame_end)
-            seg = segments.find_segments(src, p.segmentation)
-        except segments.SourceError as e:
+            seg_map = segment_map.load(bpy.path.abspath(self.filepath))
+            missing = segments.apply_map(p.source, seg_map)
+        except (segment_map.SegmentMapError, segments.SourceError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
-        p.segments.clear()
-        for s in seg.segments:
-            item = p.segments.add()
-            item.name = s.name
-            item.parent = s.parent or ""
-            item.marker_count = len(s.markers)
-            item.markers = ", ".join(s.markers)
-            item.warning = "; ".join(s.warnings)
-        p.segments_method = seg.method
-        p.segments_unassigned = len(seg.unassigned)
-        for w in seg.problems():
-            self.report({"WARNING"}, w)
-        self.report(
-            {"INFO"},
-            f"{len(seg.segments)} segments by {seg.method.lower()}, "
-            f"{len(seg.unassigned)} markers unassigned",
-        )
+        if missing:
+            shown = ", ".join(missing[:10]) + (" ..." if len(missing) > 10 else "")
+            self.report({"WARNING"}, f"{len(missing)} labels of the map not found: {shown}")
+        p.segmentation = "COLLECTIONS"
+        _list_segments(self, context)
         return {"FINISHED"}
 
 
@@ -319,6 +363,7 @@ class QUADRIG_OT_render_preview(bpy.types.Operator):
 _classes = (
     QUADRIG_OT_check_markers,
     QUADRIG_OT_find_segments,
+    QUADRIG_OT_group_by_map,
     QUADRIG_OT_fit,
     QUADRIG_OT_render_preview,
 )

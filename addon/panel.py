@@ -76,7 +76,9 @@ class QUADRIG_PT_main(bpy.types.Panel):
 
         box = layout.box()
         box.prop(props, "segmentation")
-        box.operator("quadrig.find_segments", icon="VIEWZOOM")
+        row = box.row(align=True)
+        row.operator("quadrig.find_segments", icon="VIEWZOOM")
+        row.operator("quadrig.group_by_map", text="From Map", icon="FILE")
         if props.segments:
             box.label(
                 text=f"By {props.segments_method.lower()}, {props.segments_unassigned} unassigned"

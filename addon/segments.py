@@ -11,6 +11,10 @@ A marker source is a collection of marker empties or a marker armature
   'BONE'): the bone is the segment, the bone hierarchy gives parents;
 - PREFIX: the label before its last ``_`` (``R_thigh_M01`` -> ``R_thigh``);
   labels without ``_`` stay unassigned.
+
+``apply_map`` makes the COLLECTIONS structure from a segment map file
+(``quadrig.segment_map``): one child collection per segment, nested by the
+map's parents, the listed empties moved into them.
 """
 
 from collections import Counter
@@ -110,6 +114,64 @@ def gather(source, frame_start, frame_end):
     raise SourceError(f"'{source.name}' is neither a collection nor an armature")
 
 
+# -- segment maps -------------------------------------------------------------------
+
+MAP_TAG = "quadrig_segment"
+
+
+def map_collections(collection):
+    """Child collections (at any depth) made by ``apply_map``."""
+    return [c for c in collection.children_recursive if MAP_TAG in c]
+
+
+def clear_map(collection):
+    """Undo ``apply_map``: its collections removed, their empties moved back
+    into ``collection``. Returns how many collections were removed."""
+    made = map_collections(collection)
+    for child in made:
+        for o in list(child.objects):
+            if o.name not in collection.objects:
+                collection.objects.link(o)
+            child.objects.unlink(o)
+    for child in made:
+        bpy.data.collections.remove(child)
+    return len(made)
+
+
+def apply_map(collection, seg_map):
+    """One child collection per segment of ``seg_map`` (a
+    ``quadrig.segment_map.SegmentMap``) under ``collection``, nested by its
+    parents, each holding the marker empties it lists (moved from wherever
+    they are inside ``collection``; unlisted empties stay put). A previous
+    map's collections are replaced. Nothing changes when no listed label is
+    a marker here (``SourceError``). Returns the labels not found."""
+    objs = markers.marker_empties(collection)
+    by_label = {}
+    for o in objs:
+        by_label.setdefault(markers.marker_label(o), o)
+    missing, present = seg_map.check_labels(list(by_label))
+    if not any(present.values()):
+        n = sum(len(v) for v in seg_map.segments.values())
+        raise SourceError(
+            f"none of the segment map's {n} labels is a marker of '{collection.name}'"
+        )
+    clear_map(collection)
+    inside = {collection.name, *(c.name for c in collection.children_recursive)}
+    made = {}
+    for name in seg_map.parent_order():
+        child = bpy.data.collections.new(name)
+        child[MAP_TAG] = name
+        made.get(seg_map.parents.get(name), collection).children.link(child)
+        made[name] = child
+        for lab in present[name]:
+            o = by_label[lab]
+            for c in list(o.users_collection):
+                if c.name in inside:
+                    c.objects.unlink(o)
+            child.objects.link(o)
+    return missing
+
+
 # -- the three rules ------------------------------------------------------------------
 
 
@@ -122,9 +184,12 @@ def _by_collections(src):
     def walk(coll, parent):
         for child in coll.children:
             labs = [label_of[o.name] for o in child.objects if o.name in label_of]
+            # A map-made collection keeps its segment's name if Blender had
+            # to rename it (R_thigh.001).
+            name = str(child.get(MAP_TAG, child.name))
             if labs:
-                segments.append(Segment(child.name, sorted(labs), parent))
-            walk(child, child.name if labs else parent)
+                segments.append(Segment(name, sorted(labs), parent))
+            walk(child, name if labs else parent)
 
     walk(src.id_block, None)
     if not segments:

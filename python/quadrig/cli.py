@@ -92,18 +92,19 @@ def cmd_info(args) -> int:
 
 
 def _segments_arg(value: str):
+    """'prefix', or (segments, parents) from a segment map file."""
+    from quadrig import segment_map
+
     if value == "prefix":
         return "prefix"
     path = pathlib.Path(value)
     if not path.is_file():
         raise UsageError(f"--segments: {value} is neither 'prefix' nor a JSON file")
     try:
-        seg = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise UsageError(f"--segments: {value} is not valid JSON: {e}") from e
-    if not isinstance(seg, dict) or not all(isinstance(v, list) for v in seg.values()):
-        raise UsageError(f"--segments: {value} must map segment names to lists of marker labels")
-    return seg
+        m = segment_map.load(path)
+    except segment_map.SegmentMapError as e:
+        raise UsageError(f"--segments: {e}") from e
+    return m
 
 
 def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
@@ -112,14 +113,27 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
     t0 = time.perf_counter()
     cap = quadrig.read(str(path))
     skipped = cap.markers - len(cap.select_kinds().labels)
-    if segments == "prefix":
+    parents = None
+    by_prefix = segments == "prefix"
+    if by_prefix:
         # Model outputs stored as points (angles, forces, joint centres)
         # are not markers: segments are found among the markers only.
         cap = cap.select_kinds()
+    else:
+        missing, _ = segments.check_labels(cap.labels)
+        if missing:
+            raise ValueError(
+                f"{path}: {len(missing)} label(s) of the segment map are not in the capture: "
+                + ", ".join(missing[:10])
+                + (" ..." if len(missing) > 10 else "")
+            )
+        parents = segments.parents or None
+        segments = segments.segments
     body = quadrig.fit_body(
         cap.positions,
         cap.labels,
         segments=segments,
+        parents=parents,
         joint_types=args.joint_types,
         model=args.model,
         volume=not args.no_volume,
@@ -134,7 +148,7 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
         "file": str(path),
         "frames": int(cap.positions.shape[0]),
         "markers": len(cap.labels),
-        "model_outputs_skipped": skipped if segments == "prefix" else 0,
+        "model_outputs_skipped": skipped if by_prefix else 0,
         "rate": cap.rate,
         "units": cap.units,
     }
@@ -245,8 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument(
         "--segments",
         default="prefix",
-        help="'prefix' (R_thigh_M01 -> R_thigh) or a JSON file "
-        "{segment: [marker labels]} (default: prefix)",
+        help="'prefix' (R_thigh_M01 -> R_thigh) or a segment map JSON file: "
+        '{segment: [marker labels]}, or {"segments": ..., "parents": {child: parent}} '
+        "(default: prefix)",
     )
     fit.add_argument("--model", default="quadratic", choices=["quadratic", "weighted", "rigid"])
     fit.add_argument("--joint-types", default="auto", choices=["auto", "hinge", "universal"])

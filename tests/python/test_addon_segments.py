@@ -161,3 +161,73 @@ def test_find_segments_operator(scene, qr):
     assert scene.quadrig.segments_method == "COLLECTIONS"
     # Two top-level segment collections: no tree given, the core finds it.
     assert items["thigh"].parent == ""
+
+
+def _write_map(tmp_path, data):
+    import json
+
+    path = tmp_path / "map.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_group_by_map_operator(scene, qr, tmp_path):
+    """A segment map file groups the empties into nested child collections;
+    re-running replaces its collections; the markers are only moved."""
+    import bpy
+
+    walk = _coll(bpy, "walk", scene.collection)
+    labels = ["LASI", "RASI", "SACR", "RTHI", "RKNE", "RTH2", "HEAD"]
+    _empties(qr, bpy, walk, labels)
+    scene.quadrig.source_kind = "COLLECTION"
+    scene.quadrig.source = walk
+    bpy.data.collections.new("thigh")  # a user's datablock takes the name
+    data = {
+        "segments": [
+            {"name": "pelvis", "markers": ["LASI", "RASI", "SACR"]},
+            {"name": "thigh", "markers": ["RTHI", "RKNE", "RTH2", "RTH9"]},
+        ],
+        "parents": [["pelvis", "thigh"]],
+    }
+    path = _write_map(tmp_path, data)
+    n_objects = len(bpy.data.objects)
+    assert bpy.ops.quadrig.group_by_map(filepath=str(path)) == {"FINISHED"}
+    assert [c[qr.segments.MAP_TAG] for c in walk.children] == ["pelvis"]
+    thigh = walk.children[0].children[0]
+    assert thigh.name == "thigh.001" and thigh[qr.segments.MAP_TAG] == "thigh"
+    assert sorted(o.name for o in thigh.objects) == ["RKNE", "RTH2", "RTHI"]
+    assert [o.name for o in walk.objects] == ["HEAD"]
+    seg = qr.segments.find_segments(qr.segments.gather(walk, 1, 6))
+    assert seg.method == "COLLECTIONS"
+    assert seg.mapping() == {"pelvis": ["LASI", "RASI", "SACR"], "thigh": ["RKNE", "RTH2", "RTHI"]}
+    assert seg.parents() == {"thigh": "pelvis"}
+    assert [s.name for s in scene.quadrig.segments] == ["pelvis", "thigh"]
+    # Again, flat this time: the old collections go, nothing is duplicated.
+    data = {"pelvis": ["LASI", "RASI", "SACR"], "thigh": ["RTHI", "RKNE", "RTH2"]}
+    n_coll = len(bpy.data.collections)
+    assert bpy.ops.quadrig.group_by_map(filepath=str(_write_map(tmp_path, data))) == {"FINISHED"}
+    assert len(bpy.data.collections) == n_coll
+    assert sorted(c[qr.segments.MAP_TAG] for c in walk.children) == ["pelvis", "thigh"]
+    assert len(bpy.data.objects) == n_objects
+    assert len(qr.markers.marker_empties(walk)) == len(labels)
+    # Undo the map: every empty back in the source collection.
+    assert qr.segments.clear_map(walk) == 2
+    assert sorted(o.name for o in walk.objects) == sorted(labels) and not walk.children
+
+
+def test_group_by_map_errors_change_nothing(scene, qr, tmp_path):
+    import bpy
+
+    walk = _coll(bpy, "walk", scene.collection)
+    _empties(qr, bpy, walk, ["LASI", "RASI", "SACR"])
+    scene.quadrig.source_kind = "COLLECTION"
+    scene.quadrig.source = walk
+    n_coll = len(bpy.data.collections)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    other = _write_map(tmp_path, {"arm": ["RSHO", "RELB", "RWRA"]})
+    for path in (bad, other, tmp_path / "missing.json"):
+        with pytest.raises(RuntimeError, match="not valid JSON|none of|cannot read"):
+            bpy.ops.quadrig.group_by_map(filepath=str(path))
+        assert len(bpy.data.collections) == n_coll
+        assert sorted(o.name for o in walk.objects) == ["LASI", "RASI", "SACR"]

@@ -104,6 +104,7 @@ def test_panel_draws_settings_segments_and_results(scene, qr, rigdata):
         "quadrig.import_markers",
         "quadrig.check_markers",
         "quadrig.find_segments",
+        "quadrig.group_by_map",
         "quadrig.fit",
         "quadrig.render_preview",
     ]
