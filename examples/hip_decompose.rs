@@ -63,9 +63,49 @@ fn main() -> quadrig::Result<()> {
                 n += 1.0;
             }
             let m = sum / n;
+            // How well the segment motions agree with each centre: the
+            // SCoRE residual RMS |R1 d1 + t1 − R2 d2 − t2| at the fitted
+            // centre, and at CGM's (d1 = its mean in the parent frame, d2
+            // the best match in the child frame).
+            let (pm, cm) = (
+                &body.segments[body.segment_index(&j.parent).unwrap()]
+                    .1
+                    .motion,
+                &body.segments[body.segment_index(child).unwrap()].1.motion,
+            );
+            let both: Vec<usize> = (0..cap.frames())
+                .filter(|&f| pm.valid[f] && cm.valid[f])
+                .collect();
+            let local = |mot: &quadrig::motion::RigidMotion, f: usize, p: Vector3<f64>| {
+                mot.rotations[f].transpose() * (p - mot.translations[f])
+            };
+            let refs: Vec<usize> = both
+                .iter()
+                .copied()
+                .filter(|&f| cap.positions.get(f, r).is_some())
+                .collect();
+            let d1 = refs
+                .iter()
+                .map(|&f| local(pm, f, cap.positions.get(f, r).unwrap()))
+                .sum::<Vector3<f64>>()
+                / refs.len() as f64;
+            let d2 = both
+                .iter()
+                .map(|&f| local(cm, f, pm.apply(f, &d1)))
+                .sum::<Vector3<f64>>()
+                / both.len() as f64;
+            let rms = |a: &Vector3<f64>, b: &Vector3<f64>| {
+                (both
+                    .iter()
+                    .map(|&f| (pm.apply(f, a) - cm.apply(f, b)).norm_squared())
+                    .sum::<f64>()
+                    / both.len() as f64)
+                    .sqrt()
+            };
             println!(
-                "{:>9} {child}: mean |e| {:.1} mm, mean e (ant, left, prox) = ({:+.1}, {:+.1}, {:+.1}) mm, cond {:.3}, rot {:.1}°, residual {:.1} mm, frames {}",
-                model.as_str(), dist / n, m.x, m.y, m.z, j.conditioning, j.rotation_deg, j.residual, n
+                "{:>9} {child}: mean |e| {:.1} mm, mean e (ant, left, prox) = ({:+.1}, {:+.1}, {:+.1}) mm, cond {:.3}, rot {:.1}°, residual {:.2} mm (at CGM's centre {:.2} mm), frames {}",
+                model.as_str(), dist / n, m.x, m.y, m.z, j.conditioning, j.rotation_deg, j.residual,
+                rms(&d1, &d2), n
             );
         }
     }
