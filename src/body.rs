@@ -106,9 +106,11 @@ pub fn fit_body(
 /// A segment's name, marker column indices and labels.
 type Group = (String, Vec<usize>, Vec<String>);
 
-/// Group labels into segments.
+/// Group labels into segments. `present[i]`: marker i is present in some
+/// frame (by prefix, markers never present are skipped with a warning).
 fn resolve_segments(
     labels: &[String],
+    present: &[bool],
     spec: SegmentSpec,
     warnings: &mut Vec<String>,
 ) -> Result<Vec<Group>> {
@@ -124,7 +126,12 @@ fn resolve_segments(
         SegmentSpec::Prefix => {
             let mut out: Vec<Group> = Vec::new();
             let mut skipped = Vec::new();
+            let mut absent = Vec::new();
             for (i, l) in labels.iter().enumerate() {
+                if !present[i] {
+                    absent.push(l.as_str());
+                    continue;
+                }
                 match l.rfind('_') {
                     Some(k) if k > 0 => {
                         let name = &l[..k];
@@ -144,6 +151,13 @@ fn resolve_segments(
                     "{} marker(s) without a segment prefix skipped: {}",
                     skipped.len(),
                     skipped.join(", ")
+                ));
+            }
+            if !absent.is_empty() {
+                warnings.push(format!(
+                    "{} marker(s) never present skipped: {}",
+                    absent.len(),
+                    absent.join(", ")
                 ));
             }
             // Groups found by prefix that cannot be fitted are skipped (the
@@ -310,7 +324,10 @@ fn fit_body_stages(
         return Err(Error::invalid("positions have no frames"));
     }
     let mut warnings = Vec::new();
-    let groups = resolve_segments(labels, segments, &mut warnings)?;
+    let present: Vec<bool> = (0..positions.markers())
+        .map(|p| (0..positions.frames()).any(|f| positions.is_visible(f, p)))
+        .collect();
+    let groups = resolve_segments(labels, &present, segments, &mut warnings)?;
     progress.begin(groups.len());
     check_cancel(progress)?;
     let fits = groups

@@ -3,6 +3,12 @@
 
 use crate::markers::Positions;
 use serde::Serialize;
+use std::collections::HashMap;
+
+/// Relative tolerance of `Capture::flag_segment_axes`: axis lengths equal,
+/// and their cosines zero, to 0.5 % (int16 storage quantises a 100 mm axis
+/// to ~0.1 %).
+pub const AXIS_TOLERANCE: f64 = 5e-3;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Units {
@@ -213,8 +219,163 @@ impl Capture {
         }
     }
 
+    /// Flag the segment axes that gait models write as points (Vicon
+    /// Plug-in Gait / CGM: `PELO`, `PELA`, `PELL`, `PELP`, ...; origin plus
+    /// anterior, lateral and proximal axis ends) as `PointKind::Modeled`:
+    /// four `Marker` columns named stem + O/A/L/P whose three axes from O are
+    /// orthogonal and of equal length (within `AXIS_TOLERANCE`, relative) in
+    /// every frame where all four are present, with at least one such frame.
+    /// Measured markers never keep that shape. Nexus does not list them in
+    /// POINT:TYPE_GROUPS. Adds one warning naming the stems found.
+    pub fn flag_segment_axes(&mut self) {
+        let mut stems: HashMap<&str, [Option<usize>; 4]> = HashMap::new();
+        for (c, l) in self.labels.iter().enumerate() {
+            let Some((k, _)) = l.char_indices().last() else {
+                continue;
+            };
+            if self.kinds[c] != PointKind::Marker || k == 0 {
+                continue;
+            }
+            let (stem, last) = l.split_at(k);
+            if let Some(k) = "OALP".find(last) {
+                stems.entry(stem).or_default()[k] = Some(c);
+            }
+        }
+        let mut found: Vec<(&str, [usize; 4])> = stems
+            .into_iter()
+            .filter_map(|(stem, q)| {
+                let q = [q[0]?, q[1]?, q[2]?, q[3]?];
+                self.is_axis_quartet(&q).then_some((stem, q))
+            })
+            .collect();
+        if found.is_empty() {
+            return;
+        }
+        found.sort_by_key(|(_, q)| q[0]);
+        for (_, q) in &found {
+            for &c in q {
+                self.kinds[c] = PointKind::Modeled;
+            }
+        }
+        self.warnings.push(format!(
+            "{} points are segment axes computed by a gait model (origin and three orthogonal, \
+             equal-length axes in every frame: {}); read as modeled markers, not markers",
+            4 * found.len(),
+            found.iter().map(|(s, _)| *s).collect::<Vec<_>>().join(", ")
+        ));
+    }
+
+    fn is_axis_quartet(&self, q: &[usize; 4]) -> bool {
+        let mut frames = 0;
+        for f in 0..self.frames() {
+            let g = |c: usize| self.positions.get(f, c);
+            let (Some(o), Some(a), Some(l), Some(p)) = (g(q[0]), g(q[1]), g(q[2]), g(q[3])) else {
+                continue;
+            };
+            let axes = [a - o, l - o, p - o];
+            let len = axes.map(|v| v.norm());
+            if len[0] <= 0.0 {
+                return false;
+            }
+            let tol = AXIS_TOLERANCE * len[0];
+            let square = (0..3).all(|i| (len[i] - len[0]).abs() <= tol)
+                && (0..3).all(|i| axes[i].dot(&axes[(i + 1) % 3]).abs() <= tol * len[0]);
+            if !square {
+                return false;
+            }
+            frames += 1;
+        }
+        frames > 0
+    }
+
     /// Index of a marker by exact label.
     pub fn index_of(&self, label: &str) -> Option<usize> {
         self.labels.iter().position(|l| l == label)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Rotation3, Vector3};
+
+    /// A take with quartets `stem` + O/A/L/P built by `axes(frame)` (three
+    /// axis vectors from the origin) plus one ordinary marker.
+    fn take(quartets: &[(&str, &dyn Fn(usize) -> [Vector3<f64>; 3])]) -> Capture {
+        let frames = 20;
+        let mut labels = vec!["LASI".to_string()];
+        for (stem, _) in quartets {
+            labels.extend("OALP".chars().map(|c| format!("{stem}{c}")));
+        }
+        let mut pos = Positions::missing(frames, labels.len());
+        for f in 0..frames {
+            pos.set(f, 0, Some(Vector3::new(f as f64, 1.0, 2.0)));
+            for (q, (_, axes)) in quartets.iter().enumerate() {
+                let o = Vector3::new(100.0 + f as f64, 50.0 * q as f64, 900.0);
+                let a = axes(f);
+                pos.set(f, 1 + 4 * q, Some(o));
+                for k in 0..3 {
+                    pos.set(f, 2 + 4 * q + k, Some(o + a[k]));
+                }
+            }
+        }
+        Capture {
+            kinds: vec![PointKind::Marker; labels.len()],
+            labels,
+            positions: pos,
+            rate: 100.0,
+            units: Units::Millimetres,
+            first_frame: 1,
+            residuals: None,
+            camera_masks: None,
+            events: Vec::new(),
+            warnings: Vec::new(),
+            source: "synthetic".into(),
+        }
+    }
+
+    fn frame_axes(f: usize, len: f64, stretch: f64) -> [Vector3<f64>; 3] {
+        let r = Rotation3::from_euler_angles(0.05 * f as f64, 0.3, -0.02 * f as f64);
+        let e = |v: Vector3<f64>| r * v * len;
+        [e(Vector3::x()) * stretch, e(Vector3::y()), e(Vector3::z())]
+    }
+
+    #[test]
+    fn segment_axes_are_recognised_by_their_shape() {
+        // PEL: rigid axes; LFE: length varying per frame (Plug-in Gait
+        // scales thigh axes by the segment length); BAD: one axis 2 % long;
+        // SKEW: equal lengths, 5° off orthogonal.
+        let pel = |f| frame_axes(f, 160.0, 1.0);
+        let lfe = |f| frame_axes(f, 410.0 + f as f64, 1.0);
+        let bad = |f| frame_axes(f, 100.0, 1.02);
+        let skew = |f| {
+            let [a, b, c] = frame_axes(f, 100.0, 1.0);
+            let t = 5f64.to_radians();
+            [a, b * t.cos() + a * t.sin(), c]
+        };
+        let mut c = take(&[("PEL", &pel), ("LFE", &lfe), ("BAD", &bad), ("SKEW", &skew)]);
+        c.flag_segment_axes();
+        let kinds: Vec<&str> = c.kinds.iter().map(|k| k.as_str()).collect();
+        let m = "marker";
+        let d = "modeled";
+        assert_eq!(
+            kinds,
+            [m, d, d, d, d, d, d, d, d, m, m, m, m, m, m, m, m],
+            "{:?}",
+            c.labels
+        );
+        assert_eq!(c.warnings.len(), 1);
+        assert!(c.warnings[0].starts_with("8 points") && c.warnings[0].contains("PEL, LFE"));
+        // Three of the four names, or no frame with all four: left alone.
+        let mut c = take(&[("PEL", &pel)]);
+        c.labels[4] = "PELX".into();
+        c.flag_segment_axes();
+        assert!(c.kinds.iter().all(|&k| k == PointKind::Marker) && c.warnings.is_empty());
+        let mut c = take(&[("PEL", &pel)]);
+        for f in 0..c.frames() {
+            c.positions.set(f, 3, None);
+        }
+        c.flag_segment_axes();
+        assert!(c.kinds.iter().all(|&k| k == PointKind::Marker));
     }
 }

@@ -226,6 +226,30 @@ fn clear_errors() {
         "{:?}",
         body.warnings
     );
+    // A marker never present is skipped by prefix, with a warning.
+    let mut pos = c.positions.clone();
+    let k = c.labels.iter().position(|l| l == "thigh_M01").unwrap();
+    for f in 0..pos.frames() {
+        pos.set(f, k, None);
+    }
+    let body = fit_body(
+        &pos,
+        &c.labels,
+        SegmentSpec::Prefix,
+        None,
+        JointTypes::Auto,
+        &rigid(),
+    )
+    .unwrap();
+    let thigh = body.segment_index("thigh").unwrap();
+    assert!(!body.markers[thigh].contains(&"thigh_M01".to_string()));
+    assert!(
+        body.warnings
+            .iter()
+            .any(|w| w.contains("never present skipped: thigh_M01")),
+        "{:?}",
+        body.warnings
+    );
     // No label with a prefix: the error says what the convention is.
     let bare: Vec<String> = (0..c.labels.len()).map(|i| format!("M{i}")).collect();
     let e = err(&c, &bare, SegmentSpec::Prefix, None);

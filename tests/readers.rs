@@ -815,8 +815,8 @@ fn vicon_model_outputs_are_not_markers() {
     assert_eq!(
         counts,
         vec![
-            (PointKind::Marker, 100),
-            (PointKind::Modeled, 8),
+            (PointKind::Marker, 36),
+            (PointKind::Modeled, 72),
             (PointKind::Angle, 24),
             (PointKind::Force, 14),
             (PointKind::Moment, 13),
@@ -827,6 +827,26 @@ fn vicon_model_outputs_are_not_markers() {
     assert_eq!(k("LHJC_CGM_2.4"), PointKind::Modeled);
     assert_eq!(k("LHipAngles"), PointKind::Angle);
     assert_eq!(k("LASI"), PointKind::Marker);
+    // Segment axes (Plug-in Gait and CGM 2.4, 16 quartets with data) are
+    // modeled; the two CGM toe quartets are never present, so cannot be
+    // recognised and stay markers.
+    for l in [
+        "PELO",
+        "PELP",
+        "LFEA",
+        "RTOL",
+        "LFEMUR_CGM_2.4O",
+        "RFOOT_CGM_2.4P",
+    ] {
+        assert_eq!(k(l), PointKind::Modeled, "{l}");
+    }
+    assert_eq!(k("LTOES_CGM_2.4O"), PointKind::Marker);
+    let w = c
+        .warnings
+        .iter()
+        .find(|w| w.contains("segment axes"))
+        .unwrap();
+    assert!(w.starts_with("64 points") && w.contains("PEL, LFE"), "{w}");
     // Files without model outputs: markers only.
     for f in [
         "c3d/qtm_walking_hybrid_1_1.c3d",

@@ -295,20 +295,22 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
 
     let events = read_events(&parameters, &mut warnings);
 
+    let mut capture = Capture {
+        labels,
+        positions,
+        kinds,
+        rate,
+        units,
+        first_frame: first_frame as i64,
+        residuals: Some(decoded.residuals),
+        camera_masks: Some(decoded.camera_masks),
+        events,
+        warnings,
+        source: name.to_string(),
+    };
+    capture.flag_segment_axes();
     Ok(C3dFile {
-        capture: Capture {
-            labels,
-            positions,
-            kinds,
-            rate,
-            units,
-            first_frame: first_frame as i64,
-            residuals: Some(decoded.residuals),
-            camera_masks: Some(decoded.camera_masks),
-            events,
-            warnings,
-            source: name.to_string(),
-        },
+        capture,
         parameters,
         processor: proc,
         float_storage,

@@ -265,7 +265,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
         }
     }
     let positions = Positions::new(frames, markers, data).map_err(|e| format!("internal: {e}"))?;
-    Ok(Capture {
+    let mut capture = Capture {
         kinds: vec![crate::capture::PointKind::Marker; labels.len()],
         labels,
         positions,
@@ -277,5 +277,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
         events: Vec::new(),
         warnings,
         source: name.to_string(),
-    })
+    };
+    capture.flag_segment_axes();
+    Ok(capture)
 }

@@ -89,7 +89,7 @@ def test_info_shows_point_kinds():
     path = VICON if VICON.exists() else pathlib.Path("/work/shared/data/c3d") / VICON.name
     r = run("info", path)
     assert r.returncode == 0, r.stderr
-    assert "points: 100 marker, 8 modeled, 24 angle, 14 force, 13 moment, 12 power" in r.stdout
+    assert "points: 36 marker, 72 modeled, 24 angle, 14 force, 13 moment, 12 power" in r.stdout
     row = next(line for line in r.stdout.splitlines() if line.strip().startswith("LHipAngles "))
     assert row.split()[1] == "angle"
 
