@@ -299,9 +299,12 @@ mod tests {
     use super::*;
     use nalgebra::{Rotation3, Vector3};
 
-    /// A take with quartets `stem` + O/A/L/P built by `axes(frame)` (three
-    /// axis vectors from the origin) plus one ordinary marker.
-    fn take(quartets: &[(&str, &dyn Fn(usize) -> [Vector3<f64>; 3])]) -> Capture {
+    /// Three axis vectors from the origin at a frame.
+    type Axes<'a> = &'a dyn Fn(usize) -> [Vector3<f64>; 3];
+
+    /// A take with quartets `stem` + O/A/L/P built by `axes(frame)` plus one
+    /// ordinary marker.
+    fn take(quartets: &[(&str, Axes)]) -> Capture {
         let frames = 20;
         let mut labels = vec!["LASI".to_string()];
         for (stem, _) in quartets {
@@ -314,8 +317,8 @@ mod tests {
                 let o = Vector3::new(100.0 + f as f64, 50.0 * q as f64, 900.0);
                 let a = axes(f);
                 pos.set(f, 1 + 4 * q, Some(o));
-                for k in 0..3 {
-                    pos.set(f, 2 + 4 * q + k, Some(o + a[k]));
+                for (k, v) in a.iter().enumerate() {
+                    pos.set(f, 2 + 4 * q + k, Some(o + v));
                 }
             }
         }
