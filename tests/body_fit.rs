@@ -81,15 +81,7 @@ fn automatic_tree_matches_the_chains() {
 fn automatic_root_of_two_legs_is_the_pelvis() {
     for seed in 1..=3 {
         let c = chain(ChainKind::TwoLegs, seed, 0.0);
-        let body = fit_body(
-            &c.positions,
-            &c.labels,
-            SegmentSpec::Prefix,
-            None,
-            JointTypes::Auto,
-            &rigid(),
-        )
-        .unwrap();
+        let body = by_prefix(&c.positions, &c.labels);
         assert_eq!(body.root, "pelvis", "seed {seed}");
         assert_eq!(
             body.tree().into_iter().collect::<BTreeSet<_>>(),
@@ -162,6 +154,19 @@ fn explicit_segments_and_parents() {
     assert!(j.residual > 20.0, "residual {}", j.residual);
 }
 
+/// Rigid fit of segments found by label prefix (must succeed).
+fn by_prefix(positions: &quadrig::markers::Positions, labels: &[String]) -> quadrig::body::Body {
+    fit_body(
+        positions,
+        labels,
+        SegmentSpec::Prefix,
+        None,
+        JointTypes::Auto,
+        &rigid(),
+    )
+    .unwrap()
+}
+
 fn err(
     c: &SyntheticChain,
     labels: &[String],
@@ -208,15 +213,7 @@ fn clear_errors() {
     let mut labels = c.labels.clone();
     labels[0] = "hand_M01".into();
     labels[1] = "hand_M02".into();
-    let body = fit_body(
-        &c.positions,
-        &labels,
-        SegmentSpec::Prefix,
-        None,
-        JointTypes::Auto,
-        &rigid(),
-    )
-    .unwrap();
+    let body = by_prefix(&c.positions, &labels);
     assert!(body.segment_index("hand").is_none());
     assert!(body.segment_index("thigh").is_some());
     assert!(
@@ -232,15 +229,7 @@ fn clear_errors() {
     for f in 0..pos.frames() {
         pos.set(f, k, None);
     }
-    let body = fit_body(
-        &pos,
-        &c.labels,
-        SegmentSpec::Prefix,
-        None,
-        JointTypes::Auto,
-        &rigid(),
-    )
-    .unwrap();
+    let body = by_prefix(&pos, &c.labels);
     let thigh = body.segment_index("thigh").unwrap();
     assert!(!body.markers[thigh].contains(&"thigh_M01".to_string()));
     assert!(
@@ -286,15 +275,7 @@ fn unprefixed_labels_are_skipped_with_a_warning() {
     let mut labels = c.labels.clone();
     let n = labels.len();
     labels[n - 1] = "LASI".into();
-    let body = fit_body(
-        &c.positions,
-        &labels,
-        SegmentSpec::Prefix,
-        None,
-        JointTypes::Auto,
-        &rigid(),
-    )
-    .unwrap();
+    let body = by_prefix(&c.positions, &labels);
     assert!(
         body.warnings.iter().any(|w| w.contains("LASI")),
         "{:?}",
