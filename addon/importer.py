@@ -12,7 +12,7 @@ import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from . import anim, markers
+from . import anim, markers, segments
 
 
 @dataclass
@@ -179,6 +179,12 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
         description="Key the empties hidden where the marker is missing",
         default=True,
     )
+    segment_map: BoolProperty(
+        name="Segment Map",
+        description="Group the markers into one child collection per segment when a segment "
+        "map is found beside the file (<take>.segments.json, else segments.json)",
+        default=True,
+    )
     modeled: BoolProperty(
         name="Modeled Markers",
         description="Also import computed positions stored in the file (joint centres, "
@@ -219,7 +225,10 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
         )
         for w in cap.warnings:
             self.report({"WARNING"}, w)
+        context.scene.quadrig.source_kind = "COLLECTION"
         context.scene.quadrig.source = coll
+        if self.segment_map:
+            self._apply_segment_map(coll)
         n_markers = sum(1 for o in coll.objects if "quadrig_kind" not in o)
         extra = ""
         if self.modeled and n_markers < len(coll.objects):
@@ -235,6 +244,25 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
             f"{n_markers} markers{extra}, {cap.positions.shape[0]} frames at {cap.rate:g} fps",
         )
         return {"FINISHED"}
+
+    def _apply_segment_map(self, coll):
+        """Group by the map beside the file, if any; a bad map is reported
+        and the markers stay ungrouped."""
+        from quadrig import segment_map
+
+        path = segment_map.find_beside(self.filepath)
+        if path is None:
+            return
+        try:
+            missing = segments.apply_map(coll, segment_map.load(path))
+        except (segment_map.SegmentMapError, segments.SourceError) as e:
+            self.report({"WARNING"}, f"segment map not applied: {e}")
+            return
+        n = len(segments.map_collections(coll))
+        msg = f"grouped into {n} segments by {os.path.basename(path)}"
+        if missing:
+            msg += f" ({len(missing)} of its labels not in the file: {', '.join(missing[:5])})"
+        self.report({"INFO"}, msg)
 
 
 def _menu_import(self, context):

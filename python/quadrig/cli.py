@@ -1,7 +1,7 @@
 """The ``quadrig`` command line: fit captures to rigs without opening Blender.
 
     quadrig info CAPTURE...
-    quadrig fit CAPTURE|FOLDER... [--segments prefix|FILE.json] [--model quadratic]
+    quadrig fit CAPTURE|FOLDER... [--segments auto|prefix|FILE.json] [--model quadratic]
                 [--out DIR] [--jobs N]
 
 Exit codes: 0 all good, 1 some take failed (the others' results are kept),
@@ -92,11 +92,11 @@ def cmd_info(args) -> int:
 
 
 def _segments_arg(value: str):
-    """'prefix', or (segments, parents) from a segment map file."""
+    """'auto', 'prefix', or a SegmentMap from a file."""
     from quadrig import segment_map
 
-    if value == "prefix":
-        return "prefix"
+    if value in ("auto", "prefix"):
+        return value
     path = pathlib.Path(value)
     if not path.is_file():
         raise UsageError(f"--segments: {value} is neither 'prefix' nor a JSON file")
@@ -109,8 +109,14 @@ def _segments_arg(value: str):
 
 def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
     import quadrig
+    from quadrig import segment_map
 
     t0 = time.perf_counter()
+    source = "prefix" if segments == "prefix" else "--segments"
+    if segments == "auto":
+        found = segment_map.find_beside(path)
+        segments = segment_map.load(found) if found else "prefix"
+        source = str(found) if found else "prefix"
     cap = quadrig.read(str(path))
     skipped = cap.markers - len(cap.select_kinds().labels)
     parents = None
@@ -149,6 +155,7 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
         "frames": int(cap.positions.shape[0]),
         "markers": len(cap.labels),
         "model_outputs_skipped": skipped if by_prefix else 0,
+        "segments_from": source,
         "rate": cap.rate,
         "units": cap.units,
     }
@@ -233,7 +240,8 @@ def cmd_fit(args) -> int:
             failed += 1
             print(f"FAILED {p}: {r}")
         else:
-            print(f"ok     {p} -> {dirs[p]}/rig.glb ({r['seconds']:.2f} s)")
+            seg = r["capture"]["segments_from"]
+            print(f"ok     {p} -> {dirs[p]}/rig.glb ({r['seconds']:.2f} s, segments: {seg})")
             print(_summary(r))
     print(f"{len(paths) - failed} of {len(paths)} takes fitted, {failed} failed")
     return 1 if failed else 0
@@ -258,10 +266,11 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument("captures", nargs="+", metavar="CAPTURE")
     fit.add_argument(
         "--segments",
-        default="prefix",
-        help="'prefix' (R_thigh_M01 -> R_thigh) or a segment map JSON file: "
-        '{segment: [marker labels]}, or {"segments": ..., "parents": {child: parent}} '
-        "(default: prefix)",
+        default="auto",
+        help="'auto': the take's segment map <take>.segments.json or segments.json "
+        "beside it, else 'prefix'; 'prefix' (R_thigh_M01 -> R_thigh); or a segment map "
+        'JSON file: {segment: [marker labels]}, or {"segments": ..., "parents": '
+        "{child: parent}} (default: auto)",
     )
     fit.add_argument("--model", default="quadratic", choices=["quadratic", "weighted", "rigid"])
     fit.add_argument("--joint-types", default="auto", choices=["auto", "hinge", "universal"])

@@ -130,6 +130,23 @@ def parse(text, source="segment map"):
     return SegmentMap(_segments(data, source))
 
 
+SIDECAR_SUFFIX = ".segments.json"
+FOLDER_MAP = "segments.json"
+
+
+def find_beside(capture_path):
+    """The segment map kept beside a capture, or None: ``<take>.segments.json``
+    (``walk01.c3d`` -> ``walk01.segments.json``), else ``segments.json`` in
+    the same folder (one map for a session's takes)."""
+    import pathlib
+
+    p = pathlib.Path(capture_path)
+    for cand in (p.with_name(p.stem + SIDECAR_SUFFIX), p.with_name(FOLDER_MAP)):
+        if cand.is_file():
+            return cand
+    return None
+
+
 def load(path):
     """``parse`` of a file; ``SegmentMapError`` also for an unreadable file."""
     try:

@@ -140,3 +140,29 @@ def test_fit_with_a_segment_map_and_parents(tmp_path):
     bad.write_text("{")
     r = run("fit", path, "--segments", bad, "-o", tmp_path / "c")
     assert r.returncode == 2 and "not valid JSON" in r.stderr
+
+
+def test_auto_segments_use_the_map_beside_each_take(tmp_path):
+    """--segments auto (the default): <take>.segments.json, else
+    segments.json in the take's folder, else prefix; a broken map fails
+    only its take."""
+    takes = tmp_path / "session"
+    takes.mkdir()
+    mapping = json.loads(QTM.with_suffix(".segments.json").read_text())
+    for name in ("walk_a", "walk_b", "walk_c"):
+        shutil.copy(QTM, takes / f"{name}.c3d")
+    (takes / "segments.json").write_text(json.dumps(mapping))
+    legs = {k: v for k, v in mapping.items() if "thigh" in k or "shank" in k}
+    (takes / "walk_b.segments.json").write_text(json.dumps(legs))
+    (takes / "walk_c.segments.json").write_text("{")
+    out = tmp_path / "out"
+    r = run("fit", takes, "-o", out, "--model", "rigid", "--jobs", 2)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "FAILED" in r.stdout and "walk_c.segments.json: not valid JSON" in r.stdout
+    a = json.loads((out / "walk_a" / "report.json").read_text())
+    b = json.loads((out / "walk_b" / "report.json").read_text())
+    assert set(a["segments"]) == set(mapping)
+    assert a["capture"]["segments_from"].endswith("session/segments.json")
+    assert set(b["segments"]) == set(legs)
+    assert b["capture"]["segments_from"].endswith("walk_b.segments.json")
+    assert "2 of 3 takes fitted, 1 failed" in r.stdout

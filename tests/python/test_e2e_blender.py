@@ -140,7 +140,9 @@ def _organise_by_segments(bpy, coll, mapping):
 def test_real_file_import_fit_save_reopen(qr, scene, tmp_path):
     import bpy
 
-    assert bpy.ops.quadrig.import_markers(filepath=str(QTM)) == {"FINISHED"}
+    # Grouped by hand below: the importer's own use of the map beside the
+    # file is tested in test_import_applies_the_segment_map_beside_the_file.
+    assert bpy.ops.quadrig.import_markers(filepath=str(QTM), segment_map=False) == {"FINISHED"}
     coll = scene.quadrig.source
     assert coll is not None and len(coll.objects) == 25
     mapping = json.loads(QTM.with_suffix(".segments.json").read_text())
@@ -219,3 +221,30 @@ def test_render_a_fitted_rig(qr, scene, leg, tmp_path):
     background = np.median(rgb, axis=0)
     differs = np.abs(rgb - background).max(axis=1) > 0.05
     assert 0.001 < differs.mean() < 0.9  # the rig shows, and is not the whole frame
+
+
+def test_import_applies_the_segment_map_beside_the_file(qr, scene, tmp_path):
+    """File > Import with a <take>.segments.json beside the take: the
+    markers arrive grouped, and Fit Rig runs on them directly."""
+    import shutil
+
+    import bpy
+
+    take = tmp_path / "walk.c3d"
+    shutil.copy(QTM, take)
+    mapping = json.loads(QTM.with_suffix(".segments.json").read_text())
+    (tmp_path / "walk.segments.json").write_text(json.dumps(mapping))
+    assert bpy.ops.quadrig.import_markers(filepath=str(take)) == {"FINISHED"}
+    coll = scene.quadrig.source
+    assert sorted(c[qr.segments.MAP_TAG] for c in coll.children) == sorted(mapping)
+    assert len(coll.all_objects) == 25
+    seg = qr.segments.find_segments(qr.segments.gather(coll, scene.frame_start, scene.frame_end))
+    assert seg.method == "COLLECTIONS"
+    assert seg.mapping() == {k: sorted(v) for k, v in mapping.items()}
+    assert bpy.ops.quadrig.fit(model="rigid") == {"FINISHED"}
+    assert set(json.loads(scene.quadrig.results_json)["segments"]) == set(mapping)
+    # A broken map beside the file: imported flat, with a warning, no error.
+    (tmp_path / "walk.segments.json").write_text("{")
+    assert bpy.ops.quadrig.import_markers(filepath=str(take)) == {"FINISHED"}
+    coll = scene.quadrig.source
+    assert not coll.children and len(coll.objects) == 25
