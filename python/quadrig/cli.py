@@ -126,7 +126,7 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
         # are not markers: segments are found among the markers only.
         cap = cap.select_kinds()
     else:
-        missing, _ = segments.check_labels(cap.labels)
+        missing, present = segments.check_labels(cap.labels)
         if missing:
             raise ValueError(
                 f"{path}: {len(missing)} label(s) of the segment map are not in the capture: "
@@ -134,7 +134,7 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
                 + (" ..." if len(missing) > 10 else "")
             )
         parents = segments.parents or None
-        segments = segments.segments
+        segments = present
     body = quadrig.fit_body(
         cap.positions,
         cap.labels,

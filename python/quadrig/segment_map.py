@@ -28,11 +28,32 @@ class SegmentMap:
     parents: dict = field(default_factory=dict)  # child -> parent (may be empty)
 
     def check_labels(self, labels):
-        """(missing, present_map): labels of the map absent from ``labels``
-        (in map order) and the map restricted to the present ones."""
+        """(missing, present): the map's labels found in none of ``labels``
+        (in map order), and the map with each found label replaced by the
+        capture's own: the same label, or else the one label whose marker
+        part after a ``Subject:`` prefix is it (``LASI`` -> ``Bob:LASI``;
+        two subjects with that marker: not found)."""
         have = set(labels)
-        missing = [lab for ls in self.segments.values() for lab in ls if lab not in have]
-        present = {s: [lab for lab in ls if lab in have] for s, ls in self.segments.items()}
+        by_marker = {}
+        for lab in labels:
+            if ":" in lab:
+                by_marker.setdefault(lab.rsplit(":", 1)[1], []).append(lab)
+
+        def find(lab):
+            if lab in have:
+                return lab
+            cands = by_marker.get(lab, [])
+            return cands[0] if len(cands) == 1 else None
+
+        missing, present = [], {}
+        for s, ls in self.segments.items():
+            present[s] = []
+            for lab in ls:
+                got = find(lab)
+                if got is None:
+                    missing.append(lab)
+                else:
+                    present[s].append(got)
         return missing, present
 
     def parent_order(self):

@@ -65,3 +65,12 @@ def test_errors_name_the_file_and_the_problem(text, words):
 def test_unreadable_file(tmp_path):
     with pytest.raises(segment_map.SegmentMapError, match="cannot read"):
         segment_map.load(tmp_path / "nope.json")
+
+
+def test_labels_match_through_a_subject_prefix():
+    m = segment_map.parse(json.dumps({"pelvis": ["LASI", "RASI", "SACR"]}))
+    missing, present = m.check_labels(["Bob:LASI", "Bob:RASI", "SACR", "Ann:X"])
+    assert present == {"pelvis": ["Bob:LASI", "Bob:RASI", "SACR"]} and missing == []
+    # Two subjects carry the marker: ambiguous, so not found.
+    missing, present = m.check_labels(["Bob:LASI", "Ann:LASI", "RASI", "SACR"])
+    assert missing == ["LASI"] and present == {"pelvis": ["RASI", "SACR"]}
