@@ -144,15 +144,22 @@ class QUADRIG_OT_group_by_map(bpy.types.Operator, ImportHelper):
         p = context.scene.quadrig
         try:
             seg_map = segment_map.load(bpy.path.abspath(self.filepath))
-            missing = segments.apply_map(p.source, seg_map)
+            segments.check_map(p.source, seg_map)
         except (segment_map.SegmentMapError, segments.SourceError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
+        # Headless: one undo step of our own, as for Fit Rig (background
+        # mode pushes none).
+        if bpy.app.background:
+            _undo_push("Before " + self.bl_label)
+        missing = segments.apply_map(p.source, seg_map)
         if missing:
             shown = ", ".join(missing[:10]) + (" ..." if len(missing) > 10 else "")
             self.report({"WARNING"}, f"{len(missing)} labels of the map not found: {shown}")
         p.segmentation = "COLLECTIONS"
         _list_segments(self, context)
+        if bpy.app.background:
+            _undo_push(self.bl_label)
         return {"FINISHED"}
 
 

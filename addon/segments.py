@@ -138,16 +138,12 @@ def clear_map(collection):
     return len(made)
 
 
-def apply_map(collection, seg_map):
-    """One child collection per segment of ``seg_map`` (a
-    ``quadrig.segment_map.SegmentMap``) under ``collection``, nested by its
-    parents, each holding the marker empties it lists (moved from wherever
-    they are inside ``collection``; unlisted empties stay put). A previous
-    map's collections are replaced. Nothing changes when no listed label is
-    a marker here (``SourceError``). Returns the labels not found."""
-    objs = markers.marker_empties(collection)
+def check_map(collection, seg_map):
+    """(empty by label, missing labels, present map) of ``seg_map`` against
+    the marker empties of ``collection``; ``SourceError`` when no listed
+    label is a marker here. Changes nothing."""
     by_label = {}
-    for o in objs:
+    for o in markers.marker_empties(collection):
         by_label.setdefault(markers.marker_label(o), o)
     missing, present = seg_map.check_labels(list(by_label))
     if not any(present.values()):
@@ -155,6 +151,17 @@ def apply_map(collection, seg_map):
         raise SourceError(
             f"none of the segment map's {n} labels is a marker of '{collection.name}'"
         )
+    return by_label, missing, present
+
+
+def apply_map(collection, seg_map):
+    """One child collection per segment of ``seg_map`` (a
+    ``quadrig.segment_map.SegmentMap``) under ``collection``, nested by its
+    parents, each holding the marker empties it lists (moved from wherever
+    they are inside ``collection``; unlisted empties stay put). A previous
+    map's collections are replaced. Nothing changes when no listed label is
+    a marker here (``SourceError``). Returns the labels not found."""
+    by_label, missing, present = check_map(collection, seg_map)
     clear_map(collection)
     inside = {collection.name, *(c.name for c in collection.children_recursive)}
     made = {}

@@ -210,7 +210,13 @@ def test_group_by_map_operator(scene, qr, tmp_path):
     assert sorted(c[qr.segments.MAP_TAG] for c in walk.children) == ["pelvis", "thigh"]
     assert len(bpy.data.objects) == n_objects
     assert len(qr.markers.marker_empties(walk)) == len(labels)
-    # Undo the map: every empty back in the source collection.
+    # Ctrl-Z (headless: the operator pushed its own steps) brings the
+    # nested layout back; then clearing the map puts every empty back in the
+    # source collection.
+    assert bpy.ops.ed.undo() == {"FINISHED"}
+    walk = bpy.data.collections["walk"]
+    assert [c[qr.segments.MAP_TAG] for c in walk.children] == ["pelvis"]
+    assert [c[qr.segments.MAP_TAG] for c in walk.children[0].children] == ["thigh"]
     assert qr.segments.clear_map(walk) == 2
     assert sorted(o.name for o in walk.objects) == sorted(labels) and not walk.children
 
