@@ -229,10 +229,10 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
         context.scene.quadrig.source = coll
         if self.segment_map:
             self._apply_segment_map(coll)
-        n_markers = sum(1 for o in coll.objects if "quadrig_kind" not in o)
+        n_markers = sum(1 for o in coll.all_objects if "quadrig_kind" not in o)
         extra = ""
-        if self.modeled and n_markers < len(coll.objects):
-            extra += f", {len(coll.objects) - n_markers} modeled markers"
+        if self.modeled and n_markers < len(coll.all_objects):
+            extra += f", {len(coll.all_objects) - n_markers} modeled markers"
         outputs = {k: n for k, n in cap.kind_counts().items() if k != "marker"}
         if self.modeled:
             outputs.pop("modeled", None)

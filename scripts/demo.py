@@ -5,10 +5,12 @@ per-segment skin, bones, markers, the gait, a floor). Prints what it did.
 
 Usage: scripts/demo [capture file [segments.json]]
 Default: the bundled Qualisys walking sample tests/data/qtm_walking_hybrid_1_1.c3d
-(c3d.org sample 26) with its segment map. A segments JSON ({segment: [labels]})
-is applied the way a user would: one child collection per segment; without
-one, the add-on finds segments by label prefix.
-Writes out/<name>.blend, out/<name>.glb, out/<name>.png and out/<name>.txt.
+(c3d.org sample 26) with its segment map beside it (applied by the importer).
+A segment map given as second argument is applied with the panel's From Map
+operator: one child collection per segment; without any, the add-on finds
+segments by label prefix.
+Writes out/<name>.blend, out/<name>.glb, out/<name>.png and out/<name>.txt
+(another folder with QUADRIG_DEMO_OUT).
 """
 
 import glob
@@ -45,27 +47,27 @@ def main(argv) -> int:
     )
     seg_file = pathlib.Path(argv[1]) if len(argv) > 1 else capture.with_suffix(".segments.json")
     name = capture.stem
-    out = ROOT / "out"
-    out.mkdir(exist_ok=True)
+    out = pathlib.Path(os.environ.get("QUADRIG_DEMO_OUT", ROOT / "out"))
+    out.mkdir(parents=True, exist_ok=True)
 
-    if bpy.ops.quadrig.import_markers(filepath=str(capture)) != {"FINISHED"}:
+    # The importer groups the markers by the segment map beside the capture
+    # (<take>.segments.json); a map given on the command line is applied
+    # with the panel's "From Map" operator instead.
+    explicit = len(argv) > 1
+    if bpy.ops.quadrig.import_markers(filepath=str(capture), segment_map=not explicit) != {
+        "FINISHED"
+    }:
         raise SystemExit(f"could not import {capture}")
     scene = bpy.context.scene
     coll = scene.quadrig.source
-    if seg_file.is_file():
-        mapping = json.loads(seg_file.read_text())
-        by_label = {o.get("quadrig_label", o.name): o for o in coll.objects}
-        for seg, labels in mapping.items():
-            child = bpy.data.collections.new(seg)
-            coll.children.link(child)
-            for lab in labels:
-                obj = by_label[lab]
-                coll.objects.unlink(obj)
-                child.objects.link(obj)
+    if explicit:
+        if bpy.ops.quadrig.group_by_map(filepath=str(seg_file)) != {"FINISHED"}:
+            raise SystemExit(f"could not apply {seg_file}")
+    if coll.children:
         print(f"segments from {seg_file.name}: one child collection each")
     fps = scene.render.fps / scene.render.fps_base
     print(
-        f"imported {len(coll.objects)} markers from {capture.name}: frames "
+        f"imported {len(coll.all_objects)} markers from {capture.name}: frames "
         f"{scene.frame_start}..{scene.frame_end} at {fps:g} fps"
     )
     bpy.ops.quadrig.find_segments()
