@@ -112,7 +112,7 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
     from quadrig import segment_map
 
     t0 = time.perf_counter()
-    source = "prefix" if segments == "prefix" else "--segments"
+    source = "prefix" if segments == "prefix" else str(args.segments)
     if segments == "auto":
         found = segment_map.find_beside(path)
         segments = segment_map.load(found) if found else "prefix"

@@ -131,6 +131,7 @@ def test_fit_with_a_segment_map_and_parents(tmp_path):
     r = run("fit", path, "--segments", seg, "-o", tmp_path / "a", "--model", "rigid")
     assert r.returncode == 0, r.stdout + r.stderr
     report = json.loads((tmp_path / "a" / "report.json").read_text())
+    assert report["capture"]["segments_from"] == str(seg)
     pairs = {tuple(p) for p in json.loads(seg.read_text())["parents"]}
     assert {tuple(e) for e in report["tree"]} == pairs
     bad = tmp_path / "bad.json"
