@@ -22,9 +22,18 @@ JOINT_ITEMS = [
     ("universal", "Universal", "Every joint is a ball joint"),
 ]
 SEGMENTATION_ITEMS = [
-    ("AUTO", "Auto", "Child collections, else bone parents, else label prefixes"),
+    (
+        "AUTO",
+        "Auto",
+        "Child collections, else bone parents, else a standard marker set, else label prefixes",
+    ),
     ("COLLECTIONS", "Collections", "Each child collection of the markers is a segment"),
     ("ARMATURE", "Bone Parents", "Markers parented to an armature bone: the bone is the segment"),
+    (
+        "MARKER_SET",
+        "Marker Set",
+        "The segments of a standard marker set the labels follow (CGM 2, Plug-in Gait)",
+    ),
     ("PREFIX", "Label Prefix", "R_thigh_M01 belongs to R_thigh (text before the last '_')"),
 ]
 SOURCE_ITEMS = [

@@ -9,6 +9,8 @@ A marker source is a collection of marker empties or a marker armature
   collection is a segment, its empties its markers; nesting gives parents;
 - ARMATURE: an armature the marker empties are parented to (parent_type
   'BONE'): the bone is the segment, the bone hierarchy gives parents;
+- MARKER_SET: the segments of a standard marker set the labels follow
+  (``quadrig.marker_sets``: CGM 2, Plug-in Gait), with its tree when whole;
 - PREFIX: the label before its last ``_`` (``R_thigh_M01`` -> ``R_thigh``);
   labels without ``_`` stay unassigned.
 
@@ -25,7 +27,7 @@ import numpy as np
 
 from . import markers
 
-METHODS = ("AUTO", "COLLECTIONS", "ARMATURE", "PREFIX")
+METHODS = ("AUTO", "COLLECTIONS", "ARMATURE", "MARKER_SET", "PREFIX")
 MIN_MARKERS = 3
 MAX_GAP = 0.5
 
@@ -255,7 +257,25 @@ def _by_prefix(src):
     return Segmentation("PREFIX", [Segment(k, sorted(v)) for k, v in sorted(groups.items())])
 
 
-_RULES = {"COLLECTIONS": _by_collections, "ARMATURE": _by_armature, "PREFIX": _by_prefix}
+def _by_marker_set(src):
+    from quadrig import marker_sets
+
+    found = marker_sets.match(src.labels)
+    if found is None:
+        return None
+    _, m = found
+    segs = [Segment(s, sorted(labels), m.parents.get(s)) for s, labels in m.segments.items()]
+    seg = Segmentation("MARKER_SET", segs)
+    seg.has_tree = bool(m.parents)
+    return seg
+
+
+_RULES = {
+    "COLLECTIONS": _by_collections,
+    "ARMATURE": _by_armature,
+    "MARKER_SET": _by_marker_set,
+    "PREFIX": _by_prefix,
+}
 
 
 def find_segments(src, method="AUTO"):
@@ -264,7 +284,7 @@ def find_segments(src, method="AUTO"):
     rule finds no segment."""
     if method not in METHODS:
         raise SourceError(f"unknown segmentation {method!r}: one of {', '.join(METHODS)}")
-    order = ("COLLECTIONS", "ARMATURE", "PREFIX") if method == "AUTO" else (method,)
+    order = ("COLLECTIONS", "ARMATURE", "MARKER_SET", "PREFIX") if method == "AUTO" else (method,)
     seg = None
     for m in order:
         seg = _RULES[m](src)
@@ -272,7 +292,10 @@ def find_segments(src, method="AUTO"):
             break
     if seg is None:
         how = {
-            "AUTO": "no child collections, bone parents or '<segment>_<marker>' labels",
+            "AUTO": "no child collections, bone parents, standard marker set or "
+            "'<segment>_<marker>' labels",
+            "MARKER_SET": "the labels follow none of the standard marker sets (CGM 2, "
+            "Plug-in Gait)",
             "COLLECTIONS": "no child collection holds marker empties",
             "ARMATURE": "no marker empty is parented to an armature bone",
             "PREFIX": "no label has the form '<segment>_<marker>'",

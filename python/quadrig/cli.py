@@ -109,15 +109,20 @@ def _segments_arg(value: str):
 
 def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
     import quadrig
-    from quadrig import segment_map
+    from quadrig import marker_sets, segment_map
 
     t0 = time.perf_counter()
     source = "prefix" if segments == "prefix" else str(args.segments)
+    cap = quadrig.read(str(path))
     if segments == "auto":
         found = segment_map.find_beside(path)
-        segments = segment_map.load(found) if found else "prefix"
-        source = str(found) if found else "prefix"
-    cap = quadrig.read(str(path))
+        match = None if found else marker_sets.match(cap.select_kinds().labels)
+        if found:
+            segments, source = segment_map.load(found), str(found)
+        elif match:
+            segments, source = match[1], f"marker set {match[0]}"
+        else:
+            segments, source = "prefix", "prefix"
     skipped = cap.markers - len(cap.select_kinds().labels)
     parents = None
     by_prefix = segments == "prefix"
@@ -268,9 +273,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--segments",
         default="auto",
         help="'auto': the take's segment map <take>.segments.json or segments.json "
-        "beside it, else 'prefix'; 'prefix' (R_thigh_M01 -> R_thigh); or a segment map "
-        'JSON file: {segment: [marker labels]}, or {"segments": ..., "parents": '
-        "{child: parent}} (default: auto)",
+        "beside it, else a standard marker set it uses (CGM 2, Plug-in Gait), else "
+        "'prefix'; 'prefix' (R_thigh_M01 -> R_thigh); or a segment map JSON file: "
+        '{segment: [marker labels]}, or {"segments": ..., "parents": {child: parent}} '
+        "(default: auto)",
     )
     fit.add_argument("--model", default="quadratic", choices=["quadratic", "weighted", "rigid"])
     fit.add_argument("--joint-types", default="auto", choices=["auto", "hinge", "universal"])

@@ -237,3 +237,20 @@ def test_group_by_map_errors_change_nothing(scene, qr, tmp_path):
             bpy.ops.quadrig.group_by_map(filepath=str(path))
         assert len(bpy.data.collections) == n_coll
         assert sorted(o.name for o in walk.objects) == ["LASI", "RASI", "SACR"]
+
+
+def test_marker_set_found_on_an_imported_cmu_take(scene, qr, shared):
+    import bpy
+
+    path = shared / "data" / "c3d" / "cmu_01_01.c3d"
+    assert bpy.ops.quadrig.import_markers(filepath=str(path)) == {"FINISHED"}
+    coll = scene.quadrig.source
+    seg = qr.segments.find_segments(
+        qr.segments.gather(coll, scene.frame_start, scene.frame_start + 99)
+    )
+    assert seg.method == "MARKER_SET"
+    assert seg.mapping()["pelvis"] == ["LBWT", "LFWT", "RBWT", "RFWT"]
+    assert len(seg.segments) == 7 and seg.parents() is None
+    # Forced to label prefixes instead, the CMU labels give none.
+    with pytest.raises(ValueError, match="'<segment>_<marker>'"):
+        qr.segments.find_segments(qr.segments.gather(coll, 1, 10), "PREFIX")
