@@ -140,17 +140,26 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
             )
         parents = segments.parents or None
         segments = present
-    body = quadrig.fit_body(
-        cap.positions,
-        cap.labels,
-        segments=segments,
-        parents=parents,
-        joint_types=args.joint_types,
-        model=args.model,
-        volume=not args.no_volume,
-        bound=args.bound,
-        units=cap.units,
-    )
+    try:
+        body = quadrig.fit_body(
+            cap.positions,
+            cap.labels,
+            segments=segments,
+            parents=parents,
+            joint_types=args.joint_types,
+            model=args.model,
+            volume=not args.no_volume,
+            bound=args.bound,
+            units=cap.units,
+        )
+    except ValueError as e:
+        if args.segments == "auto" and str(e).startswith("no segments"):
+            raise ValueError(
+                f"{e}. No segment map beside the take ({path.stem}.segments.json or "
+                "segments.json) and no standard marker set (CGM 2, Plug-in Gait) matched its "
+                "labels: write a map and pass --segments MAP.json"
+            ) from e
+        raise
     out_dir.mkdir(parents=True, exist_ok=True)
     up = args.up_axis if args.up_axis != "auto" else ("Y" if path.suffix.lower() == ".trc" else "Z")
     body.export_gltf(str(out_dir / "rig.glb"), name=path.stem, rate=cap.rate, up_axis=up)

@@ -175,3 +175,11 @@ def test_auto_segments_recognise_a_standard_marker_set(tmp_path):
     assert report["capture"]["segments_from"] == "marker set CGM 2"
     want = json.loads((DATA / "segments" / "vicon_pycgm2_cgm24_walking01.json").read_text())
     assert {tuple(e) for e in report["tree"]} == {tuple(p) for p in want["parents"]}
+
+
+def test_auto_segments_say_what_was_tried(tmp_path):
+    path = shared_dir() / "data" / "trc" / "opensim_rajagopal_markers_walk.trc"
+    r = run("fit", path, "-o", tmp_path)
+    assert r.returncode == 1
+    assert "no segments" in r.stdout and "opensim_rajagopal_markers_walk.segments.json" in r.stdout
+    assert "no standard marker set (CGM 2, Plug-in Gait) matched" in r.stdout
