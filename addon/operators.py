@@ -113,7 +113,7 @@ def _list_segments(op, context):
         op.report({"WARNING"}, w)
     op.report(
         {"INFO"},
-        f"{len(seg.segments)} segments by {seg.method.lower()}, "
+        f"{len(seg.segments)} segments by {seg.method.lower().replace('_', ' ')}, "
         f"{len(seg.unassigned)} markers unassigned",
     )
     return {"FINISHED"}

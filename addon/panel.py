@@ -81,7 +81,8 @@ class QUADRIG_PT_main(bpy.types.Panel):
         row.operator("quadrig.group_by_map", text="From Map", icon="FILE")
         if props.segments:
             box.label(
-                text=f"By {props.segments_method.lower()}, {props.segments_unassigned} unassigned"
+                text=f"By {props.segments_method.lower().replace('_', ' ')}, "
+                f"{props.segments_unassigned} unassigned"
             )
             box.template_list(
                 "QUADRIG_UL_segments", "", props, "segments", props, "segments_index", rows=4
