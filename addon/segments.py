@@ -64,15 +64,17 @@ class Segmentation:
     segments: list
     unassigned: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
-    has_tree: bool = False  # parents form one complete tree
+    # The parents are to be used: one complete tree (collections, bones) or a
+    # marker set's joints (segments without a parent there stay roots).
+    has_tree: bool = False
 
     def mapping(self):
         """{segment: [marker labels]} as the core's ``fit_body`` takes it."""
         return {s.name: list(s.markers) for s in self.segments}
 
     def parents(self):
-        """{child: parent} when the structure gave a complete tree, else None
-        (the core then finds the tree itself)."""
+        """{child: parent} when the structure gave the skeleton (``has_tree``),
+        else None (the core then finds the tree itself)."""
         if not self.has_tree:
             return None
         return {s.name: s.parent for s in self.segments if s.parent is not None}

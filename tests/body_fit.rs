@@ -335,3 +335,34 @@ fn implausible_links_join_with_a_warning_or_leave_extra_roots() {
     assert_eq!(rig.bones[0].name, "pelvis");
     assert!(rig.bones.iter().all(|bone| bone.parent.is_none()));
 }
+
+/// Parents that leave segments unconnected: a forest, the others roots,
+/// with a warning that says why (a marker set without the limbs between).
+#[test]
+fn partial_parents_leave_the_rest_as_roots() {
+    let c = chain(ChainKind::Leg, 3, 0.0);
+    let parents = vec![("thigh".to_string(), "pelvis".to_string())];
+    let body = fit_body(
+        &c.positions,
+        &c.labels,
+        SegmentSpec::Prefix,
+        Some(&parents),
+        JointTypes::Auto,
+        &rigid(),
+    )
+    .unwrap();
+    assert_eq!(
+        body.tree(),
+        vec![("pelvis".to_string(), "thigh".to_string())]
+    );
+    assert_eq!(body.joints.len(), 1);
+    let shank = body.segment_index("shank").unwrap();
+    assert_eq!(body.parents[shank], None);
+    assert!(
+        body.warnings
+            .iter()
+            .any(|w| w.contains("extra root(s) shank") && w.contains("parents given")),
+        "{:?}",
+        body.warnings
+    );
+}

@@ -57,8 +57,8 @@ CGM2 = SegmentMap(
 
 # Plug-in Gait full body, with the CMU database's variant of it (waist
 # markers LFWT/RFWT/LBWT/RBWT for the pelvis, RBAC for RBAK, MT5 on the foot).
-# No parents: the limbs between these segments are not covered, the tree is
-# found from the motion.
+# The limbs between pelvis and feet, thorax and hands carry fewer than 3
+# markers per segment: feet and hands are roots of their own.
 PLUG_IN_GAIT = SegmentMap(
     _sides(
         {
@@ -68,7 +68,8 @@ PLUG_IN_GAIT = SegmentMap(
             "{s}_foot": ["{x}HEE", "{x}TOE", "{x}MT5"],
             "{s}_hand": ["{x}WRA", "{x}WRB", "{x}FIN"],
         }
-    )
+    ),
+    {"thorax": "pelvis", "head": "thorax"},
 )
 
 MARKER_SETS = {"CGM 2": CGM2, "Plug-in Gait": PLUG_IN_GAIT}
@@ -79,8 +80,8 @@ def match(labels):
     SegmentMap restricted to the segments with at least 3 of its markers
     present, with the take's own labels), or None when no set gives 2 such
     segments holding ``MIN_COVERAGE`` of the labels. Ties go to the set
-    listed first in ``MARKER_SETS``. The set's parents come along only when
-    all its segments are present."""
+    listed first in ``MARKER_SETS``. The set's parents come along where
+    both segments are present."""
     best = None
     for name, ms in MARKER_SETS.items():
         _, present = ms.check_labels(labels)
@@ -89,8 +90,10 @@ def match(labels):
         if len(segs) < 2 or covered < MIN_COVERAGE * len(labels):
             continue
         if best is None or len(segs) > len(best[1].segments):
-            # The set's tree only when the take has all of it; else the tree
-            # is found from the motion.
-            tree = dict(ms.parents) if len(segs) == len(ms.segments) else {}
+            # The set's joints between segments the take has; a segment
+            # whose parent is missing becomes a root of its own (the
+            # skeleton is then a forest) rather than being joined to a
+            # segment it does not articulate with.
+            tree = {c: p for c, p in ms.parents.items() if c in segs and p in segs}
             best = (name, SegmentMap(segs, tree))
     return best

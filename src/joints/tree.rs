@@ -262,9 +262,14 @@ pub fn build_tree(
     comp_roots.swap(0, main);
     if comps.len() > 1 {
         let others: Vec<&str> = comp_roots[1..].iter().map(|&r| names[r].as_str()).collect();
+        let why = if fixed_parent.is_some() {
+            "the parents given do not connect them to the rest"
+        } else {
+            "no plausible joint to the rest"
+        };
         warnings.push(format!(
-            "the skeleton is not connected: {} extra root(s) {} (no plausible joint to the \
-             rest); their bones get no parent",
+            "the skeleton is not connected: {} extra root(s) {} ({why}); their bones get no \
+             parent",
             others.len(),
             others.join(", ")
         ));

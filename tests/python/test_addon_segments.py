@@ -250,7 +250,8 @@ def test_marker_set_found_on_an_imported_cmu_take(scene, qr, shared):
     )
     assert seg.method == "MARKER_SET"
     assert seg.mapping()["pelvis"] == ["LBWT", "LFWT", "RBWT", "RFWT"]
-    assert len(seg.segments) == 7 and seg.parents() is None
+    assert len(seg.segments) == 7
+    assert seg.parents() == {"head": "thorax", "thorax": "pelvis"}  # feet, hands: roots
     # Forced to label prefixes instead, the CMU labels give none.
     with pytest.raises(ValueError, match="'<segment>_<marker>'"):
         qr.segments.find_segments(qr.segments.gather(coll, 1, 10), "PREFIX")

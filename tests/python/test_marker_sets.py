@@ -18,13 +18,14 @@ def test_cgm2_on_the_vicon_walk_with_its_tree():
     assert len(m.segments) == 7 and m.parents["L_foot"] == "L_shank"
 
 
-def test_plug_in_gait_on_cmu_without_a_tree():
+def test_plug_in_gait_on_cmu_with_its_spine():
     name, m = marker_sets.match(_labels("c3d/cmu_01_01.c3d"))
     assert name == "Plug-in Gait"
     assert m.segments["pelvis"] == ["LFWT", "RFWT", "LBWT", "RBWT"]
     assert m.segments["thorax"] == ["C7", "T10", "CLAV", "STRN", "RBAC"]
     assert set(m.segments) == {"head", "thorax", "pelvis", "L_foot", "R_foot", "L_hand", "R_hand"}
-    assert m.parents == {}
+    # Spine and neck only: feet and hands are roots of their own.
+    assert m.parents == {"thorax": "pelvis", "head": "thorax"}
 
 
 def test_no_set_where_the_take_only_shares_a_few_labels():
@@ -39,4 +40,4 @@ def test_subject_prefixed_labels():
     labels = [f"Bob:{x}" for x in ("LASI", "RASI", "LPSI", "RPSI", "LHEE", "LTOE", "LFMH")]
     name, m = marker_sets.match(labels)
     assert name == "CGM 2" and m.segments["L_foot"] == ["Bob:LHEE", "Bob:LTOE", "Bob:LFMH"]
-    assert m.parents == {}  # not the whole set: the tree comes from the motion
+    assert m.parents == {}  # no pelvis-foot joint in the set: the foot is a root
