@@ -10,7 +10,8 @@ A marker source is a collection of marker empties or a marker armature
 - ARMATURE: an armature the marker empties are parented to (parent_type
   'BONE'): the bone is the segment, the bone hierarchy gives parents;
 - MARKER_SET: the segments of a standard marker set the labels follow
-  (``quadrig.marker_sets``: CGM 2, Plug-in Gait), with its tree when whole;
+  (``quadrig.marker_sets``: CGM 2, Plug-in Gait), with the set's joints
+  between the segments present;
 - PREFIX: the label before its last ``_`` (``R_thigh_M01`` -> ``R_thigh``);
   labels without ``_`` stay unassigned.
 

@@ -156,10 +156,13 @@ impl Capture {
 
     /// Columns holding measured markers (`PointKind::Marker`).
     pub fn marker_columns(&self) -> Vec<usize> {
+        self.columns_of(&[PointKind::Marker])
+    }
+
+    /// Columns whose kind is one of `kinds`, in file order.
+    pub fn columns_of(&self, kinds: &[PointKind]) -> Vec<usize> {
         (0..self.labels.len())
-            .filter(|&c| {
-                self.kinds.get(c).copied().unwrap_or(PointKind::Marker) == PointKind::Marker
-            })
+            .filter(|&c| kinds.contains(&self.kinds[c]))
             .collect()
     }
 

@@ -114,22 +114,23 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
     t0 = time.perf_counter()
     source = "prefix" if segments == "prefix" else str(args.segments)
     cap = quadrig.read(str(path))
+    # Model outputs stored as points (angles, forces, joint centres) are not
+    # markers: segments are found among the markers only.
+    markers_only = cap.select_kinds()
     if segments == "auto":
         found = segment_map.find_beside(path)
-        match = None if found else marker_sets.match(cap.select_kinds().labels)
+        match = None if found else marker_sets.match(markers_only.labels)
         if found:
             segments, source = segment_map.load(found), str(found)
         elif match:
             segments, source = match[1], f"marker set {match[0]}"
         else:
             segments, source = "prefix", "prefix"
-    skipped = cap.markers - len(cap.select_kinds().labels)
+    skipped = cap.markers - markers_only.markers
     parents = None
     by_prefix = segments == "prefix"
     if by_prefix:
-        # Model outputs stored as points (angles, forces, joint centres)
-        # are not markers: segments are found among the markers only.
-        cap = cap.select_kinds()
+        cap = markers_only
     else:
         missing, present = segments.check_labels(cap.labels)
         if missing:

@@ -319,16 +319,17 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
     })
 }
 
-/// The standard POINT parameters listing model outputs by label, and the
-/// kind of point each lists (used when the file has no TYPE_GROUPS).
-const STANDARD_TYPE_GROUPS: [(&str, PointKind); 7] = [
-    ("ANGLES", PointKind::Angle),
-    ("FORCES", PointKind::Force),
-    ("MOMENTS", PointKind::Moment),
-    ("POWERS", PointKind::Power),
-    ("SCALARS", PointKind::Scalar),
-    ("REACTIONS", PointKind::Reaction),
-    ("MODELED_MARKERS", PointKind::Modeled),
+/// The standard POINT parameters listing model outputs by label (read also
+/// when TYPE_GROUPS does not name them); each one's kind is `kind_of_type`
+/// of its name.
+const STANDARD_TYPE_GROUPS: [&str; 7] = [
+    "ANGLES",
+    "FORCES",
+    "MOMENTS",
+    "POWERS",
+    "SCALARS",
+    "REACTIONS",
+    "MODELED_MARKERS",
 ];
 
 /// Kind of a type named in POINT:TYPE_GROUPS ("ANGLE", "MODELED_MARKER",
@@ -371,8 +372,8 @@ fn point_kinds(params: &Parameters, raw: &[String], warnings: &mut Vec<String>) 
             }
         }
     }
-    for (param, kind) in STANDARD_TYPE_GROUPS {
-        if !groups.iter().any(|(g, _)| g == param) {
+    for param in STANDARD_TYPE_GROUPS {
+        if let (false, Some(kind)) = (groups.iter().any(|(g, _)| g == param), kind_of_type(param)) {
             groups.push((param.to_string(), kind));
         }
     }

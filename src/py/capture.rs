@@ -135,11 +135,8 @@ impl PyCapture {
                 })
                 .collect::<PyResult<_>>()?,
         };
-        let cols: Vec<usize> = (0..self.inner.markers())
-            .filter(|&c| wanted.contains(&self.inner.kinds[c]))
-            .collect();
         Ok(PyCapture {
-            inner: self.inner.select(&cols),
+            inner: self.inner.select(&self.inner.columns_of(&wanted)),
         })
     }
     /// A new Capture with coordinates (and residuals) in metres.
