@@ -34,8 +34,18 @@ fn every_shared_file_reads() {
     let mut files = shared_files("c3d", "c3d");
     assert_eq!(files.len(), 10, "{files:?}");
     files.extend(shared_files("trc", "trc"));
-    files.extend(shared_files("groundtruth", "trc"));
-    assert_eq!(files.len(), 13);
+    assert_eq!(files.len(), 12, "{files:?}");
+    // MANIFEST.md: 13 bone-pin/fluoroscopy takes (skin markers), 9 of them
+    // with a `_truth_landmarks.trc` beside them (landmarks moved with the
+    // true bone pose); every one is a TRC file the readers must take.
+    let truth = shared_files("groundtruth", "trc");
+    let landmarks = truth
+        .iter()
+        .filter(|p| p.to_string_lossy().ends_with("_truth_landmarks.trc"))
+        .count();
+    assert_eq!(truth.len() - landmarks, 13, "{truth:?}");
+    assert_eq!(landmarks, 9, "{truth:?}");
+    files.extend(truth);
     for f in files {
         let c = io::read(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         assert!(c.frames() > 0 && c.markers() > 0, "{}", f.display());
