@@ -28,7 +28,7 @@ fn main() {
             "{model:?}: error {:.4}% iterations {} converged {} time {:.3} s",
             fit.error_percent, fit.iterations, fit.converged, dt
         );
-        for s in fit.summary.iter().take(40) {
+        for s in fit.summary.iterations.iter().take(40) {
             println!(
                 "  it {} cost {:.6e} step {:.3e} lambda {:.3e} active {} acc {}",
                 s.iteration, s.cost, s.step_norm, s.damping, s.bounds_active, s.accepted

@@ -63,7 +63,7 @@ fn main() -> quadrig::Result<()> {
             println!("{row}");
             if std::env::var("QR_DEBUG").is_ok() {
                 let f = fit_segment(&p, &FitOptions::default())?;
-                for it in &f.summary {
+                for it in &f.summary.iterations {
                     eprintln!(
                         "  {:3} cost {:.6e} step {:.2e} damp {:.1e} bounds {} acc {}",
                         it.iteration,

@@ -23,6 +23,7 @@ pub mod progress;
 pub mod report;
 pub mod rig;
 pub mod rig_build;
+pub mod solver;
 pub mod synth;
 
 #[cfg(feature = "python")]

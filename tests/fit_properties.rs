@@ -34,7 +34,12 @@ fn bounds_and_volume_hold_with_tight_bounds() {
             ..Default::default()
         };
         let f = fit_segment(&p, &o).unwrap();
-        let active = f.summary.last().map(|s| s.bounds_active).unwrap_or(0);
+        let active = f
+            .summary
+            .iterations
+            .last()
+            .map(|s| s.bounds_active)
+            .unwrap_or(0);
         println!(
             "{frame:?}: error {:.3}% bounds active {active}",
             f.error_percent
@@ -48,7 +53,7 @@ fn bounds_and_volume_hold_with_tight_bounds() {
             assert!((c[0] * c[3] * c[GAMMA_33] - 1.0).abs() < 1e-12);
         }
         // The cost never increases.
-        let costs: Vec<f64> = f.summary.iter().map(|s| s.cost).collect();
+        let costs: Vec<f64> = f.summary.iterations.iter().map(|s| s.cost).collect();
         assert!(costs.windows(2).all(|w| w[1] <= w[0]));
         // Rest shape convention: centred, RMS radius = scale.
         let n = f.rest_shape.len() as f64;

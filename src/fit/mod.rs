@@ -214,18 +214,7 @@ impl Default for FitOptions {
     }
 }
 
-/// One row of the per-iteration summary (Ceres-style). `cost` is
-/// ½ Σ |e_ij|² in normalised units (data divided by the RMS marker distance
-/// to the frame centroid), after the step when accepted.
-#[derive(Clone, Debug, Serialize)]
-pub struct IterationSummary {
-    pub iteration: usize,
-    pub cost: f64,
-    pub step_norm: f64,
-    pub damping: f64,
-    pub bounds_active: usize,
-    pub accepted: bool,
-}
+pub use crate::solver::{IterationSummary, Summary, Termination};
 
 #[derive(Clone, Debug)]
 pub struct SegmentFit {
@@ -241,9 +230,14 @@ pub struct SegmentFit {
     pub coefficients: Vec<[f64; 18]>,
     /// 100·‖W − Ŵ‖_F / ‖W‖_F on registered data, visible samples only.
     pub error_percent: f64,
+    /// LM iterations (0 for the rigid and weighted models).
     pub iterations: usize,
+    /// `summary.converged()`: a tolerance was met (always for the
+    /// closed-form models).
     pub converged: bool,
-    pub summary: Vec<IterationSummary>,
+    /// Why the LM stopped (Ceres' `Solver::Summary`), with its costs and
+    /// per-iteration rows; `Termination::NotRun` for rigid and weighted.
+    pub summary: Summary,
     /// Frames with fewer than 3 visible non-collinear markers.
     pub unsolved_frames: Vec<usize>,
 }
@@ -345,7 +339,7 @@ pub fn fit_segment_with(
     options: &FitOptions,
     progress: &dyn Fn(usize, f64) -> bool,
 ) -> Result<SegmentFit> {
-    check_options(options)?;
+    options.validate()?;
     let s = data::Samples::new(positions)?;
     let mut st = rigid::fit_rigid(&s);
     frame::orient(&s, &mut st, options.frame);
@@ -391,33 +385,53 @@ pub fn fit_segment_with(
     Ok(finish(&s, st, options, lm))
 }
 
-fn check_options(o: &FitOptions) -> Result<()> {
-    if !(o.bound.is_finite() && o.bound > 0.0) {
-        return Err(Error::invalid(format!(
-            "bound must be a positive finite number, got {}",
-            o.bound
-        )));
-    }
-    if o.volume && o.bound >= 1.0 {
-        return Err(Error::invalid(format!(
-            "bound must be below 1 with the volume constraint (Γ diagonal must stay positive), got {}",
-            o.bound
-        )));
-    }
-    if let Regularization::Fixed(v) = o.regularization {
-        if !(v.is_finite() && v >= 0.0) {
+impl FitOptions {
+    /// The one check of every option (the bindings, the CLI and the add-on
+    /// call it through `fit_segment` or `quadrig.FitOptions`).
+    pub fn validate(&self) -> Result<()> {
+        let (lo, hi) = self.bound_range();
+        if !(self.bound.is_finite() && self.bound > lo) {
             return Err(Error::invalid(format!(
-                "regularization must be a non-negative finite number, got {v}"
+                "bound must be a positive finite number, got {}",
+                self.bound
             )));
         }
+        if self.bound >= hi {
+            return Err(Error::invalid(format!(
+                "bound must be below 1 with the volume constraint (Γ diagonal must stay positive), got {}",
+                self.bound
+            )));
+        }
+        if let Regularization::Fixed(v) = self.regularization {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::invalid(format!(
+                    "regularization must be a non-negative finite number, got {v}"
+                )));
+            }
+        }
+        if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
+            return Err(Error::invalid(format!(
+                "tolerance must be a non-negative finite number, got {}",
+                self.tolerance
+            )));
+        }
+        Ok(())
     }
-    if !(o.tolerance.is_finite() && o.tolerance >= 0.0) {
-        return Err(Error::invalid(format!(
-            "tolerance must be a non-negative finite number, got {}",
-            o.tolerance
-        )));
+
+    /// Open interval (lo, hi) of valid bounds: above 0, and below 1 with the
+    /// volume constraint (Γ's diagonal 1 ± bound must stay positive for
+    /// Γ33 = 1/(Γ11Γ22)); unbounded above without it.
+    pub fn bound_range(&self) -> (f64, f64) {
+        (0.0, if self.volume { 1.0 } else { f64::INFINITY })
     }
-    Ok(())
+}
+
+/// What a model without the LM did instead.
+fn closed_form(model: Model) -> &'static str {
+    match model {
+        Model::Rigid => "Rigid model: rank-3 factorization and metric upgrade (Sec. 2.1), no LM.",
+        _ => "Weighted model: alternation with inverse-covariance weights (Sec. 2.3), no LM.",
+    }
 }
 
 /// Convert the normalised state to capture units, interpolate the unsolved
@@ -426,7 +440,7 @@ fn finish(
     s: &data::Samples,
     mut st: data::State,
     options: &FitOptions,
-    lm: Option<quadratic::LmResult>,
+    lm: Option<Summary>,
 ) -> SegmentFit {
     let (num, den) = data::residual_norms(s, &st);
     let error_percent = 100.0 * (num / den.max(f64::MIN_POSITIVE)).sqrt();
@@ -454,10 +468,8 @@ fn finish(
     let scale = s.scale0 * st.sigma;
     let translations = st.trans.iter().map(|t| t * s.scale0 + s.centre).collect();
     let rest_shape = st.shape.iter().map(|p| p * scale).collect();
-    let (iterations, converged, summary) = match lm {
-        Some(r) => (r.iterations, r.converged, r.summary),
-        None => (0, true, Vec::new()),
-    };
+    let summary = lm.unwrap_or_else(|| Summary::not_run(closed_form(options.model)));
+    let (iterations, converged) = (summary.iterations.len(), summary.converged());
     SegmentFit {
         model: options.model,
         options: options.clone(),

@@ -165,7 +165,7 @@ impl PySegmentFit {
     #[getter]
     fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let list = PyList::empty(py);
-        for s in &self.inner.summary {
+        for s in &self.inner.summary.iterations {
             let d = PyDict::new(py);
             d.set_item("iteration", s.iteration)?;
             d.set_item("cost", s.cost)?;
