@@ -2,8 +2,10 @@
 //! three models (and principal vs optimal local frame), the bone-pin ground
 //! truth, the Vicon CGM 2.4 hip and knee references, and the automatic tree.
 //!
-//! `cargo run --release --example evaluate [-- --stride N]` (N: use every
+//! `cargo run --release --features eval --example evaluate [-- --stride N]` (N: use every
 //! N-th frame in the accuracy table; default 1 = all frames).
+
+mod common;
 
 use quadrig::eval::{
     accuracy, bonepin, file_joints, segment_map_dir, segments::SegmentMap, shared_data_dir,
@@ -12,11 +14,11 @@ use quadrig::joints::JointKind;
 use std::time::Instant;
 
 fn main() {
-    quadrig::eval::run_example(run);
+    common::run_example(run);
 }
 
 fn run() -> quadrig::Result<()> {
-    let stride = quadrig::eval::stride_from_args();
+    let stride = common::stride_from_args();
     let data = shared_data_dir();
     let maps = SegmentMap::load_dir(&segment_map_dir())?;
     let t0 = Instant::now();

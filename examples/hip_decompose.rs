@@ -1,7 +1,7 @@
 //! Vicon walk: the fitted hip centres against CGM 2.4's, the error split
 //! along CGM's pelvis axes (anterior, lateral-left, proximal).
 //!
-//! `cargo run --release --example hip_decompose`
+//! `cargo run --release --features eval --example hip_decompose`
 
 use nalgebra::Vector3;
 use quadrig::eval::file_joints::fit_map_body;

@@ -2,7 +2,7 @@
 //! benchmark's segment map, each stage timed (per segment: rigid, weighted,
 //! quadratic; then the tree and the joints).
 //!
-//! `cargo run --release --example profile_body [-- --model quadratic]`
+//! `cargo run --release --features eval --example profile_body [-- --model quadratic]`
 
 use quadrig::body::{fit_body, JointTypes, SegmentSpec};
 use quadrig::fit::{fit_segment, FitOptions, Model};

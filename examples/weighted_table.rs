@@ -2,7 +2,9 @@
 //! real files, plus the weighted fit's relative bone-motion error on the
 //! bone-pin file (rigid vs weighted).
 //!
-//! `cargo run --release --example weighted_table [-- --stride N]`
+//! `cargo run --release --features eval --example weighted_table [-- --stride N]`
+
+mod common;
 
 use quadrig::eval::relative::relative_motion_errors;
 use quadrig::eval::truth::read_truth_poses;
@@ -11,11 +13,11 @@ use quadrig::fit::{fit_segment, FitOptions, LocalFrame, Model};
 use std::time::Instant;
 
 fn main() {
-    quadrig::eval::run_example(run);
+    common::run_example(run);
 }
 
 fn run() -> quadrig::Result<()> {
-    let stride = quadrig::eval::stride_from_args();
+    let stride = common::stride_from_args();
     let data = shared_data_dir();
     let maps = SegmentMap::load_dir(&segment_map_dir())?;
     let t0 = Instant::now();

@@ -12,6 +12,7 @@
 pub mod body;
 pub mod capture;
 pub mod error;
+#[cfg(feature = "eval")]
 pub mod eval;
 pub mod export;
 pub mod fit;

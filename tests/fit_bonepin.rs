@@ -1,4 +1,4 @@
-//! Bone-pin ground truth (/work/shared/data/groundtruth, see MANIFEST.md):
+//! Bone-pin ground truth (shared `data/groundtruth`, see MANIFEST.md):
 //! skin markers of a walking thigh and shank with the true bone poses.
 //! A fit is scored by its relative rotation between frames against the
 //! bone's: mean over frames i of angle((R_i R_0ᵀ)(B_i B_0ᵀ)ᵀ), degrees.
@@ -6,13 +6,17 @@
 use nalgebra::Matrix3;
 use quadrig::fit::{fit_segment, FitOptions, Model, Regularization};
 use quadrig::markers::Positions;
-use std::path::Path;
+mod common;
 
-const DIR: &str = "/work/shared/data/groundtruth";
+use std::path::PathBuf;
+
+fn dir() -> PathBuf {
+    common::data("groundtruth")
+}
 
 fn truth(segment: &str) -> Vec<Matrix3<f64>> {
     let text =
-        std::fs::read_to_string(Path::new(DIR).join("sta_OTTAWA_walking_truth_poses.csv")).unwrap();
+        std::fs::read_to_string(dir().join("sta_OTTAWA_walking_truth_poses.csv")).unwrap();
     text.lines()
         .skip(1)
         .filter_map(|l| {
@@ -54,7 +58,7 @@ fn relative_rotation_error(fit: &[Matrix3<f64>], bone: &[Matrix3<f64>]) -> f64 {
 /// printed with --nocapture).
 #[test]
 fn bone_pin_relative_rotation() {
-    let path = Path::new(DIR).join("sta_OTTAWA_walking.trc");
+    let path = dir().join("sta_OTTAWA_walking.trc");
     if !path.exists() {
         eprintln!("skipped: {} not found", path.display());
         return;

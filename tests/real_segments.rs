@@ -5,7 +5,7 @@
 //! Speed: the test fits every segment four times (rigid, weighted,
 //! quadratic principal, quadratic optimal). To stay fast, files longer than
 //! `MAX_FRAMES` frames are subsampled to every k-th frame (k = ceil(F /
-//! MAX_FRAMES)); `cargo run --release --example evaluate` runs all frames.
+//! MAX_FRAMES)); `cargo run --release --features eval --example evaluate` runs all frames.
 //! Run with `--nocapture` to see the table.
 
 mod common;

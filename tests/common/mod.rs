@@ -1,5 +1,5 @@
 //! Test helper: where the shared data lives. `QUADRIG_SHARED` if set, else
-//! `<crate root>/../shared`, else `/work/shared`.
+//! `<crate root>/../shared`.
 
 use std::path::PathBuf;
 
@@ -7,12 +7,7 @@ pub fn shared() -> PathBuf {
     if let Some(p) = std::env::var_os("QUADRIG_SHARED") {
         return PathBuf::from(p);
     }
-    let local = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared");
-    if local.exists() {
-        local
-    } else {
-        PathBuf::from("/work/shared")
-    }
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared")
 }
 
 pub fn data(rel: &str) -> PathBuf {
