@@ -1,4 +1,4 @@
-//! Joints between body segments (paper Sec. 2.2, ref. [26]) and the
+//! Joints between body segments (paper Sec. 2.2, ref. \[26\]) and the
 //! skeleton tree.
 //!
 //! Everything here consumes only the rigid component of a segment fit

@@ -1,5 +1,5 @@
 //! The linear system shared by the universal-joint (SCoRE) and hinge-axis
-//! (SARA) estimates between two segments (paper Sec. 2.2, ref. [26]).
+//! (SARA) estimates between two segments (paper Sec. 2.2, ref. \[26\]).
 //!
 //! For every frame i valid in both motions,
 //!
