@@ -2,7 +2,7 @@
 //! benchmark's segment map, each stage timed (per segment: rigid, weighted,
 //! quadratic; then the tree and the joints).
 //!
-//! `cargo run --release --example profile_body [-- --model quadratic]`
+//! `cargo run --release --features eval --example profile_body [-- --model quadratic]`
 
 use quadrig::body::{fit_body, JointTypes, SegmentSpec};
 use quadrig::fit::{fit_segment, FitOptions, Model};
@@ -63,7 +63,7 @@ fn main() -> quadrig::Result<()> {
             println!("{row}");
             if std::env::var("QR_DEBUG").is_ok() {
                 let f = fit_segment(&p, &FitOptions::default())?;
-                for it in &f.summary {
+                for it in &f.summary.iterations {
                     eprintln!(
                         "  {:3} cost {:.6e} step {:.2e} damp {:.1e} bounds {} acc {}",
                         it.iteration,

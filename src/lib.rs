@@ -12,6 +12,7 @@
 pub mod body;
 pub mod capture;
 pub mod error;
+#[cfg(feature = "eval")]
 pub mod eval;
 pub mod export;
 pub mod fit;
@@ -23,6 +24,7 @@ pub mod progress;
 pub mod report;
 pub mod rig;
 pub mod rig_build;
+pub mod solver;
 pub mod synth;
 
 #[cfg(feature = "python")]
