@@ -1,25 +1,35 @@
-"""The fit, in three steps that keep the scene untouched until the end:
+"""The fit, in steps that keep the scene untouched until the end:
 
 1. ``prepare`` (main thread, reads only): gather markers and segments from
-   the scene, validate everything, build the plain-data inputs of the core;
+   the scene over the markers' keyed frames within the scene range
+   (``fit_range``), validate everything, build the plain-data inputs of the
+   core;
 2. ``_fit`` (any thread): the single call into the quadrig core;
-3. ``finish`` (main thread): write the rig, store the results.
+3. ``stage`` (main thread, writes no scene data): validate the rig and write
+   the glTF file, if asked for, with the core's writer (``body.export_gltf``,
+   the CLI's) into a staging folder beside the target;
+4. ``commit``: write the rig beside the old one (``rigwriter.build_pending``),
+   move the glTF file(s) into place (``quadrig.outputs``), then replace the
+   old rig and store the results.
 
-An error in 1 or 2, or a cancel, leaves the scene exactly as it was. Step 2
+An error in any step, or a cancel, leaves the scene and the glTF target
+exactly as they were: the rig written in 4 is removed again if the files
+cannot be moved in, and the earlier files are restored. Step 2
 runs in a ``FitJob`` thread whose ``quadrig.FitProgress`` the main thread
 polls (progress bar) and cancels (the core then stops within one
 Levenberg-Marquardt iteration and raises ``quadrig.Cancelled``).
 """
 
 import json
+import os
 import threading
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import bpy
 import numpy as np
 
-from . import rigwriter, segments
+from . import errors, markers, rigwriter, segments
 
 
 class FitError(ValueError):
@@ -52,6 +62,7 @@ class FitInput:
     options: dict
     settings: FitSettings
     segmentation: segments.Segmentation
+    warnings: list = field(default_factory=list)  # of the marker data (placeholders)
 
 
 def source_of(context):
@@ -80,12 +91,43 @@ def joint_types_arg(kind, segmentation):
     return {n: kind for n in names}
 
 
+def fit_range(context, source):
+    """(first, last) scene frames to sample: the markers' keyed frames within
+    the scene range (a scene range far wider than the take costs nothing).
+    Raises ``FitError`` when the two do not overlap."""
+    scene = context.scene
+    first, last = scene.frame_start, scene.frame_end
+    keyed = markers.keyed_range(source)
+    if keyed is None:  # nothing keyed: gather() says what is missing
+        return first, last
+    lo, hi = max(first, keyed[0]), min(last, keyed[1])
+    if lo > hi:
+        raise FitError(
+            f"the scene frame range {first}..{last} holds none of the markers' keys "
+            f"(frames {keyed[0]}..{keyed[1]}): set the scene range to cover them"
+        )
+    return lo, hi
+
+
+def gather(context, source):
+    """(``segments.MarkerSource`` over ``fit_range``, first frame, warnings
+    about the marker data); raises ``FitError``."""
+    if source is None:
+        raise FitError("no marker source: set a collection or a marker armature")
+    start, end = fit_range(context, source)
+    try:
+        src = segments.gather(source, start, end)
+    except segments.SourceError as e:
+        raise FitError(str(e)) from None
+    return src, start, markers.placeholder_warnings(source, start, end)
+
+
 def prepare(context, settings, source=None):
     """Validate the scene and build a ``FitInput``; raises ``FitError``."""
     scene = context.scene
     source = source_of(context) if source is None else source
+    src, start, warnings = gather(context, source)
     try:
-        src = segments.gather(source, scene.frame_start, scene.frame_end)
         seg = segments.find_segments(src, settings.segmentation)
     except segments.SourceError as e:
         raise FitError(str(e)) from None
@@ -100,7 +142,7 @@ def prepare(context, settings, source=None):
     index = {lab: p for p, lab in enumerate(src.labels)}
     positions = np.ascontiguousarray(src.positions[:, [index[lab] for lab in used], :])
     if positions.shape[0] == 0:
-        raise FitError("the scene frame range is empty")
+        raise FitError("the frame range to fit is empty")
     rate = scene.render.fps / scene.render.fps_base
     options = {
         "name": src.name,
@@ -116,13 +158,14 @@ def prepare(context, settings, source=None):
     return FitInput(
         source_name=src.name,
         source_is_collection=isinstance(src.id_block, bpy.types.Collection),
-        frame_start=scene.frame_start,
+        frame_start=start,
         positions=positions,
         labels=used,
         segments=mapping,
         options=options,
         settings=settings,
         segmentation=seg,
+        warnings=warnings,
     )
 
 
@@ -140,8 +183,18 @@ def is_cancelled_error(error):
     return isinstance(error, quadrig.Cancelled)
 
 
+class CoreResult(tuple):
+    """(rig dict, report dict) of ``_fit``, with ``write_gltf(path)``: the
+    core's glTF writer for this rig (None when the result has none)."""
+
+    def __new__(cls, rig, report, write_gltf=None):
+        r = super().__new__(cls, (rig, report))
+        r.write_gltf = write_gltf
+        return r
+
+
 def _fit(positions, labels, segments, options, progress=None):
-    """The single call into the quadrig core: returns (rig dict, report dict).
+    """The single call into the quadrig core: returns a ``CoreResult``.
 
     Runs in a ``FitJob`` thread (``fit_body`` releases the GIL); ``progress``
     is the job's ``quadrig.FitProgress``. Tests replace this function where
@@ -160,8 +213,14 @@ def _fit(positions, labels, segments, options, progress=None):
         root=options["root"],
         progress=progress,
     )
-    rig = body.rig(options["name"], options["rate"], options["unit_to_metres"])
-    return rig, body.to_dict()
+    gltf = {k: options[k] for k in ("name", "rate", "unit_to_metres")}
+    rig = body.rig(**gltf)
+
+    def write_gltf(path):
+        # Blender is Z-up: the writer rotates to glTF's Y-up once, at the root.
+        body.export_gltf(path, up_axis="Z", **gltf)
+
+    return CoreResult(rig, body.to_dict(), write_gltf)
 
 
 def run_core(inp, progress=None):
@@ -186,43 +245,26 @@ def fit_id_of(id_block):
     return str(fid)
 
 
-def export_gltf(context, arm_obj, path):
-    """Write the rig (armature and meshes, with animation and shape keys) to a
-    glTF file with Blender's own exporter. Selection is restored afterwards."""
-    objs = [arm_obj, *arm_obj.children]
-    view_layer = context.view_layer
-    selected = [o for o in view_layer.objects if o.select_get()]
-    active = view_layer.objects.active
-    try:
-        for o in selected:
-            o.select_set(False)
-        for o in objs:
-            o.select_set(True)
-        view_layer.objects.active = arm_obj
-        fmt = "GLB" if path.lower().endswith(".glb") else "GLTF_SEPARATE"
-        bpy.ops.export_scene.gltf(
-            filepath=path,
-            export_format=fmt,
-            use_selection=True,
-            export_animations=True,
-            export_morph=True,
-            export_morph_animation=True,
-            export_def_bones=False,
-        )
-    finally:
-        for o in objs:
-            o.select_set(False)
-        for o in selected:
-            if o.name in view_layer.objects:
-                o.select_set(True)
-        view_layer.objects.active = active
+@dataclass
+class Staged:
+    """What ``commit`` writes: the checked rig, the full report, and the glTF
+    file(s) in their staging folder (``quadrig.outputs.Staging``) or None."""
+
+    rig: dict
+    report: dict
+    files: object = None
+    gltf_path: str = ""
+
+    def discard(self):
+        if self.files is not None:
+            self.files.discard()
 
 
-def finish(context, inp, rig, report):
-    """Write the rig for ``inp`` and store the results; returns the armature."""
-    source = _lookup_source(inp)
-    if source is None:
-        raise FitError(f"the marker source '{inp.source_name}' was removed during the fit")
+def stage(inp, result):
+    """Check the core's result and write the glTF export (if asked for) to a
+    staging folder beside its target; no scene data is touched. Raises
+    ``FitError``."""
+    rig, report = result
     try:
         rigwriter.validate_rig(rig)
     except rigwriter.RigError as e:
@@ -231,22 +273,72 @@ def finish(context, inp, rig, report):
         rig = dict(rig, meshes=[dict(m, faces=[]) for m in rig["meshes"]])
     full = dict(report or {})
     full["segmentation"] = inp.segmentation.method
-    full["addon_warnings"] = inp.segmentation.problems()
-    arm = rigwriter.write_rig(
-        context,
-        rig,
-        full,
-        source,
-        fit_id_of(source),
-        frame_start=inp.frame_start,
-        enforce=inp.settings.enforce_hinge_limits,
-    )
-    props = context.scene.quadrig
-    props.results_json = rigwriter.report_json(full)
-    props.last_rig = arm.name
+    full["addon_warnings"] = inp.segmentation.problems() + list(inp.warnings)
+    staged = Staged(rig, full)
     if inp.settings.export_gltf:
-        export_gltf(context, arm, bpy.path.abspath(inp.settings.export_gltf))
+        staged.gltf_path = errors.output_path(inp.settings.export_gltf, "glTF export")
+        staged.files = _stage_gltf(getattr(result, "write_gltf", None), staged.gltf_path)
+    return staged
+
+
+def _stage_gltf(write_gltf, path):
+    from quadrig import outputs
+
+    if write_gltf is None:
+        raise FitError("glTF export: the fit result has no glTF writer")
+    files = outputs.Staging(os.path.dirname(path))  # OutputError is an OSError
+    try:
+        write_gltf(str(files.path(os.path.basename(path))))
+    except (ValueError, OSError) as e:
+        files.discard()
+        raise FitError(f"glTF export to {path} failed: {errors.error_text(e)}") from None
+    except BaseException:
+        files.discard()
+        raise
+    return files
+
+
+def commit(context, inp, staged):
+    """Write the staged rig and files (see the module doc); returns the
+    armature. On failure the scene and the glTF target are as they were."""
+    source = _lookup_source(inp)
+    if source is None:
+        staged.discard()
+        raise FitError(f"the marker source '{inp.source_name}' was removed during the fit")
+    had_id = SOURCE_FIT_ID in source
+    pending = None
+    try:
+        pending = rigwriter.build_pending(
+            context,
+            staged.rig,
+            staged.report,
+            source,
+            fit_id_of(source),
+            frame_start=inp.frame_start,
+            enforce=inp.settings.enforce_hinge_limits,
+        )
+        if staged.files is not None:
+            staged.files.commit()
+    except BaseException as e:
+        if pending is not None:
+            pending.discard()
+        if not had_id and SOURCE_FIT_ID in source:
+            del source[SOURCE_FIT_ID]
+        if isinstance(e, OSError):
+            raise FitError(f"glTF export: {errors.error_text(e)}") from None
+        raise
+    finally:
+        staged.discard()
+    arm = pending.commit()
+    props = context.scene.quadrig
+    props.results_json = rigwriter.report_json(staged.report)
+    props.last_rig = arm.name
     return arm
+
+
+def finish(context, inp, result):
+    """``stage`` then ``commit``: write the rig (and glTF) for ``inp``."""
+    return commit(context, inp, stage(inp, result))
 
 
 def summary(report_json):

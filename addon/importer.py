@@ -2,6 +2,13 @@
 
 The reading is done by the quadrig core (``quadrig.read``); this module only
 copies its arrays into a new collection of empties.
+
+Frames: Blender's scene frames run from 0 to 1,048,574 (``MAX_FRAME``). A
+take whose frames fit keeps its own numbers; one that starts below 0 or ends
+past it (a TRC starting at frame 2,000,001, one at -50) is re-based to start
+at frame 1, with a warning; the collection keeps the offset
+(``quadrig_frame_offset``: scene frame = file frame + offset). A take longer
+than Blender's range is refused. A failed import leaves nothing behind.
 """
 
 import os
@@ -13,6 +20,9 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from . import anim, markers, segments
+from .errors import reports_errors
+
+MIN_FRAME, MAX_FRAME = 0, 1_048_574  # Scene.frame_start / frame_end hard range
 
 
 @dataclass
@@ -50,6 +60,20 @@ def _axis(positions, up_axis):
         x, y, z = positions[..., 0], positions[..., 1], positions[..., 2]
         return np.stack([x, -z, y], axis=-1)
     raise ValueError(f"up axis must be 'Z' or 'Y', not {up_axis!r}")
+
+
+def blender_first_frame(first_frame, n_frames):
+    """The scene frame of the take's first frame: its own when the take fits
+    Blender's range, else 1. ``ValueError`` for a take longer than the range."""
+    if n_frames > MAX_FRAME - MIN_FRAME + 1:
+        raise ValueError(
+            f"{n_frames} frames do not fit Blender's frame range "
+            f"({MIN_FRAME}..{MAX_FRAME}): trim the take first"
+        )
+    last = first_frame + max(n_frames, 1) - 1
+    if MIN_FRAME <= first_frame and last <= MAX_FRAME:
+        return int(first_frame)
+    return 1
 
 
 def set_scene_timing(scene, rate, first_frame, n_frames):
@@ -95,17 +119,66 @@ def create_marker_empties(
         )
     if opts.interpolation not in anim.INTERPOLATION:
         raise ValueError(f"unknown interpolation {opts.interpolation!r}")
-    xyz = _axis(positions, opts.up_axis) * opts.scale
-    n_frames = xyz.shape[0]
-    frames = first_frame + np.arange(n_frames, dtype=np.float64)
-
-    scene = context.scene
-    coll = bpy.data.collections.new(name)
-    scene.collection.children.link(coll)
-    coll["quadrig_source"] = name
+    if opts.set_scene and not (np.isfinite(rate) and rate > 0):
+        raise ValueError(f"frame rate must be a positive number, got {rate}")
     kinds = list(kinds) if kinds is not None else ["marker"] * len(labels)
     if len(kinds) != len(labels):
         raise ValueError(f"{len(kinds)} kinds for {len(labels)} labels")
+    xyz = _axis(positions, opts.up_axis) * opts.scale
+    n_frames = xyz.shape[0]
+    start = blender_first_frame(int(first_frame), n_frames)
+    frames = start + np.arange(n_frames, dtype=np.float64)
+
+    scene = context.scene
+    timing = _timing(scene)
+    coll = bpy.data.collections.new(name)
+    try:
+        scene.collection.children.link(coll)
+        coll["quadrig_source"] = name
+        coll["quadrig_frame_offset"] = start - int(first_frame)
+        _add_empties(coll, labels, kinds, xyz, frames, opts)
+        if opts.set_scene:
+            set_scene_timing(scene, rate, start, n_frames)
+    except BaseException:
+        undo_import(scene, coll, timing)
+        raise
+    return coll
+
+
+_TIMING = ("frame_start", "frame_end", "frame_current")
+
+
+def _timing(scene):
+    """The scene settings an import changes, to restore on failure."""
+    return (
+        {k: getattr(scene, k) for k in _TIMING},
+        (scene.render.fps, scene.render.fps_base),
+        (scene.quadrig.source_kind, scene.quadrig.source),
+    )
+
+
+def undo_import(scene, coll, timing):
+    """Remove a collection made by ``create_marker_empties`` (with its child
+    collections, empties and their actions) and restore the scene settings
+    of ``timing``: a failed import leaves nothing behind."""
+    frames, (fps, fps_base), (kind, source) = timing
+    for obj in list(coll.all_objects):
+        ad = obj.animation_data
+        action = ad.action if ad is not None else None
+        bpy.data.objects.remove(obj)
+        if action is not None and action.users == 0:
+            bpy.data.actions.remove(action)
+    for child in list(coll.children_recursive):
+        bpy.data.collections.remove(child)
+    bpy.data.collections.remove(coll)
+    scene.render.fps, scene.render.fps_base = fps, fps_base
+    scene.frame_start, scene.frame_end = frames["frame_start"], frames["frame_end"]
+    scene.frame_set(frames["frame_current"])
+    scene.quadrig.source_kind, scene.quadrig.source = kind, source
+
+
+def _add_empties(coll, labels, kinds, xyz, frames, opts):
+    n_frames = xyz.shape[0]
     for p, label in enumerate(labels):
         kind = kinds[p]
         if kind != "marker" and not (kind == "modeled" and opts.modeled):
@@ -131,9 +204,6 @@ def create_marker_empties(
         anim.write_vector(action, obj, "location", frames, track, opts.interpolation)
         if opts.hide_gaps:
             _key_gaps(action, obj, frames, valid)
-    if opts.set_scene:
-        set_scene_timing(scene, rate, first_frame, n_frames)
-    return coll
 
 
 class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
@@ -193,14 +263,11 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
         default=False,
     )
 
+    @reports_errors
     def execute(self, context):
         import quadrig
 
-        try:
-            cap = quadrig.read(self.filepath)
-        except (OSError, ValueError, RuntimeError) as e:
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
+        cap = quadrig.read(self.filepath)
         if self.scale_to_metres:
             cap = cap.to_meters()
         opts = ImportOptions(
@@ -212,7 +279,7 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
             modeled=self.modeled,
         )
         name = os.path.splitext(os.path.basename(self.filepath))[0]
-        kinds = list(cap.kinds)
+        timing = _timing(context.scene)
         coll = create_marker_empties(
             context,
             name,
@@ -221,10 +288,28 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
             cap.rate,
             cap.first_frame,
             opts,
-            kinds=kinds,
+            kinds=list(cap.kinds),
         )
+        try:
+            self._finish(context, cap, coll)
+        except BaseException:
+            undo_import(context.scene, coll, timing)
+            raise
+        return {"FINISHED"}
+
+    def _finish(self, context, cap, coll):
         for w in cap.warnings:
             self.report({"WARNING"}, w)
+        offset = coll["quadrig_frame_offset"]
+        if offset:
+            n = cap.positions.shape[0]
+            self.report(
+                {"WARNING"},
+                f"file frames {cap.first_frame}..{cap.first_frame + n - 1} are outside "
+                f"Blender's frame range ({MIN_FRAME}..{MAX_FRAME}): imported at "
+                f"{cap.first_frame + offset}..{cap.first_frame + offset + n - 1} "
+                f"(scene frame = file frame {offset:+d})",
+            )
         context.scene.quadrig.source_kind = "COLLECTION"
         context.scene.quadrig.source = coll
         if self.segment_map:
@@ -243,7 +328,6 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
             {"INFO"},
             f"{n_markers} markers{extra}, {cap.positions.shape[0]} frames at {cap.rate:g} fps",
         )
-        return {"FINISHED"}
 
     def _apply_segment_map(self, coll):
         """Group by the map beside the file, if any; a bad map is reported
@@ -254,10 +338,12 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
         if path is None:
             return
         try:
-            missing = segments.apply_map(coll, segment_map.load(path))
-        except (segment_map.SegmentMapError, segments.SourceError) as e:
+            seg_map = segment_map.load(path)
+            segments.check_map(coll, seg_map)
+        except Exception as e:  # a bad map never fails the import
             self.report({"WARNING"}, f"segment map not applied: {e}")
             return
+        missing = segments.apply_map(coll, seg_map)
         n = len(segments.map_collections(coll))
         msg = f"grouped into {n} segments by {os.path.basename(path)}"
         if missing:

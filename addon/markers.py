@@ -10,6 +10,12 @@ Two kinds of marker sources are read:
 Keyframes are read with ``foreach_get``, never by stepping the scene frame by
 frame. Parents are assumed static over the frame range (their transform is
 taken at the current frame).
+
+Placeholders: a keyed frame whose three location values are all exactly 0.0
+is read as missing (``PLACEHOLDER``): exporters key (0, 0, 0) for a gap
+(C3D's convention for an invalid point, often on frames also keyed hidden),
+while a measured marker never sits at the origin to the last bit. The
+callers report how many were dropped (``placeholder_warnings``).
 """
 
 import re
@@ -63,23 +69,97 @@ def marker_empties(collection, recursive=True):
     return sorted(objs, key=lambda o: o.name)
 
 
-def _sample_curves(curves, frame_start, n_frames):
-    """(n_frames, 3) keyed values of three fcurves, NaN where any is unkeyed."""
+PLACEHOLDER = (0.0, 0.0, 0.0)
+
+
+def _keys(fc):
+    """(frames, values) of an fcurve's keyframes, float64."""
+    n = len(fc.keyframe_points)
+    # float32 like Blender's keyframes: foreach_get's fast path.
+    co = np.empty(2 * n, dtype=np.float32)
+    fc.keyframe_points.foreach_get("co", co)
+    co = co.astype(np.float64)
+    return co[0::2], co[1::2]
+
+
+def _keyed_rows(curves, frame_start, n_frames):
+    """(n_frames, 3) keyed values of three fcurves as keyed (NaN unkeyed)."""
     out = np.full((n_frames, 3), np.nan)
     for k, fc in enumerate(curves):
         if fc is None:
             continue
-        n = len(fc.keyframe_points)
-        # float32 like Blender's keyframes: foreach_get's fast path.
-        co = np.empty(2 * n, dtype=np.float32)
-        fc.keyframe_points.foreach_get("co", co)
-        co = co.astype(np.float64)
-        frames = np.rint(co[0::2]).astype(np.int64) - frame_start
+        frames, values = _keys(fc)
+        frames = np.rint(frames).astype(np.int64) - frame_start
         ok = (frames >= 0) & (frames < n_frames)
-        out[frames[ok], k] = co[1::2][ok]
-    # Only whole samples count: a frame missing any coordinate is missing.
-    out[np.isnan(out).any(axis=1)] = np.nan
+        out[frames[ok], k] = values[ok]
     return out
+
+
+def _placeholders(rows):
+    """(F,) True where a keyed frame is the (0, 0, 0) placeholder."""
+    return (rows == 0.0).all(axis=1)
+
+
+def _sample_curves(curves, frame_start, n_frames):
+    """(n_frames, 3) keyed values of three fcurves, NaN where any is unkeyed
+    or the frame is a placeholder (module doc)."""
+    out = _keyed_rows(curves, frame_start, n_frames)
+    # Only whole samples count: a frame missing any coordinate is missing.
+    out[np.isnan(out).any(axis=1) | _placeholders(out)] = np.nan
+    return out
+
+
+def _source_curves(source):
+    """[(label, three location fcurves)] of a collection's marker empties or a
+    marker armature's bones."""
+    import bpy
+
+    if isinstance(source, bpy.types.Collection):
+        return [(marker_label(o), location_fcurves(o)) for o in marker_empties(source)]
+    if isinstance(source, bpy.types.Object) and source.type == "ARMATURE":
+        bag = channelbag(source)
+        return [(n, _bone_location_curves(bag, n)) for n in marker_bones(source)]
+    return []
+
+
+def keyed_range(source):
+    """(first, last) whole frames keyed on any marker of ``source`` (a
+    collection or a marker armature), or None when nothing is keyed."""
+    lo, hi = np.inf, -np.inf
+    for _, curves in _source_curves(source):
+        for fc in curves:
+            if fc is not None and len(fc.keyframe_points):
+                frames, _ = _keys(fc)
+                lo, hi = min(lo, frames.min()), max(hi, frames.max())
+    if lo > hi:
+        return None
+    return int(np.floor(lo)), int(np.ceil(hi))
+
+
+def placeholder_counts(source, frame_start, frame_end):
+    """{label: number of (0, 0, 0) placeholder frames in the range}, for the
+    markers that have any."""
+    n_frames = frame_end - frame_start + 1
+    out = {}
+    for label, curves in _source_curves(source):
+        n = int(_placeholders(_keyed_rows(curves, frame_start, n_frames)).sum())
+        if n:
+            out[label] = n
+    return out
+
+
+def placeholder_warnings(source, frame_start, frame_end):
+    """The warning (a list of one, or empty) that placeholder frames were read
+    as missing, naming the markers."""
+    counts = placeholder_counts(source, frame_start, frame_end)
+    if not counts:
+        return []
+    shown = ", ".join(f"{lab} ({n})" for lab, n in sorted(counts.items())[:8])
+    more = " ..." if len(counts) > 8 else ""
+    return [
+        f"{sum(counts.values())} keyed frames of {len(counts)} markers at exactly (0, 0, 0) "
+        f"read as missing (an exporter's placeholder for a gap): {shown}{more}"
+    ]
 
 
 def parent_matrix(obj):

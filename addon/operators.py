@@ -1,10 +1,15 @@
-"""QuadRig operators. Thin: gather bpy data, call the core, write results."""
+"""QuadRig operators. Thin: gather bpy data, call the core, write results.
+
+Every operator reports its errors (``errors.reports_errors``: one boundary
+per method Blender calls) and leaves the scene as it was when it fails.
+"""
 
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from . import fitting, markers, props, segments
+from . import errors, fitting, markers, props, segments
+from .errors import reports_errors
 
 
 def _core():
@@ -41,6 +46,7 @@ class QUADRIG_OT_check_markers(bpy.types.Operator):
     bl_label = "Check Markers"
     bl_options = {"REGISTER", "UNDO"}
 
+    @reports_errors
     def execute(self, context):
         coll = _source_collection(context)
         if coll is None:
@@ -50,21 +56,20 @@ class QUADRIG_OT_check_markers(bpy.types.Operator):
         if not objs:
             self.report({"ERROR"}, f"Collection '{coll.name}' has no animated empties")
             return {"CANCELLED"}
+        start, end = fitting.fit_range(context, coll)
+        data = markers.sample_markers(objs, start, end)
+        _, missing = _core().check_positions(data)
         scene = context.scene
-        data = markers.sample_markers(objs, scene.frame_start, scene.frame_end)
-        try:
-            _, missing = _core().check_positions(data)
-        except (ValueError, TypeError) as e:
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
+        for w in markers.placeholder_warnings(coll, start, end):
+            self.report({"WARNING"}, w)
         props = scene.quadrig
         props.marker_count = len(objs)
         props.frame_count = data.shape[0]
-        props.missing_percent = 100.0 * sum(missing) / len(missing)
+        props.missing_percent = 100.0 * sum(missing) / max(len(missing), 1)
         props.core_version = _core().__version__
         self.report(
             {"INFO"},
-            f"{len(objs)} markers, {data.shape[0]} frames, "
+            f"{len(objs)} markers, {data.shape[0]} frames ({start}..{end}), "
             f"{props.missing_percent:.1f}% missing (quadrig {props.core_version})",
         )
         return {"FINISHED"}
@@ -84,6 +89,7 @@ class QUADRIG_OT_find_segments(bpy.types.Operator):
             return False
         return True
 
+    @reports_errors
     def execute(self, context):
         return _list_segments(self, context)
 
@@ -91,14 +97,15 @@ class QUADRIG_OT_find_segments(bpy.types.Operator):
 def _list_segments(op, context):
     """Find the segments of the scene's marker source and list them in the
     panel (``QUADRIG_OT_find_segments``), reporting through ``op``."""
-    scene = context.scene
-    p = scene.quadrig
+    p = context.scene.quadrig
     try:
-        src = segments.gather(fitting.source_of(context), scene.frame_start, scene.frame_end)
+        src, _, warnings = fitting.gather(context, fitting.source_of(context))
         seg = segments.find_segments(src, p.segmentation)
-    except segments.SourceError as e:
+    except (segments.SourceError, fitting.FitError) as e:
         op.report({"ERROR"}, str(e))
         return {"CANCELLED"}
+    for w in warnings:
+        op.report({"WARNING"}, w)
     p.segments.clear()
     for s in seg.segments:
         item = p.segments.add()
@@ -221,16 +228,20 @@ class QUADRIG_OT_fit(bpy.types.Operator):
             self.report({"ERROR"}, str(e))
             return None
 
-    def _finish(self, context, inp, result):
-        rig, report = result
-        try:
-            arm = fitting.finish(context, inp, rig, report)
-        except (RuntimeError, ValueError, TypeError, KeyError) as e:  # FitError is a ValueError
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
-        for w in inp.segmentation.problems():
+    def _finish(self, context, inp, result, undo=False):
+        """Stage (files only), then write the scene: the undo step before it
+        is pushed only once the staging worked, so a failure pushes none."""
+        staged = fitting.stage(inp, result)
+        if undo:
+            _undo_push("Before Fit Rig")
+        arm = fitting.commit(context, inp, staged)
+        for w in inp.segmentation.problems() + inp.warnings:
             self.report({"WARNING"}, w)
+        if staged.gltf_path:
+            self.report({"INFO"}, f"glTF written to {staged.gltf_path} (the core's writer)")
         self.report({"INFO"}, f"{arm.name}: {fitting.summary(context.scene.quadrig.results_json)}")
+        if undo:
+            _undo_push(self.bl_label)
         return {"FINISHED"}
 
     def _cancelled(self, job):
@@ -241,16 +252,16 @@ class QUADRIG_OT_fit(bpy.types.Operator):
         )
         return {"CANCELLED"}
 
-    def _result(self, context, job):
+    def _result(self, context, job, undo=False):
         """The operator's end once the job's thread has ended."""
         if job.cancelled or fitting.is_cancelled_error(job.error):
             return self._cancelled(job)
         if job.error is not None:
-            msg = str(job.error) or type(job.error).__name__
-            self.report({"ERROR"}, msg)
+            self.report({"ERROR"}, errors.error_text(job.error))
             return {"CANCELLED"}
-        return self._finish(context, job.inp, job.result)
+        return self._finish(context, job.inp, job.result, undo)
 
+    @reports_errors
     def execute(self, context):
         """Headless (and scripts): the same job as the modal path, waited for
         here, its progress shown with the window manager's progress calls.
@@ -274,14 +285,15 @@ class QUADRIG_OT_fit(bpy.types.Operator):
         # Background mode pushes no undo steps of its own (and keeps no undo
         # stack until a push makes one): push the scene before the rig is
         # written and after, so that `bpy.ops.ed.undo()` restores it exactly.
-        undo = bpy.app.background and job.error is None and not job.cancelled
-        if undo:
-            _undo_push("Before Fit Rig")
-        result = self._result(context, job)
-        if undo and result == {"FINISHED"}:
-            _undo_push(self.bl_label)
-        return result
+        return self._result(context, job, undo=bpy.app.background)
 
+    def _on_error(self, context):
+        """Called by the error boundary: stop the job and the timer."""
+        if self._job is not None:
+            self._job.cancel()
+        self._stop(context)
+
+    @reports_errors
     def invoke(self, context, event):
         if bpy.app.background or context.window is None:
             return self.execute(context)
@@ -311,6 +323,7 @@ class QUADRIG_OT_fit(bpy.types.Operator):
         if context.workspace is not None:
             context.workspace.status_text_set(None)
 
+    @reports_errors
     def modal(self, context, event):
         job = self._job
         if event.type in CANCEL_EVENTS and event.value == "PRESS" and not job.cancelled:
@@ -352,17 +365,13 @@ class QUADRIG_OT_render_preview(bpy.types.Operator):
     def poll(cls, context):
         return context.scene.quadrig.last_rig in bpy.data.objects
 
+    @reports_errors
     def execute(self, context):
         from . import preview
 
         arm = bpy.data.objects[context.scene.quadrig.last_rig]
-        try:
-            path = preview.render_preview(
-                context, bpy.path.abspath(self.filepath), self.resolution, rig=arm
-            )
-        except (RuntimeError, ValueError) as e:
-            self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
+        path = errors.output_path(self.filepath, "Render Preview")
+        path = preview.render_preview(context, path, self.resolution, rig=arm)
         self.report({"INFO"}, f"Preview written to {path}")
         return {"FINISHED"}
 

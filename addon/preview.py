@@ -2,7 +2,10 @@
 
 A temporary orthographic camera is framed on the rig with Blender's own
 ``Object.camera_fit_coords``; render settings, the scene camera and the
-selection are restored, and the temporary data removed afterwards.
+selection are restored, and the temporary data removed afterwards. The
+picture is rendered into a staging folder beside the target and moved into
+place only once written (``quadrig.outputs``): an unwritable folder fails
+before anything is rendered, and a failed render leaves the old file.
 """
 
 import math
@@ -37,7 +40,10 @@ def _coords(context, objs):
 
 def render_preview(context, filepath, resolution=256, engine="BLENDER_WORKBENCH", rig=None):
     """Render the current frame of ``rig`` (an armature object; default the
-    last fitted rig) to the PNG ``filepath``. Returns the path written."""
+    last fitted rig) to the PNG ``filepath`` (Blender adds ``.png`` when the
+    name has no extension). Returns the path written."""
+    from quadrig import outputs
+
     scene = context.scene
     if rig is None:
         rig = bpy.data.objects.get(scene.quadrig.last_rig)
@@ -48,6 +54,17 @@ def render_preview(context, filepath, resolution=256, engine="BLENDER_WORKBENCH"
     coords = _coords(context, objs[1:]) or _coords(context, objs[:1])
     if not coords:
         raise ValueError(f"'{rig.name}' has nothing to frame")
+    with outputs.Staging(os.path.dirname(os.path.abspath(filepath))) as stage:
+        _render(context, coords, str(stage.path(os.path.basename(filepath))), resolution, engine)
+        if not stage.names():
+            raise RuntimeError(f"the render did not write {filepath}")
+        (written,) = stage.commit()
+    return str(written)
+
+
+# Saves and restores every setting it changes; one block for the reader.
+def _render(context, coords, filepath, resolution, engine):
+    scene = context.scene
 
     r = scene.render
     saved = {
@@ -92,7 +109,6 @@ def render_preview(context, filepath, resolution=256, engine="BLENDER_WORKBENCH"
         # One colour per segment, studio light, outlines: readable at a glance.
         shading.light, shading.color_type, shading.show_object_outline = "STUDIO", "RANDOM", True
         r.filepath = filepath
-        os.makedirs(os.path.dirname(os.path.abspath(filepath)), exist_ok=True)
         bpy.ops.render.render(write_still=True)
     finally:
         scene.camera = saved_camera
@@ -105,6 +121,3 @@ def render_preview(context, filepath, resolution=256, engine="BLENDER_WORKBENCH"
         if light_obj is not None:
             bpy.data.objects.remove(light_obj)
             bpy.data.lights.remove(light)
-    if not os.path.isfile(filepath):
-        raise RuntimeError(f"the render did not write {filepath}")
-    return filepath

@@ -312,15 +312,46 @@ def write_rig(context, rig, report, source_collection, fit_id, frame_start=None,
     exactly these (``remove_rig``); frame i of the rig is scene frame
     ``frame_start + i`` (default the scene start). Returns the armature object.
     """
+    return build_pending(
+        context, rig, report, source_collection, fit_id, frame_start, enforce
+    ).commit()
+
+
+class PendingRig:
+    """A rig written beside the old one under a pending id (``build_pending``).
+    ``commit()`` removes the old rig and gives the new one its final names and
+    id; ``discard()`` removes the new one. Either leaves one rig in the scene."""
+
+    def __init__(self, context, arm_obj, fit_id, names, start):
+        self.context, self.arm_obj, self.fit_id = context, arm_obj, fit_id
+        self.names, self.start = names, start
+        self.pending = f"pending:{fit_id}"
+
+    def commit(self):
+        scene = self.context.scene
+        remove_rig(self.fit_id)
+        for id_block, name in self.names:
+            id_block.name = name
+        for id_block in sum(rig_ids(self.pending), []):
+            id_block[FIT_ID] = self.fit_id
+        self.arm_obj["quadrig_frame_start"] = int(self.start)
+        scene.frame_set(scene.frame_current)
+        return self.arm_obj
+
+    def discard(self):
+        remove_rig(self.pending)
+
+
+def build_pending(context, rig, report, source_collection, fit_id, frame_start=None, enforce=False):
+    """Write the rig of ``write_rig`` under a pending id next to the old rig,
+    which stays as it is until ``commit()``; a failure half way removes what
+    was written (the scene is as it was) and raises. Returns a ``PendingRig``."""
     n = validate_rig(rig)
     scene = context.scene
     start = scene.frame_start if frame_start is None else frame_start
     frames = start + np.arange(n, dtype=np.float64)
     base = f"{source_collection.name}_rig"
     _ensure_object_mode(context)
-    # Build under a pending id next to the old rig; only when everything is
-    # written is the old rig removed and the new one given its final names and
-    # id, so a failure half way leaves the scene as it was.
     pending = f"pending:{fit_id}"
     names = []
     try:
@@ -330,14 +361,7 @@ def write_rig(context, rig, report, source_collection, fit_id, frame_start=None,
     except Exception:
         remove_rig(pending)
         raise
-    remove_rig(fit_id)
-    for id_block, name in names:
-        id_block.name = name
-    for id_block in sum(rig_ids(pending), []):
-        id_block[FIT_ID] = fit_id
-    arm_obj["quadrig_frame_start"] = int(start)
-    scene.frame_set(scene.frame_current)
-    return arm_obj
+    return PendingRig(context, arm_obj, fit_id, names, start)
 
 
 def _build(context, rig, report, source, fit_id, frames, base, names, enforce):

@@ -5,13 +5,22 @@
                 [--out DIR] [--jobs N]
 
 Exit codes: 0 all good, 1 some take failed (the others' results are kept),
-2 bad usage (unknown option, no such file).
+2 bad usage (unknown or malformed option, no such file, an output folder that
+cannot be written). Every error is a one-line message, never a traceback:
+``_run_take`` is the one error boundary of a take, ``main`` the one of the
+command.
+
+Outputs: each take's ``rig.glb`` and ``report.json`` are replaced together or
+not at all (``quadrig.outputs``). Takes go to ``OUT/`` (one take) or
+``OUT/<stem>/``; takes sharing a stem (``a/walk.c3d``, ``b/walk.c3d``) get
+``OUT/walk/``, ``OUT/walk-2/``, ... in command-line order (``_take_dirs``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import pathlib
 import sys
@@ -29,9 +38,13 @@ class UsageError(Exception):
 def _captures(paths: list[str]) -> list[pathlib.Path]:
     """Expand folders into their capture files; every path must exist."""
     out: list[pathlib.Path] = []
+    if any(not s.strip() for s in paths):  # pathlib.Path("") is "."
+        raise UsageError("an empty capture path was given")
     for p in map(pathlib.Path, paths):
         if p.is_dir():
-            found = sorted(q for q in p.iterdir() if q.suffix.lower() in CAPTURE_SUFFIXES)
+            found = sorted(
+                q for q in p.iterdir() if q.suffix.lower() in CAPTURE_SUFFIXES and q.is_file()
+            )
             if not found:
                 raise UsageError(f"{p}: no .c3d or .trc files in this folder")
             out.extend(found)
@@ -39,7 +52,22 @@ def _captures(paths: list[str]) -> list[pathlib.Path]:
             out.append(p)
         else:
             raise UsageError(f"{p}: no such file or folder")
-    return out
+    # The same file named twice (or in a folder and by name) is one take.
+    seen: set[pathlib.Path] = set()
+    unique = []
+    for p in out:
+        key = p.resolve()
+        if key not in seen:
+            seen.add(key)
+            unique.append(p)
+    return unique
+
+
+def _error_text(e: BaseException) -> str:
+    """One line for an error: the message of the errors meant for users
+    (ValueError, OSError and their kind), else the type too (a bug)."""
+    msg = str(e).strip() or type(e).__name__
+    return msg if isinstance(e, ValueError | OSError) else f"{type(e).__name__}: {msg}"
 
 
 def _gaps(column) -> tuple[int, int]:
@@ -57,38 +85,45 @@ def _gaps(column) -> tuple[int, int]:
 
 
 def cmd_info(args) -> int:
-    import numpy as np
-
     import quadrig
 
     status = 0
     for path in _captures(args.captures):
         try:
-            cap = quadrig.read(str(path))
-        except (ValueError, OSError) as e:
-            print(f"error: {e}", file=sys.stderr)
+            _info_one(path, quadrig.read(str(path)))
+        except Exception as e:  # the error boundary of one file: report, go on
+            print(f"error: {path}: {_error_text(e)}", file=sys.stderr)
             status = 1
-            continue
-        f, p = cap.positions.shape[:2]
-        print(
-            f"{path}: {p} markers, {f} frames at {cap.rate:g} Hz ({f / cap.rate:.2f} s), "
-            f"units {cap.units}, first frame {cap.first_frame}"
-        )
-        counts = cap.kind_counts()
-        if set(counts) != {"marker"}:
-            print("  points: " + ", ".join(f"{n} {k}" for k, n in counts.items()))
-        for w in cap.warnings:
-            print(f"  warning: {w}")
-        missing = np.isnan(cap.positions[:, :, 0])
-        width = max((len(label) for label in cap.labels), default=5)
-        print(f"  {'marker':<{width}}  kind      missing  gaps  longest gap")
-        for j, (label, kind) in enumerate(zip(cap.labels, cap.kinds, strict=True)):
-            n, longest = _gaps(missing[:, j])
-            print(
-                f"  {label:<{width}}  {kind:<8}  {100 * missing[:, j].mean():6.1f}%  "
-                f"{n:4d}  {longest:5d}"
-            )
     return status
+
+
+def _info_one(path, cap) -> None:
+    """The info of one capture (frames, rate, kinds, gaps per marker)."""
+    import numpy as np
+
+    f, p = cap.positions.shape[:2]
+    duration = f"{f / cap.rate:.2f} s" if cap.rate > 0 else "rate unknown"
+    print(
+        f"{path}: {p} markers, {f} frames at {cap.rate:g} Hz ({duration}), "
+        f"units {cap.units}, first frame {cap.first_frame}"
+    )
+    counts = cap.kind_counts()
+    if set(counts) != {"marker"}:
+        print("  points: " + ", ".join(f"{n} {k}" for k, n in counts.items()))
+    for w in cap.warnings:
+        print(f"  warning: {w}")
+    if f == 0:
+        print("  no frames: nothing to check")
+        return
+    missing = np.isnan(cap.positions[:, :, 0])
+    width = max((len(label) for label in cap.labels), default=5)
+    print(f"  {'marker':<{width}}  kind      missing  gaps  longest gap")
+    for j, (label, kind) in enumerate(zip(cap.labels, cap.kinds, strict=True)):
+        n, longest = _gaps(missing[:, j])
+        print(
+            f"  {label:<{width}}  {kind:<8}  {100 * missing[:, j].mean():6.1f}%  "
+            f"{n:4d}  {longest:5d}"
+        )
 
 
 def _segments_arg(value: str):
@@ -161,9 +196,7 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
                 "labels: write a map and pass --segments MAP.json"
             ) from e
         raise
-    out_dir.mkdir(parents=True, exist_ok=True)
     up = args.up_axis if args.up_axis != "auto" else ("Y" if path.suffix.lower() == ".trc" else "Z")
-    body.export_gltf(str(out_dir / "rig.glb"), name=path.stem, rate=cap.rate, up_axis=up)
     report = body.to_dict()
     report["capture"] = {
         "file": str(path),
@@ -175,8 +208,20 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
         "units": cap.units,
     }
     report["seconds"] = time.perf_counter() - t0
-    (out_dir / "report.json").write_text(json.dumps(report, indent=2))
+    _write_take(out_dir, body, report, name=path.stem, rate=cap.rate, up_axis=up)
     return report
+
+
+def _write_take(out_dir: pathlib.Path, body, report: dict, **gltf) -> None:
+    """``rig.glb`` and ``report.json`` into ``out_dir``, replacing the
+    earlier ones together or not at all (``quadrig.outputs``)."""
+    from quadrig import outputs
+
+    text = json.dumps(report, indent=2, allow_nan=False)
+    with outputs.Staging(out_dir) as stage:
+        body.export_gltf(str(stage.path("rig.glb")), **gltf)
+        stage.path("report.json").write_text(text)
+        stage.commit()
 
 
 def _summary(report: dict) -> str:
@@ -228,38 +273,121 @@ class _Progress:
             sys.stderr.write(self._line() + "\n")
 
 
+def _take_dirs(paths: list[pathlib.Path], out: pathlib.Path) -> dict[pathlib.Path, pathlib.Path]:
+    """The output folder of each take: ``out`` for a single take, else
+    ``out/<stem>``; takes sharing a stem (compared without case, for
+    case-insensitive file systems) keep it for the first in command-line
+    order and get ``<stem>-2``, ``<stem>-3``, ... (a name no other take has)."""
+    if len(paths) == 1:
+        return {paths[0]: out}
+    taken = {p.stem.casefold() for p in paths}
+    used: set[str] = set()
+    dirs = {}
+    for p in paths:
+        name, k = p.stem, 1
+        while name.casefold() in used or (k > 1 and name.casefold() in taken):
+            k += 1
+            name = f"{p.stem}-{k}"
+        used.add(name.casefold())
+        dirs[p] = out / name
+    return dirs
+
+
+def _check_out(out: pathlib.Path) -> None:
+    """The output folder exists (made if needed) and takes files: else a
+    usage error now, before any take is fitted."""
+    from quadrig import outputs
+
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    try:
+        outputs.Staging(out).discard()
+    except OSError as e:
+        raise UsageError(f"--out: {_error_text(e)}") from e
+
+
+def _run_take(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict | Exception:
+    """The error boundary of one take: its report, or the exception that
+    failed it (any ``Exception``: a broken file, map, fit or output fails
+    this take only, and is reported by name)."""
+    try:
+        return _fit_one(path, out_dir, args, segments)
+    except Exception as e:
+        return e
+
+
 def cmd_fit(args) -> int:
     segments = _segments_arg(args.segments)
     paths = _captures(args.captures)
     out = pathlib.Path(args.out)
-    dirs = {p: (out if len(paths) == 1 else out / p.stem) for p in paths}
+    _check_out(out)
+    dirs = _take_dirs(paths, out)
     progress = _Progress(len(paths))
     ticker = threading.Thread(target=progress.run, daemon=True)
     ticker.start()
     results: dict[pathlib.Path, dict | Exception] = {}
     # The core releases the GIL, so threads fit takes in parallel.
-    with ThreadPoolExecutor(max_workers=args.jobs or os.cpu_count() or 1) as pool:
-        futures = {pool.submit(_fit_one, p, dirs[p], args, segments): p for p in paths}
-        for fut in as_completed(futures):
-            p = futures[fut]
-            try:
-                results[p] = fut.result()
-            except (ValueError, OSError, RuntimeError) as e:
-                results[p] = e
-            progress.tick()
-    progress.close()
+    jobs = min(args.jobs or os.cpu_count() or 1, len(paths))
+    try:
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            futures = {pool.submit(_run_take, p, dirs[p], args, segments): p for p in paths}
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                progress.tick()
+    finally:
+        progress.close()
     failed = 0
     for p in paths:
         r = results[p]
         if isinstance(r, Exception):
             failed += 1
-            print(f"FAILED {p}: {r}")
+            print(f"FAILED {p}: {_error_text(r)}")
         else:
             seg = r["capture"]["segments_from"]
             print(f"ok     {p} -> {dirs[p]}/rig.glb ({r['seconds']:.2f} s, segments: {seg})")
             print(_summary(r))
     print(f"{len(paths) - failed} of {len(paths)} takes fitted, {failed} failed")
     return 1 if failed else 0
+
+
+# -- argument types: a bad value is a usage error (exit 2) with its name ------------
+
+
+def _jobs(value: str) -> int:
+    try:
+        n = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {value!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
+def _bound(value: str) -> float:
+    # The core's rule (src/fit/mod.rs, check_options): positive and finite;
+    # below 1 with the volume constraint (checked in _check_fit_options).
+    try:
+        b = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {value!r}") from None
+    if not (math.isfinite(b) and b > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {value}")
+    return b
+
+
+def _out_dir(value: str) -> str:
+    if not value.strip():
+        raise argparse.ArgumentTypeError("must name a folder, got an empty path")
+    return value
+
+
+def _check_fit_options(ap: argparse.ArgumentParser, args) -> None:
+    """Options valid alone but not together (the core's check_options rule)."""
+    if args.command == "fit" and not args.no_volume and args.bound >= 1.0:
+        ap.error(
+            f"argument --bound: must be below 1 with the volume constraint "
+            f"(Γ diagonal must stay positive; --no-volume lifts it), got {args.bound:g}"
+        )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -295,9 +423,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fit.add_argument(
         "--bound",
-        type=float,
+        type=_bound,
         default=0.5,
-        help="bound on the deformation entries around rigid (default 0.5)",
+        help="bound on the deformation entries around rigid: positive, below 1 with "
+        "the volume constraint (default 0.5)",
     )
     fit.add_argument(
         "--up-axis",
@@ -306,20 +435,37 @@ def build_parser() -> argparse.ArgumentParser:
         help="the capture's up axis (auto: Y for .trc, OpenSim's convention; Z for .c3d)",
     )
     fit.add_argument(
-        "-o", "--out", default="quadrig-out", help="output folder (default quadrig-out)"
+        "-o",
+        "--out",
+        type=_out_dir,
+        default="quadrig-out",
+        help="output folder (default quadrig-out); several takes: one folder each, "
+        "named by the file stem (stem-2, stem-3, ... for takes sharing one)",
     )
-    fit.add_argument("--jobs", type=int, default=0, help="takes in parallel (default: cores)")
+    fit.add_argument(
+        "--jobs", type=_jobs, default=None, help="takes in parallel, at least 1 (default: cores)"
+    )
     fit.set_defaults(func=cmd_fit)
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    """The command's error boundary: usage errors exit 2 with their message,
+    anything unexpected exits 1 with a one-line message (no traceback)."""
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    _check_fit_options(ap, args)
     try:
         return args.func(args)
     except UsageError as e:
         print(f"quadrig: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("quadrig: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:
+        print(f"quadrig: error: {_error_text(e)}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

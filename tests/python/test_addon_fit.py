@@ -20,10 +20,11 @@ from helpers import FakeModalOp
 class _StubCore:
     """Stands in for ``fitting._fit``; records its arguments."""
 
-    def __init__(self, rigdata):
-        self.rigdata = rigdata
+    def __init__(self, qr, rigdata):
+        self.qr, self.rigdata = qr, rigdata
         self.calls = []
         self.error = None
+        self.gltf_paths = []  # where the stub's glTF writer was asked to write
 
     def __call__(self, positions, labels, segments, options, progress=None):
         self.calls.append((positions, labels, segments, options))
@@ -31,12 +32,19 @@ class _StubCore:
         if self.error is not None:
             raise self.error
         rig = self.rigdata.rig(frames=positions.shape[0], name=options["name"])
-        return rig, self.rigdata.report(rig)
+        return self.qr.fitting.CoreResult(rig, self.rigdata.report(rig), self.write_gltf)
+
+    def write_gltf(self, path):
+        """The core's writer, on its built-in demo rig (the stub has no body)."""
+        import quadrig
+
+        self.gltf_paths.append(path)
+        quadrig._core._export_demo_gltf(path, up_axis="Z", frames=5)
 
 
 @pytest.fixture
 def stub_core(qr, rigdata, monkeypatch):
-    stub = _StubCore(rigdata)
+    stub = _StubCore(qr, rigdata)
     monkeypatch.setattr(qr.fitting, "_fit", stub)  # the bpy layer alone (module docstring)
     return stub
 
@@ -263,20 +271,23 @@ def test_hull_skin_option(scene, qr, stub_core):
     assert {o.name: len(o.data.polygons) for o in bpy.data.objects if o.type == "MESH"} == polys
 
 
-def test_fit_exports_gltf(scene, qr, stub_core, tmp_path):
+def test_fit_exports_gltf_with_the_core_writer(scene, qr, stub_core, tmp_path):
+    """The export goes through the core's writer (the CLI's), into a staging
+    folder beside the target, then into place; .gltf brings its .bin."""
     import bpy
 
     _marker_scene(qr, scene)
     path = str(tmp_path / "rig.gltf")
     assert bpy.ops.quadrig.fit(export_gltf=path) == {"FINISHED"}
-    assert os.path.isfile(path)
+    (staged,) = stub_core.gltf_paths
+    assert os.path.dirname(os.path.dirname(staged)) == str(tmp_path)
+    assert os.path.basename(staged) == "rig.gltf" and staged != path
     with open(path) as f:
         gltf = json.load(f)
-    names = {n.get("name") for n in gltf["nodes"]}
-    assert {"walk_rig", "pelvis", "thigh"} <= names
-    assert gltf.get("animations")
-    targets = [m["extras"]["targetNames"] for m in gltf["meshes"] if "extras" in m]
-    assert ["gamma_11", "gamma_12", "gamma_13"] in targets
+    assert gltf["asset"]["generator"].startswith("quadrig ")
+    assert gltf["buffers"][0]["uri"] == "rig.bin"
+    assert sorted(os.listdir(tmp_path)) == ["rig.bin", "rig.gltf"]  # no staging left
+    assert "walk_rig" in bpy.data.objects
 
 
 def test_fit_from_marker_armature(scene, qr, stub_core):
