@@ -189,8 +189,10 @@ class QUADRIG_OT_fit(bpy.types.Operator):
     hull_skin: BoolProperty(name="Hull Skin", default=True)
     export_gltf: StringProperty(
         name="Export glTF",
-        description="Also write the rig to this glTF file (empty: none)",
+        description="Also write the rig to this glTF file (empty: none) with the quadrig "
+        "core's writer, as the command line does",
         subtype="FILE_PATH",
+        options={"PATH_SUPPORTS_BLEND_RELATIVE"},
     )
 
     _job = None
@@ -358,7 +360,12 @@ class QUADRIG_OT_render_preview(bpy.types.Operator):
     bl_label = "Render Preview"
     bl_options = {"REGISTER"}
 
-    filepath: StringProperty(name="File", subtype="FILE_PATH", default="//quadrig_preview.png")
+    filepath: StringProperty(
+        name="File",
+        subtype="FILE_PATH",
+        default="//quadrig_preview.png",
+        options={"PATH_SUPPORTS_BLEND_RELATIVE"},
+    )
     resolution: bpy.props.IntProperty(name="Resolution", default=256, min=16, max=4096)
 
     @classmethod

@@ -46,6 +46,11 @@ class Staging:
 
     def __init__(self, out_dir):
         self.out_dir = pathlib.Path(out_dir)
+        above = self.out_dir
+        while not above.exists() and above != above.parent:
+            above = above.parent
+        if above.exists() and not above.is_dir():
+            raise OutputError(f"{self.out_dir}: cannot write here: {above} is not a folder")
         try:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             self.dir = pathlib.Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=self.out_dir))

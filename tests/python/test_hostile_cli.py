@@ -162,13 +162,16 @@ def test_no_captures_and_no_command_exit_2(tmp_path):
     [
         (lambda d: _file(d / "a-file", "x"), "exists and is not a folder"),
         (lambda d: "/proc/quadrig-out", "--out: /proc/quadrig-out: cannot write here"),
-        (lambda d: _file(d / "f", "x") / "sub", "cannot write here: Not a directory"),
+        (
+            lambda d: _file(d / "f", "x") / "sub",
+            "--out: {d}/f/sub: cannot write here: {d}/f is not a folder",
+        ),
     ],
 )
 def test_unwritable_out_exits_2_before_fitting(take, tmp_path, out, message):
     r = run("fit", take, "-o", out(tmp_path), *FIT)
     assert r.returncode == 2, r.stdout + r.stderr
-    assert message in r.stderr
+    assert message.format(d=tmp_path) in r.stderr
     assert "takes fitted" not in r.stdout  # refused before any fit
 
 
