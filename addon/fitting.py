@@ -137,6 +137,8 @@ def prepare(context, settings, source=None):
         raise FitError(f"segments need at least {segments.MIN_MARKERS} markers: {names}")
     if settings.model not in ("quadratic", "weighted", "rigid"):
         raise FitError(f"unknown model {settings.model!r}")
+    if settings.export_gltf:
+        check_export_path(settings.export_gltf)
     mapping = seg.mapping()
     used = [lab for s in seg.segments for lab in s.markers]
     index = {lab: p for p, lab in enumerate(src.labels)}
@@ -279,6 +281,18 @@ def stage(inp, result):
         staged.gltf_path = errors.output_path(inp.settings.export_gltf, "glTF export")
         staged.files = _stage_gltf(getattr(result, "write_gltf", None), staged.gltf_path)
     return staged
+
+
+def check_export_path(path):
+    """The glTF target can be written (its folder made if needed): checked
+    before the fit runs, so a bad path costs no fit. Raises ``FitError``."""
+    from quadrig import outputs
+
+    try:
+        full = errors.output_path(path, "glTF export")
+        outputs.Staging(os.path.dirname(full)).discard()
+    except (errors.OutputPathError, OSError) as e:
+        raise FitError(str(e)) from None
 
 
 def _stage_gltf(write_gltf, path):

@@ -1,6 +1,8 @@
 """The main job in headless Blender: install the built extension in a
 throw-away user folder and run it on a bundled capture: import the markers,
-fit the rig, export glTF, save a .blend, render a picture (``demo_render``:
+fit the rig, export glTF (Fit Rig's export: the core's writer, the one the
+``quadrig fit`` command uses, not Blender's exporter), save a .blend, render
+a picture (``demo_render``:
 per-segment skin, bones, markers, the gait, a floor). Prints what it did.
 
 Usage: scripts/demo [capture file [segments.json]]

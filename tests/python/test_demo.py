@@ -28,6 +28,10 @@ def test_demo_writes_blend_glb_png_and_report(tmp_path):
         assert f"segment {seg} " in report
     assert report.count("  joint ") == len(mapping) - 1
     assert (tmp_path / f"{stem}.glb").read_bytes()[:4] == b"glTF"
+    # The core's writer, not Blender's exporter (whose warnings these were).
+    assert "has no primitives" not in r.stdout + r.stderr
+    assert "Baking animation" not in r.stdout + r.stderr
+    assert "(the core's writer)" in r.stdout
     assert (tmp_path / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / f"{stem}.png").stat().st_size > 50_000
     # Blender 5 saves zstd-compressed .blend files by default.

@@ -13,6 +13,7 @@ use the real core."""
 import json
 import os
 import pathlib
+import subprocess
 
 import numpy as np
 import pytest
@@ -302,6 +303,28 @@ def test_fit_with_an_unwritable_export_changes_nothing(scene, qr, stub, tmp_path
         export_gltf=path.format(tmp=tmp_path),
     )
     assert sorted(os.listdir(tmp_path)) == listing  # no staging folder left
+    # A path that cannot be written is refused before the fit runs; the
+    # extension is the core writer's rule, checked when it writes.
+    assert len(stub.calls) == (1 if path.endswith(".fbx") else 0)
+
+
+def test_modal_fit_whose_export_fails_reports_and_stops(scene, qr, stub, tmp_path):
+    """The modal path: the error in its last step is reported, the timer
+    stopped, the scene unchanged."""
+    import bpy
+    from helpers import FakeModalOp
+
+    marker_scene(qr, scene)
+    settings = qr.fitting.FitSettings(export_gltf=str(tmp_path / "rig.glb"))
+    inp = qr.fitting.prepare(bpy.context, settings)
+    stub.gltf_error = OSError(28, "No space left on device")
+    before = snapshot(bpy)
+    op = FakeModalOp(bpy.types.QUADRIG_OT_fit, qr.fitting.FitJob(inp).start())
+    assert op._job.wait(5)
+    assert op.modal(bpy.context, "TIMER") == {"CANCELLED"}
+    kind, msg = op.reports[-1]
+    assert kind == {"ERROR"} and "No space left on device" in msg
+    assert snapshot(bpy) == before and os.listdir(tmp_path) == []
 
 
 def test_fit_with_a_failing_writer_keeps_the_old_rig_and_file(scene, qr, stub, tmp_path):
@@ -569,4 +592,20 @@ def test_addon_gltf_is_the_core_writer(qr, scene, tmp_path, capfd):
         assert len(keys) == 17 and "gamma_33" not in keys
     assert gltf["animations"] and len(gltf["skins"]) == 1
     assert sorted(os.listdir(tmp_path)) == ["leg.glb"]
-    assert pathlib.Path(glb).stat().st_size > 10_000
+    issues = khronos_validate(glb)
+    assert (issues["numErrors"], issues["numWarnings"]) == (0, 0), issues["messages"]
+
+
+def khronos_validate(path):
+    """The Khronos glTF validator's issues for ``path`` (tests/gltf, as the
+    Rust glTF tests run it; ``npm ci`` there once if needed)."""
+    folder = pathlib.Path(__file__).resolve().parents[1] / "gltf"
+    if not (folder / "node_modules" / "gltf-validator").exists():
+        subprocess.run(["npm", "ci", "--no-audit", "--no-fund"], cwd=folder, check=True)
+    r = subprocess.run(
+        ["node", str(folder / "validate.mjs"), str(path)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(r.stdout)["issues"]
