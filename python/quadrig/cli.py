@@ -50,6 +50,8 @@ def _captures(paths: list[str]) -> list[pathlib.Path]:
             out.extend(found)
         elif p.is_file():
             out.append(p)
+        elif p.exists():
+            raise UsageError(f"{p}: not a regular file or folder")
         else:
             raise UsageError(f"{p}: no such file or folder")
     # The same file named twice (or in a folder and by name) is one take.
@@ -139,6 +141,8 @@ def _segments_arg(value: str):
         m = segment_map.load(path)
     except segment_map.SegmentMapError as e:
         raise UsageError(f"--segments: {e}") from e
+    except Exception as e:  # any other way a file can be unreadable as a map
+        raise UsageError(f"--segments: {path}: not a segment map: {_error_text(e)}") from e
     return m
 
 

@@ -609,3 +609,21 @@ def khronos_validate(path):
         check=True,
     )
     return json.loads(r.stdout)["issues"]
+
+
+@pytest.mark.parametrize(
+    "bound, message",
+    [
+        (0.0, "bound must be positive, got 0"),
+        (1.0, "bound must be below 1 with the volume constraint"),
+    ],
+)
+def test_a_bound_the_core_refuses_is_reported(qr, scene, bound, message):
+    """The bound's rule is the core's (check_options); the add-on reports it."""
+    import bpy
+
+    c = quadrig.synthetic_chain(kind="leg", frames=30, soft_tissue_mm=0.0, noise=0.3, seed=2)
+    pos = (c["positions"] * 1e-3).astype(np.float32).astype(np.float64)
+    coll = qr.importer.create_marker_empties(bpy.context, "leg", c["labels"], pos, c["rate"], 1)
+    scene.quadrig.source = coll
+    fails(bpy, bpy.ops.quadrig.fit, message, segmentation="PREFIX", bound=bound)

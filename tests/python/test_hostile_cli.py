@@ -117,6 +117,8 @@ def test_bound_of_1_or_more_is_fine_without_the_volume_constraint(take, tmp_path
         (lambda d: _file(d / "m.json", "{"), "not valid JSON"),
         (lambda d: _file(d / "m.json", "[1, 2]"), "--segments: "),
         (lambda d: _file(d / "m.json", '{"pelvis": 5}'), "--segments: "),
+        (lambda d: _file(d / "m.json", "[" * 100_000 + "]" * 100_000), "--segments: "),
+        (lambda d: _bytes(d / "m.json", b"\xff\xfe{\x00"), "--segments: "),
     ],
 )
 def test_bad_segments_argument_exits_2(take, tmp_path, make, message):
@@ -130,12 +132,18 @@ def _file(path, text):
     return path
 
 
+def _bytes(path, data):
+    path.write_bytes(data)
+    return path
+
+
 @pytest.mark.parametrize(
     "captures, message",
     [
         (lambda d: ["no-such.c3d"], "no-such.c3d: no such file or folder"),
         (lambda d: [""], "an empty capture path was given"),
         (lambda d: [_dir(d / "empty")], "no .c3d or .trc files in this folder"),
+        (lambda d: ["/dev/null"], "/dev/null: not a regular file or folder"),
     ],
 )
 def test_bad_capture_argument_exits_2(tmp_path, captures, message):
