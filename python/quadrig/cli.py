@@ -94,7 +94,8 @@ def cmd_info(args) -> int:
         try:
             _info_one(path, quadrig.read(str(path)))
         except Exception as e:  # the error boundary of one file: report, go on
-            print(f"error: {path}: {_error_text(e)}", file=sys.stderr)
+            msg = _error_text(e)
+            print(f"error: {msg if str(path) in msg else f'{path}: {msg}'}", file=sys.stderr)
             status = 1
     return status
 

@@ -205,8 +205,8 @@ def test_info_reports_a_broken_file_and_goes_on(take, tmp_path):
     bad = _file(tmp_path / "bad.trc", "PathFileType\t4\n garbage")
     r = run("info", bad, take)
     assert r.returncode == 1
-    assert r.stderr.startswith(f"error: {bad}: ")
-    assert f"{take}: 15 markers, 40 frames" in r.stdout or f"{take}: " in r.stdout
+    assert r.stderr.startswith(f"error: {bad}: ") and r.stderr.count(str(bad)) == 1
+    assert f"{take}: " in r.stdout and " 40 frames at 100 Hz" in r.stdout
 
 
 # -- a batch with broken takes: only those fail -----------------------------------
@@ -424,3 +424,15 @@ def test_staging_discarded_on_error_leaves_nothing(tmp_path):
 def test_staging_in_an_unwritable_place_names_it():
     with pytest.raises(outputs.OutputError, match="/proc/quadrig: cannot write here"):
         outputs.Staging("/proc/quadrig")
+
+
+def test_a_file_where_a_take_folder_goes_fails_that_take(take, tmp_path):
+    a = _copy(take, tmp_path / "in" / "a.trc")
+    b = _copy(take, tmp_path / "in" / "b.trc")
+    out = _dir(tmp_path / "out")
+    (out / "b").write_text("not a folder")
+    r = run("fit", a, b, "-o", out, *FIT)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert f"FAILED {b}: {out / 'b'}: cannot write here: {out / 'b'} is not a folder" in r.stdout
+    assert (out / "b").read_text() == "not a folder"
+    assert sorted(os.listdir(out / "a")) == ["report.json", "rig.glb"]
