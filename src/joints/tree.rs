@@ -92,165 +92,24 @@ pub fn build_tree(
     };
     let root_idx = root.map(|r| index(r, "root")).transpose()?;
     let mut warnings = Vec::new();
-    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); n];
-    let mut fixed_parent: Option<Vec<Option<usize>>> = None;
-
-    if let Some(pairs) = parents {
-        let mut par = vec![None; n];
-        for (c, p) in pairs {
-            let ci = index(c, "child segment")?;
-            let pi = index(p, "parent segment")?;
-            if ci == pi {
-                return Err(Error::invalid(format!("segment {c:?} is its own parent")));
-            }
-            if par[ci].is_some() {
-                return Err(Error::invalid(format!("segment {c:?} has two parents")));
-            }
-            par[ci] = Some(pi);
+    let (adj, fixed_parent) = match parents {
+        Some(pairs) => {
+            let par = given_parents(names, pairs, root_idx, &index)?;
+            (adjacency(&par), Some(par))
         }
-        // Cycle check: walking up from any segment must end.
-        for (s, name) in names.iter().enumerate() {
-            let mut x = s;
-            for _ in 0..=n {
-                match par[x] {
-                    Some(p) => x = p,
-                    None => break,
-                }
-            }
-            if par[x].is_some() {
-                return Err(Error::invalid(format!(
-                    "the parents given form a cycle through segment {name:?}"
-                )));
-            }
-        }
-        if let Some(r) = root_idx {
-            if let Some(p) = par[r] {
-                return Err(Error::invalid(format!(
-                    "root {:?} was given a parent ({:?})",
-                    names[r], names[p]
-                )));
-            }
-        }
-        for (c, p) in par.iter().enumerate() {
-            if let Some(p) = *p {
-                adj[c].push(p);
-                adj[p].push(c);
-            }
-        }
-        fixed_parent = Some(par);
-    } else {
-        // Kruskal over plausible pairs.
-        let mut cand = Vec::new();
-        for a in 0..n {
-            for b in a + 1..n {
-                let size = sizes[a].max(sizes[b]).max(1e-300);
-                let Some((sys, res)) = pair_residual(motions[a], motions[b], options) else {
-                    continue;
-                };
-                let rel = res / size;
-                if sys.frames.len() >= options.min_common_frames
-                    && sys.rotation_spread.to_degrees() >= options.min_rotation_deg
-                {
-                    cand.push((rel, a, b));
-                }
-            }
-        }
-        cand.sort_by(|x, y| x.0.total_cmp(&y.0));
-        let mut uf: Vec<usize> = (0..n).collect();
-        // Plausible pairs first (the minimum spanning tree proper), then, to
-        // join what is still apart, the best implausible ones with a warning.
-        for plausible in [true, false] {
-            for &(rel, a, b) in &cand {
-                if (rel <= options.max_relative_residual) != plausible {
-                    continue;
-                }
-                let (ra, rb) = (find(&mut uf, a), find(&mut uf, b));
-                if ra != rb {
-                    uf[ra] = rb;
-                    adj[a].push(b);
-                    adj[b].push(a);
-                    if !plausible {
-                        warnings.push(format!(
-                            "segments {:?} and {:?} joined although their joint residual is \
-                             {:.0}% of the segment size (limit {:.0}%): no better link \
-                             between their parts of the skeleton",
-                            names[a],
-                            names[b],
-                            100.0 * rel,
-                            100.0 * options.max_relative_residual
-                        ));
-                    }
-                }
-            }
-        }
-    }
-
-    // Components and their roots.
-    let mut comp = vec![usize::MAX; n];
-    let mut comps: Vec<Vec<usize>> = Vec::new();
-    for s in 0..n {
-        if comp[s] != usize::MAX {
-            continue;
-        }
-        let id = comps.len();
-        let mut members = vec![s];
-        comp[s] = id;
-        let mut k = 0;
-        while k < members.len() {
-            let x = members[k];
-            for &y in &adj[x] {
-                if comp[y] == usize::MAX {
-                    comp[y] = id;
-                    members.push(y);
-                }
-            }
-            k += 1;
-        }
-        comps.push(members);
-    }
-    let hops = |from: usize| -> usize {
-        let mut d = vec![usize::MAX; n];
-        d[from] = 0;
-        let mut q = vec![from];
-        let mut k = 0;
-        let mut far = 0;
-        while k < q.len() {
-            let x = q[k];
-            far = far.max(d[x]);
-            for &y in &adj[x] {
-                if d[y] == usize::MAX {
-                    d[y] = d[x] + 1;
-                    q.push(y);
-                }
-            }
-            k += 1;
-        }
-        far
+        None => (
+            spanning_tree(names, motions, sizes, options, &mut warnings),
+            None,
+        ),
     };
-    let pick_root = |members: &[usize]| -> usize {
-        if let Some(r) = root_idx {
-            if members.contains(&r) {
-                return r;
-            }
-        }
-        if let Some(par) = &fixed_parent {
-            if let Some(&r) = members.iter().find(|&&m| par[m].is_none()) {
-                return r;
-            }
-        }
-        *members
-            .iter()
-            .min_by(|&&a, &&b| {
-                adj[b]
-                    .len()
-                    .cmp(&adj[a].len())
-                    .then(hops(a).cmp(&hops(b)))
-                    .then(sizes[b].total_cmp(&sizes[a]))
-                    .then(a.cmp(&b))
-            })
-            .expect("non-empty component")
+    let g = Graph {
+        adj: &adj,
+        sizes,
+        root: root_idx,
+        fixed_parent: fixed_parent.as_deref(),
     };
-    let mut comp_roots: Vec<usize> = comps.iter().map(|m| pick_root(m)).collect();
+    let (comp, comps) = g.components();
+    let mut comp_roots: Vec<usize> = comps.iter().map(|m| g.pick_root(m)).collect();
     // Main component: the named root's, else the largest.
     let main = match root_idx {
         Some(r) => comp[r],
@@ -274,13 +133,232 @@ pub fn build_tree(
             others.join(", ")
         ));
     }
+    let (par, order, edges) = orient(&adj, &comp_roots, motions, sizes, options);
+    Ok(Tree {
+        root: root_main,
+        parents: par,
+        edges,
+        order,
+        warnings,
+    })
+}
 
-    // Orient breadth-first from the roots.
+/// The parent of each segment from (child, parent) name pairs, checked:
+/// no self-parents, no second parent, no cycle, no parent for the root.
+fn given_parents(
+    names: &[String],
+    pairs: &[(String, String)],
+    root_idx: Option<usize>,
+    index: &dyn Fn(&str, &str) -> Result<usize>,
+) -> Result<Vec<Option<usize>>> {
+    let n = names.len();
+    let mut par = vec![None; n];
+    for (c, p) in pairs {
+        let ci = index(c, "child segment")?;
+        let pi = index(p, "parent segment")?;
+        if ci == pi {
+            return Err(Error::invalid(format!("segment {c:?} is its own parent")));
+        }
+        if par[ci].is_some() {
+            return Err(Error::invalid(format!("segment {c:?} has two parents")));
+        }
+        par[ci] = Some(pi);
+    }
+    // Cycle check: walking up from any segment must end.
+    for (s, name) in names.iter().enumerate() {
+        let mut x = s;
+        for _ in 0..=n {
+            match par[x] {
+                Some(p) => x = p,
+                None => break,
+            }
+        }
+        if par[x].is_some() {
+            return Err(Error::invalid(format!(
+                "the parents given form a cycle through segment {name:?}"
+            )));
+        }
+    }
+    if let Some(r) = root_idx {
+        if let Some(p) = par[r] {
+            return Err(Error::invalid(format!(
+                "root {:?} was given a parent ({:?})",
+                names[r], names[p]
+            )));
+        }
+    }
+    Ok(par)
+}
+
+fn adjacency(par: &[Option<usize>]) -> Vec<Vec<usize>> {
+    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); par.len()];
+    for (c, p) in par.iter().enumerate() {
+        if let Some(p) = *p {
+            adj[c].push(p);
+            adj[p].push(c);
+        }
+    }
+    adj
+}
+
+/// Kruskal over the plausible pairs (module docs), then the best
+/// implausible ones to join what is still apart, each with a warning.
+fn spanning_tree(
+    names: &[String],
+    motions: &[&RigidMotion],
+    sizes: &[f64],
+    options: &JointOptions,
+    warnings: &mut Vec<String>,
+) -> Vec<Vec<usize>> {
+    let n = names.len();
+    let mut adj: Vec<Vec<usize>> = vec![Vec::new(); n];
+    let mut cand = Vec::new();
+    for a in 0..n {
+        for b in a + 1..n {
+            let size = sizes[a].max(sizes[b]).max(1e-300);
+            let Some((sys, res)) = pair_residual(motions[a], motions[b], options) else {
+                continue;
+            };
+            let rel = res / size;
+            if sys.frames.len() >= options.min_common_frames
+                && sys.rotation_spread.to_degrees() >= options.min_rotation_deg
+            {
+                cand.push((rel, a, b));
+            }
+        }
+    }
+    cand.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut uf: Vec<usize> = (0..n).collect();
+    // Plausible pairs first (the minimum spanning tree proper), then, to
+    // join what is still apart, the best implausible ones with a warning.
+    for plausible in [true, false] {
+        for &(rel, a, b) in &cand {
+            if (rel <= options.max_relative_residual) != plausible {
+                continue;
+            }
+            let (ra, rb) = (find(&mut uf, a), find(&mut uf, b));
+            if ra != rb {
+                uf[ra] = rb;
+                adj[a].push(b);
+                adj[b].push(a);
+                if !plausible {
+                    warnings.push(format!(
+                        "segments {:?} and {:?} joined although their joint residual is \
+                         {:.0}% of the segment size (limit {:.0}%): no better link \
+                         between their parts of the skeleton",
+                        names[a],
+                        names[b],
+                        100.0 * rel,
+                        100.0 * options.max_relative_residual
+                    ));
+                }
+            }
+        }
+    }
+    adj
+}
+
+/// The undirected skeleton graph and what picks its roots.
+struct Graph<'a> {
+    adj: &'a [Vec<usize>],
+    sizes: &'a [f64],
+    root: Option<usize>,
+    fixed_parent: Option<&'a [Option<usize>]>,
+}
+
+impl Graph<'_> {
+    /// Component id of each segment, and each component's members.
+    fn components(&self) -> (Vec<usize>, Vec<Vec<usize>>) {
+        let n = self.adj.len();
+        let mut comp = vec![usize::MAX; n];
+        let mut comps: Vec<Vec<usize>> = Vec::new();
+        for s in 0..n {
+            if comp[s] != usize::MAX {
+                continue;
+            }
+            let id = comps.len();
+            let mut members = vec![s];
+            comp[s] = id;
+            let mut k = 0;
+            while k < members.len() {
+                let x = members[k];
+                for &y in &self.adj[x] {
+                    if comp[y] == usize::MAX {
+                        comp[y] = id;
+                        members.push(y);
+                    }
+                }
+                k += 1;
+            }
+            comps.push(members);
+        }
+        (comp, comps)
+    }
+
+    /// Largest hop count from `from` to the segments it reaches.
+    fn hops(&self, from: usize) -> usize {
+        let mut d = vec![usize::MAX; self.adj.len()];
+        d[from] = 0;
+        let mut q = vec![from];
+        let mut k = 0;
+        let mut far = 0;
+        while k < q.len() {
+            let x = q[k];
+            far = far.max(d[x]);
+            for &y in &self.adj[x] {
+                if d[y] == usize::MAX {
+                    d[y] = d[x] + 1;
+                    q.push(y);
+                }
+            }
+            k += 1;
+        }
+        far
+    }
+
+    /// A component's root (module docs).
+    fn pick_root(&self, members: &[usize]) -> usize {
+        if let Some(r) = self.root {
+            if members.contains(&r) {
+                return r;
+            }
+        }
+        if let Some(par) = self.fixed_parent {
+            if let Some(&r) = members.iter().find(|&&m| par[m].is_none()) {
+                return r;
+            }
+        }
+        let (adj, sizes) = (self.adj, self.sizes);
+        *members
+            .iter()
+            .min_by(|&&a, &&b| {
+                adj[b]
+                    .len()
+                    .cmp(&adj[a].len())
+                    .then(self.hops(a).cmp(&self.hops(b)))
+                    .then(sizes[b].total_cmp(&sizes[a]))
+                    .then(a.cmp(&b))
+            })
+            .expect("non-empty component")
+    }
+}
+
+/// Orient the graph breadth-first from the roots: parents, the
+/// parents-first order and the edges with their residuals.
+#[allow(clippy::type_complexity)]
+fn orient(
+    adj: &[Vec<usize>],
+    roots: &[usize],
+    motions: &[&RigidMotion],
+    sizes: &[f64],
+    options: &JointOptions,
+) -> (Vec<Option<usize>>, Vec<usize>, Vec<TreeEdge>) {
+    let n = adj.len();
     let mut par = vec![None; n];
     let mut seen = vec![false; n];
     let mut order = Vec::with_capacity(n);
     let mut edges = Vec::new();
-    for &r in &comp_roots {
+    for &r in roots {
         seen[r] = true;
         order.push(r);
         let mut k = order.len() - 1;
@@ -304,11 +382,5 @@ pub fn build_tree(
             k += 1;
         }
     }
-    Ok(Tree {
-        root: root_main,
-        parents: par,
-        edges,
-        order,
-        warnings,
-    })
+    (par, order, edges)
 }
