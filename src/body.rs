@@ -9,14 +9,16 @@ use crate::joints::{
 };
 use crate::markers::Positions;
 pub use crate::progress::{FitProgress, Stage};
+use crate::segments::{self, Method, MIN_MARKERS};
 use rayon::prelude::*;
 use std::collections::HashMap;
 
 /// How markers are grouped into segments.
 #[derive(Clone, Debug)]
 pub enum SegmentSpec {
-    /// `R_thigh_M01` → segment `R_thigh` (everything before the last `_`).
-    /// Labels without `_` are skipped with a warning.
+    /// `R_thigh_M01` → segment `R_thigh` (`crate::segments::prefix`: the
+    /// part before the last `_`). Labels without a prefix, markers never
+    /// present and groups under `MIN_MARKERS` are skipped with a warning.
     Prefix,
     /// Segment name → its marker labels, in this order.
     Explicit(Vec<(String, Vec<String>)>),
@@ -124,69 +126,16 @@ fn resolve_segments(
     }
     let groups: Vec<Group> = match spec {
         SegmentSpec::Prefix => {
-            let mut out: Vec<Group> = Vec::new();
-            let mut skipped = Vec::new();
-            let mut absent = Vec::new();
-            for (i, l) in labels.iter().enumerate() {
-                if !present[i] {
-                    absent.push(l.as_str());
-                    continue;
-                }
-                match l.rfind('_') {
-                    Some(k) if k > 0 => {
-                        let name = &l[..k];
-                        match out.iter_mut().find(|g| g.0 == name) {
-                            Some(g) => {
-                                g.1.push(i);
-                                g.2.push(l.clone());
-                            }
-                            None => out.push((name.to_string(), vec![i], vec![l.clone()])),
-                        }
-                    }
-                    _ => skipped.push(l.as_str()),
-                }
-            }
-            if !skipped.is_empty() {
-                warnings.push(format!(
-                    "{} marker(s) without a segment prefix skipped: {}",
-                    skipped.len(),
-                    skipped.join(", ")
-                ));
-            }
-            if !absent.is_empty() {
-                warnings.push(format!(
-                    "{} marker(s) never present skipped: {}",
-                    absent.len(),
-                    absent.join(", ")
-                ));
-            }
-            // Groups found by prefix that cannot be fitted are skipped (the
-            // caller named no segment); an explicit segment that small is an
-            // error below.
-            let (small, out): (Vec<Group>, Vec<Group>) =
-                out.into_iter().partition(|g| g.1.len() < 3);
-            if !small.is_empty() {
-                warnings.push(format!(
-                    "{} prefix group(s) with fewer than 3 markers skipped: {}",
-                    small.len(),
-                    small
-                        .iter()
-                        .map(|g| format!("{} ({})", g.0, g.2.join(", ")))
-                        .collect::<Vec<_>>()
-                        .join("; ")
-                ));
-            }
-            if out.is_empty() {
-                return Err(Error::invalid(format!(
-                    "no segments: no group of at least 3 markers shares a segment prefix \
-                     (labels like R_thigh_M01, R_thigh_M02, R_thigh_M03 make segment R_thigh; \
-                     {} of {} labels have no prefix); name the segments explicitly \
-                     ({{segment: [marker labels]}})",
-                    skipped.len(),
-                    labels.len()
-                )));
-            }
-            out
+            // The one prefix rule and its small-group skip (`crate::segments`).
+            let seg = segments::segment(labels, Some(present), Method::Prefix, None)?;
+            warnings.extend(seg.warnings);
+            seg.segments
+                .into_iter()
+                .map(|(name, ls)| {
+                    let idx = ls.iter().map(|l| seen[l.as_str()]).collect();
+                    (name, idx, ls)
+                })
+                .collect()
         }
         SegmentSpec::Explicit(list) => {
             let mut owner: HashMap<&str, &str> = HashMap::new();
@@ -223,9 +172,9 @@ fn resolve_segments(
         ));
     }
     for (name, idx, _) in &groups {
-        if idx.len() < 3 {
+        if idx.len() < MIN_MARKERS {
             return Err(Error::invalid(format!(
-                "segment {name:?} has {} marker(s); a segment needs at least 3",
+                "segment {name:?} has {} marker(s); a segment needs at least {MIN_MARKERS}",
                 idx.len()
             )));
         }

@@ -23,6 +23,7 @@ pub mod progress;
 pub mod report;
 pub mod rig;
 pub mod rig_build;
+pub mod segments;
 pub mod synth;
 
 #[cfg(feature = "python")]

@@ -1,6 +1,8 @@
-//! Segment maps: which marker labels form which segment of a file, and the
-//! parent of each segment where the topology is known. Stored as JSON in
-//! `tests/data/segments/<file stem>.json`.
+//! Evaluation segment maps: which marker labels form which segment of a
+//! shared capture, and the parent of each segment where the topology is
+//! known. Stored as JSON in `tests/data/segments/<file stem>.json` and read
+//! by the one map parser (`crate::segments::map`, either layout); an
+//! evaluation map must also name its capture (`"file"`).
 
 use crate::body::SegmentSpec;
 use crate::capture::Capture;
@@ -29,11 +31,24 @@ pub struct SegmentMap {
 
 impl SegmentMap {
     pub fn load(path: &Path) -> Result<SegmentMap> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        serde_json::from_str(&text).map_err(|e| Error::format(path, e.to_string()))
+        let map = crate::segments::SegmentMap::load(path)?;
+        let Some(file) = map.file else {
+            return Err(Error::format(
+                path,
+                "no 'file': an evaluation map names its capture (relative to the data folder)",
+            ));
+        };
+        Ok(SegmentMap {
+            file,
+            notes: map.notes.unwrap_or_default(),
+            segments: map
+                .segments
+                .into_iter()
+                .map(|(name, markers)| SegmentDef { name, markers })
+                .collect(),
+            parents: (!map.parents.is_empty())
+                .then(|| map.parents.into_iter().map(|(c, p)| (p, c)).collect()),
+        })
     }
 
     /// Every `*.json` map of a directory, sorted by file name.
