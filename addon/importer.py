@@ -154,8 +154,12 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
     up_axis: EnumProperty(
         name="Up Axis",
         description="Up axis of the file; Y-up files are rotated to Blender's Z-up",
-        items=[("Z", "Z Up", "As stored"), ("Y", "Y Up", "Rotate Y-up to Z-up")],
-        default="Z",
+        items=[
+            ("AUTO", "Auto", "Y up for .trc (OpenSim's convention), Z up for .c3d, as the CLI"),
+            ("Z", "Z Up", "As stored"),
+            ("Y", "Y Up", "Rotate Y-up to Z-up"),
+        ],
+        default="AUTO",
     )
     include_unlabeled: BoolProperty(
         name="Unlabeled Markers",
@@ -203,8 +207,9 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
             return {"CANCELLED"}
         if self.scale_to_metres:
             cap = cap.to_meters()
+        up = self.up_axis
         opts = ImportOptions(
-            up_axis=self.up_axis,
+            up_axis=quadrig.default_up_axis(self.filepath) if up == "AUTO" else up,
             include_unlabeled=self.include_unlabeled,
             interpolation=self.interpolation,
             empty_size=self.empty_size,

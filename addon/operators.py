@@ -100,7 +100,7 @@ def _list_segments(op, context):
         op.report({"ERROR"}, str(e))
         return {"CANCELLED"}
     p.segments.clear()
-    for s in seg.segments:
+    for s in seg.segments + seg.skipped:
         item = p.segments.add()
         item.name = s.name
         item.parent = s.parent or ""
@@ -120,8 +120,9 @@ def _list_segments(op, context):
 
 
 class QUADRIG_OT_group_by_map(bpy.types.Operator, ImportHelper):
-    """Group the marker empties into one child collection per segment, as a segment map
-    file (JSON: {segment: [marker labels]}, optionally with parents) lists them"""
+    """Group the markers by a segment map file (JSON: {segment: [marker labels]}, optionally
+    with parents): marker empties into one child collection per segment; a marker armature
+    keeps the map for Find Segments and Fit Rig"""
 
     bl_idname = "quadrig.group_by_map"
     bl_label = "Group by Segment Map"
@@ -132,9 +133,8 @@ class QUADRIG_OT_group_by_map(bpy.types.Operator, ImportHelper):
 
     @classmethod
     def poll(cls, context):
-        p = context.scene.quadrig
-        if p.source_kind != "COLLECTION" or p.source is None:
-            cls.poll_message_set("Set the markers to a collection of marker empties first")
+        if fitting.source_of(context) is None:
+            cls.poll_message_set("Set the markers (a collection or a marker armature) first")
             return False
         return True
 
@@ -142,9 +142,15 @@ class QUADRIG_OT_group_by_map(bpy.types.Operator, ImportHelper):
         from quadrig import segment_map
 
         p = context.scene.quadrig
+        source = fitting.source_of(context)
+        on_armature = isinstance(source, bpy.types.Object)
+        path = bpy.path.abspath(self.filepath)
         try:
-            seg_map = segment_map.load(bpy.path.abspath(self.filepath))
-            segments.check_map(p.source, seg_map)
+            seg_map = segment_map.load(path)
+            if on_armature:
+                segments.check_armature_map(source, seg_map)
+            else:
+                segments.check_map(source, seg_map)
         except (segment_map.SegmentMapError, segments.SourceError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
@@ -152,11 +158,14 @@ class QUADRIG_OT_group_by_map(bpy.types.Operator, ImportHelper):
         # mode pushes none).
         if bpy.app.background:
             _undo_push("Before " + self.bl_label)
-        missing = segments.apply_map(p.source, seg_map)
+        if on_armature:
+            missing = segments.store_map(source, seg_map, path)
+        else:
+            missing = segments.apply_map(source, seg_map)
         if missing:
             shown = ", ".join(missing[:10]) + (" ..." if len(missing) > 10 else "")
             self.report({"WARNING"}, f"{len(missing)} labels of the map not found: {shown}")
-        p.segmentation = "COLLECTIONS"
+        p.segmentation = "MAP" if on_armature else "COLLECTIONS"
         _list_segments(self, context)
         if bpy.app.background:
             _undo_push(self.bl_label)

@@ -25,10 +25,12 @@ SEGMENTATION_ITEMS = [
     (
         "AUTO",
         "Auto",
-        "Child collections, else bone parents, else a standard marker set, else label prefixes",
+        "Child collections, else bone parents, else the armature's segment map, else a "
+        "standard marker set, else label prefixes",
     ),
     ("COLLECTIONS", "Collections", "Each child collection of the markers is a segment"),
     ("ARMATURE", "Bone Parents", "Markers parented to an armature bone: the bone is the segment"),
+    ("MAP", "Segment Map", "The segment map given to a marker armature by From Map"),
     (
         "MARKER_SET",
         "Marker Set",

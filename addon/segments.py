@@ -9,11 +9,16 @@ A marker source is a collection of marker empties or a marker armature
   collection is a segment, its empties its markers; nesting gives parents;
 - ARMATURE: an armature the marker empties are parented to (parent_type
   'BONE'): the bone is the segment, the bone hierarchy gives parents;
+- MAP: the segment map stored on a marker armature by *Group by Segment
+  Map* (``store_map``; empties get COLLECTIONS instead);
 - MARKER_SET: the segments of a standard marker set the labels follow
-  (``quadrig.marker_sets``: CGM 2, Plug-in Gait), with the set's joints
-  between the segments present;
-- PREFIX: the label before its last ``_`` (``R_thigh_M01`` -> ``R_thigh``);
-  labels without ``_`` stay unassigned.
+  (CGM 2, Plug-in Gait), with the set's joints between the segments present;
+- PREFIX: the label before its last ``_`` (``R_thigh_M01`` -> ``R_thigh``).
+
+The last three, and the rule that groups under ``MIN_MARKERS`` markers are
+skipped with a warning (for every method), are the core's segmentation
+policy (``quadrig._core.segment_labels``), the same the CLI uses; this
+module only reads the Blender structure (collections, bone parents).
 
 ``apply_map`` makes the COLLECTIONS structure from a segment map file
 (``quadrig.segment_map``): one child collection per segment, nested by the
@@ -28,9 +33,23 @@ import numpy as np
 
 from . import markers
 
-METHODS = ("AUTO", "COLLECTIONS", "ARMATURE", "MARKER_SET", "PREFIX")
-MIN_MARKERS = 3
+METHODS = ("AUTO", "COLLECTIONS", "ARMATURE", "MAP", "MARKER_SET", "PREFIX")
 MAX_GAP = 0.5
+
+
+def _core():
+    # Imported on first use, not at add-on import time.
+    from quadrig import _core
+
+    return _core
+
+
+def __getattr__(name):
+    # ``segments.MIN_MARKERS`` is the core's (defined once, in Rust), read on
+    # first use so that importing the add-on does not load the core.
+    if name == "MIN_MARKERS":
+        return _core().MIN_MARKERS
+    raise AttributeError(name)
 
 
 @dataclass
@@ -62,9 +81,12 @@ class Segment:
 @dataclass
 class Segmentation:
     method: str
-    segments: list
+    segments: list  # fitted: at least MIN_MARKERS markers each
     unassigned: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
+    # Groups under MIN_MARKERS markers, left out of the fit (listed in the
+    # panel with why).
+    skipped: list = field(default_factory=list)
     # The parents are to be used: one complete tree (collections, bones) or a
     # marker set's joints (segments without a parent there stay roots).
     has_tree: bool = False
@@ -81,7 +103,7 @@ class Segmentation:
         return {s.name: s.parent for s in self.segments if s.parent is not None}
 
     def problems(self):
-        """Warnings of the segmentation and of every segment, in order."""
+        """Warnings of the segmentation and of every fitted segment, in order."""
         out = list(self.warnings)
         for s in self.segments:
             out.extend(s.warnings)
@@ -184,7 +206,53 @@ def apply_map(collection, seg_map):
     return missing
 
 
-# -- the three rules ------------------------------------------------------------------
+# -- segment maps on marker armatures ---------------------------------------------
+# A marker armature's bones cannot be put in collections: the map itself is
+# kept on the armature object (its JSON and the file it came from) and used
+# by the core's policy (method MAP, first under AUTO).
+
+MAP_PROP = "quadrig_segment_map"
+MAP_SOURCE_PROP = "quadrig_segment_map_file"
+
+
+def check_armature_map(arm, seg_map):
+    """The labels of ``seg_map`` not among the keyed bones of the marker
+    armature ``arm``; ``SourceError`` when none is. Changes nothing."""
+    missing, present = seg_map.check_labels(markers.marker_bones(arm))
+    if not any(present.values()):
+        n = sum(len(v) for v in seg_map.segments.values())
+        raise SourceError(f"none of the segment map's {n} labels is a marker of '{arm.name}'")
+    return missing
+
+
+def store_map(arm, seg_map, source):
+    """Keep ``seg_map`` (checked with ``check_armature_map``) on the marker
+    armature ``arm`` for Find Segments and Fit Rig. Returns the labels not
+    found."""
+    import json
+
+    missing = check_armature_map(arm, seg_map)
+    arm[MAP_PROP] = json.dumps({"segments": seg_map.segments, "parents": seg_map.parents})
+    arm[MAP_SOURCE_PROP] = str(source)
+    return missing
+
+
+def stored_map(id_block):
+    """(segments, parents, source) of the map stored on ``id_block`` as the
+    core's policy takes it, or None. A damaged property is a ``SourceError``."""
+    if not isinstance(id_block, bpy.types.Object) or MAP_PROP not in id_block:
+        return None
+    from quadrig import segment_map
+
+    source = str(id_block.get(MAP_SOURCE_PROP, id_block.name))
+    try:
+        m = segment_map.parse(str(id_block[MAP_PROP]), source)
+    except segment_map.SegmentMapError as e:
+        raise SourceError(f"the segment map stored on '{id_block.name}': {e}") from None
+    return m.core_args(source)
+
+
+# -- Blender structure: collections and bone parents ---------------------------------
 
 
 def _by_collections(src):
@@ -250,66 +318,91 @@ def _by_armature(src):
     return seg
 
 
-def _by_prefix(src):
-    groups = {}
-    for lab in src.labels:
-        if "_" in lab:
-            groups.setdefault(lab.rsplit("_", 1)[0], []).append(lab)
-    if not groups:
-        return None
-    return Segmentation("PREFIX", [Segment(k, sorted(v)) for k, v in sorted(groups.items())])
+_HOW = {
+    "AUTO": "no child collections, bone parents, segment map, standard marker set or "
+    "'<segment>_<marker>' labels",
+    "MAP": "no segment map: use Group by Segment Map on the marker armature",
+    "MARKER_SET": "the labels follow none of the standard marker sets (CGM 2, Plug-in Gait)",
+    "COLLECTIONS": "no child collection holds marker empties",
+    "ARMATURE": "no marker empty is parented to an armature bone",
+    "PREFIX": "no label has the form '<segment>_<marker>'",
+}
 
 
-def _by_marker_set(src):
-    from quadrig import marker_sets
+def _by_core(src, method):
+    """MAP, MARKER_SET, PREFIX (AUTO: in that order) by the core's policy, as
+    a dict (``quadrig._core.segment_labels``); ``SourceError`` when it finds
+    no segment."""
+    stored = stored_map(src.id_block)
+    if method == "MAP" and stored is None:
+        raise SourceError(f"no segments found in '{src.name}': {_HOW['MAP']}")
+    present = [bool(x) for x in np.isfinite(src.positions[..., 0]).any(axis=0)]
+    try:
+        return _core().segment_labels(list(src.labels), method.lower(), present, stored)
+    except ValueError as e:
+        msg = str(e)
+        if not msg.startswith("no segments"):
+            raise SourceError(msg) from None
+        why = msg.removeprefix("no segments: ")
+        raise SourceError(f"no segments found in '{src.name}': {_HOW[method]} ({why})") from None
 
-    found = marker_sets.match(src.labels)
-    if found is None:
-        return None
-    _, m = found
-    segs = [Segment(s, sorted(labels), m.parents.get(s)) for s, labels in m.segments.items()]
-    seg = Segmentation("MARKER_SET", segs)
-    seg.has_tree = bool(m.parents)
+
+def _from_core(found, has_tree=None):
+    """A ``Segmentation`` of the core's dict: fitted segments with their
+    parents, small groups in ``skipped``."""
+    parents = dict(found["parents"])
+    seg = Segmentation(
+        found["method"],
+        [Segment(n, list(ls), parents.get(n)) for n, ls in found["segments"]],
+        unassigned=list(found["unassigned"]),
+        warnings=list(found["warnings"]),
+        skipped=[Segment(n, list(ls)) for n, ls in found["skipped"]],
+    )
+    seg.has_tree = bool(parents) if has_tree is None else has_tree and bool(parents)
+    need = _core().MIN_MARKERS
+    for s in seg.skipped:
+        s.warnings.append(f"{s.name}: only {len(s.markers)} marker(s), {need} needed")
     return seg
 
 
-_RULES = {
-    "COLLECTIONS": _by_collections,
-    "ARMATURE": _by_armature,
-    "MARKER_SET": _by_marker_set,
-    "PREFIX": _by_prefix,
-}
+def _structure(src, method):
+    """COLLECTIONS or ARMATURE (AUTO: the first that gives segments) through
+    the core's small-group rule, or None."""
+    for m in ("COLLECTIONS", "ARMATURE") if method == "AUTO" else (method,):
+        seg = _RULES[m](src)
+        if seg is None:
+            continue
+        groups = [(s.name, list(s.markers)) for s in seg.segments]
+        pairs = [(s.name, s.parent) for s in seg.segments if s.parent is not None]
+        found = _core().segments_from_groups(m, src.name, groups, pairs, list(src.labels))
+        found["warnings"] = seg.warnings + found["warnings"]
+        return _from_core(found, seg.has_tree)
+    return None
+
+
+_RULES = {"COLLECTIONS": _by_collections, "ARMATURE": _by_armature}
 
 
 def find_segments(src, method="AUTO"):
     """The ``Segmentation`` of a ``MarkerSource`` by ``method`` (one of
-    ``METHODS``), with per-segment warnings. Raises ``SourceError`` when the
-    rule finds no segment."""
+    ``METHODS``), with per-segment warnings; groups under ``MIN_MARKERS``
+    markers are skipped with a warning naming them. Raises ``SourceError``
+    when the rule finds no segment to fit."""
     if method not in METHODS:
         raise SourceError(f"unknown segmentation {method!r}: one of {', '.join(METHODS)}")
-    order = ("COLLECTIONS", "ARMATURE", "MARKER_SET", "PREFIX") if method == "AUTO" else (method,)
-    seg = None
-    for m in order:
-        seg = _RULES[m](src)
-        if seg is not None:
-            break
+    seg = _structure(src, method) if method in ("AUTO", "COLLECTIONS", "ARMATURE") else None
+    if seg is None and method in ("COLLECTIONS", "ARMATURE"):
+        raise SourceError(f"no segments found in '{src.name}': {_HOW[method]}")
+    if seg is not None and not seg.segments:
+        names = ", ".join(f"{s.name} ({len(s.markers)})" for s in seg.skipped)
+        raise SourceError(
+            f"no segments found in '{src.name}': every segment has fewer than "
+            f"{_core().MIN_MARKERS} markers: {names}"
+        )
     if seg is None:
-        how = {
-            "AUTO": "no child collections, bone parents, standard marker set or "
-            "'<segment>_<marker>' labels",
-            "MARKER_SET": "the labels follow none of the standard marker sets (CGM 2, "
-            "Plug-in Gait)",
-            "COLLECTIONS": "no child collection holds marker empties",
-            "ARMATURE": "no marker empty is parented to an armature bone",
-            "PREFIX": "no label has the form '<segment>_<marker>'",
-        }[method]
-        raise SourceError(f"no segments found in '{src.name}': {how}")
-    assigned = {lab for s in seg.segments for lab in s.markers}
-    seg.unassigned = [lab for lab in src.labels if lab not in assigned]
+        seg = _from_core(_by_core(src, method))
     gaps = dict(zip(src.labels, markers.gap_fraction(src.positions), strict=True))
     for s in seg.segments:
-        if len(s.markers) < MIN_MARKERS:
-            s.warnings.append(f"{s.name}: only {len(s.markers)} marker(s), {MIN_MARKERS} needed")
         for lab in s.markers:
             if gaps[lab] > MAX_GAP:
                 s.warnings.append(

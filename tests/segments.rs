@@ -338,7 +338,7 @@ fn map_policy_drops_small_segments_and_their_joints() {
     assert_eq!(
         seg.warnings,
         [
-            "1 label(s) of the segment map are not in the take: NOPE",
+            "1 label(s) of the segment map are not in the capture: NOPE",
             "1 segment(s) with fewer than 3 markers skipped: shank (G, H)"
         ]
     );

@@ -107,69 +107,64 @@ def _segments_arg(value: str):
     return m
 
 
+def _choose_segments(path: pathlib.Path, cap, segments, given: str) -> dict:
+    """The core's segmentation policy for one take (``quadrig._core.segment_take``):
+    ``segments`` is 'auto', 'prefix' or a SegmentMap named ``given``. Groups
+    under 3 markers are skipped with a warning; a map whose labels are not
+    all in the take fails it, naming them."""
+    import numpy as np
+
+    from quadrig import _core
+
+    present = [bool(x) for x in np.isfinite(cap.positions[..., 0]).any(axis=0)]
+    if isinstance(segments, str):
+        method, m = segments, None
+    else:
+        method, m = "map", segments.core_args(given)
+    seg = _core.segment_take(str(path), list(cap.labels), method, present, m)
+    missing = seg["missing"]
+    if missing:
+        raise ValueError(
+            f"{path}: {len(missing)} label(s) of the segment map are not in the capture: "
+            + ", ".join(missing[:10])
+            + (" ..." if len(missing) > 10 else "")
+        )
+    return seg
+
+
 def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
     import quadrig
-    from quadrig import marker_sets, segment_map
 
     t0 = time.perf_counter()
-    source = "prefix" if segments == "prefix" else str(args.segments)
     cap = quadrig.read(str(path))
     # Model outputs stored as points (angles, forces, joint centres) are not
     # markers: segments are found among the markers only.
     markers_only = cap.select_kinds()
-    if segments == "auto":
-        found = segment_map.find_beside(path)
-        match = None if found else marker_sets.match(markers_only.labels)
-        if found:
-            segments, source = segment_map.load(found), str(found)
-        elif match:
-            segments, source = match[1], f"marker set {match[0]}"
-        else:
-            segments, source = "prefix", "prefix"
     skipped = cap.markers - markers_only.markers
-    parents = None
-    by_prefix = segments == "prefix"
-    if by_prefix:
-        cap = markers_only
-    else:
-        missing, present = segments.check_labels(cap.labels)
-        if missing:
-            raise ValueError(
-                f"{path}: {len(missing)} label(s) of the segment map are not in the capture: "
-                + ", ".join(missing[:10])
-                + (" ..." if len(missing) > 10 else "")
-            )
-        parents = segments.parents or None
-        segments = present
-    try:
-        body = quadrig.fit_body(
-            cap.positions,
-            cap.labels,
-            segments=segments,
-            parents=parents,
-            joint_types=args.joint_types,
-            model=args.model,
-            volume=not args.no_volume,
-            bound=args.bound,
-            units=cap.units,
-        )
-    except ValueError as e:
-        if args.segments == "auto" and str(e).startswith("no segments"):
-            raise ValueError(
-                f"{e}. No segment map beside the take ({path.stem}.segments.json or "
-                "segments.json) and no standard marker set (CGM 2, Plug-in Gait) matched its "
-                "labels: write a map and pass --segments MAP.json"
-            ) from e
-        raise
+    cap = markers_only
+    seg = _choose_segments(path, cap, segments, str(args.segments))
+    source = seg["source"]
+    body = quadrig.fit_body(
+        cap.positions,
+        cap.labels,
+        segments=dict(seg["segments"]),
+        parents=dict(seg["parents"]) or None,
+        joint_types=args.joint_types,
+        model=args.model,
+        volume=not args.no_volume,
+        bound=args.bound,
+        units=cap.units,
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
-    up = args.up_axis if args.up_axis != "auto" else ("Y" if path.suffix.lower() == ".trc" else "Z")
+    up = args.up_axis if args.up_axis != "auto" else quadrig.default_up_axis(str(path))
     body.export_gltf(str(out_dir / "rig.glb"), name=path.stem, rate=cap.rate, up_axis=up)
     report = body.to_dict()
+    report["warnings"] = seg["warnings"] + list(report.get("warnings", []))
     report["capture"] = {
         "file": str(path),
         "frames": int(cap.positions.shape[0]),
         "markers": len(cap.labels),
-        "model_outputs_skipped": skipped if by_prefix else 0,
+        "model_outputs_skipped": skipped,
         "segments_from": source,
         "rate": cap.rate,
         "units": cap.units,
@@ -303,7 +298,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--up-axis",
         default="auto",
         choices=["auto", "Z", "Y"],
-        help="the capture's up axis (auto: Y for .trc, OpenSim's convention; Z for .c3d)",
+        help="the capture's up axis (auto: Y for .trc, OpenSim's convention; Z for .c3d; "
+        "the add-on importer's Auto is the same rule)",
     )
     fit.add_argument(
         "-o", "--out", default="quadrig-out", help="output folder (default quadrig-out)"

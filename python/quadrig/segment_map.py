@@ -10,12 +10,19 @@ Two layouts are read:
   ``{child: parent}`` or a list of ``[parent, child]`` pairs (optional; other
   keys such as ``"file"`` or ``"notes"`` are ignored).
 
-Plain Python (no numpy, no bpy): the format is checked here, the labels
-against a capture by the caller.
+A thin face over the core's parser (``quadrig._core``, Rust
+``segments::map``): every value's type is checked before use, and a bad map
+(wrong types, duplicate names, unknown parents, cycles, invalid UTF-8, deep
+nesting, a file over 16 MiB) raises ``SegmentMapError`` naming the file and
+the problem.
 """
 
-import json
 from dataclasses import dataclass, field
+
+from . import _core
+
+SIDECAR_SUFFIX = _core.SEGMENT_MAP_SUFFIX
+FOLDER_MAP = _core.SEGMENT_FOLDER_MAP
 
 
 class SegmentMapError(ValueError):
@@ -33,126 +40,30 @@ class SegmentMap:
         capture's own: the same label, or else the one label whose marker
         part after a ``Subject:`` prefix is it (``LASI`` -> ``Bob:LASI``;
         two subjects with that marker: not found)."""
-        have = set(labels)
-        by_marker = {}
-        for lab in labels:
-            if ":" in lab:
-                by_marker.setdefault(lab.rsplit(":", 1)[1], []).append(lab)
-
-        def find(lab):
-            if lab in have:
-                return lab
-            cands = by_marker.get(lab, [])
-            return cands[0] if len(cands) == 1 else None
-
-        missing, present = [], {}
-        for s, ls in self.segments.items():
-            present[s] = []
-            for lab in ls:
-                got = find(lab)
-                if got is None:
-                    missing.append(lab)
-                else:
-                    present[s].append(got)
-        return missing, present
+        missing, present = _core.match_labels(list(self.segments.items()), list(labels))
+        return missing, dict(present)
 
     def parent_order(self):
         """Segment names, every parent before its children."""
-        done, out = set(), []
+        return _core.parent_order(list(self.segments.items()), list(self.parents.items()))
 
-        def visit(name):
-            if name in done:
-                return
-            done.add(name)
-            parent = self.parents.get(name)
-            if parent is not None:
-                visit(parent)
-            out.append(name)
-
-        for name in self.segments:
-            visit(name)
-        return out
+    def core_args(self, source="segment map"):
+        """(segments, parents, source) as the core's policy takes a map."""
+        return (list(self.segments.items()), list(self.parents.items()), str(source))
 
 
-def _fail(source, message):
-    raise SegmentMapError(f"{source}: {message}")
-
-
-def _segments(raw, source):
-    if isinstance(raw, dict):
-        items = list(raw.items())
-    elif isinstance(raw, list):
-        items = []
-        for k, s in enumerate(raw):
-            if not isinstance(s, dict) or "name" not in s or "markers" not in s:
-                _fail(source, f"segments[{k}] must be an object with 'name' and 'markers'")
-            items.append((s["name"], s["markers"]))
-    else:
-        _fail(source, "'segments' must map names to marker lists or list {name, markers}")
-    out, owner = {}, {}
-    for name, labels in items:
-        if not isinstance(name, str) or not name:
-            _fail(source, f"segment name {name!r} is not a non-empty string")
-        if name in out:
-            _fail(source, f"segment {name!r} is given twice")
-        if not isinstance(labels, list) or not all(isinstance(x, str) for x in labels):
-            _fail(source, f"segment {name!r}: markers must be a list of label strings")
-        for lab in labels:
-            if lab in owner:
-                _fail(source, f"marker {lab!r} is in two segments ({owner[lab]!r} and {name!r})")
-            owner[lab] = name
-        out[name] = list(labels)
-    if not out:
-        _fail(source, "no segments")
-    return out
-
-
-def _parents(raw, segments, source):
-    if raw is None:
-        return {}
-    if isinstance(raw, dict):
-        pairs = [(p, c) for c, p in raw.items()]
-    elif isinstance(raw, list) and all(isinstance(x, list) and len(x) == 2 for x in raw):
-        pairs = [tuple(x) for x in raw]
-    else:
-        _fail(source, "'parents' must be {child: parent} or a list of [parent, child] pairs")
-    parents = {}
-    for p, c in pairs:
-        for n in (p, c):
-            if n not in segments:
-                _fail(source, f"parents name {n!r}, which is not a segment")
-        if c in parents:
-            _fail(source, f"segment {c!r} has two parents ({parents[c]!r} and {p!r})")
-        parents[c] = p
-    for start in parents:
-        seen, n = {start}, parents[start]
-        while n in parents:
-            if n in seen:
-                _fail(source, f"parents form a cycle through {n!r}")
-            seen.add(n)
-            n = parents[n]
-    return parents
+def _wrap(parts):
+    segments, parents = parts
+    return SegmentMap(dict(segments), dict(parents))
 
 
 def parse(text, source="segment map"):
-    """A ``SegmentMap`` from JSON text; ``SegmentMapError`` names ``source``."""
+    """A ``SegmentMap`` from JSON text (or bytes); ``SegmentMapError`` names
+    ``source``."""
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError as e:
-        _fail(source, f"not valid JSON: {e}")
-    if not isinstance(data, dict):
-        _fail(source, "must be a JSON object")
-    raw = data.get("segments")
-    if isinstance(raw, dict) or (
-        isinstance(raw, list) and raw and all(isinstance(s, dict) for s in raw)
-    ):
-        segments = _segments(data["segments"], source)
-        return SegmentMap(segments, _parents(data.get("parents"), segments, source))
-    return SegmentMap(_segments(data, source))
-
-
-SIDECAR_SUFFIX = ".segments.json"
-FOLDER_MAP = "segments.json"
+        return _wrap(_core.parse_segment_map(text, str(source)))
+    except ValueError as e:
+        raise SegmentMapError(str(e)) from None
 
 
 def find_beside(capture_path):
@@ -161,18 +72,13 @@ def find_beside(capture_path):
     the same folder (one map for a session's takes)."""
     import pathlib
 
-    p = pathlib.Path(capture_path)
-    for cand in (p.with_name(p.stem + SIDECAR_SUFFIX), p.with_name(FOLDER_MAP)):
-        if cand.is_file():
-            return cand
-    return None
+    found = _core.find_segment_map(str(capture_path))
+    return None if found is None else pathlib.Path(found)
 
 
 def load(path):
     """``parse`` of a file; ``SegmentMapError`` also for an unreadable file."""
     try:
-        with open(path, encoding="utf-8") as f:
-            text = f.read()
-    except OSError as e:
-        raise SegmentMapError(f"{path}: cannot read: {e.strerror or e}") from e
-    return parse(text, str(path))
+        return _wrap(_core.load_segment_map(str(path)))
+    except (ValueError, OSError) as e:
+        raise SegmentMapError(str(e)) from None

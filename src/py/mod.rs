@@ -10,6 +10,7 @@ mod convert;
 mod export;
 pub(crate) mod fit;
 mod progress;
+mod segments;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -20,5 +21,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     export::register(m)?;
     fit::register(m)?;
     progress::register(m)?;
+    segments::register(m)?;
     Ok(())
 }

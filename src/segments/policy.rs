@@ -182,20 +182,27 @@ fn by_map(m: &SegmentMap, source: &str, labels: &[String]) -> Result<Segmentatio
         parents: m.parents.clone(),
         ..Default::default()
     };
+    let missing_text = format!(
+        "{} label(s) of the segment map are not in the capture: {}",
+        missing.len(),
+        shown(&missing, 10)
+    );
     if !missing.is_empty() {
-        seg.warnings.push(format!(
-            "{} label(s) of the segment map are not in the take: {}",
-            missing.len(),
-            shown(&missing, 10)
-        ));
+        seg.warnings.push(missing_text.clone());
     }
     seg.missing = missing;
     // Segments none of whose labels are here are not groups at all: their
     // joints go, and their labels are reported as missing above.
     seg.skip_small("segment");
     if seg.segments.is_empty() {
+        let why = if seg.missing.is_empty() {
+            String::new()
+        } else {
+            format!(" ({missing_text})")
+        };
         return Err(Error::invalid(format!(
-            "{source}: no segments: every segment has fewer than {MIN_MARKERS} markers in the take"
+            "{source}: no segments: every segment has fewer than {MIN_MARKERS} markers in the \
+             take{why}"
         )));
     }
     Ok(seg)

@@ -50,13 +50,18 @@ def test_label_prefix(scene, qr):
     _empties(qr, bpy, walk, ["R_thigh_M01", "R_thigh_M02", "R_thigh_M03", "pelvis_A", "LASI"])
     seg = qr.segments.find_segments(qr.segments.gather(walk, 1, 6))
     assert seg.method == "PREFIX"
-    assert seg.mapping() == {
-        "R_thigh": ["R_thigh_M01", "R_thigh_M02", "R_thigh_M03"],
-        "pelvis": ["pelvis_A"],
-    }
+    # The core's policy, as the CLI: a group under 3 markers is skipped with
+    # a warning naming it (listed in the panel with why), not fitted.
+    assert seg.mapping() == {"R_thigh": ["R_thigh_M01", "R_thigh_M02", "R_thigh_M03"]}
+    assert [(s.name, s.markers, s.warnings) for s in seg.skipped] == [
+        ("pelvis", ["pelvis_A"], ["pelvis: only 1 marker(s), 3 needed"])
+    ]
     assert seg.parents() is None
     assert seg.unassigned == ["LASI"]
-    assert seg.problems() == ["pelvis: only 1 marker(s), 3 needed"]
+    assert seg.problems() == [
+        "1 marker(s) without a segment prefix skipped: LASI",
+        "1 prefix group(s) with fewer than 3 markers skipped: pelvis (pelvis_A)",
+    ]
     with pytest.raises(ValueError, match="no child collection"):
         qr.segments.find_segments(qr.segments.gather(walk, 1, 6), "COLLECTIONS")
 
@@ -249,7 +254,7 @@ def test_marker_set_found_on_an_imported_cmu_take(scene, qr, shared):
         qr.segments.gather(coll, scene.frame_start, scene.frame_start + 99)
     )
     assert seg.method == "MARKER_SET"
-    assert seg.mapping()["pelvis"] == ["LBWT", "LFWT", "RBWT", "RFWT"]
+    assert seg.mapping()["pelvis"] == ["LFWT", "RFWT", "LBWT", "RBWT"]  # the set's order
     assert len(seg.segments) == 7
     assert seg.parents() == {"head": "thorax", "thorax": "pelvis"}  # feet, hands: roots
     # Forced to label prefixes instead, the CMU labels give none.
