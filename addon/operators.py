@@ -111,9 +111,10 @@ def _list_segments(op, context):
     p.segments_unassigned = len(seg.unassigned)
     for w in seg.problems():
         op.report({"WARNING"}, w)
+    skipped = f", {len(seg.skipped)} too small to fit" if seg.skipped else ""
     op.report(
         {"INFO"},
-        f"{len(seg.segments)} segments by {seg.method.lower().replace('_', ' ')}, "
+        f"{len(seg.segments)} segments by {seg.method.lower().replace('_', ' ')}{skipped}, "
         f"{len(seg.unassigned)} markers unassigned",
     )
     return {"FINISHED"}

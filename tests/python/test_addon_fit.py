@@ -116,7 +116,7 @@ def test_invoke_headless_runs_synchronously(scene, qr, stub_core):
     "case, message",
     [
         ("no_markers", "no animated empties"),
-        ("small_segment", "at least 3 markers: thigh (2)"),
+        ("small_segment", "every segment has fewer than 3 markers: pelvis (2), thigh (2)"),
         ("core_error", "segment thigh: too few frames"),
         ("bad_rig", "invalid rig"),
     ],
@@ -129,7 +129,10 @@ def test_errors_leave_scene_unchanged(scene, qr, stub_core, monkeypatch, case, m
         scene.collection.children.link(c)
         scene.quadrig.source = c
     elif case == "small_segment":
+        # Small groups are skipped with a warning (test_addon_marker_armature);
+        # with none left there is nothing to fit.
         _marker_scene(qr, scene, thigh=("RTHI", "RKNE"))
+        bpy.data.objects.remove(bpy.data.objects["SACR"])
     else:
         _marker_scene(qr, scene)
     if case == "core_error":

@@ -145,7 +145,9 @@ def test_group_by_map_refuses_hostile_files(scene, qr, tmp_path, content, words)
     walk = bpy.data.collections.new("walk")
     scene.collection.children.link(walk)
     pos = np.random.default_rng(0).normal(size=(4, 3, 3))
-    tmp = qr.importer.create_marker_empties(bpy.context, "tmp", ["LASI", "RASI", "SACR"], pos, 100.0, 1)
+    tmp = qr.importer.create_marker_empties(
+        bpy.context, "tmp", ["LASI", "RASI", "SACR"], pos, 100.0, 1
+    )
     for o in list(tmp.objects):
         tmp.objects.unlink(o)
         walk.objects.link(o)

@@ -142,7 +142,9 @@ def test_policy_skips_small_groups_and_reports_how():
     assert seg["method"] == "PREFIX" and seg["source"] == "prefix"
     assert [n for n, _ in seg["segments"]] == ["R", "hip"]
     assert seg["skipped"] == [("L", ["L_1", "L_2"])]
-    assert seg["warnings"][-1] == "1 prefix group(s) with fewer than 3 markers skipped: L (L_1, L_2)"
+    assert (
+        seg["warnings"][-1] == "1 prefix group(s) with fewer than 3 markers skipped: L (L_1, L_2)"
+    )
     assert seg["unassigned"] == ["C7"]
     # A never-present marker is no group member.
     seg = _core.segment_labels(["a_1", "a_2", "a_3", "a_4"], "prefix", [True, True, True, False])
