@@ -344,7 +344,8 @@ def _by_core(src, method):
         if not msg.startswith("no segments"):
             raise SourceError(msg) from None
         why = msg.removeprefix("no segments: ")
-        raise SourceError(f"no segments found in '{src.name}': {_HOW[method]} ({why})") from None
+        how = _HOW[method] if why == _HOW[method] else f"{_HOW[method]} ({why})"
+        raise SourceError(f"no segments found in '{src.name}': {how}") from None
 
 
 def _from_core(found, has_tree=None):

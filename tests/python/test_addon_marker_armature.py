@@ -94,6 +94,13 @@ def test_fit_rig_on_an_io_anim_c3d_armature_skips_small_groups(scene, qr):
         for g in small:
             assert f"{g} ({', '.join(sorted(groups[g]))})" in skip, skip
 
+    # Forced to a marker set the take does not use: said once, plainly.
+    with pytest.raises(ValueError) as e:
+        qr.segments.find_segments(src, "MARKER_SET")
+    assert str(e.value) == (
+        "no segments found in 'qtm': the labels follow none of the standard marker sets "
+        "(CGM 2, Plug-in Gait)"
+    )
     # Find Segments lists the skipped groups too, each with why.
     assert bpy.ops.quadrig.find_segments() == {"FINISHED"}
     items = {i.name: i for i in scene.quadrig.segments}
