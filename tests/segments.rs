@@ -399,3 +399,39 @@ fn up_axis_rule() {
     assert_eq!(segments::default_up_axis(Path::new("a/walk.TRC")), "Y");
     assert_eq!(segments::default_up_axis(Path::new("walk.c3d")), "Z");
 }
+
+#[test]
+fn evaluation_maps_use_the_same_parser_and_name_their_capture() {
+    use quadrig::eval::segments::SegmentMap as EvalMap;
+    let dir = tempdir().join("eval");
+    std::fs::create_dir_all(&dir).unwrap();
+    let plain = dir.join("plain.json");
+    std::fs::write(&plain, r#"{"pelvis": ["A", "B", "C"]}"#).unwrap();
+    let msg = EvalMap::load(&plain).unwrap_err().to_string();
+    assert!(msg.contains("plain.json: no 'file'"), "{msg}");
+    let bad = dir.join("bad.json");
+    std::fs::write(
+        &bad,
+        r#"{"file": "x.c3d", "segments": {"a": ["A"], "b": ["A"]}}"#,
+    )
+    .unwrap();
+    let msg = EvalMap::load(&bad).unwrap_err().to_string();
+    assert!(
+        msg.contains("bad.json: marker 'A' is in two segments"),
+        "{msg}"
+    );
+    let rich = dir.join("rich.json");
+    std::fs::write(
+        &rich,
+        r#"{"file": "c3d/x.c3d", "segments": {"a": ["A"], "b": ["B"]}, "parents": {"b": "a"}}"#,
+    )
+    .unwrap();
+    let m = EvalMap::load(&rich).unwrap();
+    assert_eq!(m.file_name(), "x.c3d");
+    assert_eq!(m.parents, Some(vec![("a".to_string(), "b".to_string())]));
+    assert_eq!(
+        m.body_parents(),
+        Some(vec![("b".to_string(), "a".to_string())])
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -281,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
         "beside it, else a standard marker set it uses (CGM 2, Plug-in Gait), else "
         "'prefix'; 'prefix' (R_thigh_M01 -> R_thigh); or a segment map JSON file: "
         '{segment: [marker labels]}, or {"segments": ..., "parents": {child: parent}} '
-        "(default: auto)",
+        "(default: auto). Groups of fewer than 3 markers are skipped with a warning",
     )
     fit.add_argument("--model", default="quadratic", choices=["quadratic", "weighted", "rigid"])
     fit.add_argument("--joint-types", default="auto", choices=["auto", "hinge", "universal"])
