@@ -24,6 +24,7 @@ pub mod progress;
 pub mod report;
 pub mod rig;
 pub mod rig_build;
+pub mod segments;
 pub mod solver;
 pub mod synth;
 
