@@ -148,11 +148,12 @@ def _fit(positions, labels, segments, options, progress=None):
     the core is not available."""
     import quadrig
 
+    tree = options["parents"]  # {child: parent} or None
     body = quadrig.fit_body(
         positions,
         labels,
         segments=segments,
-        parents=options["parents"],
+        parents=None if tree is None else [(p, c) for c, p in tree.items()],
         joint_types=options["joint_types"],
         model=options["model"],
         volume=options["volume"],

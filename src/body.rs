@@ -242,6 +242,8 @@ fn with_segment(e: Error, name: &str) -> Error {
 }
 
 /// Fit a body: segments in parallel, then the tree and its joints.
+/// `parents`: (parent, child) segment-name pairs (the order of `Body::tree`),
+/// or None for the automatic tree (`crate::joints::tree`).
 pub fn fit_body_with(
     positions: &Positions,
     labels: &[String],

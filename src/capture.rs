@@ -45,6 +45,13 @@ impl Units {
     }
 }
 
+// `FromStr` takes the one spelling ("mm", "cm", "m"); `parse` reads files.
+crate::names::named!(
+    Units,
+    "units",
+    [Units::Millimetres, Units::Centimetres, Units::Metres]
+);
+
 /// What a point column of a capture holds. C3D files written by gait
 /// software store model outputs as "points" beside the markers: angles,
 /// forces, moments, powers and scalars (not positions) and modeled markers
@@ -91,14 +98,26 @@ impl PointKind {
             PointKind::Reaction => "reaction",
         }
     }
-    pub fn parse(s: &str) -> Option<PointKind> {
-        PointKind::ALL.into_iter().find(|k| k.as_str() == s)
-    }
     /// Positions in the capture's length unit (markers and modeled markers).
     pub fn is_position(self) -> bool {
         matches!(self, PointKind::Marker | PointKind::Modeled)
     }
 }
+
+crate::names::named!(
+    PointKind,
+    "point kind",
+    [
+        PointKind::Marker,
+        PointKind::Modeled,
+        PointKind::Angle,
+        PointKind::Force,
+        PointKind::Moment,
+        PointKind::Power,
+        PointKind::Scalar,
+        PointKind::Reaction,
+    ]
+);
 
 /// An event stored in the file (C3D EVENT group).
 #[derive(Clone, Debug, PartialEq, Serialize)]

@@ -19,6 +19,7 @@ pub mod io;
 pub mod joints;
 pub mod markers;
 pub mod motion;
+pub mod names;
 pub mod progress;
 pub mod report;
 pub mod rig;

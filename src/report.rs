@@ -1,112 +1,314 @@
-//! A JSON-serialisable summary of a body fit: what the command line writes
-//! as `report.json`, what the add-on stores on the rig and shows in its
-//! panel, and what `Body.to_dict()` returns in Python. Numbers only, no
-//! per-frame arrays (those are in the fits themselves).
+//! What a fit looks like outside the core, as `Serialize` views: one
+//! definition that the command line writes as `report.json`, the add-on
+//! stores on the rig and shows in its panel, and the Python module returns
+//! from `Body.to_dict()`, `Joint.to_dict()` and `SegmentFit.to_dict()`
+//! (through pythonize), so the keys and values are the same everywhere.
+//!
+//! * `BodyReport`: numbers only, no per-frame arrays — per segment
+//!   (`SegmentReport`) error, iterations, coefficient ranges; joints
+//!   (`JointReport`) with residuals; tree edges; warnings; units.
+//! * `FitExport`: one segment fit in full, per-frame arrays included.
+//!
+//! Non-finite numbers are written as null (JSON has neither NaN nor
+//! infinities): `Num`.
+
+use std::collections::BTreeMap;
 
 use crate::body::Body;
 use crate::capture::Units;
-use crate::fit::{coefficient_bounds, Model, COEFFICIENT_NAMES};
-use serde_json::{json, Value};
+use crate::fit::{
+    coefficient_bounds, IterationSummary, Model, Regularization, SegmentFit, COEFFICIENT_NAMES,
+};
+use crate::joints::Joint;
+use nalgebra::{Matrix3, Vector3};
+use serde::{Serialize, Serializer};
 
-/// Finite floats as numbers, NaN and infinities as null (JSON has neither).
-fn num(v: f64) -> Value {
-    if v.is_finite() {
-        json!(v)
-    } else {
-        Value::Null
+/// A number, null when not finite.
+#[derive(Clone, Copy, Debug)]
+pub struct Num(pub f64);
+
+impl Serialize for Num {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        if self.0.is_finite() {
+            s.serialize_f64(self.0)
+        } else {
+            s.serialize_none()
+        }
     }
 }
 
-fn vec3(v: &nalgebra::Vector3<f64>) -> Value {
-    json!([num(v.x), num(v.y), num(v.z)])
+fn vec3(v: &Vector3<f64>) -> [Num; 3] {
+    [Num(v.x), Num(v.y), Num(v.z)]
+}
+
+fn rows(m: &Matrix3<f64>) -> [[f64; 3]; 3] {
+    [0, 1, 2].map(|a| [0, 1, 2].map(|b| m[(a, b)]))
+}
+
+/// Range one deformation entry took over the take and how many frames sat
+/// on a bound: the first thing to look at when a fit looks off.
+#[derive(Serialize)]
+pub struct CoefficientRange {
+    pub min: Num,
+    pub max: Num,
+    pub frames_at_bound: usize,
+}
+
+fn coefficient_ranges(fit: &SegmentFit) -> BTreeMap<&'static str, CoefficientRange> {
+    let mut out = BTreeMap::new();
+    if fit.model != Model::Quadratic {
+        return out;
+    }
+    for (k, name) in COEFFICIENT_NAMES.iter().enumerate() {
+        let vals = fit.coefficients.iter().map(|c| c[k]);
+        let (lo, hi) = vals
+            .clone()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+        let (blo, bhi) = coefficient_bounds(k, fit.options.bound);
+        let at_bound = vals
+            .filter(|v| (v - blo).abs() < 1e-9 || (v - bhi).abs() < 1e-9)
+            .count();
+        out.insert(
+            *name,
+            CoefficientRange {
+                min: Num(lo),
+                max: Num(hi),
+                frames_at_bound: at_bound,
+            },
+        );
+    }
+    out
+}
+
+/// One segment of `BodyReport`.
+#[derive(Serialize)]
+pub struct SegmentReport<'a> {
+    pub model: &'static str,
+    pub markers: &'a [String],
+    pub frames: usize,
+    pub error_percent: Num,
+    pub iterations: usize,
+    pub converged: bool,
+    pub unsolved_frames: &'a [usize],
+    pub scale: Num,
+    /// Empty unless the model is quadratic.
+    pub coefficients: BTreeMap<&'static str, CoefficientRange>,
+}
+
+impl<'a> SegmentReport<'a> {
+    pub fn new(fit: &'a SegmentFit, markers: &'a [String]) -> Self {
+        SegmentReport {
+            model: fit.model.as_str(),
+            markers,
+            frames: fit.coefficients.len(),
+            error_percent: Num(fit.error_percent),
+            iterations: fit.iterations,
+            converged: fit.converged,
+            unsolved_frames: &fit.unsolved_frames,
+            scale: Num(fit.scale),
+            coefficients: coefficient_ranges(fit),
+        }
+    }
+}
+
+/// One joint: the report's entry, and `Joint.to_dict()` in Python (which
+/// adds the per-frame `centre_world`).
+#[derive(Serialize)]
+pub struct JointReport<'a> {
+    pub name: String,
+    pub parent: &'a str,
+    pub child: &'a str,
+    pub kind: &'static str,
+    pub forced: bool,
+    pub centre_parent: [Num; 3],
+    pub centre_child: [Num; 3],
+    pub axis_parent: Option<[Num; 3]>,
+    pub axis_child: Option<[Num; 3]>,
+    pub residual: Num,
+    /// The residual in mm when the capture units are known, else null.
+    pub residual_mm: Option<Num>,
+    pub off_axis_deg: Num,
+    pub rotation_deg: Num,
+    pub conditioning: Num,
+    pub frames_used: usize,
+    pub degenerate: bool,
+    pub warnings: &'a [String],
+    /// World centre per frame (null where unknown); left out of the report.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub centre_world: Option<Vec<[Num; 3]>>,
+}
+
+impl<'a> JointReport<'a> {
+    /// Without `centre_world`; `units` (when known) adds `residual_mm`.
+    pub fn new(j: &'a Joint, units: Option<Units>) -> Self {
+        JointReport {
+            name: j.name(),
+            parent: &j.parent,
+            child: &j.child,
+            kind: j.kind.as_str(),
+            forced: j.forced,
+            centre_parent: vec3(&j.centre_parent),
+            centre_child: vec3(&j.centre_child),
+            axis_parent: j.axis_parent.as_ref().map(vec3),
+            axis_child: j.axis_child.as_ref().map(vec3),
+            residual: Num(j.residual),
+            residual_mm: units.map(|u| Num(j.residual * u.to_metres() * 1000.0)),
+            off_axis_deg: Num(j.off_axis_deg),
+            rotation_deg: Num(j.rotation_deg),
+            conditioning: Num(j.conditioning),
+            frames_used: j.frames_used,
+            degenerate: j.degenerate,
+            warnings: &j.warnings,
+            centre_world: None,
+        }
+    }
+    /// With the per-frame world centre.
+    pub fn with_centres(mut self, j: &Joint) -> Self {
+        self.centre_world = Some(j.centre_world.iter().map(vec3).collect());
+        self
+    }
+}
+
+/// A tree edge with its pairwise universal residual.
+#[derive(Serialize)]
+pub struct EdgeReport<'a> {
+    pub parent: &'a str,
+    pub child: &'a str,
+    pub residual: Num,
+    pub relative: Num,
+}
+
+/// The report of a body fit (`body_report`).
+#[derive(Serialize)]
+pub struct BodyReport<'a> {
+    /// By name (sorted, as JSON objects are read back).
+    pub segments: BTreeMap<&'a str, SegmentReport<'a>>,
+    pub segment_names: Vec<&'a str>,
+    pub joints: Vec<JointReport<'a>>,
+    pub root: &'a str,
+    /// (parent, child) pairs, parents first.
+    pub tree: Vec<(String, String)>,
+    pub edges: Vec<EdgeReport<'a>>,
+    pub warnings: &'a [String],
+    pub units: Option<&'static str>,
 }
 
 /// The report of `body`; `units` (when known) adds residuals in mm.
-pub fn body_report(body: &Body, units: Option<Units>) -> Value {
-    let to_mm = units.map(|u| u.to_metres() * 1000.0);
-    let mut segments = serde_json::Map::new();
-    for (i, (name, fit)) in body.segments.iter().enumerate() {
-        // Range each deformation entry took over the take, and how often it
-        // sat on a bound: the first thing to look at when a fit looks off.
-        let mut coefficients = serde_json::Map::new();
-        if fit.model == Model::Quadratic {
-            for (k, cname) in COEFFICIENT_NAMES.iter().enumerate() {
-                let vals = fit.coefficients.iter().map(|c| c[k]);
-                let (lo, hi) = vals
-                    .clone()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                        (a.min(v), b.max(v))
-                    });
-                let (blo, bhi) = coefficient_bounds(k, fit.options.bound);
-                let at_bound = vals
-                    .filter(|v| (v - blo).abs() < 1e-9 || (v - bhi).abs() < 1e-9)
-                    .count();
-                coefficients.insert(
-                    cname.to_string(),
-                    json!({"min": num(lo), "max": num(hi), "frames_at_bound": at_bound}),
-                );
-            }
-        }
-        segments.insert(
-            name.clone(),
-            json!({
-                "model": fit.model.as_str(),
-                "markers": body.markers[i],
-                "frames": fit.coefficients.len(),
-                "error_percent": num(fit.error_percent),
-                "iterations": fit.iterations,
-                "converged": fit.converged,
-                "unsolved_frames": fit.unsolved_frames,
-                "scale": num(fit.scale),
-                "coefficients": coefficients,
-            }),
-        );
+pub fn body_report(body: &Body, units: Option<Units>) -> BodyReport<'_> {
+    let name = |i: usize| body.segments[i].0.as_str();
+    BodyReport {
+        segments: body
+            .segments
+            .iter()
+            .zip(&body.markers)
+            .map(|((n, fit), m)| (n.as_str(), SegmentReport::new(fit, m)))
+            .collect(),
+        segment_names: body.segments.iter().map(|s| s.0.as_str()).collect(),
+        joints: body
+            .joints
+            .iter()
+            .map(|j| JointReport::new(j, units))
+            .collect(),
+        root: &body.root,
+        tree: body.tree(),
+        edges: body
+            .edges
+            .iter()
+            .map(|e| EdgeReport {
+                parent: name(e.parent),
+                child: name(e.child),
+                residual: Num(e.residual),
+                relative: Num(e.relative),
+            })
+            .collect(),
+        warnings: &body.warnings,
+        units: units.map(|u| u.as_str()),
     }
-    let joints: Vec<Value> = body
-        .joints
-        .iter()
-        .map(|j| {
-            json!({
-                "name": j.name(),
-                "parent": j.parent,
-                "child": j.child,
-                "kind": j.kind.as_str(),
-                "forced": j.forced,
-                "centre_parent": vec3(&j.centre_parent),
-                "centre_child": vec3(&j.centre_child),
-                "axis_parent": j.axis_parent.as_ref().map(vec3),
-                "axis_child": j.axis_child.as_ref().map(vec3),
-                "residual": num(j.residual),
-                "residual_mm": to_mm.map(|s| num(j.residual * s)),
-                "off_axis_deg": num(j.off_axis_deg),
-                "rotation_deg": num(j.rotation_deg),
-                "conditioning": num(j.conditioning),
-                "frames_used": j.frames_used,
-                "degenerate": j.degenerate,
-                "warnings": j.warnings,
-            })
-        })
-        .collect();
-    let edges: Vec<Value> = body
-        .edges
-        .iter()
-        .map(|e| {
-            json!({
-                "parent": body.segments[e.parent].0,
-                "child": body.segments[e.child].0,
-                "residual": num(e.residual),
-                "relative": num(e.relative),
-            })
-        })
-        .collect();
-    json!({
-        "segments": segments,
-        "segment_names": body.segments.iter().map(|s| s.0.clone()).collect::<Vec<_>>(),
-        "joints": joints,
-        "root": body.root,
-        "tree": body.tree(),
-        "edges": edges,
-        "warnings": body.warnings,
-        "units": units.map(|u| u.as_str()),
-    })
+}
+
+/// `Regularization` as the Python API spells it: "auto" or the number ρ.
+#[derive(Serialize)]
+#[serde(untagged)]
+pub enum RegularizationView {
+    Auto(&'static str),
+    Fixed(f64),
+}
+
+impl From<Regularization> for RegularizationView {
+    fn from(r: Regularization) -> Self {
+        match r {
+            Regularization::Auto => RegularizationView::Auto("auto"),
+            Regularization::Fixed(v) => RegularizationView::Fixed(v),
+        }
+    }
+}
+
+/// One segment fit in full: options, per-frame motion and coefficients
+/// (`COEFFICIENT_NAMES` order), rest shape, error, LM summary.
+#[derive(Serialize)]
+pub struct FitExport<'a> {
+    pub model: &'static str,
+    pub frame: &'static str,
+    pub volume: bool,
+    pub bound: f64,
+    pub regularization: RegularizationView,
+    /// (F, 3, 3), row-major, local → capture.
+    pub rotations: Vec<[[f64; 3]; 3]>,
+    pub translations: Vec<[f64; 3]>,
+    pub valid: &'a [bool],
+    pub rest_shape: Vec<[f64; 3]>,
+    pub scale: f64,
+    pub coefficients: &'a [[f64; 18]],
+    pub coefficient_names: &'static [&'static str; 18],
+    pub error_percent: Num,
+    pub iterations: usize,
+    pub converged: bool,
+    pub unsolved_frames: &'a [usize],
+    pub summary: &'a [IterationSummary],
+}
+
+impl<'a> FitExport<'a> {
+    pub fn new(f: &'a SegmentFit) -> Self {
+        let v3 = |v: &[Vector3<f64>]| v.iter().map(|x| [x.x, x.y, x.z]).collect();
+        FitExport {
+            model: f.model.as_str(),
+            frame: f.options.frame.as_str(),
+            volume: f.options.volume,
+            bound: f.options.bound,
+            regularization: f.options.regularization.into(),
+            rotations: f.motion.rotations.iter().map(rows).collect(),
+            translations: v3(&f.motion.translations),
+            valid: &f.motion.valid,
+            rest_shape: v3(&f.rest_shape),
+            scale: f.scale,
+            coefficients: &f.coefficients,
+            coefficient_names: &COEFFICIENT_NAMES,
+            error_percent: Num(f.error_percent),
+            iterations: f.iterations,
+            converged: f.converged,
+            unsolved_frames: &f.unsolved_frames,
+            summary: &f.summary,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn non_finite_numbers_are_null() {
+        let v = serde_json::to_value([Num(1.5), Num(f64::NAN), Num(f64::INFINITY)]).unwrap();
+        assert_eq!(v, serde_json::json!([1.5, null, null]));
+    }
+
+    #[test]
+    fn regularization_is_auto_or_the_number() {
+        let a = serde_json::to_value(RegularizationView::from(Regularization::Auto)).unwrap();
+        let f =
+            serde_json::to_value(RegularizationView::from(Regularization::Fixed(0.25))).unwrap();
+        assert_eq!((a, f), (serde_json::json!("auto"), serde_json::json!(0.25)));
+    }
 }

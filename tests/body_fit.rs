@@ -114,8 +114,8 @@ fn explicit_segments_and_parents() {
         .map(|(s, m)| (format!("seg_{s}"), m.clone()))
         .collect();
     let parents = vec![
-        ("seg_thigh".to_string(), "seg_pelvis".to_string()),
-        ("seg_shank".to_string(), "seg_thigh".to_string()),
+        ("seg_pelvis".to_string(), "seg_thigh".to_string()),
+        ("seg_thigh".to_string(), "seg_shank".to_string()),
     ];
     let body = fit_body(
         &c.positions,
@@ -137,8 +137,8 @@ fn explicit_segments_and_parents() {
     assert_eq!(body.markers[1], c.markers[1]);
     // A wrong but explicit tree is obeyed, and its joint shows a residual.
     let wrong = vec![
-        ("seg_shank".to_string(), "seg_pelvis".to_string()),
-        ("seg_thigh".to_string(), "seg_pelvis".to_string()),
+        ("seg_pelvis".to_string(), "seg_shank".to_string()),
+        ("seg_pelvis".to_string(), "seg_thigh".to_string()),
     ];
     let body = fit_body(
         &c.positions,
@@ -341,7 +341,7 @@ fn implausible_links_join_with_a_warning_or_leave_extra_roots() {
 #[test]
 fn partial_parents_leave_the_rest_as_roots() {
     let c = chain(ChainKind::Leg, 3, 0.0);
-    let parents = vec![("thigh".to_string(), "pelvis".to_string())];
+    let parents = vec![("pelvis".to_string(), "thigh".to_string())];
     let body = fit_body(
         &c.positions,
         &c.labels,

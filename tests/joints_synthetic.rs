@@ -23,12 +23,12 @@ fn true_types(chain: &SyntheticChain) -> JointTypes {
     )
 }
 
-/// The true (child, parent) pairs.
+/// The true (parent, child) pairs.
 fn true_parents(chain: &SyntheticChain) -> Vec<(String, String)> {
     chain
         .joints
         .iter()
-        .map(|j| (j.child.clone(), j.parent.clone()))
+        .map(|j| (j.parent.clone(), j.child.clone()))
         .collect()
 }
 

@@ -1,16 +1,55 @@
 """quadrig: soft-tissue-aware rigs from optical motion capture.
 
-A thin Python face over the Rust core (``quadrig._core``); every public
-function and class of the core is re-exported here.
+A thin Python face over the Rust core (``quadrig._core``, typed in
+``_core.pyi``); every public function and class of the core is re-exported
+here by name.
 
 Long fits release the GIL. ``fit_body(..., progress=FitProgress())`` can be
 polled from another thread (``segments_done``, ``segments_total``,
 ``fraction``, ``iterations``, ``stage``, ``segment``) and stopped with
 ``progress.cancel()``, after which ``fit_body`` raises ``quadrig.Cancelled``
 (an ``Exception``, not a ``ValueError``).
+
+Bad arguments raise TypeError (wrong type) or ValueError (wrong value) whose
+message starts with the argument's name, e.g. ``model: expected one of
+'rigid', 'weighted', 'quadratic', got None``.
 """
 
 from . import _core
-from ._core import *  # noqa: F403
+from ._core import (
+    COEFFICIENT_NAMES,
+    Body,
+    Cancelled,
+    Capture,
+    FitProgress,
+    Joint,
+    SegmentFit,
+    check_positions,
+    fit_body,
+    fit_segment,
+    read,
+    read_c3d,
+    read_trc,
+    synthetic_chain,
+    synthetic_cube,
+)
 
 __version__ = _core.__version__
+
+__all__ = [
+    "COEFFICIENT_NAMES",
+    "Body",
+    "Cancelled",
+    "Capture",
+    "FitProgress",
+    "Joint",
+    "SegmentFit",
+    "check_positions",
+    "fit_body",
+    "fit_segment",
+    "read",
+    "read_c3d",
+    "read_trc",
+    "synthetic_chain",
+    "synthetic_cube",
+]

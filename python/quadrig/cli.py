@@ -139,7 +139,8 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
                 + ", ".join(missing[:10])
                 + (" ..." if len(missing) > 10 else "")
             )
-        parents = segments.parents or None
+        # fit_body takes (parent, child) pairs; the map keeps {child: parent}.
+        parents = [(p, c) for c, p in segments.parents.items()] or None
         segments = present
     try:
         body = quadrig.fit_body(

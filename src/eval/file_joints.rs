@@ -78,7 +78,7 @@ pub fn fit_map_body(
         &capture.positions,
         &capture.labels,
         map.spec(),
-        map.body_parents().as_deref(),
+        map.parents.as_deref(),
         JointTypes::Forced(kinds.iter().map(|(c, k)| (c.to_string(), *k)).collect()),
         &opts,
     )

@@ -21,8 +21,8 @@ pub struct SegmentMap {
     #[serde(default)]
     pub notes: String,
     pub segments: Vec<SegmentDef>,
-    /// (parent, child) pairs where the topology is known. Note the body API
-    /// takes (child, parent): see `body_parents`.
+    /// (parent, child) pairs where the topology is known, as `fit_body`
+    /// takes them.
     #[serde(default)]
     pub parents: Option<Vec<(String, String)>>,
 }
@@ -80,13 +80,6 @@ impl SegmentMap {
                 Ok((s.name.clone(), idx))
             })
             .collect()
-    }
-
-    /// The known topology as (child, parent) pairs, as `fit_body` takes it.
-    pub fn body_parents(&self) -> Option<Vec<(String, String)>> {
-        self.parents
-            .as_ref()
-            .map(|v| v.iter().map(|(p, c)| (c.clone(), p.clone())).collect())
     }
 
     /// The segments as a body specification.

@@ -105,6 +105,12 @@ impl Model {
     }
 }
 
+crate::names::named!(
+    Model,
+    "model",
+    [Model::Rigid, Model::Weighted, Model::Quadratic]
+);
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum LocalFrame {
     /// Principal axes of the rest shape, sign-fixed (default); the quadratic
@@ -117,6 +123,27 @@ pub enum LocalFrame {
     /// started from `Principal`; a local optimum.
     Optimal,
 }
+
+impl LocalFrame {
+    /// "principal", "first" or "optimal", as the Python API spells it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LocalFrame::Principal => "principal",
+            LocalFrame::First => "first",
+            LocalFrame::Optimal => "optimal",
+        }
+    }
+}
+
+crate::names::named!(
+    LocalFrame,
+    "local frame",
+    [
+        LocalFrame::Principal,
+        LocalFrame::First,
+        LocalFrame::Optimal
+    ]
+);
 
 #[derive(Clone, Debug, Serialize)]
 pub struct FitOptions {

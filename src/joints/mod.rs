@@ -47,14 +47,13 @@ impl JointKind {
             JointKind::Hinge => "hinge",
         }
     }
-    pub fn parse(s: &str) -> Option<JointKind> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "universal" | "spherical" | "ball" => Some(JointKind::Universal),
-            "hinge" | "revolute" => Some(JointKind::Hinge),
-            _ => None,
-        }
-    }
 }
+
+crate::names::named!(
+    JointKind,
+    "joint kind",
+    [JointKind::Universal, JointKind::Hinge]
+);
 
 /// Which joint model to fit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

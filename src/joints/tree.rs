@@ -64,7 +64,8 @@ fn find(p: &mut [usize], mut x: usize) -> usize {
 }
 
 /// Build the tree. `names[i]`, `motions[i]`, `sizes[i]` describe segment i;
-/// `parents` are (child, parent) name pairs when given.
+/// `parents` are (parent, child) name pairs when given (the order of
+/// `Body::tree` and of the segment-map files).
 pub fn build_tree(
     names: &[String],
     motions: &[&RigidMotion],
@@ -97,9 +98,9 @@ pub fn build_tree(
 
     if let Some(pairs) = parents {
         let mut par = vec![None; n];
-        for (c, p) in pairs {
-            let ci = index(c, "child segment")?;
-            let pi = index(p, "parent segment")?;
+        for (p, c) in pairs {
+            let ci = index(c, "parents: child")?;
+            let pi = index(p, "parents: parent")?;
             if ci == pi {
                 return Err(Error::invalid(format!("segment {c:?} is its own parent")));
             }

@@ -1,23 +1,27 @@
 //! Python face of `crate::body`, `crate::rig_build` and
-//! `crate::synth::chain`: `fit_body` → `Body`, `Body.rig(...)` → a plain
-//! dict the Blender add-on writes, and `synthetic_chain(...)`.
+//! `crate::synth::chain`: `fit_body` → `Body` (with `Joint` objects),
+//! `Body.rig(...)` → a plain dict the Blender add-on writes, and
+//! `synthetic_chain(...)`.
 
-use super::convert::{positions_from_py, positions_to_py, to_pyerr};
+use super::conversion::{extract, positions_from_py, positions_to_py, to_python, Arg, Parents};
+use super::fit::{regularization_arg, PySegmentFit};
+use super::progress::PyFitProgress;
 use crate::body::{fit_body_observed, Body as CoreBody, BodyOptions, JointTypes, SegmentSpec};
 use crate::capture::Units;
-use crate::fit::{FitOptions, SegmentFit, COEFFICIENT_NAMES};
-use crate::joints::{Joint, JointKind};
+use crate::fit::FitOptions;
+use crate::joints::Joint;
 use crate::progress::FitProgress;
+use crate::report::{body_report, JointReport};
 use crate::rig::Rig;
 use crate::rig_build::build_rig;
-use crate::synth::chain::{synthetic_chain as make_chain, ChainKind, ChainOptions};
+use crate::synth::chain::{synthetic_chain as make_chain, ChainOptions};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::exceptions::{PyKeyError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-
-use super::fit::{parse_model, parse_regularization};
 use pyo3::types::{PyDict, PyList};
+use std::path::PathBuf;
+use std::sync::Arc;
 
 fn array<'py>(py: Python<'py>, data: Vec<f64>, shape: Vec<usize>) -> PyResult<Bound<'py, PyAny>> {
     Ok(PyArray1::from_vec(py, data).reshape(shape)?.into_any())
@@ -50,73 +54,6 @@ fn homogeneous(iso: &Isometry3<f64>) -> Vec<f64> {
 fn isos<'py>(py: Python<'py>, v: &[Isometry3<f64>]) -> PyResult<Bound<'py, PyAny>> {
     let flat = v.iter().flat_map(homogeneous).collect();
     array(py, flat, vec![v.len(), 4, 4])
-}
-
-fn segment_dict<'py>(
-    py: Python<'py>,
-    name: &str,
-    fit: &SegmentFit,
-    markers: &[String],
-) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("name", name)?;
-    d.set_item("model", fit.model.as_str())?;
-    d.set_item("markers", markers.to_vec())?;
-    d.set_item("rotations", mats(py, &fit.motion.rotations)?)?;
-    d.set_item("translations", vecs(py, &fit.motion.translations)?)?;
-    d.set_item(
-        "valid",
-        PyArray1::from_vec(py, fit.motion.valid.clone()).into_any(),
-    )?;
-    d.set_item("rest_shape", vecs(py, &fit.rest_shape)?)?;
-    d.set_item("scale", fit.scale)?;
-    let coef: Vec<f64> = fit.coefficients.iter().flat_map(|c| c.to_vec()).collect();
-    d.set_item(
-        "coefficients",
-        array(py, coef, vec![fit.coefficients.len(), 18])?,
-    )?;
-    d.set_item("coefficient_names", COEFFICIENT_NAMES.to_vec())?;
-    d.set_item("error_percent", fit.error_percent)?;
-    d.set_item("iterations", fit.iterations)?;
-    d.set_item("converged", fit.converged)?;
-    d.set_item("unsolved_frames", fit.unsolved_frames.clone())?;
-    Ok(d)
-}
-
-fn joint_dict<'py>(
-    py: Python<'py>,
-    j: &Joint,
-    units: Option<Units>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    d.set_item("parent", &j.parent)?;
-    d.set_item("child", &j.child)?;
-    d.set_item("name", j.name())?;
-    d.set_item("kind", j.kind.as_str())?;
-    d.set_item("forced", j.forced)?;
-    d.set_item("centre_parent", vec3(py, &j.centre_parent)?)?;
-    d.set_item("centre_child", vec3(py, &j.centre_child)?)?;
-    d.set_item(
-        "axis_parent",
-        j.axis_parent.map(|a| vec3(py, &a)).transpose()?,
-    )?;
-    d.set_item(
-        "axis_child",
-        j.axis_child.map(|a| vec3(py, &a)).transpose()?,
-    )?;
-    d.set_item("centre_world", vecs(py, &j.centre_world)?)?;
-    d.set_item("residual", j.residual)?;
-    d.set_item(
-        "residual_mm",
-        units.map(|u| j.residual * u.to_metres() * 1000.0),
-    )?;
-    d.set_item("off_axis_deg", j.off_axis_deg)?;
-    d.set_item("rotation_deg", j.rotation_deg)?;
-    d.set_item("conditioning", j.conditioning)?;
-    d.set_item("frames_used", j.frames_used)?;
-    d.set_item("degenerate", j.degenerate)?;
-    d.set_item("warnings", j.warnings.clone())?;
-    Ok(d)
 }
 
 fn rig_dict<'py>(py: Python<'py>, rig: &Rig) -> PyResult<Bound<'py, PyDict>> {
@@ -200,6 +137,7 @@ fn rig_dict<'py>(py: Python<'py>, rig: &Rig) -> PyResult<Bound<'py, PyDict>> {
 }
 
 impl PyBody {
+    /// The rig of this body; `unit_to_metres` defaults to the body's units.
     fn build_rig(
         &self,
         py: Python<'_>,
@@ -212,13 +150,154 @@ impl PyBody {
             (None, Some(units)) => units.to_metres(),
             (None, None) => {
                 return Err(PyValueError::new_err(
-                    "unit_to_metres is required when the body's units are unknown",
+                    "unit_to_metres: required when the body's units are unknown \
+                     (pass units= to fit_body, or unit_to_metres= here)",
                 ))
             }
         };
         let inner = &self.inner;
-        py.detach(|| build_rig(inner, name, rate, u))
-            .map_err(to_pyerr)
+        Ok(py.detach(|| build_rig(inner, name, rate, u))?)
+    }
+
+    /// The arguments `rig` and `export_gltf` share, converted.
+    fn rig_args(
+        &self,
+        py: Python<'_>,
+        name: &Arg<'_>,
+        rate: &Arg<'_>,
+        unit_to_metres: &Arg<'_>,
+    ) -> PyResult<Rig> {
+        let name: String = name.or("name", "quadrig".into())?;
+        let rate: f64 = rate.or("rate", 100.0)?;
+        let unit_to_metres = unit_to_metres.optional("unit_to_metres")?;
+        self.build_rig(py, &name, rate, unit_to_metres)
+    }
+}
+
+/// A joint between a parent and a child segment of a fitted body
+/// (`Body.joints`): centre and hinge axis in each segment's local frame,
+/// centre in the world per frame, residuals and warnings. Lengths are in
+/// capture units (`residual_mm` in mm when the units are known).
+#[pyclass(name = "Joint", module = "quadrig", frozen)]
+pub struct PyJoint {
+    inner: Joint,
+    units: Option<Units>,
+}
+
+#[pymethods]
+impl PyJoint {
+    #[getter]
+    fn parent(&self) -> &str {
+        &self.inner.parent
+    }
+    #[getter]
+    fn child(&self) -> &str {
+        &self.inner.child
+    }
+    /// "parent-child".
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+    /// "universal" or "hinge".
+    #[getter]
+    fn kind(&self) -> &'static str {
+        self.inner.kind.as_str()
+    }
+    /// True when the kind was forced by `joint_types`.
+    #[getter]
+    fn forced(&self) -> bool {
+        self.inner.forced
+    }
+    /// (3,) centre in the parent's local frame.
+    #[getter]
+    fn centre_parent<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        vec3(py, &self.inner.centre_parent)
+    }
+    /// (3,) centre in the child's local frame.
+    #[getter]
+    fn centre_child<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        vec3(py, &self.inner.centre_child)
+    }
+    /// (3,) unit hinge axis in the parent's local frame; None for a
+    /// universal joint.
+    #[getter]
+    fn axis_parent<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.inner.axis_parent.map(|a| vec3(py, &a)).transpose()
+    }
+    /// (3,) unit hinge axis in the child's local frame; None for a
+    /// universal joint.
+    #[getter]
+    fn axis_child<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.inner.axis_child.map(|a| vec3(py, &a)).transpose()
+    }
+    /// (F, 3) centre in the world per frame, NaN where neither segment is
+    /// valid.
+    #[getter]
+    fn centre_world<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        vecs(py, &self.inner.centre_world)
+    }
+    /// RMS mismatch of the two segments' predictions of the centre.
+    #[getter]
+    fn residual(&self) -> f64 {
+        self.inner.residual
+    }
+    /// `residual` in mm, or None when the body's units are unknown.
+    #[getter]
+    fn residual_mm(&self) -> Option<f64> {
+        self.units
+            .map(|u| self.inner.residual * u.to_metres() * 1000.0)
+    }
+    /// RMS angle (degrees) of the relative rotation off the best hinge axis.
+    #[getter]
+    fn off_axis_deg(&self) -> f64 {
+        self.inner.off_axis_deg
+    }
+    /// RMS relative rotation about its mean (degrees).
+    #[getter]
+    fn rotation_deg(&self) -> f64 {
+        self.inner.rotation_deg
+    }
+    /// Smallest / largest singular value of the centre's linear system.
+    #[getter]
+    fn conditioning(&self) -> f64 {
+        self.inner.conditioning
+    }
+    /// Frames valid in both segments.
+    #[getter]
+    fn frames_used(&self) -> usize {
+        self.inner.frames_used
+    }
+    /// Part of the estimate is not constrained by the motion.
+    #[getter]
+    fn degenerate(&self) -> bool {
+        self.inner.degenerate
+    }
+    #[getter]
+    fn warnings(&self) -> Vec<String> {
+        self.inner.warnings.clone()
+    }
+    /// The joint as plain lists and numbers (JSON-serialisable): the entry
+    /// of `Body.to_dict()["joints"]` plus `centre_world` (null where unknown).
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        to_python(
+            py,
+            &JointReport::new(&self.inner, self.units).with_centres(&self.inner),
+        )
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "Joint(parent={:?}, child={:?}, kind={:?}, residual={:.4}, degenerate={})",
+            self.inner.parent,
+            self.inner.child,
+            self.inner.kind.as_str(),
+            self.inner.residual,
+            if self.inner.degenerate {
+                "True"
+            } else {
+                "False"
+            }
+        )
     }
 }
 
@@ -231,29 +310,46 @@ pub struct PyBody {
 
 #[pymethods]
 impl PyBody {
+    /// Segment names, in the order of the specification.
     #[getter]
     fn segment_names(&self) -> Vec<String> {
         self.inner.segments.iter().map(|s| s.0.clone()).collect()
     }
 
-    /// Segment fit as a dict of numpy arrays.
-    fn segment<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyDict>> {
-        let i = self.inner.segment_index(name).ok_or_else(|| {
+    /// segment(name: str) -> dict[str, Any]
+    ///
+    /// One segment's fit as a dict of numpy arrays: `name`, `markers` (its
+    /// labels, in rest-shape order) and the arrays of `SegmentFit`.
+    #[pyo3(text_signature = "($self, name)")]
+    fn segment<'py>(
+        &self,
+        py: Python<'py>,
+        name: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let name: String = extract(name, "name")?;
+        let i = self.inner.segment_index(&name).ok_or_else(|| {
             PyKeyError::new_err(format!(
                 "no segment {name:?} (segments: {})",
                 self.segment_names().join(", ")
             ))
         })?;
         let (n, fit) = &self.inner.segments[i];
-        segment_dict(py, n, fit, &self.inner.markers[i])
+        let d = PySegmentFit::wrap(fit.clone()).numpy_dict(py)?;
+        d.set_item("name", n)?;
+        d.set_item("markers", self.inner.markers[i].clone())?;
+        Ok(d)
     }
 
+    /// The joints, one per tree edge, parents first.
     #[getter]
-    fn joints<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    fn joints(&self) -> Vec<PyJoint> {
         self.inner
             .joints
             .iter()
-            .map(|j| joint_dict(py, j, self.units))
+            .map(|j| PyJoint {
+                inner: j.clone(),
+                units: self.units,
+            })
             .collect()
     }
 
@@ -284,54 +380,69 @@ impl PyBody {
         self.inner.frames()
     }
 
-    /// JSON-serialisable report (`quadrig::report::body_report`): per
-    /// segment error %, iterations, coefficient ranges; joints with
-    /// residuals; tree; warnings.
     /// Every segment's fit, by name, as `SegmentFit` objects (rotations,
     /// translations, rest shape, coefficients, reconstruction, error).
     #[getter]
     fn segments<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         for (name, fit) in &self.inner.segments {
-            d.set_item(name, super::fit::PySegmentFit::wrap(fit.clone()))?;
+            d.set_item(name, PySegmentFit::wrap(fit.clone()))?;
         }
         Ok(d)
     }
 
+    /// The report as plain dicts, lists and numbers (JSON-serialisable;
+    /// `quadrig::report::BodyReport`, what the command line writes as
+    /// report.json): per segment error %, iterations, coefficient ranges;
+    /// joints with residuals; tree; edges; warnings; units.
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let text = crate::report::body_report(&self.inner, self.units).to_string();
-        py.import("json")?.call_method1("loads", (text,))
+        to_python(py, &body_report(&self.inner, self.units))
     }
 
+    /// rig(name: str = 'quadrig', rate: float = 100.0, unit_to_metres: float | None = None)
+    ///     -> dict[str, Any]
+    ///
     /// The rig as plain lists / numpy arrays (see `quadrig::rig`).
     /// `unit_to_metres` defaults to the body's units when known.
-    #[pyo3(signature = (name="quadrig", rate=100.0, unit_to_metres=None))]
+    #[pyo3(
+        signature = (name=Arg::Absent, rate=Arg::Absent, unit_to_metres=Arg::Absent),
+        text_signature = "($self, name='quadrig', rate=100.0, unit_to_metres=None)"
+    )]
     fn rig<'py>(
         &self,
         py: Python<'py>,
-        name: &str,
-        rate: f64,
-        unit_to_metres: Option<f64>,
+        name: Arg<'py>,
+        rate: Arg<'py>,
+        unit_to_metres: Arg<'py>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let rig = self.build_rig(py, name, rate, unit_to_metres)?;
+        let rig = self.rig_args(py, &name, &rate, &unit_to_metres)?;
         rig_dict(py, &rig)
     }
 
+    /// export_gltf(path: StrPath, name: str = 'quadrig', rate: float = 100.0,
+    ///     unit_to_metres: float | None = None, up_axis: UpAxis = 'Z') -> None
+    ///
     /// Write the rig as glTF 2.0: `.glb`, or `.gltf` + `.bin`, by the
     /// extension of `path`. Metres, Y-up; `up_axis` is the capture's up axis
     /// ("Z" or "Y"). The GIL is released while writing.
-    #[pyo3(signature = (path, name="quadrig", rate=100.0, unit_to_metres=None, up_axis="Z"))]
-    fn export_gltf(
+    #[pyo3(
+        signature = (path, name=Arg::Absent, rate=Arg::Absent, unit_to_metres=Arg::Absent,
+                     up_axis=Arg::Absent),
+        text_signature = "($self, path, name='quadrig', rate=100.0, unit_to_metres=None, up_axis='Z')"
+    )]
+    fn export_gltf<'py>(
         &self,
-        py: Python<'_>,
-        path: std::path::PathBuf,
-        name: &str,
-        rate: f64,
-        unit_to_metres: Option<f64>,
-        up_axis: &str,
+        py: Python<'py>,
+        path: &Bound<'py, PyAny>,
+        name: Arg<'py>,
+        rate: Arg<'py>,
+        unit_to_metres: Arg<'py>,
+        up_axis: Arg<'py>,
     ) -> PyResult<()> {
-        let rig = self.build_rig(py, name, rate, unit_to_metres)?;
-        super::export::export_rig(py, &rig, path, up_axis)
+        let path: PathBuf = extract(path, "path")?;
+        let up = super::export::up_axis_arg(&up_axis)?;
+        let rig = self.rig_args(py, &name, &rate, &unit_to_metres)?;
+        super::export::export_rig(py, &rig, path, up)
     }
 
     fn __repr__(&self) -> String {
@@ -345,173 +456,149 @@ impl PyBody {
     }
 }
 
-fn parse_segments(obj: &Bound<'_, PyAny>) -> PyResult<SegmentSpec> {
-    if let Ok(s) = obj.extract::<String>() {
-        return if s == "prefix" {
-            Ok(SegmentSpec::Prefix)
-        } else {
-            Err(PyValueError::new_err(format!(
-                "segments must be \"prefix\" or a dict name -> list of labels, got {s:?}"
-            )))
-        };
+/// `progress=`: a `FitProgress`, or None / absent for a private one.
+fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress>>> {
+    match arg {
+        Arg::Given(obj) if !obj.is_none() => obj
+            .cast::<PyFitProgress>()
+            .map(|p| Some(p.clone()))
+            .map_err(|_| {
+                PyTypeError::new_err(format!(
+                    "progress: expected a quadrig.FitProgress or None, got {}",
+                    super::conversion::got(obj)
+                ))
+            }),
+        _ => Ok(None),
     }
-    let Ok(d) = obj.cast::<PyDict>() else {
-        return Err(PyTypeError::new_err(
-            "segments must be \"prefix\" or a dict name -> list of labels",
-        ));
-    };
-    let mut out = Vec::new();
-    for (k, v) in d.iter() {
-        let name: String = k
-            .extract()
-            .map_err(|_| PyTypeError::new_err("segment names must be strings"))?;
-        let labels: Vec<String> = v.extract().map_err(|_| {
-            PyTypeError::new_err(format!(
-                "segment {name:?}: expected a list of label strings"
-            ))
-        })?;
-        out.push((name, labels));
-    }
-    Ok(SegmentSpec::Explicit(out))
 }
 
-fn parse_joint_types(obj: &Bound<'_, PyAny>) -> PyResult<JointTypes> {
-    if let Ok(s) = obj.extract::<String>() {
-        return if s == "auto" {
-            Ok(JointTypes::Auto)
-        } else {
-            Err(PyValueError::new_err(format!(
-                "joint_types must be \"auto\" or a dict joint -> \"hinge\"|\"universal\", got {s:?}"
-            )))
-        };
-    }
-    let Ok(d) = obj.cast::<PyDict>() else {
-        return Err(PyTypeError::new_err(
-            "joint_types must be \"auto\" or a dict joint -> \"hinge\"|\"universal\"",
-        ));
-    };
-    let mut out = Vec::new();
-    for (k, v) in d.iter() {
-        let key: String = k
-            .extract()
-            .map_err(|_| PyTypeError::new_err("joint_types keys must be strings"))?;
-        let kind: String = v
-            .extract()
-            .map_err(|_| PyTypeError::new_err(format!("joint_types[{key:?}] must be a string")))?;
-        let kind = JointKind::parse(&kind).ok_or_else(|| {
-            PyValueError::new_err(format!(
-                "joint_types[{key:?}] = {kind:?}: expected \"hinge\" or \"universal\""
-            ))
-        })?;
-        out.push((key, kind));
-    }
-    Ok(JointTypes::Forced(out))
-}
-
-/// Fit every segment, the skeleton tree and its joints. `regularization`: as
-/// in `fit_segment` (None: automatic prior toward rigid for sparse segments).
-/// `progress`: a `FitProgress` to poll from another thread and to cancel
-/// with (the GIL is released during the fit); a cancelled fit raises
+/// fit_body(positions: Positions, labels: Sequence[str],
+///     segments: Literal['prefix'] | Mapping[str, Sequence[str]] | None = 'prefix',
+///     parents: Iterable[tuple[str, str]] | Mapping[str, str] | None = None,
+///     joint_types: Literal['auto'] | Mapping[str, JointKind] | None = 'auto',
+///     model: Model = 'quadratic', volume: bool = True, bound: float = 0.5,
+///     root: str | None = None, units: Units | None = None, regularization: float | None = None,
+///     progress: FitProgress | None = None) -> Body
+///
+/// Fit every segment, the skeleton tree and its joints.
+///
+/// `segments`: "prefix" (label `R_thigh_M01` → segment `R_thigh`) or a
+/// dict segment → marker labels. `parents`: (parent, child) pairs, or a
+/// dict {child: parent}; None builds the tree from the motion. `joint_types`:
+/// "auto" or a dict joint (child segment or "parent-child") → "hinge" or
+/// "universal". `regularization`: as in `fit_segment` (None: automatic
+/// prior toward rigid for sparse segments). `units`: "mm", "cm" or "m",
+/// for residuals in mm and the rig's scale. `progress`: a `FitProgress` to
+/// poll from another thread and to cancel with (the GIL is released during
+/// the fit); one per fit at a time. A cancelled fit raises
 /// `quadrig.Cancelled`.
 #[pyfunction]
-#[pyo3(signature = (positions, labels, segments=None, parents=None, joint_types=None,
-                    model="quadratic", volume=true, bound=0.5, root=None, units=None,
-                    regularization=None, progress=None))]
+#[pyo3(
+    signature = (positions, labels, segments=Arg::Absent, parents=Arg::Absent,
+                 joint_types=Arg::Absent, model=Arg::Absent, volume=Arg::Absent,
+                 bound=Arg::Absent, root=Arg::Absent, units=Arg::Absent,
+                 regularization=Arg::Absent, progress=Arg::Absent),
+    text_signature = "(positions, labels, segments='prefix', parents=None, joint_types='auto', \
+                      model='quadratic', volume=True, bound=0.5, root=None, units=None, \
+                      regularization=None, progress=None)"
+)]
 #[allow(clippy::too_many_arguments)]
-fn fit_body(
-    py: Python<'_>,
-    positions: &Bound<'_, PyAny>,
-    labels: Vec<String>,
-    segments: Option<&Bound<'_, PyAny>>,
-    parents: Option<&Bound<'_, PyDict>>,
-    joint_types: Option<&Bound<'_, PyAny>>,
-    model: &str,
-    volume: bool,
-    bound: f64,
-    root: Option<String>,
-    units: Option<&str>,
-    regularization: Option<f64>,
-    progress: Option<&Bound<'_, super::progress::PyFitProgress>>,
+fn fit_body<'py>(
+    py: Python<'py>,
+    positions: &Bound<'py, PyAny>,
+    labels: &Bound<'py, PyAny>,
+    segments: Arg<'py>,
+    parents: Arg<'py>,
+    joint_types: Arg<'py>,
+    model: Arg<'py>,
+    volume: Arg<'py>,
+    bound: Arg<'py>,
+    root: Arg<'py>,
+    units: Arg<'py>,
+    regularization: Arg<'py>,
+    progress: Arg<'py>,
 ) -> PyResult<PyBody> {
     let pos = positions_from_py(positions, "positions")?;
-    let spec = segments.map_or(Ok(SegmentSpec::Prefix), parse_segments)?;
-    let jt = joint_types.map_or(Ok(JointTypes::Auto), parse_joint_types)?;
-    let parents: Option<Vec<(String, String)>> = parents
-        .map(|d| {
-            d.iter()
-                .map(|(k, v)| Ok((k.extract::<String>()?, v.extract::<String>()?)))
-                .collect::<PyResult<Vec<_>>>()
-        })
-        .transpose()
-        .map_err(|_| PyTypeError::new_err("parents must be a dict child -> parent of strings"))?;
-    let units = units
-        .map(|u| {
-            Units::parse(u).ok_or_else(|| {
-                PyValueError::new_err(format!("units must be \"mm\", \"cm\" or \"m\", got {u:?}"))
-            })
-        })
-        .transpose()?;
-    if !(bound > 0.0 && bound.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "bound must be positive, got {bound}"
-        )));
-    }
+    let labels: Vec<String> = extract(labels, "labels")?;
+    // None is the default for these two as well as absence.
+    let spec = segments
+        .optional::<SegmentSpec>("segments")?
+        .unwrap_or(SegmentSpec::Prefix);
+    let jt = joint_types
+        .optional::<JointTypes>("joint_types")?
+        .unwrap_or(JointTypes::Auto);
+    let parents = parents.optional::<Parents>("parents")?;
+    let units: Option<Units> = units.optional("units")?;
+    let d = FitOptions::default();
     let options = BodyOptions {
         fit: FitOptions {
-            model: parse_model(model)?,
-            volume,
-            bound,
-            regularization: parse_regularization(regularization)?,
-            ..Default::default()
+            model: model.or("model", d.model)?,
+            volume: volume.or("volume", d.volume)?,
+            bound: bound.or("bound", d.bound)?,
+            regularization: regularization_arg(&regularization)?,
+            ..d
         },
-        root,
+        root: root.optional("root")?,
         ..Default::default()
     };
-    let progress = progress.map_or_else(
-        || std::sync::Arc::new(FitProgress::new()),
-        |p| p.get().inner.clone(),
-    );
-    let body = py
-        .detach(|| {
-            fit_body_observed(
-                &pos,
-                &labels,
-                spec,
-                parents.as_deref(),
-                jt,
-                &options,
-                &progress,
-            )
-        })
-        .map_err(to_pyerr)?;
+    let given = progress_arg(&progress)?;
+    let _claim = given.as_ref().map(|p| p.get().claim()).transpose()?;
+    let progress = given
+        .as_ref()
+        .map_or_else(|| Arc::new(FitProgress::new()), |p| p.get().inner.clone());
+    let pairs = parents.map(|p| p.0);
+    let body = py.detach(|| {
+        fit_body_observed(
+            &pos,
+            &labels,
+            spec,
+            pairs.as_deref(),
+            jt,
+            &options,
+            &progress,
+        )
+    })?;
     Ok(PyBody { inner: body, units })
 }
 
-/// Synthetic chain with known joints ("leg", "arm" or "legs"), in mm.
+/// synthetic_chain(kind: ChainKind = 'leg', frames: int = 400, soft_tissue_mm: float = 0.0,
+///     noise: float = 0.0, seed: int = 1, rate: float = 100.0,
+///     markers_per_segment: int | None = None) -> dict[str, Any]
+///
+/// Synthetic chain with known joints ("leg", "arm" or "legs"), in mm: a dict
+/// with positions, labels, segments, parents (of each segment, None for the
+/// root), markers by segment, rate, units, the true motions and joints.
 #[pyfunction]
-#[pyo3(signature = (kind="leg", frames=400, soft_tissue_mm=0.0, noise=0.0, seed=1,
-                    rate=100.0, markers_per_segment=None))]
+#[pyo3(
+    signature = (kind=Arg::Absent, frames=Arg::Absent, soft_tissue_mm=Arg::Absent,
+                 noise=Arg::Absent, seed=Arg::Absent, rate=Arg::Absent,
+                 markers_per_segment=Arg::Absent),
+    text_signature = "(kind='leg', frames=400, soft_tissue_mm=0.0, noise=0.0, seed=1, \
+                      rate=100.0, markers_per_segment=None)"
+)]
 #[allow(clippy::too_many_arguments)]
 fn synthetic_chain<'py>(
     py: Python<'py>,
-    kind: &str,
-    frames: usize,
-    soft_tissue_mm: f64,
-    noise: f64,
-    seed: u64,
-    rate: f64,
-    markers_per_segment: Option<usize>,
+    kind: Arg<'py>,
+    frames: Arg<'py>,
+    soft_tissue_mm: Arg<'py>,
+    noise: Arg<'py>,
+    seed: Arg<'py>,
+    rate: Arg<'py>,
+    markers_per_segment: Arg<'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let d = ChainOptions::default();
     let opts = ChainOptions {
-        kind: ChainKind::parse(kind).map_err(to_pyerr)?,
-        frames,
-        rate,
-        soft_tissue_mm,
-        noise_mm: noise,
-        seed,
-        markers_per_segment,
+        kind: kind.or("kind", d.kind)?,
+        frames: frames.or("frames", d.frames)?,
+        rate: rate.or("rate", d.rate)?,
+        soft_tissue_mm: soft_tissue_mm.or("soft_tissue_mm", d.soft_tissue_mm)?,
+        noise_mm: noise.or("noise", d.noise_mm)?,
+        seed: seed.or("seed", d.seed)?,
+        markers_per_segment: markers_per_segment.optional("markers_per_segment")?,
     };
-    let c = make_chain(&opts).map_err(to_pyerr)?;
+    let rate = opts.rate;
+    let c = make_chain(&opts)?;
     let d = PyDict::new(py);
     d.set_item("positions", positions_to_py(py, &c.positions)?)?;
     d.set_item("labels", c.labels.clone())?;
@@ -567,6 +654,7 @@ fn synthetic_chain<'py>(
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyBody>()?;
+    m.add_class::<PyJoint>()?;
     m.add_function(wrap_pyfunction!(fit_body, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic_chain, m)?)?;
     Ok(())

@@ -1,7 +1,7 @@
 //! Python bindings for the capture readers: `read`, `read_c3d`, `read_trc`
 //! and the `Capture` class.
 
-use super::convert::{positions_to_py, to_pyerr};
+use super::conversion::{extract, positions_to_py, Arg};
 use crate::capture::{Capture, PointKind};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -117,21 +117,20 @@ impl PyCapture {
         }
         Ok(d)
     }
+    /// select_kinds(kinds: Sequence[PointKind] | None = None) -> Capture
+    ///
     /// A new Capture with only the given kinds of columns (default: the
     /// measured markers), in file order. Raises ValueError on an unknown kind.
-    #[pyo3(signature = (kinds=None))]
-    fn select_kinds(&self, kinds: Option<Vec<String>>) -> PyResult<PyCapture> {
-        let wanted = match kinds {
+    #[pyo3(signature = (kinds=Arg::Absent), text_signature = "($self, kinds=None)")]
+    fn select_kinds(&self, kinds: Arg<'_>) -> PyResult<PyCapture> {
+        let wanted = match kinds.optional::<Vec<String>>("kinds")? {
             None => vec![PointKind::Marker],
             Some(v) => v
                 .iter()
-                .map(|s| {
-                    PointKind::parse(s).ok_or_else(|| {
-                        PyValueError::new_err(format!(
-                            "unknown point kind {s:?}; expected one of {}",
-                            PointKind::ALL.map(|k| k.as_str()).join(", ")
-                        ))
-                    })
+                .enumerate()
+                .map(|(i, s)| {
+                    s.parse::<PointKind>()
+                        .map_err(|e| PyValueError::new_err(format!("kinds[{i}]: {e}")))
                 })
                 .collect::<PyResult<_>>()?,
         };
@@ -149,9 +148,13 @@ impl PyCapture {
     fn missing_fraction<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         PyArray1::from_vec(py, self.inner.positions.missing_fraction())
     }
+    /// index_of(label: str) -> int | None
+    ///
     /// Index of a marker by exact label, or None.
-    fn index_of(&self, label: &str) -> Option<usize> {
-        self.inner.index_of(label)
+    #[pyo3(text_signature = "($self, label)")]
+    fn index_of(&self, label: &Bound<'_, PyAny>) -> PyResult<Option<usize>> {
+        let label: String = extract(label, "label")?;
+        Ok(self.inner.index_of(&label))
     }
     fn __len__(&self) -> usize {
         self.inner.frames()
@@ -172,28 +175,38 @@ impl PyCapture {
 
 fn run(
     py: Python<'_>,
-    path: PathBuf,
+    path: &Bound<'_, PyAny>,
     f: fn(&std::path::Path) -> crate::Result<Capture>,
 ) -> PyResult<PyCapture> {
-    let cap = py.detach(move || f(&path)).map_err(to_pyerr)?;
+    let path: PathBuf = extract(path, "path")?;
+    let cap = py.detach(move || f(&path))?;
     Ok(PyCapture { inner: cap })
 }
 
+/// read(path: StrPath) -> Capture
+///
 /// Read a C3D or TRC file (by extension).
 #[pyfunction]
-fn read(py: Python<'_>, path: PathBuf) -> PyResult<PyCapture> {
+#[pyo3(text_signature = "(path)")]
+fn read(py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<PyCapture> {
     run(py, path, |p| crate::io::read(p))
 }
 
+/// read_c3d(path: StrPath) -> Capture
+///
 /// Read a C3D file.
 #[pyfunction]
-fn read_c3d(py: Python<'_>, path: PathBuf) -> PyResult<PyCapture> {
+#[pyo3(text_signature = "(path)")]
+fn read_c3d(py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<PyCapture> {
     run(py, path, |p| crate::io::c3d::read(p))
 }
 
+/// read_trc(path: StrPath) -> Capture
+///
 /// Read an OpenSim TRC file.
 #[pyfunction]
-fn read_trc(py: Python<'_>, path: PathBuf) -> PyResult<PyCapture> {
+#[pyo3(text_signature = "(path)")]
+fn read_trc(py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<PyCapture> {
     run(py, path, |p| crate::io::trc::read(p))
 }
 

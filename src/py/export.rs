@@ -4,27 +4,45 @@
 
 use std::path::PathBuf;
 
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use super::convert::to_pyerr;
+use super::conversion::{extract, Arg};
 use crate::export::demo::demo_rig;
 use crate::export::gltf::{write, GltfOptions, UpAxis};
 use crate::rig::Rig;
 
-/// Write `rig` as glTF 2.0 (`.glb` or `.gltf` + `.bin` by extension) with the
-/// GIL released. `up` is the capture's up axis, "Z" or "Y"; a bad axis or
-/// extension raises ValueError, an I/O failure OSError.
-pub fn export_rig(py: Python<'_>, rig: &Rig, path: PathBuf, up: &str) -> PyResult<()> {
-    let up_axis: UpAxis = up.parse().map_err(to_pyerr)?;
-    py.detach(|| write(rig, &path, &GltfOptions { up_axis }))
-        .map_err(to_pyerr)
+/// `up_axis=`: "Z" (default) or "Y", as `UpAxis::from_str` reads it.
+pub fn up_axis_arg(arg: &Arg<'_>) -> PyResult<UpAxis> {
+    let s: String = arg.or("up_axis", "Z".into())?;
+    s.parse()
+        .map_err(|e: crate::Error| PyValueError::new_err(format!("up_axis: {e}")))
 }
 
+/// Write `rig` as glTF 2.0 (`.glb` or `.gltf` + `.bin` by extension) with the
+/// GIL released. A bad extension raises ValueError, an I/O failure OSError.
+pub fn export_rig(py: Python<'_>, rig: &Rig, path: PathBuf, up_axis: UpAxis) -> PyResult<()> {
+    Ok(py.detach(|| write(rig, &path, &GltfOptions { up_axis }))?)
+}
+
+/// _export_demo_gltf(path: StrPath, up_axis: UpAxis = 'Z', frames: int = 24) -> None
+///
 /// Export the demo rig (3 bones, 3 meshes, `frames` frames at 100 Hz).
 #[pyfunction]
-#[pyo3(signature = (path, up_axis = "Z", frames = 24))]
-fn _export_demo_gltf(py: Python<'_>, path: PathBuf, up_axis: &str, frames: usize) -> PyResult<()> {
-    export_rig(py, &demo_rig(frames), path, up_axis)
+#[pyo3(
+    signature = (path, up_axis = Arg::Absent, frames = Arg::Absent),
+    text_signature = "(path, up_axis='Z', frames=24)"
+)]
+fn _export_demo_gltf<'py>(
+    py: Python<'py>,
+    path: &Bound<'py, PyAny>,
+    up_axis: Arg<'py>,
+    frames: Arg<'py>,
+) -> PyResult<()> {
+    let path: PathBuf = extract(path, "path")?;
+    let up = up_axis_arg(&up_axis)?;
+    let frames: usize = frames.or("frames", 24)?;
+    export_rig(py, &demo_rig(frames), path, up)
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -1,10 +1,8 @@
 //! Python bindings of the segment fit (`quadrig.fit_segment`,
 //! `quadrig.SegmentFit`) and the synthetic cube (`quadrig.synthetic_cube`).
 
-use crate::fit::{
-    self, FitOptions, LocalFrame, Model, Regularization, SegmentFit, COEFFICIENT_NAMES,
-};
-use crate::py::convert::{positions_from_py, positions_to_py, to_pyerr};
+use super::conversion::{positions_from_py, positions_to_py, to_python, Arg};
+use crate::fit::{self, FitOptions, Regularization, SegmentFit, COEFFICIENT_NAMES};
 use crate::synth::cube::{synthetic_cube as make_cube, CubeOptions};
 use nalgebra::{Matrix3, Vector3};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
@@ -12,45 +10,12 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-pub(crate) fn parse_model(s: &str) -> PyResult<Model> {
-    match s {
-        "quadratic" => Ok(Model::Quadratic),
-        "weighted" => Ok(Model::Weighted),
-        "rigid" => Ok(Model::Rigid),
-        _ => Err(PyValueError::new_err(format!(
-            "model must be 'quadratic', 'weighted' or 'rigid', got {s:?}"
-        ))),
-    }
-}
-
-/// `regularization=None` is the automatic rule; a number is a fixed ρ ≥ 0.
-pub(crate) fn parse_regularization(v: Option<f64>) -> PyResult<Regularization> {
-    match v {
-        None => Ok(Regularization::Auto),
-        Some(x) if x.is_finite() && x >= 0.0 => Ok(Regularization::Fixed(x)),
-        Some(x) => Err(PyValueError::new_err(format!(
-            "regularization must be None (automatic) or a non-negative number, got {x}"
-        ))),
-    }
-}
-
-fn parse_frame(s: &str) -> PyResult<LocalFrame> {
-    match s {
-        "principal" => Ok(LocalFrame::Principal),
-        "first" => Ok(LocalFrame::First),
-        "optimal" => Ok(LocalFrame::Optimal),
-        _ => Err(PyValueError::new_err(format!(
-            "frame must be 'principal', 'first' or 'optimal', got {s:?}"
-        ))),
-    }
-}
-
-fn frame_name(f: LocalFrame) -> &'static str {
-    match f {
-        LocalFrame::Principal => "principal",
-        LocalFrame::First => "first",
-        LocalFrame::Optimal => "optimal",
-    }
+/// `regularization`: None (or absent) for the automatic rule, a number for
+/// a fixed ρ (its range is checked by the core).
+pub(crate) fn regularization_arg(arg: &Arg<'_>) -> PyResult<Regularization> {
+    Ok(arg
+        .optional::<f64>("regularization")?
+        .map_or(Regularization::Auto, Regularization::Fixed))
 }
 
 fn rotations_py<'py>(py: Python<'py>, r: &[Matrix3<f64>]) -> PyResult<Bound<'py, PyArray3<f64>>> {
@@ -92,6 +57,25 @@ impl PySegmentFit {
     /// Wrap a core fit (used by `Body.segments`).
     pub fn wrap(inner: SegmentFit) -> Self {
         PySegmentFit { inner }
+    }
+
+    /// The fit as a dict of its numpy arrays and numbers, through the
+    /// getters below (`Body.segment(name)` adds the name and labels).
+    pub fn numpy_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("model", self.model())?;
+        d.set_item("rotations", self.rotations(py)?)?;
+        d.set_item("translations", self.translations(py)?)?;
+        d.set_item("valid", self.valid(py))?;
+        d.set_item("rest_shape", self.rest_shape(py)?)?;
+        d.set_item("scale", self.scale())?;
+        d.set_item("coefficients", self.coefficients(py)?)?;
+        d.set_item("coefficient_names", self.coefficient_names())?;
+        d.set_item("error_percent", self.error_percent())?;
+        d.set_item("iterations", self.iterations())?;
+        d.set_item("converged", self.converged())?;
+        d.set_item("unsolved_frames", self.unsolved_frames())?;
+        Ok(d)
     }
 }
 
@@ -158,7 +142,7 @@ impl PySegmentFit {
     }
     #[getter]
     fn frame(&self) -> &'static str {
-        frame_name(self.inner.options.frame)
+        self.inner.options.frame.as_str()
     }
     /// Per-iteration LM summary: list of dicts (iteration, cost, step_norm,
     /// damping, bounds_active, accepted).
@@ -177,49 +161,11 @@ impl PySegmentFit {
         }
         Ok(list)
     }
-    /// Everything as plain Python lists and numbers (JSON-serialisable).
-    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let f = &self.inner;
-        let d = PyDict::new(py);
-        let rot: Vec<Vec<Vec<f64>>> = f
-            .motion
-            .rotations
-            .iter()
-            .map(|m| {
-                (0..3)
-                    .map(|a| (0..3).map(|b| m[(a, b)]).collect())
-                    .collect()
-            })
-            .collect();
-        let vec3 =
-            |v: &[Vector3<f64>]| -> Vec<[f64; 3]> { v.iter().map(|x| [x.x, x.y, x.z]).collect() };
-        d.set_item("model", f.model.as_str())?;
-        d.set_item("frame", frame_name(f.options.frame))?;
-        d.set_item("volume", f.options.volume)?;
-        d.set_item("bound", f.options.bound)?;
-        match f.options.regularization {
-            Regularization::Auto => d.set_item("regularization", "auto")?,
-            Regularization::Fixed(v) => d.set_item("regularization", v)?,
-        }
-        d.set_item("rotations", rot)?;
-        d.set_item("translations", vec3(&f.motion.translations))?;
-        d.set_item("valid", f.motion.valid.clone())?;
-        d.set_item("rest_shape", vec3(&f.rest_shape))?;
-        d.set_item("scale", f.scale)?;
-        d.set_item(
-            "coefficients",
-            f.coefficients
-                .iter()
-                .map(|c| c.to_vec())
-                .collect::<Vec<_>>(),
-        )?;
-        d.set_item("coefficient_names", COEFFICIENT_NAMES.to_vec())?;
-        d.set_item("error_percent", f.error_percent)?;
-        d.set_item("iterations", f.iterations)?;
-        d.set_item("converged", f.converged)?;
-        d.set_item("unsolved_frames", f.unsolved_frames.clone())?;
-        d.set_item("summary", self.summary(py)?)?;
-        Ok(d)
+    /// Everything as plain Python lists and numbers (JSON-serialisable):
+    /// options, per-frame arrays, error and the LM summary
+    /// (`quadrig::report::FitExport`).
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        to_python(py, &crate::report::FitExport::new(&self.inner))
     }
     fn __repr__(&self) -> String {
         format!(
@@ -233,6 +179,11 @@ impl PySegmentFit {
     }
 }
 
+/// fit_segment(positions: Positions, model: Model = 'quadratic', frame: LocalFrame = 'principal',
+///     volume: bool = True, bound: float = 0.5, max_iterations: int = 100,
+///     tolerance: float = 1e-06, regularization: float | None = None,
+///     weighted_iterations: int | None = None) -> SegmentFit
+///
 /// Fit one body segment: positions (frames, markers, 3) float64, NaN where
 /// missing. `regularization`: None for the automatic prior toward rigid
 /// (strong below ~8 markers, off from 20), or a fixed relative weight ρ ≥ 0
@@ -241,67 +192,87 @@ impl PySegmentFit {
 /// model's start; with model="weighted" and 5 it returns exactly the state
 /// the quadratic LM starts from). The fit runs without the GIL.
 #[pyfunction]
-#[pyo3(signature = (positions, model="quadratic", frame="principal", volume=true, bound=0.5, max_iterations=100, tolerance=1e-6, regularization=None, weighted_iterations=None))]
+#[pyo3(
+    signature = (positions, model=Arg::Absent, frame=Arg::Absent, volume=Arg::Absent,
+                 bound=Arg::Absent, max_iterations=Arg::Absent, tolerance=Arg::Absent,
+                 regularization=Arg::Absent, weighted_iterations=Arg::Absent),
+    text_signature = "(positions, model='quadratic', frame='principal', volume=True, bound=0.5, \
+                      max_iterations=100, tolerance=1e-06, regularization=None, \
+                      weighted_iterations=None)"
+)]
 #[allow(clippy::too_many_arguments)]
 fn fit_segment(
     py: Python<'_>,
     positions: &Bound<'_, PyAny>,
-    model: &str,
-    frame: &str,
-    volume: bool,
-    bound: f64,
-    max_iterations: usize,
-    tolerance: f64,
-    regularization: Option<f64>,
-    weighted_iterations: Option<usize>,
+    model: Arg<'_>,
+    frame: Arg<'_>,
+    volume: Arg<'_>,
+    bound: Arg<'_>,
+    max_iterations: Arg<'_>,
+    tolerance: Arg<'_>,
+    regularization: Arg<'_>,
+    weighted_iterations: Arg<'_>,
 ) -> PyResult<PySegmentFit> {
     let p = positions_from_py(positions, "positions")?;
+    let d = FitOptions::default();
     let opts = FitOptions {
-        model: parse_model(model)?,
-        frame: parse_frame(frame)?,
-        volume,
-        bound,
-        max_iterations,
-        tolerance,
-        regularization: parse_regularization(regularization)?,
-        weighted_iterations,
+        model: model.or("model", d.model)?,
+        frame: frame.or("frame", d.frame)?,
+        volume: volume.or("volume", d.volume)?,
+        bound: bound.or("bound", d.bound)?,
+        max_iterations: max_iterations.or("max_iterations", d.max_iterations)?,
+        tolerance: tolerance.or("tolerance", d.tolerance)?,
+        regularization: regularization_arg(&regularization)?,
+        weighted_iterations: weighted_iterations.optional("weighted_iterations")?,
     };
-    let inner = py
-        .detach(|| fit::fit_segment(&p, &opts))
-        .map_err(to_pyerr)?;
+    let inner = py.detach(|| fit::fit_segment(&p, &opts))?;
     Ok(PySegmentFit { inner })
 }
 
+/// synthetic_cube(frames: int = 500, deformation: float = 0.3, noise: float = 0.0,
+///     missing: float = 0.0, gap: int = 0, seed: int = 0) -> dict[str, Any]
+///
 /// The paper's synthetic cube (156 points) with ground truth, as a dict of
 /// numpy arrays: positions (noisy, NaN where missing), clean, rotations,
 /// translations, coefficients, rest_shape, and scale.
 #[pyfunction]
-#[pyo3(signature = (frames=500, deformation=0.3, noise=0.0, missing=0.0, gap=0, seed=0))]
+#[pyo3(
+    signature = (frames=Arg::Absent, deformation=Arg::Absent, noise=Arg::Absent,
+                 missing=Arg::Absent, gap=Arg::Absent, seed=Arg::Absent),
+    text_signature = "(frames=500, deformation=0.3, noise=0.0, missing=0.0, gap=0, seed=0)"
+)]
 fn synthetic_cube<'py>(
     py: Python<'py>,
-    frames: usize,
-    deformation: f64,
-    noise: f64,
-    missing: f64,
-    gap: usize,
-    seed: u64,
+    frames: Arg<'py>,
+    deformation: Arg<'py>,
+    noise: Arg<'py>,
+    missing: Arg<'py>,
+    gap: Arg<'py>,
+    seed: Arg<'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let d = CubeOptions::default();
+    let frames = frames.or("frames", d.frames)?;
+    let deformation = deformation.or("deformation", d.deformation)?;
+    let noise = noise.or("noise", d.noise)?;
+    let missing = missing.or("missing", d.missing)?;
+    let gap = gap.or("gap", d.gap)?;
+    let seed = seed.or("seed", d.seed)?;
     if frames == 0 {
-        return Err(PyValueError::new_err("frames must be at least 1"));
+        return Err(PyValueError::new_err("frames: must be at least 1, got 0"));
     }
     if !(0.0..1.0).contains(&deformation) {
         return Err(PyValueError::new_err(format!(
-            "deformation must be in [0, 1), got {deformation}"
+            "deformation: must be in [0, 1), got {deformation}"
         )));
     }
-    if !(noise.is_finite() && noise >= 0.0) {
+    if noise < 0.0 {
         return Err(PyValueError::new_err(format!(
-            "noise must be >= 0, got {noise}"
+            "noise: must be >= 0, got {noise}"
         )));
     }
     if !(0.0..1.0).contains(&missing) {
         return Err(PyValueError::new_err(format!(
-            "missing must be in [0, 1), got {missing}"
+            "missing: must be in [0, 1), got {missing}"
         )));
     }
     let c = py.detach(|| {

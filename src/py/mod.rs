@@ -1,12 +1,16 @@
 //! The Python module `quadrig._core`: a thin pyo3 layer over the core.
-//! Conversions live in `convert`; each area of the core registers its own
-//! functions and classes from one file here.
+//! Every conversion (arguments, enums, arrays, errors, serde views) lives
+//! in `conversion`; each area of the core registers its own functions and
+//! classes from one file here.
 
 use pyo3::prelude::*;
 
 mod body;
 mod capture;
-mod convert;
+mod conversion;
+// The module's former name, for code written against it.
+#[allow(unused_imports)]
+use conversion as convert;
 mod export;
 pub(crate) mod fit;
 mod progress;
@@ -14,7 +18,7 @@ mod progress;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::version())?;
-    m.add_function(wrap_pyfunction!(convert::check_positions, m)?)?;
+    m.add_function(wrap_pyfunction!(conversion::check_positions, m)?)?;
     body::register(m)?;
     capture::register(m)?;
     export::register(m)?;

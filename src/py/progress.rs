@@ -3,7 +3,9 @@
 //! released, and the exception `quadrig.Cancelled`.
 
 use crate::progress::FitProgress;
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 pyo3::create_exception!(
@@ -19,18 +21,48 @@ pyo3::create_exception!(
 /// Pass it as `fit_body(..., progress=p)` and read it from another thread
 /// while the fit runs (the fit releases the GIL). Counters are reset when a
 /// fit starts; `cancel()` is kept, so a cancelled object cancels every later
-/// fit it is passed to: use one object per fit.
+/// fit it is passed to: use one object per fit. Passing an object to a
+/// second fit while the first still runs raises ValueError.
 #[pyclass(name = "FitProgress", module = "quadrig", frozen)]
 pub struct PyFitProgress {
     pub(crate) inner: Arc<FitProgress>,
+    /// A fit is running with this object (`claim`).
+    in_use: AtomicBool,
+}
+
+/// A running fit's hold on a `FitProgress`; released when dropped.
+pub struct Claim<'a>(&'a AtomicBool);
+
+impl Drop for Claim<'_> {
+    fn drop(&mut self) {
+        self.0.store(false, Ordering::SeqCst);
+    }
+}
+
+impl PyFitProgress {
+    /// Hold this object for one fit; ValueError when another fit holds it
+    /// (two fits would add their counts into one: "6 of 3 segments").
+    pub fn claim(&self) -> PyResult<Claim<'_>> {
+        self.in_use
+            .compare_exchange(false, true, Ordering::SeqCst, Ordering::SeqCst)
+            .map(|_| Claim(&self.in_use))
+            .map_err(|_| {
+                PyValueError::new_err(
+                    "progress: this FitProgress is in use by a fit that is still running; \
+                     pass a new FitProgress() to each fit",
+                )
+            })
+    }
 }
 
 #[pymethods]
 impl PyFitProgress {
     #[new]
+    #[pyo3(text_signature = "()")]
     fn new() -> Self {
         PyFitProgress {
             inner: Arc::new(FitProgress::new()),
+            in_use: AtomicBool::new(false),
         }
     }
 

@@ -33,17 +33,20 @@ pub enum ChainKind {
 }
 
 impl ChainKind {
-    pub fn parse(s: &str) -> Result<ChainKind> {
-        match s {
-            "leg" => Ok(ChainKind::Leg),
-            "arm" => Ok(ChainKind::Arm),
-            "legs" | "two_legs" => Ok(ChainKind::TwoLegs),
-            _ => Err(Error::invalid(format!(
-                "unknown synthetic chain kind {s:?} (expected \"leg\", \"arm\" or \"legs\")"
-            ))),
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ChainKind::Leg => "leg",
+            ChainKind::Arm => "arm",
+            ChainKind::TwoLegs => "legs",
         }
     }
 }
+
+crate::names::named!(
+    ChainKind,
+    "synthetic chain kind",
+    [ChainKind::Leg, ChainKind::Arm, ChainKind::TwoLegs]
+);
 
 #[derive(Clone, Debug)]
 pub struct ChainOptions {

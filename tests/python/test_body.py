@@ -39,17 +39,18 @@ def test_fit_body_joints_match_truth(leg, body):
     assert body.segment_names == ["pelvis", "thigh", "shank"]
     assert body.tree == [("pelvis", "thigh"), ("thigh", "shank")]
     assert body.units == "mm"
-    joints = {j["child"]: j for j in body.joints}
+    joints = {j.child: j for j in body.joints}
     hip, knee = joints["thigh"], joints["shank"]
-    assert hip["kind"] == "universal" and knee["kind"] == "hinge"
-    assert hip["axis_parent"] is None and knee["axis_child"].shape == (3,)
-    assert hip["residual_mm"] == pytest.approx(hip["residual"])
+    assert isinstance(hip, quadrig.Joint) and hip.parent == "pelvis" and hip.name == "pelvis-thigh"
+    assert hip.kind == "universal" and knee.kind == "hinge"
+    assert hip.axis_parent is None and knee.axis_child.shape == (3,)
+    assert hip.residual_mm == pytest.approx(hip.residual)
     true_hip = leg["joints"][0]["centre_world"]
-    err = np.linalg.norm(hip["centre_world"] - true_hip, axis=1).mean()
+    err = np.linalg.norm(hip.centre_world - true_hip, axis=1).mean()
     assert err < 2.0
     # Knee axis in world vs truth.
     rot = body.segment("shank")["rotations"]
-    axis = np.einsum("fij,j->fi", rot, knee["axis_child"])
+    axis = np.einsum("fij,j->fi", rot, knee.axis_child)
     cos = np.sum(axis * leg["joints"][1]["axis_world"], axis=1)
     assert np.degrees(np.arccos(np.clip(cos, -1, 1))).mean() < 2.0
 
@@ -155,14 +156,14 @@ def test_explicit_segments_parents_and_types(leg):
         leg["positions"],
         leg["labels"],
         segments=segs,
-        parents={"s_thigh": "s_pelvis", "s_shank": "s_thigh"},
+        parents=[("s_pelvis", "s_thigh"), ("s_thigh", "s_shank")],
         joint_types={"s_shank": "universal"},
         model="rigid",
     )
     assert b.root == "s_pelvis"
-    knee = [j for j in b.joints if j["child"] == "s_shank"][0]
-    assert knee["kind"] == "universal" and knee["forced"] and knee["degenerate"]
-    assert knee["residual_mm"] is None  # units unknown
+    knee = [j for j in b.joints if j.child == "s_shank"][0]
+    assert knee.kind == "universal" and knee.forced and knee.degenerate
+    assert knee.residual_mm is None  # units unknown
     assert any("s_thigh-s_shank" in w for w in b.warnings)
     with pytest.raises(ValueError, match="unit_to_metres"):
         b.rig("x")

@@ -118,5 +118,5 @@ def test_weighted_iterations():
     q50 = quadrig.fit_segment(pos, frame="first", weighted_iterations=50)
     np.testing.assert_array_equal(q.coefficients, q5.coefficients)
     assert not np.array_equal(q.coefficients, q50.coefficients)
-    with pytest.raises(OverflowError):
+    with pytest.raises(ValueError, match="^weighted_iterations: expected a non-negative integer"):
         quadrig.fit_segment(pos, weighted_iterations=-1)

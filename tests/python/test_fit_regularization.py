@@ -11,11 +11,9 @@ def leg():
 
 
 def _centre_errors(leg, body):
-    joints = {j["child"]: j for j in body.joints}
-    hip = np.linalg.norm(
-        joints["thigh"]["centre_world"] - leg["joints"][0]["centre_world"], axis=1
-    ).mean()
-    return hip, joints["shank"]["kind"]
+    joints = {j.child: j for j in body.joints}
+    hip = np.linalg.norm(joints["thigh"].centre_world - leg["joints"][0]["centre_world"], axis=1)
+    return hip.mean(), joints["shank"].kind
 
 
 def test_sparse_segments_are_regularised(leg):

@@ -1,0 +1,349 @@
+"""Types of ``quadrig._core``, the Rust core's Python module (pyo3).
+
+Every public function, class and property, typed and documented. Arrays are
+numpy float64 unless said otherwise; lengths are in the capture's units.
+Bad arguments raise TypeError (wrong type) or ValueError (wrong value), with
+a message that starts with the argument's name.
+"""
+
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, Final, Literal, TypeAlias
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: Final[str]
+
+COEFFICIENT_NAMES: Final[list[str]]
+"""The 18 deformation coefficients, in the column order of ``coefficients``."""
+
+Model: TypeAlias = Literal["rigid", "weighted", "quadratic"]
+LocalFrame: TypeAlias = Literal["principal", "first", "optimal"]
+JointKind: TypeAlias = Literal["universal", "hinge"]
+Units: TypeAlias = Literal["mm", "cm", "m"]
+UpAxis: TypeAlias = Literal["Z", "Y"]
+ChainKind: TypeAlias = Literal["leg", "arm", "legs"]
+PointKind: TypeAlias = Literal[
+    "marker", "modeled", "angle", "force", "moment", "power", "scalar", "reaction"
+]
+Stage: TypeAlias = Literal["idle", "segments", "tree", "joints", "done", "cancelled", "failed"]
+StrPath: TypeAlias = str | os.PathLike[str]
+FloatArray: TypeAlias = npt.NDArray[np.float64]
+Positions: TypeAlias = FloatArray | np.ma.MaskedArray[Any, np.dtype[np.float64]]
+"""(frames, markers, 3) float64, NaN where missing; masked samples of a
+``numpy.ma`` array are missing too."""
+
+class Cancelled(Exception):
+    """Raised by ``fit_body`` when its ``FitProgress`` was cancelled. Not a
+    ValueError: handlers of bad input do not swallow it."""
+
+def check_positions(positions: Positions) -> tuple[FloatArray, list[float]]:
+    """Validate a positions array: a copy of it (masked samples NaN) and the
+    fraction of frames each marker is missing in."""
+
+# -- segment fits ---------------------------------------------------------------
+
+class SegmentFit:
+    """Result of ``fit_segment``: rigid motion, rest shape, deformation
+    coefficients (w = R·scale·[Γ Ω Λ]·s̃(s/scale) + t), error."""
+
+    @property
+    def rotations(self) -> FloatArray:
+        """(F, 3, 3) rotation of each frame (local → capture)."""
+    @property
+    def translations(self) -> FloatArray:
+        """(F, 3) translation of each frame."""
+    @property
+    def valid(self) -> npt.NDArray[np.bool_]:
+        """(F,) False for unsolved frames (motion interpolated)."""
+    @property
+    def rest_shape(self) -> FloatArray:
+        """(P, 3) rest shape in the local frame, centred."""
+    @property
+    def scale(self) -> float:
+        """RMS radius of the rest shape."""
+    @property
+    def coefficients(self) -> FloatArray:
+        """(F, 18) coefficients in ``coefficient_names`` order."""
+    @property
+    def coefficient_names(self) -> list[str]: ...
+    @property
+    def reconstruction(self) -> FloatArray:
+        """(F, P, 3) model positions of every marker, also where it was missing."""
+    @property
+    def error_percent(self) -> float:
+        """100·‖W − Ŵ‖/‖W‖ on the registered visible samples."""
+    @property
+    def iterations(self) -> int:
+        """Levenberg–Marquardt iterations."""
+    @property
+    def converged(self) -> bool: ...
+    @property
+    def unsolved_frames(self) -> list[int]:
+        """Frames with fewer than 3 visible non-collinear markers."""
+    @property
+    def model(self) -> Model: ...
+    @property
+    def frame(self) -> LocalFrame: ...
+    @property
+    def summary(self) -> list[dict[str, Any]]:
+        """Per-iteration LM summary: dicts with iteration, cost, step_norm,
+        damping, bounds_active, accepted."""
+    def to_dict(self) -> dict[str, Any]:
+        """Everything as plain lists and numbers (JSON-serialisable): model,
+        frame, volume, bound, regularization ("auto" or ρ), the per-frame
+        arrays, error_percent, iterations, converged, unsolved_frames,
+        summary."""
+
+def fit_segment(
+    positions: Positions,
+    model: Model = "quadratic",
+    frame: LocalFrame = "principal",
+    volume: bool = True,
+    bound: float = 0.5,
+    max_iterations: int = 100,
+    tolerance: float = 1e-06,
+    regularization: float | None = None,
+    weighted_iterations: int | None = None,
+) -> SegmentFit:
+    """Fit one body segment. ``regularization``: None for the automatic
+    prior toward rigid (strong below ~8 markers, off from 20), or a fixed
+    relative weight ρ ≥ 0. ``weighted_iterations``: alternations of the
+    weighted factorization (None: 50 for the weighted model, 5 as the
+    quadratic model's start). The fit runs without the GIL."""
+
+def synthetic_cube(
+    frames: int = 500,
+    deformation: float = 0.3,
+    noise: float = 0.0,
+    missing: float = 0.0,
+    gap: int = 0,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """The paper's synthetic cube (156 points) with ground truth: positions
+    (noisy, NaN where missing), clean, rotations, translations,
+    coefficients, rest_shape (arrays) and scale."""
+
+# -- bodies ---------------------------------------------------------------------
+
+class FitProgress:
+    """Progress of one ``fit_body`` call, and its cancel switch. Poll it from
+    another thread while the fit runs (the fit releases the GIL). One object
+    per fit: a cancel is final, and passing it to a second fit while the
+    first runs raises ValueError."""
+
+    def __init__(self) -> None: ...
+    def cancel(self) -> None:
+        """Ask the fit to stop; it raises ``Cancelled`` soon after. Safe from
+        any thread."""
+    @property
+    def cancelled(self) -> bool: ...
+    @property
+    def segments_total(self) -> int: ...
+    @property
+    def segments_started(self) -> int:
+        """Segments whose fit began (never more after a cancel)."""
+    @property
+    def segments_done(self) -> int: ...
+    @property
+    def joints_total(self) -> int: ...
+    @property
+    def joints_done(self) -> int: ...
+    @property
+    def iterations(self) -> int:
+        """Levenberg–Marquardt iterations so far, summed over segments."""
+    @property
+    def fraction(self) -> float:
+        """Share of the work done in [0, 1], monotone during a fit."""
+    @property
+    def stage(self) -> Stage: ...
+    @property
+    def segment(self) -> str | None:
+        """The segment most recently begun, or None."""
+
+class Joint:
+    """A joint between a parent and a child segment (``Body.joints``)."""
+
+    @property
+    def parent(self) -> str: ...
+    @property
+    def child(self) -> str: ...
+    @property
+    def name(self) -> str:
+        """"parent-child"."""
+    @property
+    def kind(self) -> JointKind: ...
+    @property
+    def forced(self) -> bool:
+        """The kind was forced by ``joint_types``."""
+    @property
+    def centre_parent(self) -> FloatArray:
+        """(3,) centre in the parent's local frame."""
+    @property
+    def centre_child(self) -> FloatArray:
+        """(3,) centre in the child's local frame."""
+    @property
+    def axis_parent(self) -> FloatArray | None:
+        """(3,) unit hinge axis in the parent's frame; None if universal."""
+    @property
+    def axis_child(self) -> FloatArray | None:
+        """(3,) unit hinge axis in the child's frame; None if universal."""
+    @property
+    def centre_world(self) -> FloatArray:
+        """(F, 3) centre in the world per frame, NaN where unknown."""
+    @property
+    def residual(self) -> float:
+        """RMS mismatch of the two segments' predictions of the centre."""
+    @property
+    def residual_mm(self) -> float | None:
+        """``residual`` in mm; None when the body's units are unknown."""
+    @property
+    def off_axis_deg(self) -> float: ...
+    @property
+    def rotation_deg(self) -> float: ...
+    @property
+    def conditioning(self) -> float: ...
+    @property
+    def frames_used(self) -> int: ...
+    @property
+    def degenerate(self) -> bool: ...
+    @property
+    def warnings(self) -> list[str]: ...
+    def to_dict(self) -> dict[str, Any]:
+        """Plain lists and numbers: the entry of ``Body.to_dict()["joints"]``
+        plus ``centre_world``."""
+
+class Body:
+    """A fitted body: segments, joints, tree."""
+
+    @property
+    def segment_names(self) -> list[str]: ...
+    def segment(self, name: str) -> dict[str, Any]:
+        """One segment's fit as a dict of numpy arrays (with ``name`` and
+        ``markers``); KeyError for an unknown name."""
+    @property
+    def segments(self) -> dict[str, SegmentFit]: ...
+    @property
+    def joints(self) -> list[Joint]:
+        """One per tree edge, parents first."""
+    @property
+    def root(self) -> str: ...
+    @property
+    def tree(self) -> list[tuple[str, str]]:
+        """(parent, child) pairs, parents first."""
+    @property
+    def warnings(self) -> list[str]: ...
+    @property
+    def units(self) -> Units | None: ...
+    @property
+    def frames(self) -> int: ...
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON-serialisable report (what ``quadrig fit`` writes as
+        report.json): segments, segment_names, joints, root, tree, edges,
+        warnings, units."""
+    def rig(
+        self, name: str = "quadrig", rate: float = 100.0, unit_to_metres: float | None = None
+    ) -> dict[str, Any]:
+        """The rig as plain lists and numpy arrays (bones, meshes).
+        ``unit_to_metres`` defaults to the body's units."""
+    def export_gltf(
+        self,
+        path: StrPath,
+        name: str = "quadrig",
+        rate: float = 100.0,
+        unit_to_metres: float | None = None,
+        up_axis: UpAxis = "Z",
+    ) -> None:
+        """Write the rig as glTF 2.0 (``.glb``, or ``.gltf`` + ``.bin``)."""
+
+def fit_body(
+    positions: Positions,
+    labels: Sequence[str],
+    segments: Literal["prefix"] | Mapping[str, Sequence[str]] | None = "prefix",
+    parents: Iterable[tuple[str, str]] | Mapping[str, str] | None = None,
+    joint_types: Literal["auto"] | Mapping[str, JointKind] | None = "auto",
+    model: Model = "quadratic",
+    volume: bool = True,
+    bound: float = 0.5,
+    root: str | None = None,
+    units: Units | None = None,
+    regularization: float | None = None,
+    progress: FitProgress | None = None,
+) -> Body:
+    """Fit every segment, the skeleton tree and its joints.
+
+    ``parents``: (parent, child) pairs — the order of ``Body.tree`` and of
+    segment-map files — or a dict {child: parent}; None finds the tree from
+    the motion. ``joint_types``: keys are child segments or "parent-child".
+    ``progress``: poll from another thread, cancel to raise ``Cancelled``."""
+
+def synthetic_chain(
+    kind: ChainKind = "leg",
+    frames: int = 400,
+    soft_tissue_mm: float = 0.0,
+    noise: float = 0.0,
+    seed: int = 1,
+    rate: float = 100.0,
+    markers_per_segment: int | None = None,
+) -> dict[str, Any]:
+    """A synthetic chain with known joints, in mm: positions, labels,
+    segments, parents (of each segment), markers, rate, units, motions and
+    the true joints."""
+
+# -- captures -------------------------------------------------------------------
+
+class Capture:
+    """A motion capture take (C3D or TRC)."""
+
+    @property
+    def labels(self) -> list[str]: ...
+    @property
+    def positions(self) -> FloatArray:
+        """(frames, markers, 3), NaN where missing, in ``units``."""
+    @property
+    def rate(self) -> float: ...
+    @property
+    def units(self) -> Units: ...
+    @property
+    def first_frame(self) -> int: ...
+    @property
+    def warnings(self) -> list[str]: ...
+    @property
+    def residuals(self) -> npt.NDArray[np.float32] | None:
+        """(frames, markers) residuals, or None (TRC)."""
+    @property
+    def camera_masks(self) -> npt.NDArray[np.uint8] | None:
+        """(frames, markers) camera masks (C3D), or None."""
+    @property
+    def events(self) -> list[dict[str, Any]]:
+        """Dicts with label, context, time (s)."""
+    @property
+    def frames(self) -> int: ...
+    @property
+    def markers(self) -> int: ...
+    @property
+    def source(self) -> str: ...
+    @property
+    def kinds(self) -> list[PointKind]:
+        """What each column holds ("marker", "modeled", "angle", ...)."""
+    def kind_counts(self) -> dict[PointKind, int]: ...
+    def select_kinds(self, kinds: Sequence[PointKind] | None = None) -> Capture:
+        """Only the given kinds of columns (default: the markers)."""
+    def to_meters(self) -> Capture: ...
+    def missing_fraction(self) -> FloatArray:
+        """(markers,) fraction of frames each marker is missing in."""
+    def index_of(self, label: str) -> int | None: ...
+    def __len__(self) -> int: ...
+
+def read(path: StrPath) -> Capture:
+    """Read a C3D or TRC file (by extension)."""
+
+def read_c3d(path: StrPath) -> Capture:
+    """Read a C3D file."""
+
+def read_trc(path: StrPath) -> Capture:
+    """Read an OpenSim TRC file."""
+
+def _export_demo_gltf(path: StrPath, up_axis: UpAxis = "Z", frames: int = 24) -> None:
+    """Export the built-in demo rig (3 bones, 3 meshes) as glTF."""
