@@ -171,7 +171,7 @@ class Joint:
     def child(self) -> str: ...
     @property
     def name(self) -> str:
-        """"parent-child"."""
+        """ "parent-child"."""
     @property
     def kind(self) -> JointKind: ...
     @property

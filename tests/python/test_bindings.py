@@ -100,7 +100,8 @@ def test_docstring_signature_is_the_stub_signature(key):
 @pytest.mark.parametrize("key", TYPED)
 def test_text_signature_defaults_are_the_stub_defaults(key):
     sig = inspect.signature(_runtime(key))
-    got = [(p.name, None if p.default is p.empty else repr(p.default)) for p in sig.parameters.values()]
+    params = sig.parameters.values()
+    got = [(p.name, None if p.default is p.empty else repr(p.default)) for p in params]
     if "." in key:
         got = got[1:] if got and got[0][0] == "self" else got
     want = [(n, d) for n, _, d in _params(FUNCS[key], "." in key)]

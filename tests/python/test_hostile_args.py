@@ -11,7 +11,6 @@ import time
 import numpy as np
 import pytest
 import quadrig
-
 from conftest import ROOT
 
 NAN, INF = float("nan"), float("inf")
