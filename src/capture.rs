@@ -10,7 +10,8 @@ use std::collections::HashMap;
 /// to ~0.1 %).
 pub const AXIS_TOLERANCE: f64 = 5e-3;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+/// Serialized as its spelling, "mm", "cm" or "m" (`crate::names`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Units {
     Millimetres,
     Centimetres,
@@ -59,8 +60,7 @@ crate::names::named!(
 /// the POINT group (`POINT:TYPE_GROUPS`, or the standard `POINT:ANGLES`,
 /// `FORCES`, `MOMENTS`, `POWERS`, `SCALARS`, `REACTIONS`,
 /// `MODELED_MARKERS`). Everything else is a `Marker`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum PointKind {
     /// A measured marker trajectory (and any point the file does not
     /// classify).

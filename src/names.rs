@@ -2,7 +2,8 @@
 //! frame, joint kind, units, point kind, synthetic chain kind, up axis).
 //!
 //! Each enum lists its values in `ALL` and spells them with `as_str`; its
-//! `FromStr` accepts exactly those spellings (through `parse`), so the
+//! `FromStr` accepts exactly those spellings (through `parse`) and its
+//! `Serialize` writes them (reports, `Joint`, `FitOptions`), so the
 //! Python module, the command line, reports and files all use the same
 //! words. Lenient readings of what files contain (`Units::parse`: "mm",
 //! "millimetres", any case) stay with the readers.
@@ -43,8 +44,8 @@ pub fn parse<T: Named>(s: &str) -> Result<T> {
         })
 }
 
-/// `impl Named` plus `FromStr` (through `parse`) for an enum that already
-/// has an inherent `as_str`.
+/// `impl Named`, `FromStr` (through `parse`) and `Serialize` (as the
+/// spelling) for an enum that already has an inherent `as_str`.
 macro_rules! named {
     ($t:ty, $what:literal, [$($v:expr),+ $(,)?]) => {
         impl $crate::names::Named for $t {
@@ -60,6 +61,11 @@ macro_rules! named {
                 $crate::names::parse(s)
             }
         }
+        impl serde::Serialize for $t {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+                s.serialize_str(<$t>::as_str(*self))
+            }
+        }
     };
 }
 pub(crate) use named;
@@ -72,9 +78,10 @@ mod tests {
     use crate::joints::JointKind;
     use crate::synth::chain::ChainKind;
 
-    fn round_trip<T: Named + PartialEq + std::fmt::Debug + std::str::FromStr>() {
+    fn round_trip<T: Named + PartialEq + std::fmt::Debug + serde::Serialize>() {
         for v in T::ALL {
             assert_eq!(parse::<T>(v.name()).unwrap(), *v);
+            assert_eq!(serde_json::to_value(v).unwrap(), v.name());
         }
         let e = parse::<T>("nonsense").unwrap_err().to_string();
         assert!(e.contains(T::WHAT) && e.contains("\"nonsense\""), "{e}");

@@ -17,9 +17,10 @@ use std::collections::BTreeMap;
 use crate::body::Body;
 use crate::capture::Units;
 use crate::fit::{
-    coefficient_bounds, IterationSummary, Model, Regularization, SegmentFit, COEFFICIENT_NAMES,
+    coefficient_bounds, IterationSummary, LocalFrame, Model, Regularization, SegmentFit,
+    COEFFICIENT_NAMES,
 };
-use crate::joints::Joint;
+use crate::joints::{Joint, JointKind};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Serialize, Serializer};
 
@@ -85,7 +86,7 @@ fn coefficient_ranges(fit: &SegmentFit) -> BTreeMap<&'static str, CoefficientRan
 /// One segment of `BodyReport`.
 #[derive(Serialize)]
 pub struct SegmentReport<'a> {
-    pub model: &'static str,
+    pub model: Model,
     pub markers: &'a [String],
     pub frames: usize,
     pub error_percent: Num,
@@ -100,7 +101,7 @@ pub struct SegmentReport<'a> {
 impl<'a> SegmentReport<'a> {
     pub fn new(fit: &'a SegmentFit, markers: &'a [String]) -> Self {
         SegmentReport {
-            model: fit.model.as_str(),
+            model: fit.model,
             markers,
             frames: fit.coefficients.len(),
             error_percent: Num(fit.error_percent),
@@ -120,7 +121,7 @@ pub struct JointReport<'a> {
     pub name: String,
     pub parent: &'a str,
     pub child: &'a str,
-    pub kind: &'static str,
+    pub kind: JointKind,
     pub forced: bool,
     pub centre_parent: [Num; 3],
     pub centre_child: [Num; 3],
@@ -147,7 +148,7 @@ impl<'a> JointReport<'a> {
             name: j.name(),
             parent: &j.parent,
             child: &j.child,
-            kind: j.kind.as_str(),
+            kind: j.kind,
             forced: j.forced,
             centre_parent: vec3(&j.centre_parent),
             centre_child: vec3(&j.centre_child),
@@ -192,7 +193,7 @@ pub struct BodyReport<'a> {
     pub tree: Vec<(String, String)>,
     pub edges: Vec<EdgeReport<'a>>,
     pub warnings: &'a [String],
-    pub units: Option<&'static str>,
+    pub units: Option<Units>,
 }
 
 /// The report of `body`; `units` (when known) adds residuals in mm.
@@ -224,7 +225,7 @@ pub fn body_report(body: &Body, units: Option<Units>) -> BodyReport<'_> {
             })
             .collect(),
         warnings: &body.warnings,
-        units: units.map(|u| u.as_str()),
+        units,
     }
 }
 
@@ -249,8 +250,8 @@ impl From<Regularization> for RegularizationView {
 /// (`COEFFICIENT_NAMES` order), rest shape, error, LM summary.
 #[derive(Serialize)]
 pub struct FitExport<'a> {
-    pub model: &'static str,
-    pub frame: &'static str,
+    pub model: Model,
+    pub frame: LocalFrame,
     pub volume: bool,
     pub bound: f64,
     pub regularization: RegularizationView,
@@ -273,8 +274,8 @@ impl<'a> FitExport<'a> {
     pub fn new(f: &'a SegmentFit) -> Self {
         let v3 = |v: &[Vector3<f64>]| v.iter().map(|x| [x.x, x.y, x.z]).collect();
         FitExport {
-            model: f.model.as_str(),
-            frame: f.options.frame.as_str(),
+            model: f.model,
+            frame: f.options.frame,
             volume: f.options.volume,
             bound: f.options.bound,
             regularization: f.options.regularization.into(),
@@ -302,6 +303,57 @@ mod tests {
     fn non_finite_numbers_are_null() {
         let v = serde_json::to_value([Num(1.5), Num(f64::NAN), Num(f64::INFINITY)]).unwrap();
         assert_eq!(v, serde_json::json!([1.5, null, null]));
+    }
+
+    #[test]
+    fn body_report_of_a_leg() {
+        use crate::body::{fit_body, JointTypes, SegmentSpec};
+        use crate::fit::FitOptions;
+        use crate::synth::chain::{synthetic_chain, ChainOptions};
+        let c = synthetic_chain(&ChainOptions {
+            frames: 80,
+            noise_mm: 0.2,
+            ..Default::default()
+        })
+        .unwrap();
+        let options = FitOptions {
+            model: Model::Rigid,
+            ..Default::default()
+        };
+        // (parent, child) pairs, as `Body::tree` gives them back.
+        let pairs = [("pelvis", "thigh"), ("thigh", "shank")].map(|(p, c)| (p.into(), c.into()));
+        let body = fit_body(
+            &c.positions,
+            &c.labels,
+            SegmentSpec::Prefix,
+            Some(&pairs),
+            JointTypes::Auto,
+            &options,
+        )
+        .unwrap();
+        let r = serde_json::to_value(body_report(&body, Some(Units::Millimetres))).unwrap();
+        assert_eq!(r["units"], "mm");
+        assert_eq!(
+            r["tree"],
+            serde_json::json!([["pelvis", "thigh"], ["thigh", "shank"]])
+        );
+        let segments = r["segments"].as_object().unwrap();
+        assert_eq!(segments.len(), 3);
+        assert_eq!(segments["thigh"]["model"], "rigid");
+        assert_eq!(segments["thigh"]["frames"], 80);
+        let knee = &r["joints"][1];
+        assert_eq!(
+            (&knee["name"], &knee["kind"]),
+            (&"thigh-shank".into(), &"hinge".into())
+        );
+        assert_eq!(knee["residual_mm"], knee["residual"]); // mm data
+        assert!(knee.get("centre_world").is_none());
+        let with = serde_json::to_value(
+            JointReport::new(&body.joints[1], None).with_centres(&body.joints[1]),
+        )
+        .unwrap();
+        assert_eq!(with["centre_world"].as_array().unwrap().len(), 80);
+        assert!(with["residual_mm"].is_null());
     }
 
     #[test]

@@ -87,7 +87,8 @@ pub const COEFFICIENT_NAMES: [&str; 18] = [
 /// Index of Γ33 in `COEFFICIENT_NAMES` (dependent under the volume constraint).
 pub const GAMMA_33: usize = 5;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+/// Serialized as its spelling (`crate::names`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Model {
     Rigid,
     Weighted,
@@ -111,7 +112,8 @@ crate::names::named!(
     [Model::Rigid, Model::Weighted, Model::Quadratic]
 );
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+/// Serialized as its spelling (`crate::names`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LocalFrame {
     /// Principal axes of the rest shape, sign-fixed (default); the quadratic
     /// LM keeps the rest shape on its principal axes (see `frame`).

@@ -34,7 +34,8 @@ use crate::motion::RigidMotion;
 use nalgebra::Vector3;
 use serde::Serialize;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+/// Serialized as its spelling (`crate::names`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum JointKind {
     Universal,
     Hinge,
