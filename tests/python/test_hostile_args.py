@@ -176,6 +176,23 @@ def test_fit_body_bad_positions(cube, case):
 
 def test_fit_body_labels_mismatch(leg):
     _raises(ValueError, "labels", lambda: quadrig.fit_body(leg["positions"], leg["labels"][1:]))
+    _raises(ValueError, "labels", lambda: quadrig.fit_body(leg["positions"], []))
+    ints = np.arange(len(leg["labels"]))
+    _raises(TypeError, "labels", lambda: quadrig.fit_body(leg["positions"], ints))
+
+
+def test_unusual_but_valid_forms_are_taken(leg, cube, tmp_path):
+    """numpy scalars, tuples, numpy string arrays and pathlib paths are what
+    they look like; the checks above reject only what is wrong."""
+    a = quadrig.fit_segment(cube, model="rigid", volume=np.True_, bound=np.float64(0.5))
+    b = quadrig.fit_segment(cube, model="rigid", max_iterations=np.int64(100))
+    assert a.error_percent == b.error_percent
+    labels = np.array(leg["labels"])
+    body = quadrig.fit_body(leg["positions"], labels, model="rigid", parents=None)
+    again = quadrig.fit_body(leg["positions"], tuple(leg["labels"]), model="rigid")
+    assert body.tree == again.tree
+    quadrig._core._export_demo_gltf(tmp_path / "demo.glb", frames=np.int32(3))
+    assert (tmp_path / "demo.glb").stat().st_size > 0
 
 
 SYNTHETIC_CUBE = [
@@ -205,6 +222,8 @@ SYNTHETIC_CHAIN = [
     ("noise", NAN, ValueError),
     ("markers_per_segment", 2, ValueError),
     ("markers_per_segment", -1, ValueError),
+    ("seed", -1, ValueError),
+    ("seed", "x", TypeError),
 ]
 
 
@@ -240,6 +259,14 @@ def test_body_segment_bad_name(body):
     _raises(TypeError, "name", lambda: body.segment(3))
     with pytest.raises(KeyError, match="no segment"):
         body.segment("arm")
+
+
+def test_export_demo_gltf_bad_arguments(tmp_path):
+    demo = quadrig._core._export_demo_gltf
+    _raises(TypeError, "path", lambda: demo(None))
+    _raises(ValueError, "up_axis", lambda: demo(tmp_path / "d.glb", up_axis="W"))
+    _raises(ValueError, "frames", lambda: demo(tmp_path / "d.glb", frames=-2))
+    assert not (tmp_path / "d.glb").exists()
 
 
 def test_readers_bad_path():
