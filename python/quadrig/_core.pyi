@@ -8,7 +8,7 @@ a message that starts with the argument's name.
 
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, Final, Literal, TypeAlias
+from typing import Any, Final, Literal, TypeAlias, final
 
 import numpy as np
 import numpy.typing as npt
@@ -44,6 +44,7 @@ def check_positions(positions: Positions) -> tuple[FloatArray, list[float]]:
 
 # -- segment fits ---------------------------------------------------------------
 
+@final
 class SegmentFit:
     """Result of ``fit_segment``: rigid motion, rest shape, deformation
     coefficients (w = R·scale·[Γ Ω Λ]·s̃(s/scale) + t), error."""
@@ -127,6 +128,7 @@ def synthetic_cube(
 
 # -- bodies ---------------------------------------------------------------------
 
+@final
 class FitProgress:
     """Progress of one ``fit_body`` call, and its cancel switch. Poll it from
     another thread while the fit runs (the fit releases the GIL). One object
@@ -162,6 +164,7 @@ class FitProgress:
     def segment(self) -> str | None:
         """The segment most recently begun, or None."""
 
+@final
 class Joint:
     """A joint between a parent and a child segment (``Body.joints``)."""
 
@@ -214,6 +217,7 @@ class Joint:
         """Plain lists and numbers: the entry of ``Body.to_dict()["joints"]``
         plus ``centre_world``."""
 
+@final
 class Body:
     """A fitted body: segments, joints, tree."""
 
@@ -293,6 +297,7 @@ def synthetic_chain(
 
 # -- captures -------------------------------------------------------------------
 
+@final
 class Capture:
     """A motion capture take (C3D or TRC)."""
 

@@ -8,6 +8,8 @@ import json
 import pathlib
 import pydoc
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -83,6 +85,15 @@ def test_every_public_name_is_typed_and_exported():
             continue
         have = {n for n in dir(getattr(_core, cls)) if not n.startswith("_")}
         assert have == {m for m in members if not m.startswith("_")}, cls
+
+
+def test_stubtest_finds_the_stub_true_to_the_module(tmp_path):
+    """mypy's stubtest: every name, signature, default and property of the
+    built module against `_core.pyi` (aliases only the stub has allowed)."""
+    allow = pathlib.Path(__file__).with_name("stubtest-allowlist.txt")
+    cmd = [sys.executable, "-m", "mypy.stubtest", "quadrig._core", "--allowlist", str(allow)]
+    run = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
 
 
 @pytest.mark.parametrize("key", TYPED)
