@@ -1,5 +1,6 @@
 //! One spelling for every value of the core's named enums (model, local
-//! frame, joint kind, units, point kind, synthetic chain kind, up axis).
+//! frame, joint kind, units, point kind, synthetic chain kind, glTF up
+//! axis).
 //!
 //! Each enum lists its values in `ALL` and spells them with `as_str`; its
 //! `FromStr` accepts exactly those spellings (through `parse`) and its
@@ -96,6 +97,7 @@ mod tests {
         round_trip::<Units>();
         round_trip::<PointKind>();
         round_trip::<ChainKind>();
+        round_trip::<crate::export::gltf::UpAxis>();
     }
 
     #[test]

@@ -400,7 +400,8 @@ fn bad_input_is_an_error_not_a_panic() {
     r.rate = 0.0;
     assert!(write(&r, &out("bad.glb"), &opts).is_err());
     assert!("q".parse::<UpAxis>().is_err());
-    assert_eq!("y".parse::<UpAxis>().unwrap(), UpAxis::Y);
+    assert!("y".parse::<UpAxis>().is_err()); // one spelling (crate::names)
+    assert_eq!("Y".parse::<UpAxis>().unwrap(), UpAxis::Y);
 }
 
 /// `tests/gltf` with its node_modules installed (`npm ci` once if missing).

@@ -47,7 +47,6 @@
 //! which is `RigMesh::evaluate` in metres and Y-up; only f32 rounding is lost.
 
 use std::path::Path;
-use std::str::FromStr;
 
 use gltf_json as json;
 use json::accessor::{ComponentType, Type};
@@ -72,18 +71,17 @@ pub enum UpAxis {
     Y,
 }
 
-impl FromStr for UpAxis {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s.trim().to_ascii_uppercase().as_str() {
-            "Z" | "+Z" => Ok(UpAxis::Z),
-            "Y" | "+Y" => Ok(UpAxis::Y),
-            _ => Err(Error::invalid(format!(
-                "up axis {s:?}: expected \"Z\" or \"Y\""
-            ))),
+impl UpAxis {
+    /// "Z" or "Y" (`FromStr` takes exactly these: `crate::names`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            UpAxis::Z => "Z",
+            UpAxis::Y => "Y",
         }
     }
 }
+
+crate::names::named!(UpAxis, "up axis", [UpAxis::Z, UpAxis::Y]);
 
 impl UpAxis {
     /// Rotation taking capture axes to glTF's Y-up axes.

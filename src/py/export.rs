@@ -4,7 +4,6 @@
 
 use std::path::PathBuf;
 
-use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use super::conversion::{extract, Arg};
@@ -12,11 +11,9 @@ use crate::export::demo::demo_rig;
 use crate::export::gltf::{write, GltfOptions, UpAxis};
 use crate::rig::Rig;
 
-/// `up_axis=`: "Z" (default) or "Y", as `UpAxis::from_str` reads it.
+/// `up_axis=`: "Z" (the default) or "Y".
 pub fn up_axis_arg(arg: &Arg<'_>) -> PyResult<UpAxis> {
-    let s: String = arg.or("up_axis", "Z".into())?;
-    s.parse()
-        .map_err(|e: crate::Error| PyValueError::new_err(format!("up_axis: {e}")))
+    arg.or("up_axis", UpAxis::default())
 }
 
 /// Write `rig` as glTF 2.0 (`.glb` or `.gltf` + `.bin` by extension) with the

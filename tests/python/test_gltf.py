@@ -44,14 +44,14 @@ def test_demo_glb(tmp_path):
 
 def test_demo_gltf_writes_bin(tmp_path):
     path = tmp_path / "demo model.gltf"
-    _core._export_demo_gltf(path, up_axis="y")
+    _core._export_demo_gltf(path, up_axis="Y")
     doc = json.loads(path.read_text())
     assert doc["buffers"][0]["uri"] == "demo%20model.bin"
     assert (tmp_path / "demo model.bin").stat().st_size == doc["buffers"][0]["byteLength"]
 
 
 def test_bad_arguments(tmp_path):
-    with pytest.raises(ValueError, match="up axis"):
+    with pytest.raises(ValueError, match="^up_axis: expected one of 'Z', 'Y', got 'X'"):
         _core._export_demo_gltf(str(tmp_path / "a.glb"), up_axis="X")
     with pytest.raises(ValueError, match=r"\.glb or \.gltf"):
         _core._export_demo_gltf(str(tmp_path / "a.fbx"))
