@@ -351,7 +351,7 @@ def _by_core(src, method):
 def _from_core(found, has_tree=None):
     """A ``Segmentation`` of the core's dict: fitted segments with their
     parents, small groups in ``skipped``."""
-    parents = dict(found["parents"])
+    parents = {c: p for p, c in found["parents"]}  # the core gives (parent, child)
     seg = Segmentation(
         found["method"],
         [Segment(n, list(ls), parents.get(n)) for n, ls in found["segments"]],
@@ -374,7 +374,7 @@ def _structure(src, method):
         if seg is None:
             continue
         groups = [(s.name, list(s.markers)) for s in seg.segments]
-        pairs = [(s.name, s.parent) for s in seg.segments if s.parent is not None]
+        pairs = [(s.parent, s.name) for s in seg.segments if s.parent is not None]
         found = _core().segments_from_groups(m, src.name, groups, pairs, list(src.labels))
         found["warnings"] = seg.warnings + found["warnings"]
         return _from_core(found, seg.has_tree)

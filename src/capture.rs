@@ -10,7 +10,8 @@ use std::collections::HashMap;
 /// to ~0.1 %).
 pub const AXIS_TOLERANCE: f64 = 5e-3;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+/// Serialized as its spelling, "mm", "cm" or "m" (`crate::names`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Units {
     Millimetres,
     Centimetres,
@@ -45,6 +46,13 @@ impl Units {
     }
 }
 
+// `FromStr` takes the one spelling ("mm", "cm", "m"); `parse` reads files.
+crate::names::named!(
+    Units,
+    "units",
+    [Units::Millimetres, Units::Centimetres, Units::Metres]
+);
+
 /// What a point column of a capture holds. C3D files written by gait
 /// software store model outputs as "points" beside the markers: angles,
 /// forces, moments, powers and scalars (not positions) and modeled markers
@@ -52,8 +60,7 @@ impl Units {
 /// the POINT group (`POINT:TYPE_GROUPS`, or the standard `POINT:ANGLES`,
 /// `FORCES`, `MOMENTS`, `POWERS`, `SCALARS`, `REACTIONS`,
 /// `MODELED_MARKERS`). Everything else is a `Marker`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum PointKind {
     /// A measured marker trajectory (and any point the file does not
     /// classify).
@@ -91,14 +98,26 @@ impl PointKind {
             PointKind::Reaction => "reaction",
         }
     }
-    pub fn parse(s: &str) -> Option<PointKind> {
-        PointKind::ALL.into_iter().find(|k| k.as_str() == s)
-    }
     /// Positions in the capture's length unit (markers and modeled markers).
     pub fn is_position(self) -> bool {
         matches!(self, PointKind::Marker | PointKind::Modeled)
     }
 }
+
+crate::names::named!(
+    PointKind,
+    "point kind",
+    [
+        PointKind::Marker,
+        PointKind::Modeled,
+        PointKind::Angle,
+        PointKind::Force,
+        PointKind::Moment,
+        PointKind::Power,
+        PointKind::Scalar,
+        PointKind::Reaction,
+    ]
+);
 
 /// An event stored in the file (C3D EVENT group).
 #[derive(Clone, Debug, PartialEq, Serialize)]

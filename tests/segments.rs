@@ -232,7 +232,8 @@ fn both_layouts_and_parent_order() {
         "m",
     )
     .unwrap();
-    assert_eq!(m.parents, vec![("b".to_string(), "a".to_string())]);
+    // (parent, child), the order of Body::tree.
+    assert_eq!(m.parents, vec![("a".to_string(), "b".to_string())]);
     assert_eq!(m.parent_order(), ["a", "b"]);
     // Parts built elsewhere get the same checks.
     let e = SegmentMap::from_parts(
@@ -331,7 +332,7 @@ fn map_policy_drops_small_segments_and_their_joints() {
     assert_eq!(seg.segments.len(), 2);
     assert_eq!(
         seg.parents,
-        vec![("thigh".to_string(), "pelvis".to_string())]
+        vec![("pelvis".to_string(), "thigh".to_string())]
     );
     assert_eq!(seg.missing, ["NOPE"]);
     assert_eq!(seg.unassigned, ["Z"]);
@@ -429,9 +430,5 @@ fn evaluation_maps_use_the_same_parser_and_name_their_capture() {
     let m = EvalMap::load(&rich).unwrap();
     assert_eq!(m.file_name(), "x.c3d");
     assert_eq!(m.parents, Some(vec![("a".to_string(), "b".to_string())]));
-    assert_eq!(
-        m.body_parents(),
-        Some(vec![("b".to_string(), "a".to_string())])
-    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

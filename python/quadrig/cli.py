@@ -188,7 +188,7 @@ def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
         cap.positions,
         cap.labels,
         segments=dict(seg["segments"]),
-        parents=dict(seg["parents"]) or None,
+        parents=list(seg["parents"]) or None,
         joint_types=args.joint_types,
         model=args.model,
         volume=not args.no_volume,
@@ -229,7 +229,7 @@ def _summary(report: dict) -> str:
     for name, seg in report["segments"].items():
         lines.append(
             f"    {name:<16} error {seg['error_percent']:6.2f}%  "
-            f"{seg['iterations']:3d} it  {len(seg['markers'])} markers"
+            f"{seg['iterations']:3d} it ({seg['termination']})  {len(seg['markers'])} markers"
         )
     for j in report["joints"]:
         flag = "  (degenerate)" if j.get("degenerate") else ""

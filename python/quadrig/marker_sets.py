@@ -27,4 +27,4 @@ def match(labels):
     if found is None:
         return None
     name, segments, parents = found
-    return name, SegmentMap(dict(segments), dict(parents))
+    return name, SegmentMap(dict(segments), {c: p for p, c in parents})

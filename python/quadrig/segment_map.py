@@ -43,18 +43,23 @@ class SegmentMap:
         missing, present = _core.match_labels(list(self.segments.items()), list(labels))
         return missing, dict(present)
 
+    def parent_pairs(self):
+        """``parents`` as (parent, child) pairs, the order of ``Body.tree``
+        and of ``fit_body(parents=...)``."""
+        return [(p, c) for c, p in self.parents.items()]
+
     def parent_order(self):
         """Segment names, every parent before its children."""
-        return _core.parent_order(list(self.segments.items()), list(self.parents.items()))
+        return _core.parent_order(list(self.segments.items()), self.parent_pairs())
 
     def core_args(self, source="segment map"):
         """(segments, parents, source) as the core's policy takes a map."""
-        return (list(self.segments.items()), list(self.parents.items()), str(source))
+        return (list(self.segments.items()), self.parent_pairs(), str(source))
 
 
 def _wrap(parts):
     segments, parents = parts
-    return SegmentMap(dict(segments), dict(parents))
+    return SegmentMap(dict(segments), {c: p for p, c in parents})
 
 
 def parse(text, source="segment map"):

@@ -87,7 +87,8 @@ pub const COEFFICIENT_NAMES: [&str; 18] = [
 /// Index of Γ33 in `COEFFICIENT_NAMES` (dependent under the volume constraint).
 pub const GAMMA_33: usize = 5;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+/// Serialized as its spelling (`crate::names`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Model {
     Rigid,
     Weighted,
@@ -105,7 +106,14 @@ impl Model {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+crate::names::named!(
+    Model,
+    "model",
+    [Model::Rigid, Model::Weighted, Model::Quadratic]
+);
+
+/// Serialized as its spelling (`crate::names`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LocalFrame {
     /// Principal axes of the rest shape, sign-fixed (default); the quadratic
     /// LM keeps the rest shape on its principal axes (see `frame`).
@@ -117,6 +125,27 @@ pub enum LocalFrame {
     /// started from `Principal`; a local optimum.
     Optimal,
 }
+
+impl LocalFrame {
+    /// "principal", "first" or "optimal", as the Python API spells it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LocalFrame::Principal => "principal",
+            LocalFrame::First => "first",
+            LocalFrame::Optimal => "optimal",
+        }
+    }
+}
+
+crate::names::named!(
+    LocalFrame,
+    "local frame",
+    [
+        LocalFrame::Principal,
+        LocalFrame::First,
+        LocalFrame::Optimal
+    ]
+);
 
 #[derive(Clone, Debug, Serialize)]
 pub struct FitOptions {

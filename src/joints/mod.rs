@@ -34,7 +34,8 @@ use crate::motion::RigidMotion;
 use nalgebra::Vector3;
 use serde::Serialize;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+/// Serialized as its spelling (`crate::names`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum JointKind {
     Universal,
     Hinge,
@@ -47,14 +48,13 @@ impl JointKind {
             JointKind::Hinge => "hinge",
         }
     }
-    pub fn parse(s: &str) -> Option<JointKind> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "universal" | "spherical" | "ball" => Some(JointKind::Universal),
-            "hinge" | "revolute" => Some(JointKind::Hinge),
-            _ => None,
-        }
-    }
 }
+
+crate::names::named!(
+    JointKind,
+    "joint kind",
+    [JointKind::Universal, JointKind::Hinge]
+);
 
 /// Which joint model to fit.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -1,7 +1,8 @@
 //! Segmentation (`crate::segments`) for Python: map parsing and checking,
 //! the label rule, marker sets, the auto policy and the up-axis rule.
 //! Maps cross as `(segments, parents)`: `[(name, [labels])]` and
-//! `[(child, parent)]`, in file order; `quadrig.segment_map` wraps them.
+//! `[(parent, child)]` (the order of `Body.tree` and `fit_body`'s
+//! `parents`), in file order; `quadrig.segment_map` wraps them.
 
 use super::convert::to_pyerr;
 use crate::segments::{self, marker_sets, Method, SegmentMap, Segmentation};

@@ -36,7 +36,8 @@ pub const FOLDER_MAP: &str = "segments.json";
 pub struct SegmentMap {
     /// Segment name → marker labels, in file order.
     pub segments: Vec<(String, Vec<String>)>,
-    /// (child, parent) pairs, in file order; may be empty.
+    /// (parent, child) pairs, in file order; may be empty (the order of
+    /// `Body::tree` and of `fit_body`'s `parents`).
     pub parents: Vec<(String, String)>,
     /// The rich layout's `"file"` and `"notes"` texts, if given.
     pub file: Option<String>,
@@ -130,7 +131,7 @@ impl SegmentMap {
         let segments = check_segments(&items, source)?;
         let pairs = parents
             .into_iter()
-            .map(|(c, p)| (Json::Str(p), Json::Str(c)))
+            .map(|(p, c)| (Json::Str(p), Json::Str(c)))
             .collect();
         let parents = check_parents(pairs, &segments, source)?;
         Ok(SegmentMap {
@@ -204,8 +205,8 @@ impl SegmentMap {
     pub fn parent_of(&self, name: &str) -> Option<&str> {
         self.parents
             .iter()
-            .find(|(c, _)| c == name)
-            .map(|(_, p)| p.as_str())
+            .find(|(_, c)| c == name)
+            .map(|(p, _)| p.as_str())
     }
 
     /// Segment names, every parent before its children (otherwise in map
@@ -214,7 +215,7 @@ impl SegmentMap {
         let parent: HashMap<&str, &str> = self
             .parents
             .iter()
-            .map(|(c, p)| (c.as_str(), p.as_str()))
+            .map(|(p, c)| (c.as_str(), p.as_str()))
             .collect();
         let mut done: HashSet<&str> = HashSet::new();
         let mut out = Vec::new();
@@ -390,7 +391,7 @@ fn parent_pairs(raw: Option<&Json>, source: &str) -> Result<Vec<(Json, Json)>> {
     }
 }
 
-/// (child, parent) pairs, every name a segment, one parent each, no cycle.
+/// (parent, child) pairs, every name a segment, one parent each, no cycle.
 fn check_parents(
     pairs: Vec<(Json, Json)>,
     segments: &[(String, Vec<String>)],
@@ -416,7 +417,7 @@ fn check_parents(
             both.push(s.clone());
         }
         let (p, c) = (both.remove(0), both.remove(0));
-        if let Some((_, old)) = out.iter().find(|(oc, _)| *oc == c) {
+        if let Some((old, _)) = out.iter().find(|(_, oc)| *oc == c) {
             return fail(
                 source,
                 format!(
@@ -427,10 +428,10 @@ fn check_parents(
                 ),
             );
         }
-        out.push((c, p));
+        out.push((p, c));
     }
-    let parent: HashMap<&str, &str> = out.iter().map(|(c, p)| (c.as_str(), p.as_str())).collect();
-    for (start, _) in &out {
+    let parent: HashMap<&str, &str> = out.iter().map(|(p, c)| (c.as_str(), p.as_str())).collect();
+    for (_, start) in &out {
         let mut seen: HashSet<&str> = HashSet::from([start.as_str()]);
         let mut n = parent[start.as_str()];
         while let Some(&next) = parent.get(n) {

@@ -48,12 +48,12 @@ const CGM2: MarkerSet = MarkerSet {
         ),
     ],
     parents: &[
-        ("L_thigh", "pelvis"),
-        ("R_thigh", "pelvis"),
-        ("L_shank", "L_thigh"),
-        ("R_shank", "R_thigh"),
-        ("L_foot", "L_shank"),
-        ("R_foot", "R_shank"),
+        ("pelvis", "L_thigh"),
+        ("pelvis", "R_thigh"),
+        ("L_thigh", "L_shank"),
+        ("R_thigh", "R_shank"),
+        ("L_shank", "L_foot"),
+        ("R_shank", "R_foot"),
     ],
 };
 
@@ -75,7 +75,7 @@ const PLUG_IN_GAIT: MarkerSet = MarkerSet {
         ("{s}_foot", &["{x}HEE", "{x}TOE", "{x}MT5"]),
         ("{s}_hand", &["{x}WRA", "{x}WRB", "{x}FIN"]),
     ],
-    parents: &[("thorax", "pelvis"), ("head", "thorax")],
+    parents: &[("pelvis", "thorax"), ("thorax", "head")],
 };
 
 /// The sets tried, in order (ties go to the first).
@@ -103,7 +103,7 @@ impl MarkerSet {
         let parents = self
             .parents
             .iter()
-            .map(|(c, p)| (c.to_string(), p.to_string()))
+            .map(|(p, c)| (p.to_string(), c.to_string()))
             .collect();
         SegmentMap {
             segments,
@@ -156,7 +156,7 @@ pub fn match_set(labels: &[String]) -> Option<(&'static str, SegmentMap)> {
             let parents = full
                 .parents
                 .iter()
-                .filter(|(c, p)| has(c) && has(p))
+                .filter(|(p, c)| has(p) && has(c))
                 .cloned()
                 .collect();
             best = Some((

@@ -56,7 +56,7 @@ pub struct Segmentation {
     pub source: String,
     /// Segments of at least `MIN_MARKERS` markers (the take's labels).
     pub segments: Vec<(String, Vec<String>)>,
-    /// (child, parent) joints between kept segments, when the source knows
+    /// (parent, child) joints between kept segments, when the source knows
     /// the tree (a map's parents, a marker set's joints).
     pub parents: Vec<(String, String)>,
     /// Groups skipped for having fewer than `MIN_MARKERS` markers.
@@ -99,7 +99,7 @@ impl Segmentation {
         self.segments = kept;
         let names: HashSet<&str> = self.segments.iter().map(|(n, _)| n.as_str()).collect();
         self.parents
-            .retain(|(c, p)| names.contains(c.as_str()) && names.contains(p.as_str()));
+            .retain(|(p, c)| names.contains(p.as_str()) && names.contains(c.as_str()));
         if small.is_empty() {
             return;
         }

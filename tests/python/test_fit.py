@@ -48,9 +48,19 @@ def test_fit_models(cube):
 def test_reconstruction_follows_convention(cube):
     fit = quadrig.fit_segment(cube["positions"], frame="first")
     assert fit.converged and fit.iterations > 0
+    summary = fit.summary
     assert {"iteration", "cost", "step_norm", "damping", "bounds_active", "accepted"} <= set(
-        fit.summary[0]
+        summary["iterations"][0]
     )
+    assert len(summary["iterations"]) == fit.iterations
+    assert summary["termination"] == fit.termination
+    assert fit.termination in (
+        "function_tolerance",
+        "parameter_tolerance",
+        "gradient_tolerance",
+        "cost_floor",
+    )
+    assert summary["message"] and summary["final_cost"] < summary["initial_cost"]
     s = fit.rest_shape / fit.scale
     x, y, z = s.T
     basis = np.stack([x, y, z, x * x, y * y, z * z, x * y, y * z, z * x], axis=1)
@@ -118,5 +128,17 @@ def test_weighted_iterations():
     q50 = quadrig.fit_segment(pos, frame="first", weighted_iterations=50)
     np.testing.assert_array_equal(q.coefficients, q5.coefficients)
     assert not np.array_equal(q.coefficients, q50.coefficients)
-    with pytest.raises(OverflowError):
+    with pytest.raises(ValueError, match="^weighted_iterations: expected a non-negative integer"):
         quadrig.fit_segment(pos, weighted_iterations=-1)
+
+
+def test_termination_says_why_the_lm_stopped(cube):
+    """A result says why it stopped: the iteration limit is not convergence,
+    the closed-form models did not run the LM."""
+    capped = quadrig.fit_segment(cube["positions"], frame="first", max_iterations=1)
+    assert capped.termination == "max_iterations" and not capped.converged
+    assert capped.summary["message"].startswith("Maximum number of iterations reached")
+    assert capped.iterations == 1
+    rigid = quadrig.fit_segment(cube["positions"], model="rigid")
+    assert rigid.termination == "not_run" and rigid.converged and rigid.iterations == 0
+    assert "Sec. 2.1" in rigid.summary["message"]
