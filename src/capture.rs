@@ -10,6 +10,33 @@ use std::collections::HashMap;
 /// to ~0.1 %).
 pub const AXIS_TOLERANCE: f64 = 5e-3;
 
+/// Plausible frame rates of a capture, Hz. Optical systems run from a few
+/// Hz to a few kHz (10 kHz windowed); the upper bound stays below Blender's
+/// largest `fps` (32767, the add-on sets `fps` to the rounded rate), the
+/// lower one keeps `fps_base` (= fps / rate) at most 10. A rate outside
+/// (0, 1e-30, 1e9, NaN) is a corrupt header, not a take.
+pub const MIN_RATE_HZ: f64 = 0.1;
+pub const MAX_RATE_HZ: f64 = 30_000.0;
+
+/// Check a frame rate read from a file or given by a caller against
+/// [`MIN_RATE_HZ`]..=[`MAX_RATE_HZ`]; the message names the value.
+pub fn check_rate(rate: f64) -> Result<f64, String> {
+    if (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate) {
+        Ok(rate)
+    } else {
+        Err(format!(
+            "frame rate {rate} Hz is not plausible (expected {MIN_RATE_HZ} to {MAX_RATE_HZ} Hz)"
+        ))
+    }
+}
+
+/// Largest plausible |coordinate| of a position, in mm (10 km). Larger
+/// values (±1e308 in a text file, int16 data with an absurd scale) are not
+/// measurements; the readers mark them missing with a warning
+/// ([`Capture::drop_implausible`]) instead of letting them overflow later
+/// sums.
+pub const MAX_COORDINATE_MM: f64 = 1e7;
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Units {
     Millimetres,
@@ -219,6 +246,56 @@ impl Capture {
             events: self.events.clone(),
             warnings: self.warnings.clone(),
             source: self.source.clone(),
+        }
+    }
+
+    /// Mark missing every sample of a position column (see
+    /// [`PointKind::is_position`]) with a coordinate beyond
+    /// [`MAX_COORDINATE_MM`] from the origin, with its residual and camera
+    /// mask; one warning gives the count and the first markers and frames
+    /// (as numbered in the file). Columns of other kinds (angles, forces)
+    /// are not lengths and are left alone.
+    pub fn drop_implausible(&mut self) {
+        let limit = MAX_COORDINATE_MM * 1e-3 / self.units.to_metres();
+        let (frames, markers) = (self.frames(), self.markers());
+        let columns: Vec<usize> = (0..markers)
+            .filter(|&m| self.kinds[m].is_position())
+            .collect();
+        let mut first: Vec<Option<usize>> = vec![None; markers];
+        let mut dropped = 0usize;
+        for f in 0..frames {
+            for &m in &columns {
+                let Some(p) = self.positions.get(f, m) else {
+                    continue;
+                };
+                if p.iter().all(|v| v.abs() <= limit) {
+                    continue;
+                }
+                self.positions.set(f, m, None);
+                if let Some(r) = &mut self.residuals {
+                    r[f * markers + m] = f32::NAN;
+                }
+                if let Some(c) = &mut self.camera_masks {
+                    c[f * markers + m] = 0;
+                }
+                dropped += 1;
+                first[m].get_or_insert(f);
+            }
+        }
+        let named: Vec<String> = (0..markers)
+            .filter_map(|m| {
+                first[m].map(|f| {
+                    format!("{} from frame {}", self.labels[m], self.first_frame + f as i64)
+                })
+            })
+            .take(5)
+            .collect();
+        if dropped > 0 {
+            self.warnings.push(format!(
+                "{dropped} samples lie more than {MAX_COORDINATE_MM:e} mm from the origin \
+                 (not a measurement); treated as missing: {}",
+                named.join(", ")
+            ));
         }
     }
 

@@ -357,8 +357,8 @@ fn trc_text(units: &str, rows: &str) -> String {
 }
 
 #[test]
-fn trc_fields_blank_lines_short_rows_units() {
-    let rows = "1\t0\t1\t2\t3\t\t5\t6\n\n2 0.0167  NaN NaN NaN   4 5 6\n3\t0.03\t7\t8\t9\n";
+fn trc_fields_blank_lines_empty_fields_units() {
+    let rows = "1\t0\t1\t2\t3\t\t5\t6\n\n2 0.0167  NaN NaN NaN   4 5 6\n3\t0.03\t7\t8\t9\t\t\t\n";
     let c = trc::from_bytes(trc_text("m", rows).as_bytes(), "t.trc").unwrap();
     assert_eq!(c.units, Units::Metres);
     assert_eq!(c.rate, 60.0);
@@ -368,11 +368,16 @@ fn trc_fields_blank_lines_short_rows_units() {
     assert!(c.positions.get(0, 1).is_none(), "empty field = missing");
     assert!(c.positions.get(1, 0).is_none());
     assert_eq!(c.positions.get(1, 1).unwrap().z, 6.0);
-    assert!(c.positions.get(2, 1).is_none(), "short row = missing");
+    assert!(c.positions.get(2, 1).is_none(), "empty fields = missing");
     let w = c.warnings.join("\n");
-    assert!(
-        w.contains("A_2") && w.contains("NumFrames is 2") && w.contains("fewer"),
-        "{w}"
+    assert!(w.contains("A_2") && w.contains("NumFrames is 2"), "{w}");
+    // A row short of a marker's columns cannot be aligned: an error naming
+    // the line (the blank line 6 counts).
+    let short = trc_text("m", "1\t0\t1\t2\t3\t4\t5\t6\n2\t0.1\t7\t8\t9\n");
+    assert_format_err(
+        trc::from_bytes(short.as_bytes(), "t.trc"),
+        "t.trc",
+        "line 8: row has 5 fields, fewer than the 8",
     );
     let cm = trc::from_bytes(trc_text("cm", "").as_bytes(), "t.trc").unwrap();
     assert_eq!((cm.units, cm.frames()), (Units::Centimetres, 0));
@@ -400,7 +405,10 @@ fn trc_bad_input() {
     bad(b"", "empty");
     bad(b"hello\nworld\n", "PathFileType");
     bad(b"PathFileType\t4\n", "header keys");
-    bad(trc_text("mm", "1\t0\t1\t2\tx\n").as_bytes(), "not a number");
+    bad(
+        trc_text("mm", "1\t0\t1\t2\tx\t4\t5\t6\n").as_bytes(),
+        "line 7: value \"x\" for marker A is not a number",
+    );
     bad(trc_text("furlongs", "").as_bytes(), "Units");
     bad(
         b"PathFileType\t4\nDataRate\tUnits\n-5\tmm\nFrame#\tTime\tA\n",

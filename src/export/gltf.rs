@@ -59,6 +59,7 @@ use json::Index;
 use nalgebra::{Isometry3, Matrix4, Translation3, UnitQuaternion, Vector3};
 
 use super::gltf_buffer::{glb, BinBuilder, Layout};
+use crate::io::atomic::{write_atomic, write_atomic_all};
 use crate::rig::{Rig, RigMesh};
 use crate::{Error, Result};
 
@@ -105,6 +106,8 @@ pub struct GltfOptions {
 
 /// Write `rig` to `path`: binary `.glb`, or `.gltf` with its buffer in a
 /// `.bin` file of the same stem next to it (chosen by the extension).
+/// Files are written atomically (`crate::io::atomic`): on failure the files
+/// that were there before are left as they were.
 pub fn write(rig: &Rig, path: &Path, options: &GltfOptions) -> Result<()> {
     let binary = match path
         .extension()
@@ -121,10 +124,6 @@ pub fn write(rig: &Rig, path: &Path, options: &GltfOptions) -> Result<()> {
         }
     };
     let (mut root, bin) = build(rig, options)?;
-    let io = |p: &Path| {
-        let p = p.to_path_buf();
-        move |source| Error::Io { path: p, source }
-    };
     if binary {
         let text = root
             .to_vec()
@@ -137,7 +136,7 @@ pub fn write(rig: &Rig, path: &Path, options: &GltfOptions) -> Result<()> {
                 bytes.len()
             )));
         }
-        std::fs::write(path, bytes).map_err(io(path))
+        write_atomic(path, &bytes)
     } else {
         let bin_path = path.with_extension("bin");
         let bin_name = bin_path
@@ -148,8 +147,7 @@ pub fn write(rig: &Rig, path: &Path, options: &GltfOptions) -> Result<()> {
         let text = root
             .to_vec_pretty()
             .map_err(|e| Error::invalid(format!("{}: {e}", path.display())))?;
-        std::fs::write(&bin_path, &bin).map_err(io(&bin_path))?;
-        std::fs::write(path, text).map_err(io(path))
+        write_atomic_all(&[(&bin_path, &bin), (path, &text)])
     }
 }
 

@@ -11,6 +11,10 @@
 //! frames (in parallel with rayon). Every count read from the file is
 //! checked against the file size before anything is allocated, so corrupt
 //! input gives an [`Error::Format`] and never a panic or a huge allocation.
+//! The frame rate must pass [`check_rate`]; when POINT:SCALE and the header
+//! scale disagree in sign, the data size decides between float and int16
+//! storage ([`storage`]); coordinates beyond
+//! [`crate::capture::MAX_COORDINATE_MM`] are marked missing with a warning.
 
 mod params;
 mod points;
@@ -19,7 +23,7 @@ mod processor;
 pub use params::{decode_label, Group, ParamData, Parameter, Parameters};
 pub use processor::Processor;
 
-use crate::capture::{Capture, Event, PointKind, Units};
+use crate::capture::{check_rate, Capture, Event, PointKind, Units};
 use crate::error::{Error, Result};
 use crate::markers::Positions;
 use std::collections::HashMap;
@@ -127,27 +131,13 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
     debug_assert_eq!(h.param_block, param_block);
     let get = |g: &str, p: &str| parameters.get(g, p);
 
-    // Storage and scale: POINT:SCALE, else the header.
-    let scale = match get("POINT", "SCALE").and_then(|p| p.first_float()) {
-        Some(s) => {
-            if (s < 0.0) != (h.scale < 0.0) && h.scale.is_finite() && h.scale != 0.0 {
-                warnings.push(format!(
-                    "POINT:SCALE {s} and the header scale {} disagree in sign; used POINT:SCALE",
-                    h.scale
-                ));
-            }
-            s
-        }
-        None => h.scale as f64,
-    };
     let points = h.points;
+    let scale = point_scale(get("POINT", "SCALE").and_then(|p| p.first_float()), h.scale);
     if points > 0 && (!scale.is_finite() || scale == 0.0) {
         return Err(format!(
             "POINT:SCALE is {scale}; cannot scale the point data"
         ));
     }
-    let float_storage = scale < 0.0;
-    let word = if float_storage { 4 } else { 2 };
     if let Some(used) = get("POINT", "USED").and_then(|p| p.first_count()) {
         if used as usize != points {
             warnings.push(format!(
@@ -189,9 +179,23 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         return Err("header gives no data start block".into());
     }
     let data_start = (data_block - 1) * 512;
-    let stride = (points * 4 + h.analog_words) * word;
-    let need = (frames as u128) * (stride as u128);
     let have = bytes.len().saturating_sub(data_start) as u128;
+    let words = (points * 4 + h.analog_words) as u128 * frames as u128;
+    let float_storage = match storage(scale, h.scale, words, have) {
+        Storage::Agreed(float) => float,
+        Storage::BySize(float, warning) => {
+            warnings.push(warning);
+            float
+        }
+    };
+    let scale = if float_storage {
+        -scale.abs()
+    } else {
+        scale.abs()
+    };
+    let word = if float_storage { 4 } else { 2 };
+    let stride = (points * 4 + h.analog_words) * word;
+    let need = words * word as u128;
     if need > have {
         if data_start >= bytes.len() && need > 0 {
             return Err(format!(
@@ -262,15 +266,11 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         }
     };
 
-    let rate = match get("POINT", "RATE").and_then(|p| p.first_float()) {
-        Some(r) if r.is_finite() && r > 0.0 => r,
-        _ => h.rate as f64,
-    };
-    if !(rate.is_finite() && rate > 0.0) {
-        return Err(format!(
-            "frame rate {rate} is not a positive number (POINT:RATE and header)"
-        ));
-    }
+    let rate = frame_rate(
+        get("POINT", "RATE").and_then(|p| p.first_float()),
+        h.rate as f64,
+        &mut warnings,
+    )?;
 
     // With zero frames the data pointer may point anywhere.
     let decoded = points::decode(
@@ -308,6 +308,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         warnings,
         source: name.to_string(),
     };
+    capture.drop_implausible();
     capture.flag_segment_axes();
     Ok(C3dFile {
         capture,
@@ -317,6 +318,63 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         scale,
         analog_words_per_frame: h.analog_words,
     })
+}
+
+/// POINT:SCALE when the file has it, else the header's scale word.
+fn point_scale(param: Option<f64>, header: f32) -> f64 {
+    param.unwrap_or(header as f64)
+}
+
+/// How the point storage (float32 or scaled int16) was decided.
+enum Storage {
+    /// POINT:SCALE and the header agree (or only one is there): float when
+    /// negative.
+    Agreed(bool),
+    /// They disagree in sign; the data size decided (with a warning).
+    BySize(bool, String),
+}
+
+/// Point storage from the sign of the scale. POINT:SCALE and the header
+/// scale should agree; when they do not (a flipped sign), the sign is not
+/// trusted and the size of the data section decides: float data takes
+/// twice the bytes of int16 data, so a section with room for `words`
+/// float32 words is float (int16 would leave half of it unread), else
+/// int16. Reading float data as int16 turns every coordinate into noise.
+fn storage(param: f64, header: f32, words: u128, have: u128) -> Storage {
+    let header = header as f64;
+    if !(header.is_finite() && header != 0.0) || (param < 0.0) == (header < 0.0) {
+        return Storage::Agreed(param < 0.0);
+    }
+    let float = words * 4 <= have;
+    Storage::BySize(
+        float,
+        format!(
+            "POINT:SCALE {param} and the header scale {header} disagree in sign; the data \
+             section ({have} bytes for {words} words) holds {}, read as such",
+            if float { "float32 data" } else { "int16 data" }
+        ),
+    )
+}
+
+/// The frame rate: POINT:RATE when it is plausible (`check_rate`), else the
+/// header's rate with a warning; an error when neither is.
+fn frame_rate(
+    param: Option<f64>,
+    header: f64,
+    warnings: &mut Vec<String>,
+) -> std::result::Result<f64, String> {
+    match param {
+        Some(r) if check_rate(r).is_ok() => Ok(r),
+        Some(r) => {
+            let h = check_rate(header)
+                .map_err(|m| format!("POINT:RATE {r} and the header rate: {m}"))?;
+            warnings.push(format!(
+                "POINT:RATE {r} is not a plausible frame rate; used the header rate {h} Hz"
+            ));
+            Ok(h)
+        }
+        None => check_rate(header).map_err(|m| format!("header rate (no POINT:RATE): {m}")),
+    }
 }
 
 /// The standard POINT parameters listing model outputs by label (read also

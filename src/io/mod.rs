@@ -1,6 +1,11 @@
 //! Capture file readers: C3D (`c3d`) and OpenSim TRC (`trc`), both giving
-//! a [`Capture`]. [`read`] picks the reader by file extension.
+//! a [`Capture`]. [`read`] picks the reader by file extension. Both read
+//! through [`read_bytes`], which refuses anything but a regular file (a
+//! FIFO would hang the read, `/dev/zero` would fill memory) and files over
+//! [`MAX_CAPTURE_BYTES`]. Everything the core writes goes through
+//! [`atomic::write_atomic`].
 
+pub mod atomic;
 pub mod c3d;
 pub mod trc;
 
@@ -36,12 +41,84 @@ pub fn split_subject(label: &str) -> (Option<&str>, &str) {
     }
 }
 
-/// Read a whole file, mapping errors onto `Error::Io` with the path.
+/// Largest capture file read: 4 GiB. The longest take in the shared data
+/// is 59 MB; an hour of 300 float markers at 200 Hz is 3.5 GB. Bigger
+/// inputs (a sparse file, a device behind a symlink) are refused before
+/// anything is allocated.
+pub const MAX_CAPTURE_BYTES: u64 = 4 << 30;
+
+/// What a path that is not a regular file is, for messages.
+fn kind_of(t: std::fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_fifo() {
+            return "a FIFO (named pipe)";
+        }
+        if t.is_char_device() || t.is_block_device() {
+            return "a device";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+    }
+    if t.is_dir() {
+        "a directory"
+    } else {
+        "not a regular file"
+    }
+}
+
+/// Refuse a path that is not a regular file (after following symlinks) or
+/// is larger than [`MAX_CAPTURE_BYTES`]; returns its length.
+fn check_regular(path: &Path, meta: &std::fs::Metadata) -> Result<u64> {
+    if !meta.is_file() {
+        return Err(Error::format(
+            path,
+            format!(
+                "is {}, not a capture file (only regular files are read)",
+                kind_of(meta.file_type())
+            ),
+        ));
+    }
+    if meta.len() > MAX_CAPTURE_BYTES {
+        return Err(Error::format(
+            path,
+            format!(
+                "is {} bytes, more than the {MAX_CAPTURE_BYTES}-byte limit for a capture file",
+                meta.len()
+            ),
+        ));
+    }
+    Ok(meta.len())
+}
+
+/// Read a whole capture file, mapping errors onto `Error::Io` with the
+/// path. The path is checked with `stat` before it is opened (opening a
+/// FIFO blocks) and the opened file again with `fstat`; at most the
+/// checked length plus one byte is read, so a file that grows meanwhile
+/// is refused rather than read without bound.
 pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|source| Error::Io {
+    use std::io::Read;
+    let io = |source| Error::Io {
         path: path.to_path_buf(),
         source,
-    })
+    };
+    check_regular(path, &std::fs::metadata(path).map_err(io)?)?;
+    let file = std::fs::File::open(path).map_err(io)?;
+    let len = check_regular(path, &file.metadata().map_err(io)?)?;
+    let mut bytes = Vec::with_capacity(len as usize);
+    file.take(len + 1).read_to_end(&mut bytes).map_err(io)?;
+    if bytes.len() as u64 != len {
+        return Err(Error::format(
+            path,
+            format!(
+                "changed while being read (stat said {len} bytes, read {})",
+                bytes.len()
+            ),
+        ));
+    }
+    Ok(bytes)
 }
 
 /// The file name used in messages for a capture read from memory.

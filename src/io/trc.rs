@@ -4,11 +4,18 @@
 //! their values (read by key name, split on any run of blanks); line 4:
 //! `Frame# Time` and the marker names (one per three columns); line 5: the
 //! X1 Y1 Z1 ... row; then one row per frame (`frame time x y z ...`).
-//! Blank lines are skipped, `NaN` or empty fields are missing, and short
-//! rows leave the markers they lack missing. NumFrames that disagrees with
-//! the rows gives a warning (the rows win).
+//! A UTF-8 byte order mark is skipped, CRLF line ends and blank lines are
+//! accepted. Every row must hold exactly the columns the marker names give
+//! (trailing empty fields aside): a short or long row is an error naming
+//! the line, because a row missing one marker's columns cannot be aligned
+//! (all shared TRC files write missing markers as empty fields or `NaN`,
+//! which read as missing, like infinite values, with a warning for the
+//! latter). The rate must pass [`check_rate`]; coordinates beyond
+//! [`crate::capture::MAX_COORDINATE_MM`] are marked missing with a
+//! warning. Frame numbers that do not count up by one, and NumFrames that
+//! disagrees with the rows, give warnings (the rows win, in file order).
 
-use crate::capture::{Capture, Units};
+use crate::capture::{check_rate, Capture, Units};
 use crate::error::{Error, Result};
 use crate::markers::Positions;
 use std::path::Path;
@@ -117,6 +124,11 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
     if bytes.is_empty() {
         return Err("file is empty".into());
     }
+    // A UTF-8 byte order mark (Windows editors write one) is not content.
+    let bytes = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(bytes);
+    if bytes.is_empty() {
+        return Err("file is empty".into());
+    }
     let text = String::from_utf8_lossy(bytes);
     let mut warnings = Vec::new();
     if matches!(text, std::borrow::Cow::Owned(_)) {
@@ -163,11 +175,11 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
     let markers = raw_names.len();
     let labels = super::unique_labels(raw_names, &mut warnings);
 
-    let rate = header
-        .data_rate
-        .or(header.camera_rate)
-        .filter(|r| *r > 0.0)
-        .ok_or("DataRate is missing or not positive")?;
+    let rate = match (header.data_rate, header.camera_rate) {
+        (Some(r), _) => check_rate(r).map_err(|m| format!("line 3: DataRate: {m}"))?,
+        (None, Some(r)) => check_rate(r).map_err(|m| format!("line 3: CameraRate: {m}"))?,
+        (None, None) => return Err("line 3: DataRate is missing".into()),
+    };
     let units = match header.units.as_deref() {
         Some(u) => {
             Units::parse(u).ok_or_else(|| format!("Units {u:?} not recognised (mm, cm, m)"))?
@@ -178,85 +190,9 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
         }
     };
 
-    // Rows: skip the X1 Y1 Z1 line (starts with a non-number).
-    let mut data: Vec<f64> = Vec::new();
-    let mut first_frame: Option<i64> = None;
-    let mut frames = 0usize;
-    let mut short_rows = 0usize;
-    let mut half_missing = 0usize;
-    let per_row = 2 + 3 * markers;
-    for (no, line) in lines {
-        let tokens = blanks(line);
-        let Some(first_tok) = tokens.first() else {
-            continue;
-        };
-        if frames == 0 && data.is_empty() && num(first_tok).is_none() {
-            // The coordinate-name row (X1 Y1 Z1 ...).
-            continue;
-        }
-        let fields: Vec<&str> = if tokens.len() == per_row || !line.contains('\t') {
-            tokens
-        } else {
-            line.split('\t').map(|t| t.trim()).collect()
-        };
-        let frame_no = num(fields[0]).ok_or_else(|| {
-            format!(
-                "line {no}: frame number {:?} is not a number",
-                fields[0].chars().take(20).collect::<String>()
-            )
-        })?;
-        if first_frame.is_none() {
-            first_frame = Some(frame_no as i64);
-        }
-        if fields.len() < per_row {
-            short_rows += 1;
-        }
-        // Short rows cost no bytes but still fill every marker: bound the
-        // allocation by the file size (a real row spends bytes per sample).
-        if (frames + 1).saturating_mul(markers) > 2 * bytes.len() + 65536 {
-            return Err(format!(
-                "line {no}: {} rows of {markers} markers cannot come from a file of {} bytes",
-                frames + 1,
-                bytes.len()
-            ));
-        }
-        for (m, label) in labels.iter().enumerate() {
-            let mut xyz = [f64::NAN; 3];
-            for (k, v) in xyz.iter_mut().enumerate() {
-                if let Some(s) = fields.get(2 + 3 * m + k) {
-                    if s.is_empty() || s.eq_ignore_ascii_case("nan") {
-                        continue;
-                    }
-                    *v = num(s).ok_or_else(|| {
-                        format!(
-                            "line {no}: value {:?} for marker {} is not a number",
-                            s.chars().take(20).collect::<String>(),
-                            label
-                        )
-                    })?;
-                }
-            }
-            let n_nan = xyz.iter().filter(|v| v.is_nan()).count();
-            if n_nan != 0 {
-                if n_nan != 3 {
-                    half_missing += 1;
-                }
-                xyz = [f64::NAN; 3];
-            }
-            data.extend_from_slice(&xyz);
-        }
-        frames += 1;
-    }
-    if short_rows > 0 {
-        warnings.push(format!(
-            "{short_rows} rows have fewer than {per_row} fields; their last markers are missing"
-        ));
-    }
-    if half_missing > 0 {
-        warnings.push(format!(
-            "{half_missing} samples had only some coordinates; treated as missing"
-        ));
-    }
+    let rows = read_rows(lines, &labels, bytes.len())?;
+    warnings.extend(rows.warnings);
+    let frames = rows.frames;
     if let Some(n) = header.num_frames {
         if n != frames {
             warnings.push(format!(
@@ -264,6 +200,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
             ));
         }
     }
+    let (data, first_frame) = (rows.data, rows.first_frame);
     let positions = Positions::new(frames, markers, data).map_err(|e| format!("internal: {e}"))?;
     let mut capture = Capture {
         kinds: vec![crate::capture::PointKind::Marker; labels.len()],
@@ -278,6 +215,177 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
         warnings,
         source: name.to_string(),
     };
+    capture.drop_implausible();
     capture.flag_segment_axes();
     Ok(capture)
+}
+
+/// The data rows of a TRC file.
+struct Rows {
+    data: Vec<f64>,
+    frames: usize,
+    first_frame: Option<i64>,
+    warnings: Vec<String>,
+}
+
+/// The fields of data row `line`: split on tabs when that gives the
+/// header's `per_row` columns (trailing empty fields ignored: some writers
+/// end rows with a tab), else on runs of blanks when that does. Anything
+/// else is an error naming the line: a row short of some marker's columns
+/// cannot be told from one short of another's, and guessing shifts every
+/// later marker onto its neighbour's data.
+fn row_fields<'a>(
+    no: usize,
+    line: &'a str,
+    per_row: usize,
+) -> std::result::Result<Vec<&'a str>, String> {
+    let mut tabbed: Vec<&str> = line.split('\t').map(|t| t.trim()).collect();
+    while tabbed.len() > per_row && tabbed.last().is_some_and(|t| t.is_empty()) {
+        tabbed.pop();
+    }
+    if tabbed.len() == per_row {
+        return Ok(tabbed);
+    }
+    let tokens = blanks(line);
+    if tokens.len() == per_row {
+        return Ok(tokens);
+    }
+    let n = if line.contains('\t') {
+        tabbed.len()
+    } else {
+        tokens.len()
+    };
+    let (markers, what) = ((per_row - 2) / 3, if n < per_row { "fewer" } else { "more" });
+    Err(format!(
+        "line {no}: row has {n} fields, {what} than the {per_row} (frame, time and x, y, z of \
+         {markers} markers) the header's marker names give; write a missing marker as empty \
+         fields or NaN so the columns stay aligned"
+    ))
+}
+
+/// A coordinate field: `Ok(None)` when missing (empty or NaN), `Err(true)`
+/// for an infinite value, `Err(false)` when it is not a number.
+fn coordinate(s: &str) -> std::result::Result<Option<f64>, bool> {
+    if s.is_empty() {
+        return Ok(None);
+    }
+    match s.parse::<f64>() {
+        Ok(v) if v.is_nan() => Ok(None),
+        Ok(v) if v.is_infinite() => Err(true),
+        Ok(v) => Ok(Some(v)),
+        Err(_) => Err(false),
+    }
+}
+
+/// Read the data rows after the marker-name line: skip the X1 Y1 Z1 line,
+/// check every row field by field against the header's columns, mark
+/// samples with NaN or infinite coordinates missing, and warn about frame
+/// numbers that do not count up by one (shuffled, repeated or skipped rows
+/// are read in file order).
+fn read_rows<'a>(
+    lines: impl Iterator<Item = (usize, &'a str)>,
+    labels: &[String],
+    file_len: usize,
+) -> std::result::Result<Rows, String> {
+    let markers = labels.len();
+    let per_row = 2 + 3 * markers;
+    let mut data: Vec<f64> = Vec::new();
+    let (mut frames, mut half_missing, mut infinite) = (0usize, 0usize, 0usize);
+    let mut first_frame: Option<i64> = None;
+    let mut previous: Option<i64> = None;
+    let mut out_of_order: Option<(usize, usize, i64, i64)> = None;
+    for (no, line) in lines {
+        let Some(first_tok) = blanks(line).first().copied() else {
+            continue;
+        };
+        if frames == 0 && num(first_tok).is_none() {
+            // The coordinate-name row (X1 Y1 Z1 ...).
+            continue;
+        }
+        let fields = row_fields(no, line, per_row)?;
+        let frame_no = frame_number(no, fields[0])?;
+        if !fields[1].is_empty() && num(fields[1]).is_none() {
+            return Err(format!(
+                "line {no}: time {:?} is not a number",
+                fields[1].chars().take(20).collect::<String>()
+            ));
+        }
+        first_frame.get_or_insert(frame_no);
+        if let Some(p) = previous.filter(|&p| p.checked_add(1) != Some(frame_no)) {
+            let o = out_of_order.get_or_insert((0, no, p, frame_no));
+            o.0 += 1;
+        }
+        previous = Some(frame_no);
+        // Bound the allocation by the file size (each sample costs at
+        // least its two separators).
+        if (frames + 1).saturating_mul(markers) > 2 * file_len + 65536 {
+            return Err(format!(
+                "line {no}: {} rows of {markers} markers cannot come from a file of {file_len} bytes",
+                frames + 1
+            ));
+        }
+        for (m, label) in labels.iter().enumerate() {
+            let mut xyz = [f64::NAN; 3];
+            let mut present = 0;
+            for (k, v) in xyz.iter_mut().enumerate() {
+                let s = fields[2 + 3 * m + k];
+                match coordinate(s) {
+                    Ok(Some(x)) => {
+                        *v = x;
+                        present += 1;
+                    }
+                    Ok(None) => {}
+                    Err(true) => infinite += 1,
+                    Err(false) => {
+                        return Err(format!(
+                            "line {no}: value {:?} for marker {label} is not a number",
+                            s.chars().take(20).collect::<String>()
+                        ))
+                    }
+                }
+            }
+            if present != 3 {
+                if present != 0 {
+                    half_missing += 1;
+                }
+                xyz = [f64::NAN; 3];
+            }
+            data.extend_from_slice(&xyz);
+        }
+        frames += 1;
+    }
+    let mut warnings = Vec::new();
+    if half_missing > 0 {
+        warnings.push(format!(
+            "{half_missing} samples had only some coordinates; treated as missing"
+        ));
+    }
+    if infinite > 0 {
+        warnings.push(format!(
+            "{infinite} coordinates are infinite; their samples are treated as missing"
+        ));
+    }
+    if let Some((n, no, p, f)) = out_of_order {
+        warnings.push(format!(
+            "frame numbers do not count up by one in {n} rows (first at line {no}: frame {f} \
+             after {p}; shuffled, repeated or skipped rows); rows are read in file order"
+        ));
+    }
+    Ok(Rows {
+        data,
+        frames,
+        first_frame,
+        warnings,
+    })
+}
+
+/// The frame number of a data row: a whole number.
+fn frame_number(no: usize, s: &str) -> std::result::Result<i64, String> {
+    match num(s) {
+        Some(v) if v.fract() == 0.0 && v.abs() < 9e15 => Ok(v as i64),
+        _ => Err(format!(
+            "line {no}: frame number {:?} is not a whole number",
+            s.chars().take(20).collect::<String>()
+        )),
+    }
 }

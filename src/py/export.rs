@@ -20,6 +20,15 @@ pub fn export_rig(py: Python<'_>, rig: &Rig, path: PathBuf, up: &str) -> PyResul
         .map_err(to_pyerr)
 }
 
+/// Write `data` to `path` atomically (temporary file in the same folder,
+/// fsync, rename; see `crate::io::atomic`) with the GIL released: on
+/// failure the earlier file is left as it was and OSError names the path.
+#[pyfunction]
+fn write_atomic(py: Python<'_>, path: PathBuf, data: &[u8]) -> PyResult<()> {
+    py.detach(|| crate::io::atomic::write_atomic(&path, data))
+        .map_err(to_pyerr)
+}
+
 /// Export the demo rig (3 bones, 3 meshes, `frames` frames at 100 Hz).
 #[pyfunction]
 #[pyo3(signature = (path, up_axis = "Z", frames = 24))]
@@ -28,5 +37,6 @@ fn _export_demo_gltf(py: Python<'_>, path: PathBuf, up_axis: &str, frames: usize
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_function(wrap_pyfunction!(_export_demo_gltf, m)?)
+    m.add_function(wrap_pyfunction!(_export_demo_gltf, m)?)?;
+    m.add_function(wrap_pyfunction!(write_atomic, m)?)
 }
