@@ -24,8 +24,14 @@ pub fn check_rate(rate: f64) -> Result<f64, String> {
     if (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate) {
         Ok(rate)
     } else {
+        // 1e-30 and 1e9 as such, not as 32 digits.
+        let shown = if rate == 0.0 || (1e-3..1e7).contains(&rate.abs()) {
+            format!("{rate}")
+        } else {
+            format!("{rate:e}")
+        };
         Err(format!(
-            "frame rate {rate} Hz is not plausible (expected {MIN_RATE_HZ} to {MAX_RATE_HZ} Hz)"
+            "frame rate {shown} Hz is not plausible (expected {MIN_RATE_HZ} to {MAX_RATE_HZ} Hz)"
         ))
     }
 }
@@ -285,7 +291,11 @@ impl Capture {
         let named: Vec<String> = (0..markers)
             .filter_map(|m| {
                 first[m].map(|f| {
-                    format!("{} from frame {}", self.labels[m], self.first_frame + f as i64)
+                    format!(
+                        "{} from frame {}",
+                        self.labels[m],
+                        self.first_frame + f as i64
+                    )
                 })
             })
             .take(5)

@@ -55,9 +55,9 @@ impl Staged {
             path: target.to_path_buf(),
             source,
         };
-        let name = target.file_name().ok_or_else(|| {
-            Error::invalid(format!("{}: not a file path", target.display()))
-        })?;
+        let name = target
+            .file_name()
+            .ok_or_else(|| Error::invalid(format!("{}: not a file path", target.display())))?;
         if target.is_dir() {
             return Err(Error::invalid(format!(
                 "{}: is a directory, cannot write a file there",

@@ -255,7 +255,10 @@ fn row_fields<'a>(
     } else {
         tokens.len()
     };
-    let (markers, what) = ((per_row - 2) / 3, if n < per_row { "fewer" } else { "more" });
+    let (markers, what) = (
+        (per_row - 2) / 3,
+        if n < per_row { "fewer" } else { "more" },
+    );
     Err(format!(
         "line {no}: row has {n} fields, {what} than the {per_row} (frame, time and x, y, z of \
          {markers} markers) the header's marker names give; write a missing marker as empty \
@@ -302,8 +305,8 @@ fn read_rows<'a>(
             // The coordinate-name row (X1 Y1 Z1 ...).
             continue;
         }
+        let frame_no = frame_number(no, first_tok)?;
         let fields = row_fields(no, line, per_row)?;
-        let frame_no = frame_number(no, fields[0])?;
         if !fields[1].is_empty() && num(fields[1]).is_none() {
             return Err(format!(
                 "line {no}: time {:?} is not a number",

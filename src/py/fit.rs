@@ -5,7 +5,7 @@ use crate::fit::{
     self, FitOptions, LocalFrame, Model, Regularization, SegmentFit, COEFFICIENT_NAMES,
 };
 use crate::py::convert::{positions_from_py, positions_to_py, to_pyerr};
-use crate::synth::cube::{synthetic_cube as make_cube, CubeOptions};
+use crate::synth::cube::{try_synthetic_cube as try_make_cube, CubeOptions};
 use nalgebra::{Matrix3, Vector3};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -286,34 +286,15 @@ fn synthetic_cube<'py>(
     gap: usize,
     seed: u64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    if frames == 0 {
-        return Err(PyValueError::new_err("frames must be at least 1"));
-    }
-    if !(0.0..1.0).contains(&deformation) {
-        return Err(PyValueError::new_err(format!(
-            "deformation must be in [0, 1), got {deformation}"
-        )));
-    }
-    if !(noise.is_finite() && noise >= 0.0) {
-        return Err(PyValueError::new_err(format!(
-            "noise must be >= 0, got {noise}"
-        )));
-    }
-    if !(0.0..1.0).contains(&missing) {
-        return Err(PyValueError::new_err(format!(
-            "missing must be in [0, 1), got {missing}"
-        )));
-    }
-    let c = py.detach(|| {
-        make_cube(&CubeOptions {
-            frames,
-            deformation,
-            noise,
-            missing,
-            gap,
-            seed,
-        })
-    });
+    let options = CubeOptions {
+        frames,
+        deformation,
+        noise,
+        missing,
+        gap,
+        seed,
+    };
+    let c = py.detach(|| try_make_cube(&options)).map_err(to_pyerr)?;
     let d = PyDict::new(py);
     d.set_item("positions", positions_to_py(py, &c.positions)?)?;
     d.set_item("clean", positions_to_py(py, &c.clean)?)?;

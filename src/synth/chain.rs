@@ -393,6 +393,9 @@ pub fn synthetic_chain(options: &ChainOptions) -> Result<SyntheticChain> {
     let mut rng = SplitMix64::new(options.seed);
     let defs = definitions(options.kind);
     let ns = defs.len();
+    // At most 8 markers a segment when the count is random.
+    let most = ns * options.markers_per_segment.unwrap_or(8);
+    super::check_size("synthetic chain", nf, most)?;
 
     // Markers (anatomical frames) and soft-tissue fields.
     let mut local: Vec<Vec<Vector3<f64>>> = Vec::with_capacity(ns);

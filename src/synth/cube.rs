@@ -25,6 +25,7 @@
 //! probability `missing`, plus (if `gap` > 0) one run of `gap` consecutive
 //! frames per marker at a random start. `clean` has every sample, noise-free.
 
+use crate::error::{Error, Result};
 use crate::fit::{basis, deformation_matrix, GAMMA_33, RIGID_COEFFICIENTS};
 use crate::markers::Positions;
 use crate::synth::SplitMix64;
@@ -72,7 +73,7 @@ pub struct CubeData {
 
 /// The 156 cube points (see module docs).
 pub fn cube_points() -> Vec<Vector3<f64>> {
-    let mut pts = Vec::with_capacity(156);
+    let mut pts = Vec::with_capacity(CUBE_POINTS);
     let edge = [-2.0 / 3.0, -1.0 / 3.0, 0.0, 1.0 / 3.0, 2.0 / 3.0];
     for axis in 0..3 {
         for &a in &[-1.0, 1.0] {
@@ -134,6 +135,50 @@ fn rot_exp(w: &Vector3<f64>) -> Matrix3<f64> {
     nalgebra::Rotation3::new(*w).into_inner()
 }
 
+impl CubeOptions {
+    /// Check the options (the rules `quadrig.synthetic_cube` applies):
+    /// frames in 1..=[`MAX_SYNTHETIC_SAMPLES`](super::MAX_SYNTHETIC_SAMPLES)
+    /// / 156, deformation and missing fraction in [0, 1), noise ≥ 0.
+    pub fn validate(&self) -> Result<()> {
+        if self.frames == 0 {
+            return Err(Error::invalid("frames must be at least 1"));
+        }
+        super::check_size("synthetic cube", self.frames, CUBE_POINTS)?;
+        if !(0.0..1.0).contains(&self.deformation) {
+            return Err(Error::invalid(format!(
+                "deformation must be in [0, 1), got {}",
+                self.deformation
+            )));
+        }
+        if !(self.noise.is_finite() && self.noise >= 0.0) {
+            return Err(Error::invalid(format!(
+                "noise must be >= 0, got {}",
+                self.noise
+            )));
+        }
+        if !(0.0..1.0).contains(&self.missing) {
+            return Err(Error::invalid(format!(
+                "missing must be in [0, 1), got {}",
+                self.missing
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Points of the cube (`cube_points`).
+pub const CUBE_POINTS: usize = 156;
+
+/// [`synthetic_cube`] for options from outside (Python, command line):
+/// validated first, so a bad or oversized request is an error, not a
+/// panic or an aborted allocation.
+pub fn try_synthetic_cube(o: &CubeOptions) -> Result<CubeData> {
+    o.validate()?;
+    Ok(synthetic_cube(o))
+}
+
+/// Generate the cube; options are trusted (tests, examples); use
+/// [`try_synthetic_cube`] for anything a user passed.
 pub fn synthetic_cube(o: &CubeOptions) -> CubeData {
     let n = o.frames;
     let mut rng = SplitMix64::new(o.seed ^ 0x5155_4144_5249_4721);

@@ -10,3 +10,25 @@ pub mod cube;
 pub mod rng;
 
 pub use rng::SplitMix64;
+
+use crate::error::{Error, Result};
+
+/// Largest synthetic take, in samples (frames × points): 10 million, about
+/// 0.5 GB for the cube's noisy and clean positions (2 × 24 bytes a
+/// sample); 64,102 cube frames, 10 minutes at 100 Hz. Larger requests
+/// (`frames=10**8`) are refused with an error instead of aborting the
+/// process when the allocation fails.
+pub const MAX_SYNTHETIC_SAMPLES: usize = 10_000_000;
+
+/// Refuse a synthetic take of `frames` × `points` samples over
+/// [`MAX_SYNTHETIC_SAMPLES`]; `what` names the generator in the message.
+pub fn check_size(what: &str, frames: usize, points: usize) -> Result<()> {
+    match frames.checked_mul(points) {
+        Some(n) if n <= MAX_SYNTHETIC_SAMPLES => Ok(()),
+        _ => Err(Error::invalid(format!(
+            "{what}: {frames} frames x {points} points is more than the \
+             {MAX_SYNTHETIC_SAMPLES} samples a synthetic take may hold; ask for at most {} frames",
+            MAX_SYNTHETIC_SAMPLES / points.max(1)
+        ))),
+    }
+}
