@@ -59,9 +59,8 @@ impl Staged {
             .file_name()
             .ok_or_else(|| Error::invalid(format!("{}: not a file path", target.display())))?;
         if target.is_dir() {
-            return Err(Error::invalid(format!(
-                "{}: is a directory, cannot write a file there",
-                target.display()
+            return Err(io(std::io::Error::other(
+                "is a directory, cannot write a file there",
             )));
         }
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
