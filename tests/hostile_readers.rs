@@ -616,6 +616,37 @@ fn trc_frame_numbers_that_do_not_count_up_are_warned() {
 }
 
 #[test]
+fn trc_time_column_that_disagrees_is_warned() {
+    let good = rows(&[1, 2, 3, 4]);
+    let cases: &[(&str, String, &str)] = &[
+        (
+            "time goes back",
+            good.replace("3\t0.03\t", "3\t0.005\t"),
+            "the Time column does not increase in 1 rows (first at line 9: 0.005 s after 0.02 s)",
+        ),
+        (
+            "time repeats",
+            good.replace("3\t0.03\t", "3\t0.02\t"),
+            "does not increase in 1 rows (first at line 9",
+        ),
+        (
+            "rate disagrees with time",
+            good.replace("\t0.0", "\t0.00"),
+            "DataRate is 100 Hz but the Time column steps 0.001 s (1000.0000 Hz)",
+        ),
+    ];
+    for (case, body, words) in cases {
+        let c = trc(&trc_with("100\t100\t4\t3\tmm", body)).unwrap();
+        assert_eq!(c.rate, 100.0, "{case}");
+        let w = c.warnings.join("\n");
+        assert!(w.contains(words), "{case}: {w}");
+    }
+    // Times rounded to a few digits (as in the shared files) are fine.
+    let body = good.replace("0.03", "0.0301");
+    assert!(trc(&trc_with("100\t100\t4\t3\tmm", &body)).unwrap().warnings.is_empty());
+}
+
+#[test]
 fn trc_absurd_rates_are_rejected() {
     let body = rows(&[1, 2, 3]);
     for rate in ["0", "-5", "1e-30", "1e9", "30001", "0.09"] {

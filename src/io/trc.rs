@@ -190,7 +190,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
         }
     };
 
-    let rows = read_rows(lines, &labels, bytes.len())?;
+    let rows = read_rows(lines, &labels, rate, bytes.len())?;
     warnings.extend(rows.warnings);
     let frames = rows.frames;
     if let Some(n) = header.num_frames {
@@ -288,6 +288,7 @@ fn coordinate(s: &str) -> std::result::Result<Option<f64>, bool> {
 fn read_rows<'a>(
     lines: impl Iterator<Item = (usize, &'a str)>,
     labels: &[String],
+    rate: f64,
     file_len: usize,
 ) -> std::result::Result<Rows, String> {
     let markers = labels.len();
@@ -297,6 +298,7 @@ fn read_rows<'a>(
     let mut first_frame: Option<i64> = None;
     let mut previous: Option<i64> = None;
     let mut out_of_order: Option<(usize, usize, i64, i64)> = None;
+    let mut times: Vec<(usize, f64)> = Vec::new();
     for (no, line) in lines {
         let Some(first_tok) = blanks(line).first().copied() else {
             continue;
@@ -307,11 +309,14 @@ fn read_rows<'a>(
         }
         let frame_no = frame_number(no, first_tok)?;
         let fields = row_fields(no, line, per_row)?;
-        if !fields[1].is_empty() && num(fields[1]).is_none() {
-            return Err(format!(
-                "line {no}: time {:?} is not a number",
-                fields[1].chars().take(20).collect::<String>()
-            ));
+        if !fields[1].is_empty() {
+            let t = num(fields[1]).ok_or_else(|| {
+                format!(
+                    "line {no}: time {:?} is not a number",
+                    fields[1].chars().take(20).collect::<String>()
+                )
+            })?;
+            times.push((no, t));
         }
         first_frame.get_or_insert(frame_no);
         if let Some(p) = previous.filter(|&p| p.checked_add(1) != Some(frame_no)) {
@@ -374,12 +379,49 @@ fn read_rows<'a>(
              after {p}; shuffled, repeated or skipped rows); rows are read in file order"
         ));
     }
+    warnings.extend(time_warnings(&times, rate));
     Ok(Rows {
         data,
         frames,
         first_frame,
         warnings,
     })
+}
+
+/// Relative disagreement between the Time column's median step and
+/// 1 / DataRate that gets a warning: 5 %. The shared files agree to 0.2 %
+/// (times rounded to 4 to 6 digits).
+const TIME_STEP_TOLERANCE: f64 = 0.05;
+
+/// Warnings about the Time column (`(line, time)` of the rows that have
+/// one): times that do not increase, and a median step that disagrees with
+/// the rate. The rate is kept either way (the positions do not depend on
+/// the Time column).
+fn time_warnings(times: &[(usize, f64)], rate: f64) -> Vec<String> {
+    let mut warnings = Vec::new();
+    let back: Vec<&[(usize, f64)]> = times.windows(2).filter(|w| w[1].1 <= w[0].1).collect();
+    if let Some(w) = back.first() {
+        warnings.push(format!(
+            "the Time column does not increase in {} rows (first at line {}: {} s after {} s)",
+            back.len(),
+            w[1].0,
+            w[1].1,
+            w[0].1
+        ));
+    }
+    let mut steps: Vec<f64> = times.windows(2).map(|w| w[1].1 - w[0].1).collect();
+    if steps.is_empty() {
+        return warnings;
+    }
+    steps.sort_by(f64::total_cmp);
+    let median = steps[steps.len() / 2];
+    if median > 0.0 && (median * rate - 1.0).abs() > TIME_STEP_TOLERANCE {
+        warnings.push(format!(
+            "DataRate is {rate} Hz but the Time column steps {median} s ({:.4} Hz); used DataRate",
+            1.0 / median
+        ));
+    }
+    warnings
 }
 
 /// The frame number of a data row: a whole number.
