@@ -297,6 +297,46 @@ fn flipped_point_scale_sign_is_decided_by_the_data_size() {
 }
 
 #[test]
+fn both_scale_signs_flipped_are_caught_by_the_data_size() {
+    // Float data claimed as int16 by both scales: read as float, warned.
+    for file in [FLOAT_FILE, INTEL_FLOAT_FILE] {
+        let good = std::fs::read(local(file)).unwrap();
+        let want = c3d::file_from_bytes(&good, file).unwrap();
+        let mut b = good.clone();
+        let i = param_data(&b, "POINT", "SCALE");
+        put_f32(&mut b, i, -(want.scale as f32));
+        put_f32(&mut b, 12, -(want.scale as f32));
+        let got = c3d::file_from_bytes(&b, file).unwrap();
+        assert!(got.float_storage, "{file}");
+        assert_eq!(bits(&got.capture), bits(&want.capture), "{file}");
+        let w = got.capture.warnings.join("\n");
+        assert!(
+            w.contains("says int16 storage but the data section"),
+            "{file}: {w}"
+        );
+    }
+    // Int16 data claimed as float by both: too short for float, an error
+    // that says why (never decoded as the wrong type).
+    let mut b = std::fs::read(local(INT_FILE)).unwrap();
+    let i = param_data(&b, "POINT", "SCALE");
+    let s = f32::from_le_bytes(b[i..i + 4].try_into().unwrap());
+    put_f32(&mut b, i, -s);
+    put_f32(&mut b, 12, -s);
+    let m = format_message(c3d::from_bytes(&b, "x.c3d"), "both negative");
+    assert!(
+        m.contains("truncated") && m.contains("exactly the size of int16 data"),
+        "{m}"
+    );
+    // A float file cut in half is reported as cut, not read as int16.
+    let good = std::fs::read(local(INTEL_FLOAT_FILE)).unwrap();
+    let m = format_message(
+        c3d::from_bytes(&good[..good.len() * 6 / 10], "x.c3d"),
+        "cut",
+    );
+    assert!(m.contains("truncated"), "{m}");
+}
+
+#[test]
 fn implausible_point_rate_falls_back_to_a_plausible_header_rate() {
     for bad in [0.0f32, 1e-30, 1e9, f32::INFINITY] {
         let mut b = std::fs::read(local(INTEL_FLOAT_FILE)).unwrap();
@@ -573,6 +613,24 @@ fn trc_layout_variants_read_the_same_numbers() {
         assert_eq!(c.labels, want.labels, "{case}");
         assert!(c.warnings.is_empty(), "{case}: {:?}", c.warnings);
     }
+    // UTF-16 with a byte order mark (Windows "Unicode" text), both orders.
+    for be in [false, true] {
+        let mut b: Vec<u8> = if be {
+            vec![0xfe, 0xff]
+        } else {
+            vec![0xff, 0xfe]
+        };
+        for u in plain.encode_utf16() {
+            b.extend(if be { u.to_be_bytes() } else { u.to_le_bytes() });
+        }
+        let c = trc::from_bytes(&b, "t.trc").unwrap();
+        assert_eq!(bits(&c), bits(&want), "UTF-16 be={be}");
+        assert!(c.warnings.is_empty(), "{:?}", c.warnings);
+        // An odd byte after the last line: a row that is not a row.
+        b.push(b'x');
+        let m = format_message(trc::from_bytes(&b, "t.trc"), "odd byte");
+        assert!(m.starts_with("line 10: frame number \"\u{fffd}\""), "{m}");
+    }
 }
 
 #[test]
@@ -643,7 +701,10 @@ fn trc_time_column_that_disagrees_is_warned() {
     }
     // Times rounded to a few digits (as in the shared files) are fine.
     let body = good.replace("0.03", "0.0301");
-    assert!(trc(&trc_with("100\t100\t4\t3\tmm", &body)).unwrap().warnings.is_empty());
+    assert!(trc(&trc_with("100\t100\t4\t3\tmm", &body))
+        .unwrap()
+        .warnings
+        .is_empty());
 }
 
 #[test]
@@ -817,7 +878,7 @@ fn trc_absurd_header_counts_cost_nothing() {
     b[i + 1] = 0xff;
     let c = trc::from_bytes(&b, "t.trc").unwrap();
     assert!(c.labels[1].contains('\u{fffd}'));
-    assert!(c.warnings.iter().any(|w| w.contains("not valid UTF-8")));
+    assert!(c.warnings.iter().any(|w| w.contains("not valid text")));
 }
 
 #[test]

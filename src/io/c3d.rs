@@ -203,10 +203,15 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
                 bytes.len()
             ));
         }
+        let hint = if float_storage && words > 0 && (words * 2..words * 3).contains(&have) {
+            " (exactly the size of int16 data: POINT:SCALE's sign may be wrong)"
+        } else {
+            ""
+        };
         return Err(format!(
             "file is truncated or its counts are wrong: {frames} frames x ({points} points x 4 + \
              {} analog) x {word} bytes = {need} bytes of data, but only {have} bytes follow \
-             block {data_block}",
+             block {data_block}{hint}",
             h.analog_words
         ));
     }
@@ -334,26 +339,43 @@ enum Storage {
     BySize(bool, String),
 }
 
-/// Point storage from the sign of the scale. POINT:SCALE and the header
-/// scale should agree; when they do not (a flipped sign), the sign is not
-/// trusted and the size of the data section decides: float data takes
-/// twice the bytes of int16 data, so a section with room for `words`
-/// float32 words is float (int16 would leave half of it unread), else
-/// int16. Reading float data as int16 turns every coordinate into noise.
+/// Point storage from the sign of the scale, checked against the size of
+/// the data section: float data takes 4 bytes a word, int16 data 2. In
+/// every shared file the section is within 0.5 % of one of the two (int16
+/// files hold 1.002× their int16 size, float files 2.0–2.005×).
+/// - POINT:SCALE and the header scale disagree in sign (one was flipped):
+///   the sign is not trusted; a section with room for `words` float32
+///   words is float (int16 would leave half of it unread), else int16.
+/// - Both say int16, but the section holds 4 to 6 bytes a word: that is
+///   float data (read as int16 every coordinate would be noise); read as
+///   float, with a warning.
+///
+/// Both saying float with room only for int16 is left to the caller's
+/// truncation check (a cut float file must not be decoded as int16).
 fn storage(param: f64, header: f32, words: u128, have: u128) -> Storage {
     let header = header as f64;
-    if !(header.is_finite() && header != 0.0) || (param < 0.0) == (header < 0.0) {
-        return Storage::Agreed(param < 0.0);
+    let disagree = header.is_finite() && header != 0.0 && (param < 0.0) != (header < 0.0);
+    if disagree {
+        let float = words * 4 <= have;
+        return Storage::BySize(
+            float,
+            format!(
+                "POINT:SCALE {param} and the header scale {header} disagree in sign; the data \
+                 section ({have} bytes for {words} words) holds {}, read as such",
+                if float { "float32 data" } else { "int16 data" }
+            ),
+        );
     }
-    let float = words * 4 <= have;
-    Storage::BySize(
-        float,
-        format!(
-            "POINT:SCALE {param} and the header scale {header} disagree in sign; the data \
-             section ({have} bytes for {words} words) holds {}, read as such",
-            if float { "float32 data" } else { "int16 data" }
-        ),
-    )
+    if param > 0.0 && words > 0 && (words * 4..words * 6).contains(&have) {
+        return Storage::BySize(
+            true,
+            format!(
+                "POINT:SCALE {param} says int16 storage but the data section ({have} bytes for \
+                 {words} words) holds float32 data; read as float (the scale's sign is wrong)"
+            ),
+        );
+    }
+    Storage::Agreed(param < 0.0)
 }
 
 /// The frame rate: POINT:RATE when it is plausible (`check_rate`), else the

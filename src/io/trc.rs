@@ -4,8 +4,8 @@
 //! their values (read by key name, split on any run of blanks); line 4:
 //! `Frame# Time` and the marker names (one per three columns); line 5: the
 //! X1 Y1 Z1 ... row; then one row per frame (`frame time x y z ...`).
-//! A UTF-8 byte order mark is skipped, CRLF line ends and blank lines are
-//! accepted. Every row must hold exactly the columns the marker names give
+//! A UTF-8 byte order mark is skipped (UTF-16 with its mark is decoded),
+//! CRLF line ends and blank lines are accepted. Every row must hold exactly the columns the marker names give
 //! (trailing empty fields aside): a short or long row is an error naming
 //! the line, because a row missing one marker's columns cannot be aligned
 //! (all shared TRC files write missing markers as empty fields or `NaN`,
@@ -120,19 +120,50 @@ fn marker_names(line: &str, expected: Option<usize>) -> Vec<String> {
     }
 }
 
+/// The file's text: UTF-8, or UTF-16 when it starts with a UTF-16 byte
+/// order mark (Windows "Unicode" text); a UTF-8 byte order mark is
+/// skipped. The flag is true when some bytes were not valid text.
+fn decode_text(bytes: &[u8]) -> (String, bool) {
+    let utf16 = |be: bool| {
+        let units = bytes[2..].chunks(2).map(|c| match (c, be) {
+            ([a, b], true) => u16::from_be_bytes([*a, *b]),
+            ([a, b], false) => u16::from_le_bytes([*a, *b]),
+            _ => 0xfffd,
+        });
+        let mut bad = bytes.len() % 2 == 1;
+        let text = char::decode_utf16(units)
+            .map(|c| {
+                c.unwrap_or_else(|_| {
+                    bad = true;
+                    '\u{fffd}'
+                })
+            })
+            .collect();
+        (text, bad)
+    };
+    match bytes {
+        [0xff, 0xfe, ..] => utf16(false),
+        [0xfe, 0xff, ..] => utf16(true),
+        _ => {
+            let b = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(bytes);
+            let text = String::from_utf8_lossy(b);
+            let bad = matches!(text, std::borrow::Cow::Owned(_));
+            (text.into_owned(), bad)
+        }
+    }
+}
+
 fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
     if bytes.is_empty() {
         return Err("file is empty".into());
     }
-    // A UTF-8 byte order mark (Windows editors write one) is not content.
-    let bytes = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(bytes);
-    if bytes.is_empty() {
+    let (text, bad) = decode_text(bytes);
+    if text.is_empty() {
         return Err("file is empty".into());
     }
-    let text = String::from_utf8_lossy(bytes);
     let mut warnings = Vec::new();
-    if matches!(text, std::borrow::Cow::Owned(_)) {
-        warnings.push("file is not valid UTF-8; decoded with replacement characters".into());
+    if bad {
+        warnings.push("file is not valid text; decoded with replacement characters".into());
     }
     let mut lines = text
         .lines()
