@@ -481,6 +481,27 @@ fn non_regular_files_are_refused_before_reading() {
     let c = read_with_timeout(&good).unwrap();
     let want = c3d::read(local(INT_FILE)).unwrap();
     assert_eq!(bits(&c), bits(&want));
+    // Big sparse files: refused from their first bytes or their size,
+    // never read whole.
+    for (name, len, words) in [
+        ("sparse.c3d", 3u64 << 30, "not a C3D file: byte 2 is 0x00"),
+        (
+            "sparse.trc",
+            3 << 30,
+            "not a TRC file: line 1 should start with PathFileType",
+        ),
+        (
+            "huge.c3d",
+            5 << 30,
+            "is 5368709120 bytes, more than the 4294967296-byte limit",
+        ),
+    ] {
+        let p = d.join(name);
+        std::fs::File::create(&p).unwrap().set_len(len).unwrap();
+        let m = format_message(read_with_timeout(&p), name);
+        assert!(m.contains(words), "{name}: {m}");
+        std::fs::remove_file(&p).unwrap();
+    }
     // Empty regular files.
     for name in ["empty.c3d", "empty.trc"] {
         let p = d.join(name);

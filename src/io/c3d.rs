@@ -51,7 +51,7 @@ pub fn read(path: impl AsRef<Path>) -> Result<Capture> {
 /// Read a C3D file, keeping the parameter section.
 pub fn read_file(path: impl AsRef<Path>) -> Result<C3dFile> {
     let path = path.as_ref();
-    let bytes = super::read_bytes(path)?;
+    let bytes = super::read_bytes(path, sniff)?;
     parse(&bytes, &super::source_name(path)).map_err(|m| Error::format(path, m))
 }
 
@@ -63,6 +63,26 @@ pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Capture> {
 /// Decode C3D bytes, keeping the parameter section.
 pub fn file_from_bytes(bytes: &[u8], name: &str) -> Result<C3dFile> {
     parse(bytes, name).map_err(|m| Error::format(name, m))
+}
+
+/// Byte 2 of every C3D file is 0x50.
+fn check_key(bytes: &[u8]) -> std::result::Result<(), String> {
+    match bytes.get(1) {
+        Some(&k) if k != 0x50 => Err(format!(
+            "not a C3D file: byte 2 is 0x{k:02x}, expected 0x50"
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// The signature check on the first bytes of a file (`io::read_bytes`):
+/// the key byte, for files long enough to hold a header (shorter ones are
+/// reported as truncated by `parse`).
+fn sniff(prefix: &[u8]) -> std::result::Result<(), String> {
+    if prefix.len() < 512 {
+        return Ok(());
+    }
+    check_key(prefix)
 }
 
 /// The fields of the 512-byte header that the reader uses.
@@ -109,12 +129,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
             bytes.len()
         ));
     }
-    if bytes[1] != 0x50 {
-        return Err(format!(
-            "not a C3D file: byte 2 is 0x{:02x}, expected 0x50",
-            bytes[1]
-        ));
-    }
+    check_key(bytes)?;
     let param_block = bytes[0] as usize;
     if param_block == 0 {
         return Err("header points to parameter block 0 (blocks are numbered from 1)".into());

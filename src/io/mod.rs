@@ -93,12 +93,21 @@ fn check_regular(path: &Path, meta: &std::fs::Metadata) -> Result<u64> {
     Ok(meta.len())
 }
 
+/// Bytes read first and shown to a reader's `sniff` check, so that a big
+/// file of the wrong kind is refused before the rest is read.
+const SNIFF_BYTES: u64 = 512;
+
 /// Read a whole capture file, mapping errors onto `Error::Io` with the
 /// path. The path is checked with `stat` before it is opened (opening a
-/// FIFO blocks) and the opened file again with `fstat`; at most the
-/// checked length plus one byte is read, so a file that grows meanwhile
-/// is refused rather than read without bound.
-pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+/// FIFO blocks) and the opened file again with `fstat`. The first
+/// [`SNIFF_BYTES`] go to `sniff` (the format's signature check; its message
+/// becomes a format error) before the rest is read; at most the checked
+/// length plus one byte is read, so a file that grows meanwhile is refused
+/// rather than read without bound.
+pub(crate) fn read_bytes(
+    path: &Path,
+    sniff: fn(&[u8]) -> std::result::Result<(), String>,
+) -> Result<Vec<u8>> {
     use std::io::Read;
     let io = |source| Error::Io {
         path: path.to_path_buf(),
@@ -107,8 +116,15 @@ pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
     check_regular(path, &std::fs::metadata(path).map_err(io)?)?;
     let file = std::fs::File::open(path).map_err(io)?;
     let len = check_regular(path, &file.metadata().map_err(io)?)?;
-    let mut bytes = Vec::with_capacity(len as usize);
-    file.take(len + 1).read_to_end(&mut bytes).map_err(io)?;
+    let mut bytes = Vec::with_capacity(len.min(SNIFF_BYTES) as usize);
+    let mut file = file.take(len + 1);
+    (&mut file)
+        .take(SNIFF_BYTES)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    sniff(&bytes).map_err(|m| Error::format(path, m))?;
+    bytes.reserve_exact((len as usize).saturating_sub(bytes.len()));
+    file.read_to_end(&mut bytes).map_err(io)?;
     if bytes.len() as u64 != len {
         return Err(Error::format(
             path,

@@ -35,7 +35,7 @@ pub struct TrcHeader {
 
 pub fn read(path: impl AsRef<Path>) -> Result<Capture> {
     let path = path.as_ref();
-    let bytes = super::read_bytes(path)?;
+    let bytes = super::read_bytes(path, sniff)?;
     parse(&bytes, &super::source_name(path)).map_err(|m| Error::format(path, m))
 }
 
@@ -153,6 +153,28 @@ fn decode_text(bytes: &[u8]) -> (String, bool) {
     }
 }
 
+/// The first non-blank line of a TRC file starts with PathFileType.
+fn check_first_line(first: &str) -> std::result::Result<(), String> {
+    if first.trim_start().starts_with("PathFileType") {
+        return Ok(());
+    }
+    Err(format!(
+        "not a TRC file: line 1 should start with PathFileType, found {:?}",
+        first.chars().take(40).collect::<String>()
+    ))
+}
+
+/// The signature check on the first bytes of a file (`io::read_bytes`), so
+/// that a big file that is not TRC text is refused before it is read.
+fn sniff(prefix: &[u8]) -> std::result::Result<(), String> {
+    let (text, _) = decode_text(prefix);
+    let text = text.trim_start();
+    match text.lines().next() {
+        Some(first) if text.len() >= "PathFileType".len() => check_first_line(first),
+        _ => Ok(()),
+    }
+}
+
 fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
     if bytes.is_empty() {
         return Err("file is empty".into());
@@ -176,12 +198,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
             .ok_or_else(|| format!("file ends before the {what} line"))
     };
     let (_, first) = next("PathFileType")?;
-    if !first.trim_start().starts_with("PathFileType") {
-        return Err(format!(
-            "not a TRC file: line 1 should start with PathFileType, found {:?}",
-            first.chars().take(40).collect::<String>()
-        ));
-    }
+    check_first_line(first)?;
     let (_, keys) = next("header keys")?;
     if !keys.to_ascii_lowercase().contains("datarate") {
         return Err("line 2 should hold the header keys (DataRate, NumFrames, ...)".into());
