@@ -798,6 +798,7 @@ fn trc_huge_and_non_finite_coordinates_are_missing_with_a_warning() {
             assert!(c.warnings.is_empty(), "{v}: {w}");
         } else {
             assert!(w.contains(words), "{v}: {w}");
+            assert_eq!(c.warnings.len(), 1, "one warning says why: {w}");
         }
     }
     // The bound is the documented one.

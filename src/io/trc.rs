@@ -282,11 +282,7 @@ struct Rows {
 /// else is an error naming the line: a row short of some marker's columns
 /// cannot be told from one short of another's, and guessing shifts every
 /// later marker onto its neighbour's data.
-fn row_fields<'a>(
-    no: usize,
-    line: &'a str,
-    per_row: usize,
-) -> std::result::Result<Vec<&'a str>, String> {
+fn row_fields(no: usize, line: &str, per_row: usize) -> std::result::Result<Vec<&str>, String> {
     let mut tabbed: Vec<&str> = line.split('\t').map(|t| t.trim()).collect();
     while tabbed.len() > per_row && tabbed.last().is_some_and(|t| t.is_empty()) {
         tabbed.pop();
@@ -342,7 +338,8 @@ fn read_rows<'a>(
     let markers = labels.len();
     let per_row = 2 + 3 * markers;
     let mut data: Vec<f64> = Vec::new();
-    let (mut frames, mut half_missing, mut infinite) = (0usize, 0usize, 0usize);
+    let mut frames = 0usize;
+    let mut counts = SampleCounts::default();
     let mut first_frame: Option<i64> = None;
     let mut previous: Option<i64> = None;
     let mut out_of_order: Option<(usize, usize, i64, i64)> = None;
@@ -380,45 +377,20 @@ fn read_rows<'a>(
                 frames + 1
             ));
         }
-        for (m, label) in labels.iter().enumerate() {
-            let mut xyz = [f64::NAN; 3];
-            let mut present = 0;
-            for (k, v) in xyz.iter_mut().enumerate() {
-                let s = fields[2 + 3 * m + k];
-                match coordinate(s) {
-                    Ok(Some(x)) => {
-                        *v = x;
-                        present += 1;
-                    }
-                    Ok(None) => {}
-                    Err(true) => infinite += 1,
-                    Err(false) => {
-                        return Err(format!(
-                            "line {no}: value {:?} for marker {label} is not a number",
-                            s.chars().take(20).collect::<String>()
-                        ))
-                    }
-                }
-            }
-            if present != 3 {
-                if present != 0 {
-                    half_missing += 1;
-                }
-                xyz = [f64::NAN; 3];
-            }
-            data.extend_from_slice(&xyz);
-        }
+        row_samples(no, &fields, labels, &mut data, &mut counts)?;
         frames += 1;
     }
     let mut warnings = Vec::new();
-    if half_missing > 0 {
+    if counts.half_missing > 0 {
         warnings.push(format!(
-            "{half_missing} samples had only some coordinates; treated as missing"
+            "{} samples had only some coordinates; treated as missing",
+            counts.half_missing
         ));
     }
-    if infinite > 0 {
+    if counts.infinite > 0 {
         warnings.push(format!(
-            "{infinite} coordinates are infinite; their samples are treated as missing"
+            "{} coordinates are infinite; their samples are treated as missing",
+            counts.infinite
         ));
     }
     if let Some((n, no, p, f)) = out_of_order {
@@ -470,6 +442,57 @@ fn time_warnings(times: &[(usize, f64)], rate: f64) -> Vec<String> {
         ));
     }
     warnings
+}
+
+/// Samples of the rows read so far that were marked missing.
+#[derive(Default)]
+struct SampleCounts {
+    /// Some but not all of x, y, z given.
+    half_missing: usize,
+    /// Infinite coordinates.
+    infinite: usize,
+}
+
+/// Append the samples of one row (`fields` as checked by `row_fields`) to
+/// `data`; a sample missing any coordinate (empty, NaN, infinite) is
+/// missing whole.
+fn row_samples(
+    no: usize,
+    fields: &[&str],
+    labels: &[String],
+    data: &mut Vec<f64>,
+    counts: &mut SampleCounts,
+) -> std::result::Result<(), String> {
+    for (m, label) in labels.iter().enumerate() {
+        let mut xyz = [f64::NAN; 3];
+        let (mut present, mut infinite) = (0, 0);
+        for (k, v) in xyz.iter_mut().enumerate() {
+            let s = fields[2 + 3 * m + k];
+            match coordinate(s) {
+                Ok(Some(x)) => {
+                    *v = x;
+                    present += 1;
+                }
+                Ok(None) => {}
+                Err(true) => infinite += 1,
+                Err(false) => {
+                    return Err(format!(
+                        "line {no}: value {:?} for marker {label} is not a number",
+                        s.chars().take(20).collect::<String>()
+                    ))
+                }
+            }
+        }
+        counts.infinite += infinite;
+        if present != 3 {
+            if present != 0 && infinite == 0 {
+                counts.half_missing += 1;
+            }
+            xyz = [f64::NAN; 3];
+        }
+        data.extend_from_slice(&xyz);
+    }
+    Ok(())
 }
 
 /// The frame number of a data row: a whole number.
