@@ -862,6 +862,16 @@ fn trc_header_and_structure_damage() {
             "Units \"parsecs\" not recognised",
         ),
         (
+            "NaN frame number in the first row",
+            trc_with(VALUES, &rows(&[1, 2]).replacen("1\t", "NaN\t", 1)),
+            "line 7: frame number \"NaN\" is not a whole number",
+        ),
+        (
+            "two coordinate-name rows",
+            trc_with(VALUES, &format!("X1\tY1\n{}", row(1))),
+            "line 7: frame number \"X1\" is not a whole number",
+        ),
+        (
             "second name row inside data",
             trc_with(VALUES, &format!("{}X\tY\n{}", row(1), row(2))),
             "line 8: frame number \"X\" is not a whole number",

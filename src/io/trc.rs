@@ -344,12 +344,14 @@ fn read_rows<'a>(
     let mut previous: Option<i64> = None;
     let mut out_of_order: Option<(usize, usize, i64, i64)> = None;
     let mut times: Vec<(usize, f64)> = Vec::new();
+    let mut names_row_seen = false;
     for (no, line) in lines {
         let Some(first_tok) = blanks(line).first().copied() else {
             continue;
         };
-        if frames == 0 && num(first_tok).is_none() {
-            // The coordinate-name row (X1 Y1 Z1 ...).
+        if frames == 0 && !names_row_seen && first_tok.parse::<f64>().is_err() {
+            // The coordinate-name row (X1 Y1 Z1 ...), once, before the data.
+            names_row_seen = true;
             continue;
         }
         let frame_no = frame_number(no, first_tok)?;
