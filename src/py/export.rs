@@ -22,6 +22,16 @@ pub fn export_rig(py: Python<'_>, rig: &Rig, path: PathBuf, up_axis: UpAxis) -> 
     Ok(py.detach(|| write(rig, &path, &GltfOptions { up_axis }))?)
 }
 
+/// write_atomic(path: StrPath, data: bytes) -> None
+///
+/// Write `data` to `path` atomically (temporary file in the same folder,
+/// fsync, rename; see `crate::io::atomic`) with the GIL released: on
+/// failure the earlier file is left as it was and OSError names the path.
+#[pyfunction]
+fn write_atomic(py: Python<'_>, path: PathBuf, data: &[u8]) -> PyResult<()> {
+    Ok(py.detach(|| crate::io::atomic::write_atomic(&path, data))?)
+}
+
 /// _export_demo_gltf(path: StrPath, up_axis: UpAxis = 'Z', frames: int = 24) -> None
 ///
 /// Export the demo rig (3 bones, 3 meshes, `frames` frames at 100 Hz).
@@ -43,5 +53,6 @@ fn _export_demo_gltf<'py>(
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_function(wrap_pyfunction!(_export_demo_gltf, m)?)
+    m.add_function(wrap_pyfunction!(_export_demo_gltf, m)?)?;
+    m.add_function(wrap_pyfunction!(write_atomic, m)?)
 }

@@ -3,12 +3,12 @@
 
 use super::conversion::{positions_from_py, positions_to_py, to_python, Arg};
 use crate::fit::{self, FitOptions, Regularization, SegmentFit, COEFFICIENT_NAMES};
-use crate::synth::cube::{synthetic_cube as make_cube, CubeOptions};
+use crate::synth::cube::{try_synthetic_cube as try_make_cube, CubeOptions};
 use nalgebra::{Matrix3, Vector3};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::PyDict;
 
 /// `regularization`: None (or absent) for the automatic rule, a number for
 /// a fixed ρ (its range is checked by the core).
@@ -250,40 +250,17 @@ fn synthetic_cube<'py>(
     seed: Arg<'py>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let d = CubeOptions::default();
-    let frames = frames.or("frames", d.frames)?;
-    let deformation = deformation.or("deformation", d.deformation)?;
-    let noise = noise.or("noise", d.noise)?;
-    let missing = missing.or("missing", d.missing)?;
-    let gap = gap.or("gap", d.gap)?;
-    let seed = seed.or("seed", d.seed)?;
-    if frames == 0 {
-        return Err(PyValueError::new_err("frames: must be at least 1, got 0"));
-    }
-    if !(0.0..1.0).contains(&deformation) {
-        return Err(PyValueError::new_err(format!(
-            "deformation: must be in [0, 1), got {deformation}"
-        )));
-    }
-    if noise < 0.0 {
-        return Err(PyValueError::new_err(format!(
-            "noise: must be >= 0, got {noise}"
-        )));
-    }
-    if !(0.0..1.0).contains(&missing) {
-        return Err(PyValueError::new_err(format!(
-            "missing: must be in [0, 1), got {missing}"
-        )));
-    }
-    let c = py.detach(|| {
-        make_cube(&CubeOptions {
-            frames,
-            deformation,
-            noise,
-            missing,
-            gap,
-            seed,
-        })
-    });
+    // Each value extracted with its name; the core validates the ranges
+    // and the size (`CubeOptions::validate`), so a bad request raises.
+    let options = CubeOptions {
+        frames: frames.or("frames", d.frames)?,
+        deformation: deformation.or("deformation", d.deformation)?,
+        noise: noise.or("noise", d.noise)?,
+        missing: missing.or("missing", d.missing)?,
+        gap: gap.or("gap", d.gap)?,
+        seed: seed.or("seed", d.seed)?,
+    };
+    let c = py.detach(|| try_make_cube(&options))?;
     let d = PyDict::new(py);
     d.set_item("positions", positions_to_py(py, &c.positions)?)?;
     d.set_item("clean", positions_to_py(py, &c.clean)?)?;

@@ -8,9 +8,6 @@ use pyo3::prelude::*;
 mod body;
 mod capture;
 mod conversion;
-// The module's former name, for code written against it.
-#[allow(unused_imports)]
-use conversion as convert;
 mod export;
 pub(crate) mod fit;
 mod progress;

@@ -4,7 +4,7 @@
 //! `[(parent, child)]` (the order of `Body.tree` and `fit_body`'s
 //! `parents`), in file order; `quadrig.segment_map` wraps them.
 
-use super::convert::to_pyerr;
+use super::conversion::to_pyerr;
 use crate::segments::{self, marker_sets, Method, SegmentMap, Segmentation};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;

@@ -11,6 +11,10 @@
 //! frames (in parallel with rayon). Every count read from the file is
 //! checked against the file size before anything is allocated, so corrupt
 //! input gives an [`Error::Format`] and never a panic or a huge allocation.
+//! The frame rate must pass [`check_rate`]; when POINT:SCALE and the header
+//! scale disagree in sign, the data size decides between float and int16
+//! storage ([`storage`]); coordinates beyond
+//! [`crate::capture::MAX_COORDINATE_MM`] are marked missing with a warning.
 
 mod params;
 mod points;
@@ -19,7 +23,7 @@ mod processor;
 pub use params::{decode_label, Group, ParamData, Parameter, Parameters};
 pub use processor::Processor;
 
-use crate::capture::{Capture, Event, PointKind, Units};
+use crate::capture::{check_rate, Capture, Event, PointKind, Units};
 use crate::error::{Error, Result};
 use crate::markers::Positions;
 use std::collections::HashMap;
@@ -47,7 +51,7 @@ pub fn read(path: impl AsRef<Path>) -> Result<Capture> {
 /// Read a C3D file, keeping the parameter section.
 pub fn read_file(path: impl AsRef<Path>) -> Result<C3dFile> {
     let path = path.as_ref();
-    let bytes = super::read_bytes(path)?;
+    let bytes = super::read_bytes(path, sniff)?;
     parse(&bytes, &super::source_name(path)).map_err(|m| Error::format(path, m))
 }
 
@@ -59,6 +63,26 @@ pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Capture> {
 /// Decode C3D bytes, keeping the parameter section.
 pub fn file_from_bytes(bytes: &[u8], name: &str) -> Result<C3dFile> {
     parse(bytes, name).map_err(|m| Error::format(name, m))
+}
+
+/// Byte 2 of every C3D file is 0x50.
+fn check_key(bytes: &[u8]) -> std::result::Result<(), String> {
+    match bytes.get(1) {
+        Some(&k) if k != 0x50 => Err(format!(
+            "not a C3D file: byte 2 is 0x{k:02x}, expected 0x50"
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// The signature check on the first bytes of a file (`io::read_bytes`):
+/// the key byte, for files long enough to hold a header (shorter ones are
+/// reported as truncated by `parse`).
+fn sniff(prefix: &[u8]) -> std::result::Result<(), String> {
+    if prefix.len() < 512 {
+        return Ok(());
+    }
+    check_key(prefix)
 }
 
 /// The fields of the 512-byte header that the reader uses.
@@ -105,12 +129,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
             bytes.len()
         ));
     }
-    if bytes[1] != 0x50 {
-        return Err(format!(
-            "not a C3D file: byte 2 is 0x{:02x}, expected 0x50",
-            bytes[1]
-        ));
-    }
+    check_key(bytes)?;
     let param_block = bytes[0] as usize;
     if param_block == 0 {
         return Err("header points to parameter block 0 (blocks are numbered from 1)".into());
@@ -127,27 +146,13 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
     debug_assert_eq!(h.param_block, param_block);
     let get = |g: &str, p: &str| parameters.get(g, p);
 
-    // Storage and scale: POINT:SCALE, else the header.
-    let scale = match get("POINT", "SCALE").and_then(|p| p.first_float()) {
-        Some(s) => {
-            if (s < 0.0) != (h.scale < 0.0) && h.scale.is_finite() && h.scale != 0.0 {
-                warnings.push(format!(
-                    "POINT:SCALE {s} and the header scale {} disagree in sign; used POINT:SCALE",
-                    h.scale
-                ));
-            }
-            s
-        }
-        None => h.scale as f64,
-    };
     let points = h.points;
+    let scale = point_scale(get("POINT", "SCALE").and_then(|p| p.first_float()), h.scale);
     if points > 0 && (!scale.is_finite() || scale == 0.0) {
         return Err(format!(
             "POINT:SCALE is {scale}; cannot scale the point data"
         ));
     }
-    let float_storage = scale < 0.0;
-    let word = if float_storage { 4 } else { 2 };
     if let Some(used) = get("POINT", "USED").and_then(|p| p.first_count()) {
         if used as usize != points {
             warnings.push(format!(
@@ -189,9 +194,23 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         return Err("header gives no data start block".into());
     }
     let data_start = (data_block - 1) * 512;
-    let stride = (points * 4 + h.analog_words) * word;
-    let need = (frames as u128) * (stride as u128);
     let have = bytes.len().saturating_sub(data_start) as u128;
+    let words = (points * 4 + h.analog_words) as u128 * frames as u128;
+    let float_storage = match storage(scale, h.scale, words, have) {
+        Storage::Agreed(float) => float,
+        Storage::BySize(float, warning) => {
+            warnings.push(warning);
+            float
+        }
+    };
+    let scale = if float_storage {
+        -scale.abs()
+    } else {
+        scale.abs()
+    };
+    let word = if float_storage { 4 } else { 2 };
+    let stride = (points * 4 + h.analog_words) * word;
+    let need = words * word as u128;
     if need > have {
         if data_start >= bytes.len() && need > 0 {
             return Err(format!(
@@ -199,10 +218,15 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
                 bytes.len()
             ));
         }
+        let hint = if float_storage && words > 0 && (words * 2..words * 3).contains(&have) {
+            " (exactly the size of int16 data: POINT:SCALE's sign may be wrong)"
+        } else {
+            ""
+        };
         return Err(format!(
             "file is truncated or its counts are wrong: {frames} frames x ({points} points x 4 + \
              {} analog) x {word} bytes = {need} bytes of data, but only {have} bytes follow \
-             block {data_block}",
+             block {data_block}{hint}",
             h.analog_words
         ));
     }
@@ -262,15 +286,11 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         }
     };
 
-    let rate = match get("POINT", "RATE").and_then(|p| p.first_float()) {
-        Some(r) if r.is_finite() && r > 0.0 => r,
-        _ => h.rate as f64,
-    };
-    if !(rate.is_finite() && rate > 0.0) {
-        return Err(format!(
-            "frame rate {rate} is not a positive number (POINT:RATE and header)"
-        ));
-    }
+    let rate = frame_rate(
+        get("POINT", "RATE").and_then(|p| p.first_float()),
+        h.rate as f64,
+        &mut warnings,
+    )?;
 
     // With zero frames the data pointer may point anywhere.
     let decoded = points::decode(
@@ -308,6 +328,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         warnings,
         source: name.to_string(),
     };
+    capture.drop_implausible();
     capture.flag_segment_axes();
     Ok(C3dFile {
         capture,
@@ -317,6 +338,80 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         scale,
         analog_words_per_frame: h.analog_words,
     })
+}
+
+/// POINT:SCALE when the file has it, else the header's scale word.
+fn point_scale(param: Option<f64>, header: f32) -> f64 {
+    param.unwrap_or(header as f64)
+}
+
+/// How the point storage (float32 or scaled int16) was decided.
+enum Storage {
+    /// POINT:SCALE and the header agree (or only one is there): float when
+    /// negative.
+    Agreed(bool),
+    /// They disagree in sign; the data size decided (with a warning).
+    BySize(bool, String),
+}
+
+/// Point storage from the sign of the scale, checked against the size of
+/// the data section: float data takes 4 bytes a word, int16 data 2. In
+/// every shared file the section is within 0.5 % of one of the two (int16
+/// files hold 1.002× their int16 size, float files 2.0–2.005×).
+/// - POINT:SCALE and the header scale disagree in sign (one was flipped):
+///   the sign is not trusted; a section with room for `words` float32
+///   words is float (int16 would leave half of it unread), else int16.
+/// - Both say int16, but the section holds 4 to 6 bytes a word: that is
+///   float data (read as int16 every coordinate would be noise); read as
+///   float, with a warning.
+///
+/// Both saying float with room only for int16 is left to the caller's
+/// truncation check (a cut float file must not be decoded as int16).
+fn storage(param: f64, header: f32, words: u128, have: u128) -> Storage {
+    let header = header as f64;
+    let disagree = header.is_finite() && header != 0.0 && (param < 0.0) != (header < 0.0);
+    if disagree {
+        let float = words * 4 <= have;
+        return Storage::BySize(
+            float,
+            format!(
+                "POINT:SCALE {param} and the header scale {header} disagree in sign; the data \
+                 section ({have} bytes for {words} words) holds {}, read as such",
+                if float { "float32 data" } else { "int16 data" }
+            ),
+        );
+    }
+    if param > 0.0 && words > 0 && (words * 4..words * 6).contains(&have) {
+        return Storage::BySize(
+            true,
+            format!(
+                "POINT:SCALE {param} says int16 storage but the data section ({have} bytes for \
+                 {words} words) holds float32 data; read as float (the scale's sign is wrong)"
+            ),
+        );
+    }
+    Storage::Agreed(param < 0.0)
+}
+
+/// The frame rate: POINT:RATE when it is plausible (`check_rate`), else the
+/// header's rate with a warning; an error when neither is.
+fn frame_rate(
+    param: Option<f64>,
+    header: f64,
+    warnings: &mut Vec<String>,
+) -> std::result::Result<f64, String> {
+    match param {
+        Some(r) if check_rate(r).is_ok() => Ok(r),
+        Some(r) => {
+            let h = check_rate(header)
+                .map_err(|m| format!("POINT:RATE {r} and the header rate: {m}"))?;
+            warnings.push(format!(
+                "POINT:RATE {r} is not a plausible frame rate; used the header rate {h} Hz"
+            ));
+            Ok(h)
+        }
+        None => check_rate(header).map_err(|m| format!("header rate (no POINT:RATE): {m}")),
+    }
 }
 
 /// The standard POINT parameters listing model outputs by label (read also
