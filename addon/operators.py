@@ -192,7 +192,7 @@ class QUADRIG_OT_fit(bpy.types.Operator):
     # Overrides of the scene settings for headless use; unset = the scene's.
     model: EnumProperty(name="Model", items=props.MODEL_ITEMS)
     volume: BoolProperty(name="Preserve Volume", default=True)
-    bound: FloatProperty(name="Bound", default=0.5, min=0.0)
+    bound: FloatProperty(name="Bound", default=0.5, min=0.001)  # props.bound: the core's
     joint_types: EnumProperty(name="Joints", items=props.JOINT_ITEMS)
     segmentation: EnumProperty(name="Segments", items=props.SEGMENTATION_ITEMS)
     enforce_hinge_limits: BoolProperty(name="Enforce Hinge Limits", default=False)

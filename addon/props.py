@@ -85,12 +85,15 @@ class QuadrigSceneProps(bpy.types.PropertyGroup):
         description="Constrain the deformation to keep each segment's volume",
         default=True,
     )
+    # Default and range are the core's (quadrig.fit_defaults, FitOptions::
+    # validate: positive, below 1 with the volume constraint); a test keeps
+    # them equal. The fit reports the core's message for a bound out of range.
     bound: FloatProperty(
         name="Bound",
-        description="Bound on the deformation coefficients",
+        description="Bound on the deformation coefficients around rigid (the paper's ±0.5)",
         default=0.5,
-        min=0.0,
-        soft_max=2.0,
+        min=0.001,
+        soft_max=0.99,
     )
     joint_types: EnumProperty(name="Joints", items=JOINT_ITEMS, default="auto")
     enforce_hinge_limits: BoolProperty(

@@ -7,6 +7,7 @@ a message that starts with the argument's name.
 """
 
 import os
+import pathlib
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any, Final, Literal, TypeAlias, final
 
@@ -16,6 +17,14 @@ import numpy.typing as npt
 __version__: Final[str]
 
 COEFFICIENT_NAMES: Final[list[str]]
+MIN_MARKERS: Final[int]
+"""Markers a segment needs to be fitted (a rigid fit needs 3)."""
+MARKER_SET_NAMES: Final[list[str]]
+"""The standard marker sets the auto segmentation recognises."""
+SEGMENT_MAP_SUFFIX: Final[str]
+"""Suffix of the map kept beside a take (``walk.c3d`` -> ``walk.segments.json``)."""
+SEGMENT_FOLDER_MAP: Final[str]
+"""File name of the map shared by a folder's takes."""
 """The 18 deformation coefficients, in the column order of ``coefficients``."""
 
 Model: TypeAlias = Literal["rigid", "weighted", "quadratic"]
@@ -29,6 +38,12 @@ PointKind: TypeAlias = Literal[
 ]
 Stage: TypeAlias = Literal["idle", "segments", "tree", "joints", "done", "cancelled", "failed"]
 StrPath: TypeAlias = str | os.PathLike[str]
+SegmentGroups: TypeAlias = list[tuple[str, list[str]]]
+"""(segment name, marker labels) in map order."""
+ParentPairs: TypeAlias = list[tuple[str, str]]
+"""(parent, child) segment names: the order of Body.tree and fit_body."""
+MapParts: TypeAlias = tuple[SegmentGroups, ParentPairs, str]
+"""(segments, parents, source) of a segment map."""
 FloatArray: TypeAlias = npt.NDArray[np.float64]
 Positions: TypeAlias = FloatArray | np.ma.MaskedArray[Any, np.dtype[np.float64]]
 """(frames, markers, 3) float64, NaN where missing; masked samples of a
@@ -359,3 +374,88 @@ def read_trc(path: StrPath) -> Capture:
 
 def _export_demo_gltf(path: StrPath, up_axis: UpAxis = "Z", frames: int = 24) -> None:
     """Export the built-in demo rig (3 bones, 3 meshes) as glTF."""
+
+def write_atomic(path: StrPath, data: bytes) -> None:
+    """Write data to path atomically (temporary file in the same folder,
+    fsync, rename): on failure the earlier file is left as it was and
+    OSError names the path."""
+
+# -- segmentation (the core's one implementation: maps, marker sets, the
+# prefix rule and the auto policy; quadrig.segment_map wraps the map parts)
+
+def parse_segment_map(
+    data: str | bytes, source: str = "segment map"
+) -> tuple[SegmentGroups, ParentPairs]:
+    """A map from JSON text or bytes: its segments and (parent, child)
+    pairs; ValueError naming source."""
+
+def load_segment_map(path: StrPath) -> tuple[SegmentGroups, ParentPairs]:
+    """A map file: its segments and (parent, child) pairs; ValueError naming
+    the file (unreadable ones too)."""
+
+def check_segment_map(
+    segments: SegmentGroups, parents: ParentPairs, source: str = "segment map"
+) -> tuple[SegmentGroups, ParentPairs]:
+    """The map's checks on parts built in Python; returns them unchanged."""
+
+def match_labels(segments: SegmentGroups, labels: Sequence[str]) -> tuple[list[str], SegmentGroups]:
+    """(missing, present) of a map's segments against a take's labels
+    (Subject: prefixes matched when unique)."""
+
+def parent_order(segments: SegmentGroups, parents: ParentPairs) -> list[str]:
+    """Segment names, parents first."""
+
+def match_marker_set(labels: Sequence[str]) -> tuple[str, SegmentGroups, ParentPairs] | None:
+    """(name, segments, parents) of the standard set the labels follow, or None."""
+
+def find_segment_map(path: StrPath) -> pathlib.Path | None:
+    """The map beside a capture (<take>.segments.json, else segments.json), or None."""
+
+def default_up_axis(path: StrPath) -> UpAxis:
+    """The up axis a capture file is read with by default: "Y" for TRC, "Z" otherwise."""
+
+def segment_labels(
+    labels: Sequence[str],
+    method: str = "auto",
+    present: Sequence[bool] | None = None,
+    map: MapParts | None = None,
+) -> dict[str, Any]:
+    """The segmentation policy on a take's labels: method auto, map,
+    marker_set or prefix; present: marker seen in some frame; map: the map
+    to use. A dict: method, source, segments, parents ((parent, child)),
+    skipped, missing, unassigned, warnings."""
+
+def segment_take(
+    path: StrPath,
+    labels: Sequence[str],
+    method: str = "auto",
+    present: Sequence[bool] | None = None,
+    map: MapParts | None = None,
+) -> dict[str, Any]:
+    """As segment_labels for the take at path: with method auto and no map,
+    the map beside the take is used when there is one."""
+
+def segments_from_groups(
+    method: str, source: str, groups: SegmentGroups, parents: ParentPairs, labels: Sequence[str]
+) -> dict[str, Any]:
+    """Segments the caller found itself (collections, bone parents) under
+    the policy's rule: groups under MIN_MARKERS skipped with a warning."""
+
+def check_fit_options(
+    model: Model = "quadratic",
+    frame: LocalFrame = "principal",
+    volume: bool = True,
+    bound: float = 0.5,
+    max_iterations: int = 100,
+    tolerance: float = 1e-06,
+    regularization: float | None = None,
+    weighted_iterations: int | None = None,
+) -> None:
+    """The core's one check of the fit options (FitOptions::validate), for
+    callers that validate before fitting (the command line, the add-on):
+    returns None, or raises ValueError with the core's message."""
+
+def fit_defaults() -> dict[str, Any]:
+    """The core's default fit options (model, frame, volume, bound,
+    max_iterations, tolerance, regularization, weighted_iterations) and
+    bound_max, the exclusive upper limit of bound under the volume constraint."""

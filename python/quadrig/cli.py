@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import pathlib
 import sys
@@ -364,15 +363,11 @@ def _jobs(value: str) -> int:
 
 
 def _bound(value: str) -> float:
-    # The core's rule (src/fit/mod.rs, check_options): positive and finite;
-    # below 1 with the volume constraint (checked in _check_fit_options).
+    # A number here; its range is the core's rule (_check_fit_options).
     try:
-        b = float(value)
+        return float(value)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {value!r}") from None
-    if not (math.isfinite(b) and b > 0.0):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {value}")
-    return b
 
 
 def _out_dir(value: str) -> str:
@@ -382,15 +377,25 @@ def _out_dir(value: str) -> str:
 
 
 def _check_fit_options(ap: argparse.ArgumentParser, args) -> None:
-    """Options valid alone but not together (the core's check_options rule)."""
-    if args.command == "fit" and not args.no_volume and args.bound >= 1.0:
-        ap.error(
-            f"argument --bound: must be below 1 with the volume constraint "
-            f"(Γ diagonal must stay positive; --no-volume lifts it), got {args.bound:g}"
-        )
+    """The fit options against the core's one rule (``quadrig.check_fit_options``,
+    ``FitOptions::validate``): a bad bound is bad usage (exit 2)."""
+    if args.command != "fit":
+        return
+    import quadrig
+
+    try:
+        quadrig.check_fit_options(model=args.model, volume=not args.no_volume, bound=args.bound)
+    except ValueError as e:
+        msg = str(e)
+        if msg.startswith("bound "):
+            ap.error(f"argument --bound: {msg.removeprefix('bound ')}")
+        ap.error(msg)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    import quadrig
+
+    defaults = quadrig.fit_defaults()  # the core's, defined once
     ap = argparse.ArgumentParser(
         prog="quadrig",
         description="Soft-tissue-aware rigs from optical motion capture (C3D, TRC).",
@@ -416,7 +421,9 @@ def build_parser() -> argparse.ArgumentParser:
         '{segment: [marker labels]}, or {"segments": ..., "parents": {child: parent}} '
         "(default: auto). Groups of fewer than 3 markers are skipped with a warning",
     )
-    fit.add_argument("--model", default="quadratic", choices=["quadratic", "weighted", "rigid"])
+    fit.add_argument(
+        "--model", default=defaults["model"], choices=["quadratic", "weighted", "rigid"]
+    )
     fit.add_argument("--joint-types", default="auto", choices=["auto", "hinge", "universal"])
     fit.add_argument(
         "--no-volume", action="store_true", help="drop the volume constraint Γ11Γ22Γ33 = 1"
@@ -424,9 +431,9 @@ def build_parser() -> argparse.ArgumentParser:
     fit.add_argument(
         "--bound",
         type=_bound,
-        default=0.5,
+        default=defaults["bound"],
         help="bound on the deformation entries around rigid: positive, below 1 with "
-        "the volume constraint (default 0.5)",
+        f"the volume constraint (default {defaults['bound']:g})",
     )
     fit.add_argument(
         "--up-axis",

@@ -213,19 +213,105 @@ fn fit_segment(
     weighted_iterations: Arg<'_>,
 ) -> PyResult<PySegmentFit> {
     let p = positions_from_py(positions, "positions")?;
+    let opts = fit_options(
+        &model,
+        &frame,
+        &volume,
+        &bound,
+        &max_iterations,
+        &tolerance,
+        &regularization,
+        &weighted_iterations,
+    )?;
+    let inner = py.detach(|| fit::fit_segment(&p, &opts))?;
+    Ok(PySegmentFit { inner })
+}
+
+/// The fit options from keyword arguments, each extracted with its name;
+/// absent ones take the core's defaults (`FitOptions::default`).
+#[allow(clippy::too_many_arguments)]
+fn fit_options(
+    model: &Arg<'_>,
+    frame: &Arg<'_>,
+    volume: &Arg<'_>,
+    bound: &Arg<'_>,
+    max_iterations: &Arg<'_>,
+    tolerance: &Arg<'_>,
+    regularization: &Arg<'_>,
+    weighted_iterations: &Arg<'_>,
+) -> PyResult<FitOptions> {
     let d = FitOptions::default();
-    let opts = FitOptions {
+    Ok(FitOptions {
         model: model.or("model", d.model)?,
         frame: frame.or("frame", d.frame)?,
         volume: volume.or("volume", d.volume)?,
         bound: bound.or("bound", d.bound)?,
         max_iterations: max_iterations.or("max_iterations", d.max_iterations)?,
         tolerance: tolerance.or("tolerance", d.tolerance)?,
-        regularization: regularization_arg(&regularization)?,
+        regularization: regularization_arg(regularization)?,
         weighted_iterations: weighted_iterations.optional("weighted_iterations")?,
-    };
-    let inner = py.detach(|| fit::fit_segment(&p, &opts))?;
-    Ok(PySegmentFit { inner })
+    })
+}
+
+/// check_fit_options(model: Model = 'quadratic', frame: LocalFrame = 'principal',
+///     volume: bool = True, bound: float = 0.5, max_iterations: int = 100,
+///     tolerance: float = 1e-06, regularization: float | None = None,
+///     weighted_iterations: int | None = None) -> None
+///
+/// The core's one check of the fit options (`FitOptions::validate`), for
+/// callers that validate before fitting (the command line, the add-on):
+/// returns None, or raises ValueError with the core's message.
+#[pyfunction]
+#[pyo3(
+    signature = (model=Arg::Absent, frame=Arg::Absent, volume=Arg::Absent,
+                 bound=Arg::Absent, max_iterations=Arg::Absent, tolerance=Arg::Absent,
+                 regularization=Arg::Absent, weighted_iterations=Arg::Absent),
+    text_signature = "(model='quadratic', frame='principal', volume=True, bound=0.5, \
+                      max_iterations=100, tolerance=1e-06, regularization=None, \
+                      weighted_iterations=None)"
+)]
+#[allow(clippy::too_many_arguments)]
+fn check_fit_options(
+    model: Arg<'_>,
+    frame: Arg<'_>,
+    volume: Arg<'_>,
+    bound: Arg<'_>,
+    max_iterations: Arg<'_>,
+    tolerance: Arg<'_>,
+    regularization: Arg<'_>,
+    weighted_iterations: Arg<'_>,
+) -> PyResult<()> {
+    let opts = fit_options(
+        &model,
+        &frame,
+        &volume,
+        &bound,
+        &max_iterations,
+        &tolerance,
+        &regularization,
+        &weighted_iterations,
+    )?;
+    Ok(opts.validate()?)
+}
+
+/// The core's default fit options (`FitOptions::default`: model, frame,
+/// volume, bound, max_iterations, tolerance, regularization (None: the
+/// automatic prior), weighted_iterations), and `bound_max`: the exclusive
+/// upper limit of `bound` under the volume constraint.
+#[pyfunction]
+fn fit_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let o = FitOptions::default();
+    let d = PyDict::new(py);
+    d.set_item("model", o.model.as_str())?;
+    d.set_item("frame", o.frame.as_str())?;
+    d.set_item("volume", o.volume)?;
+    d.set_item("bound", o.bound)?;
+    d.set_item("max_iterations", o.max_iterations)?;
+    d.set_item("tolerance", o.tolerance)?;
+    d.set_item("regularization", py.None())?;
+    d.set_item("weighted_iterations", o.weighted_iterations)?;
+    d.set_item("bound_max", o.bound_range().1)?;
+    Ok(d)
 }
 
 /// synthetic_cube(frames: int = 500, deformation: float = 0.3, noise: float = 0.0,
@@ -275,6 +361,8 @@ fn synthetic_cube<'py>(
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySegmentFit>()?;
     m.add_function(wrap_pyfunction!(fit_segment, m)?)?;
+    m.add_function(wrap_pyfunction!(check_fit_options, m)?)?;
+    m.add_function(wrap_pyfunction!(fit_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic_cube, m)?)?;
     m.add("COEFFICIENT_NAMES", COEFFICIENT_NAMES.to_vec())?;
     Ok(())

@@ -18,7 +18,9 @@ fn parts(m: SegmentMap) -> (Segs, Pairs) {
     (m.segments, m.parents)
 }
 
-/// A map from JSON text or bytes; ValueError naming `source`.
+/// parse_segment_map(data: str | bytes, source: str = 'segment map') -> tuple[SegmentGroups, ParentPairs]
+///
+/// A map from JSON text or bytes: its segments and (parent, child) pairs; ValueError naming `source`.
 #[pyfunction]
 #[pyo3(signature = (data, source="segment map"))]
 fn parse_segment_map(data: &Bound<'_, PyAny>, source: &str) -> PyResult<(Segs, Pairs)> {
@@ -33,7 +35,9 @@ fn parse_segment_map(data: &Bound<'_, PyAny>, source: &str) -> PyResult<(Segs, P
     m.map(parts).map_err(to_pyerr)
 }
 
-/// A map file; ValueError naming the file (unreadable ones too).
+/// load_segment_map(path: StrPath) -> tuple[SegmentGroups, ParentPairs]
+///
+/// A map file: its segments and (parent, child) pairs; ValueError naming the file (unreadable ones too).
 #[pyfunction]
 fn load_segment_map(py: Python<'_>, path: PathBuf) -> PyResult<(Segs, Pairs)> {
     py.detach(|| SegmentMap::load(&path))
@@ -41,6 +45,8 @@ fn load_segment_map(py: Python<'_>, path: PathBuf) -> PyResult<(Segs, Pairs)> {
         .map_err(to_pyerr)
 }
 
+/// check_segment_map(segments: SegmentGroups, parents: ParentPairs, source: str = 'segment map') -> tuple[SegmentGroups, ParentPairs]
+///
 /// The map's checks on parts built in Python; returns them unchanged.
 #[pyfunction]
 #[pyo3(signature = (segments, parents, source="segment map"))]
@@ -50,12 +56,16 @@ fn check_segment_map(segments: Segs, parents: Pairs, source: &str) -> PyResult<(
         .map_err(to_pyerr)
 }
 
-/// (missing, present) of a map's segments against a take's labels.
+/// match_labels(segments: SegmentGroups, labels: Sequence[str]) -> tuple[list[str], SegmentGroups]
+///
+/// (missing, present) of a map's segments against a take's labels (`Subject:` prefixes matched when unique).
 #[pyfunction]
 fn match_labels(segments: Segs, labels: Vec<String>) -> (Vec<String>, Segs) {
     segments::match_labels(&segments, &labels)
 }
 
+/// parent_order(segments: SegmentGroups, parents: ParentPairs) -> list[str]
+///
 /// Segment names, parents first.
 #[pyfunction]
 fn parent_order(segments: Segs, parents: Pairs) -> Vec<String> {
@@ -67,19 +77,25 @@ fn parent_order(segments: Segs, parents: Pairs) -> Vec<String> {
     .parent_order()
 }
 
+/// match_marker_set(labels: Sequence[str]) -> tuple[str, SegmentGroups, ParentPairs] | None
+///
 /// (name, segments, parents) of the standard set the labels follow, or None.
 #[pyfunction]
 fn match_marker_set(labels: Vec<String>) -> Option<(String, Segs, Pairs)> {
     marker_sets::match_set(&labels).map(|(n, m)| (n.to_string(), m.segments, m.parents))
 }
 
-/// The map beside a capture (`<take>.segments.json`, else `segments.json`).
+/// find_segment_map(path: StrPath) -> pathlib.Path | None
+///
+/// The map beside a capture (`<take>.segments.json`, else `segments.json`), or None.
 #[pyfunction]
 fn find_segment_map(path: PathBuf) -> Option<PathBuf> {
     segments::find_beside(&path)
 }
 
-/// The up axis a capture file is read with by default ("Y" for TRC).
+/// default_up_axis(path: StrPath) -> UpAxis
+///
+/// The up axis a capture file is read with by default: "Y" for TRC, "Z" otherwise.
 #[pyfunction]
 fn default_up_axis(path: PathBuf) -> &'static str {
     segments::default_up_axis(&path)
@@ -109,6 +125,8 @@ fn map_of(map: MapArg) -> PyResult<Option<(SegmentMap, String)>> {
     .transpose()
 }
 
+/// segment_labels(labels: Sequence[str], method: str = 'auto', present: Sequence[bool] | None = None, map: MapParts | None = None) -> dict[str, Any]
+///
 /// The segmentation policy on a take's labels: `method` auto, map,
 /// marker_set or prefix; `present`: marker seen in some frame; `map`:
 /// (segments, parents, source) of the map to use. A dict: method, source,
@@ -134,6 +152,8 @@ fn segment_labels<'py>(
     seg_dict(py, s)
 }
 
+/// segment_take(path: StrPath, labels: Sequence[str], method: str = 'auto', present: Sequence[bool] | None = None, map: MapParts | None = None) -> dict[str, Any]
+///
 /// As `segment_labels` for the take at `path`: with method auto and no
 /// `map`, the map beside the take is used when there is one.
 #[pyfunction]
@@ -159,6 +179,8 @@ fn segment_take<'py>(
     seg_dict(py, s)
 }
 
+/// segments_from_groups(method: str, source: str, groups: SegmentGroups, parents: ParentPairs, labels: Sequence[str]) -> dict[str, Any]
+///
 /// Segments the caller found itself (collections, bone parents) under the
 /// policy's rule: groups under MIN_MARKERS skipped with a warning.
 #[pyfunction]

@@ -112,3 +112,22 @@ def test_panel_draws_settings_segments_and_results(scene, qr, rigdata):
     assert any(t.startswith("pelvis: 1.50%, 10 it") for t in labels)
     assert any("pelvis → thigh: hinge 2.0 mm" in t for t in labels)
     assert ("template_list", "QUADRIG_UL_segments") in log
+
+
+def test_bound_default_and_range_are_the_cores(scene):
+    """The panel and the operator start from the core's default bound, and
+    refuse 0, which the core rejects (FitOptions::validate)."""
+    import bpy
+    import quadrig
+
+    d = quadrig.fit_defaults()
+    assert scene.quadrig.bound == pytest.approx(d["bound"])
+    prop = bpy.ops.quadrig.fit.get_rna_type().properties["bound"]
+    assert prop.default == pytest.approx(d["bound"])
+    for rna in (type(scene.quadrig).bl_rna.properties["bound"], prop):
+        assert rna.hard_min > 0.0
+    with pytest.raises(ValueError, match="^bound must be a positive finite number"):
+        quadrig.check_fit_options(bound=0.0)
+    with pytest.raises(ValueError, match="below 1 with the volume constraint"):
+        quadrig.check_fit_options(bound=d["bound_max"])
+    quadrig.check_fit_options(bound=d["bound_max"], volume=False)

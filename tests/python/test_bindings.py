@@ -25,7 +25,9 @@ def _stub():
     tree = ast.parse(STUB.read_text())
     funcs, classes = {}, {}
     for node in tree.body:
-        if isinstance(node, ast.FunctionDef):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            CONSTANTS.add(node.target.id)
+        elif isinstance(node, ast.FunctionDef):
             funcs[node.name] = node
         elif isinstance(node, ast.ClassDef):
             members = set()
@@ -37,6 +39,7 @@ def _stub():
     return funcs, classes
 
 
+CONSTANTS: set[str] = set()
 FUNCS, CLASSES = _stub()
 
 
@@ -75,7 +78,7 @@ TYPED = sorted(
 
 def test_every_public_name_is_typed_and_exported():
     public = {n for n in dir(_core) if not n.startswith("_")}
-    stubbed = {n for n in FUNCS if "." not in n} | set(CLASSES) | {"COEFFICIENT_NAMES"}
+    stubbed = {n for n in FUNCS if "." not in n} | set(CLASSES) | CONSTANTS
     assert public <= stubbed, public - stubbed
     assert public <= set(quadrig.__all__), public - set(quadrig.__all__)
     for name in quadrig.__all__:

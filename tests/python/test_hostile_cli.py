@@ -80,7 +80,7 @@ def _copy(take, dest):
         (("--jobs", "1.5"), "argument --jobs: expected a whole number, got '1.5'"),
         (("--bound", "-1"), "argument --bound: must be a positive finite number, got -1"),
         (("--bound", "0"), "argument --bound: must be a positive finite number, got 0"),
-        (("--bound", "nan"), "argument --bound: must be a positive finite number, got nan"),
+        (("--bound", "nan"), "argument --bound: must be a positive finite number, got NaN"),
         (("--bound", "inf"), "argument --bound: must be a positive finite number, got inf"),
         (("--bound=-inf",), "argument --bound: must be a positive finite number, got -inf"),
         (("--bound", "half"), "argument --bound: expected a number, got 'half'"),
