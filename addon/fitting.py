@@ -131,10 +131,7 @@ def prepare(context, settings, source=None):
         seg = segments.find_segments(src, settings.segmentation)
     except segments.SourceError as e:
         raise FitError(str(e)) from None
-    small = [s for s in seg.segments if len(s.markers) < segments.MIN_MARKERS]
-    if small:
-        names = ", ".join(f"{s.name} ({len(s.markers)})" for s in small)
-        raise FitError(f"segments need at least {segments.MIN_MARKERS} markers: {names}")
+    # Groups under MIN_MARKERS were skipped by the core's policy (a warning).
     if settings.model not in ("quadratic", "weighted", "rigid"):
         raise FitError(f"unknown model {settings.model!r}")
     if settings.export_gltf:

@@ -387,8 +387,8 @@ def _check_fit_options(ap: argparse.ArgumentParser, args) -> None:
         quadrig.check_fit_options(model=args.model, volume=not args.no_volume, bound=args.bound)
     except ValueError as e:
         msg = str(e)
-        if msg.startswith("bound "):
-            ap.error(f"argument --bound: {msg.removeprefix('bound ')}")
+        if msg.startswith("bound"):
+            ap.error(f"argument --bound: {msg.removeprefix('bound').lstrip(': ')}")
         ap.error(msg)
 
 

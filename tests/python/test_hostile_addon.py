@@ -183,9 +183,12 @@ def test_fit_with_too_small_segments(scene, qr, stub):
     import bpy
 
     walk = marker_scene(qr, scene)
+    # Groups under 3 markers are skipped by the core's policy (a warning);
+    # with every group too small nothing is left to fit: an error.
     bpy.data.objects.remove(bpy.data.objects["RTH2"])
+    bpy.data.objects.remove(bpy.data.objects["SACR"])
     assert walk.name == "walk"
-    fails(bpy, bpy.ops.quadrig.fit, "segments need at least 3 markers: thigh (2)")
+    fails(bpy, bpy.ops.quadrig.fit, "every segment has fewer than 3 markers")
 
 
 def test_fit_with_a_core_error_of_any_kind(scene, qr, stub):
@@ -614,7 +617,8 @@ def khronos_validate(path):
 @pytest.mark.parametrize(
     "bound, message",
     [
-        (0.0, "bound must be positive, got 0"),
+        # 0 cannot be set: the property's hard minimum is positive (the
+        # core's range; test_addon_ui checks it).
         (1.0, "bound must be below 1 with the volume constraint"),
     ],
 )

@@ -233,7 +233,7 @@ def tree(folder: Path) -> list[str]:
 EXPORT_IN_CHILD = """
 import sys, quadrig
 try:
-    quadrig._export_demo_gltf(sys.argv[1], frames=int(sys.argv[2]))
+    quadrig._core._export_demo_gltf(sys.argv[1], frames=int(sys.argv[2]))
 except OSError as e:
     print("OSError:", e)
 else:
@@ -253,7 +253,7 @@ else:
 
 def test_failed_glb_export_leaves_the_earlier_file_byte_for_byte(tmp_path):
     out = tmp_path / "rig.glb"
-    quadrig._export_demo_gltf(out, frames=24)
+    quadrig._core._export_demo_gltf(out, frames=24)
     before = out.read_bytes()
     # A re-export far over 100 kB under RLIMIT_FSIZE = 100 kB fails...
     r = child(EXPORT_IN_CHILD, str(out), "20000", limit=100_000)
@@ -272,7 +272,7 @@ def test_failed_glb_export_leaves_the_earlier_file_byte_for_byte(tmp_path):
 
 def test_failed_gltf_export_leaves_gltf_and_bin(tmp_path):
     out = tmp_path / "rig.gltf"
-    quadrig._export_demo_gltf(out, frames=24)
+    quadrig._core._export_demo_gltf(out, frames=24)
     before = {n: (tmp_path / n).read_bytes() for n in tree(tmp_path)}
     assert sorted(before) == ["rig.bin", "rig.gltf"]
     r = child(EXPORT_IN_CHILD, str(out), "20000", limit=100_000)

@@ -169,7 +169,7 @@ def test_a_map_applies_with_its_tree():
     labels = list("ABCDEFGZ")
     seg = _core.segment_labels(labels, "auto", None, m.core_args("legs.json"))
     assert seg["method"] == "MAP" and seg["source"] == "legs.json"
-    assert seg["parents"] == [("thigh", "hip")] and seg["skipped"] == [("foot", ["G"])]
+    assert seg["parents"] == [("hip", "thigh")] and seg["skipped"] == [("foot", ["G"])]
     assert seg["unassigned"] == ["Z"]
 
 
