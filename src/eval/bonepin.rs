@@ -53,6 +53,9 @@ fn truth_of<'a>(t: &'a [(String, RigidMotion)], name: &str) -> Result<&'a RigidM
         .ok_or_else(|| Error::invalid(format!("truth poses have no segment {name:?}")))
 }
 
+// Long on purpose: one study read top to bottom (fit the three models,
+// score each against the pins, Kabsch beside them); split, the same dozen
+// locals would only be passed around.
 /// Run the study. `map` is the segment map of the TRC (segments `R_thigh`,
 /// `R_shank`), `truth_csv` the pose file.
 pub fn run(capture: &Capture, map: &SegmentMap, truth_csv: &Path) -> Result<BonePin> {

@@ -71,6 +71,8 @@ fn weights(frames: usize, n: usize, phase: f64) -> Vec<f64> {
         .collect()
 }
 
+// Long on purpose: a literal fixture, the rig's bones, meshes and keys
+// written out one after the other.
 /// The demo rig with `frames` frames at 100 Hz.
 pub fn demo_rig(frames: usize) -> Rig {
     let t = |i: usize| i as f64 * 0.17;

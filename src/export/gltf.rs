@@ -162,6 +162,8 @@ fn uri_escape(name: &str) -> String {
         .collect()
 }
 
+// Long on purpose: a flat list of independent checks, one per field the
+// writer indexes, each with its own message.
 /// Check every length and value the writer relies on, naming what is wrong.
 fn check(rig: &Rig) -> Result<()> {
     let bad = |m: String| Err(Error::invalid(format!("rig {:?}: {m}", rig.name)));
@@ -363,6 +365,9 @@ fn vec_layout(type_: Type, target: Option<Target>, min_max: bool) -> Layout {
     }
 }
 
+// Long on purpose: the glTF document assembled in the order of the spec's
+// top-level arrays (scene, nodes, skin, meshes, animation), each step
+// reading the indices the previous ones made.
 /// Build the JSON document and its binary buffer.
 fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
     check(rig)?;
@@ -521,6 +526,8 @@ fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
     Ok((root, bin.data))
 }
 
+// Long on purpose: one mesh's accessors in the order glTF lays them out
+// (positions, joints/weights, one morph target per key, indices).
 /// Push the glTF mesh of `mesh`: rest-pose positions (`g` = its leaf joint's
 /// rest world transform, `s` = unit scale), all bound to joint `joint`, one
 /// morph target per key, triangles or points.
@@ -641,6 +648,8 @@ fn push_mesh(
     }))
 }
 
+// Long on purpose: one sampler/channel pair per animated property, in the
+// order of the nodes they target.
 /// One animation named after the rig: translation and rotation of every bone
 /// node, scale of the leaf joints of stretched meshes, morph weights of
 /// meshes with keys; one key per frame at time frame / rate, LINEAR.

@@ -175,6 +175,8 @@ fn sniff(prefix: &[u8]) -> std::result::Result<(), String> {
     }
 }
 
+// Long on purpose: the TRC header lines in file order, then the rows,
+// each checked field by field against the header.
 fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
     if bytes.is_empty() {
         return Err("file is empty".into());

@@ -5,6 +5,8 @@
 
 use nalgebra::Vector3;
 
+// Long on purpose: the incremental hull (initial tetrahedron, then per
+// point the visible faces and their horizon) in one loop over shared state.
 /// Outward-oriented (counter-clockwise seen from outside) triangles over the
 /// given points, or an empty list when there are fewer than 4 points or they
 /// are coplanar within `1e-6` of their extent.

@@ -366,6 +366,8 @@ fn rotation_from(kind: JointKind, angles_deg: &[f64]) -> Matrix3<f64> {
     }
 }
 
+// Long on purpose: the generator follows the recipe of the module docs
+// step by step (bones, markers, motion, soft tissue, noise, gaps).
 /// Generate a chain (see the module docs).
 pub fn synthetic_chain(options: &ChainOptions) -> Result<SyntheticChain> {
     if options.frames < 2 {

@@ -177,6 +177,8 @@ pub fn try_synthetic_cube(o: &CubeOptions) -> Result<CubeData> {
     Ok(synthetic_cube(o))
 }
 
+// Long on purpose: the paper's recipe in order (points, motion,
+// deformation per frame, noise, missing samples and gaps).
 /// Generate the cube; options are trusted (tests, examples); use
 /// [`try_synthetic_cube`] for anything a user passed.
 pub fn synthetic_cube(o: &CubeOptions) -> CubeData {

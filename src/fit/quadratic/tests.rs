@@ -99,6 +99,8 @@ fn frame_jacobian_matches_finite_differences() {
     }
 }
 
+// Long on purpose: the oracle builds the whole dense KKT system itself,
+// sharing nothing with the code it checks.
 /// One damped step by the Schur complement equals the dense KKT solve
 /// of the full normal equations (the test oracle ignores all structure).
 fn check_against_dense(dense_schur: bool, prior: f64) {

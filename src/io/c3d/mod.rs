@@ -119,6 +119,9 @@ fn header(bytes: &[u8], proc: Processor) -> Header {
     }
 }
 
+// Long on purpose: the file read in its own order (header, parameter
+// section, point scale and storage, data blocks), every step checked
+// against the bytes before the next; see the module docs.
 fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
     if bytes.is_empty() {
         return Err("file is empty".into());

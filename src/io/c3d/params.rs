@@ -226,6 +226,8 @@ struct RawParam {
     param: Parameter,
 }
 
+// Long on purpose: one parameter record field by field as the C3D
+// specification lays it out, each length checked before it is read.
 /// Parse the record at `pos`; `Some(next)` is where the next one starts.
 fn record(
     bytes: &[u8],
