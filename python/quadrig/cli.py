@@ -2,13 +2,14 @@
 
     quadrig info CAPTURE...
     quadrig fit CAPTURE|FOLDER... [--segments auto|prefix|FILE.json] [--model quadratic]
-                [--out DIR] [--jobs N]
+                [--out DIR] [--jobs N | --cluster local:N|tcp://HOST:PORT [--force]]
+                [--summary PATH]
 
 Exit codes: 0 all good, 1 some take failed (the others' results are kept),
 2 bad usage (unknown or malformed option, no such file, an output folder that
 cannot be written). Every error is a one-line message, never a traceback:
-``_run_take`` is the one error boundary of a take, ``main`` the one of the
-command.
+``quadrig.batch.run_take`` is the one error boundary of a take (the same
+function in threads here and in Dask tasks), ``main`` the one of the command.
 
 Outputs: each take's ``rig.glb`` and ``report.json`` are replaced together or
 not at all (``quadrig.outputs``). Takes go to ``OUT/`` (one take) or
@@ -19,57 +20,17 @@ not at all (``quadrig.outputs``). Takes go to ``OUT/`` (one take) or
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
 import pathlib
 import sys
-import threading
-import time
-from concurrent.futures import ThreadPoolExecutor, as_completed
 
-CAPTURE_SUFFIXES = (".c3d", ".trc")
+from quadrig import batch
+from quadrig.batch import CAPTURE_SUFFIXES, UsageError  # noqa: F401 (the CLI's names)
 
-
-class UsageError(Exception):
-    pass
-
-
-def _captures(paths: list[str]) -> list[pathlib.Path]:
-    """Expand folders into their capture files; every path must exist."""
-    out: list[pathlib.Path] = []
-    if any(not s.strip() for s in paths):  # pathlib.Path("") is "."
-        raise UsageError("an empty capture path was given")
-    for p in map(pathlib.Path, paths):
-        if p.is_dir():
-            found = sorted(
-                q for q in p.iterdir() if q.suffix.lower() in CAPTURE_SUFFIXES and q.is_file()
-            )
-            if not found:
-                raise UsageError(f"{p}: no .c3d or .trc files in this folder")
-            out.extend(found)
-        elif p.is_file():
-            out.append(p)
-        elif p.exists():
-            raise UsageError(f"{p}: not a regular file or folder")
-        else:
-            raise UsageError(f"{p}: no such file or folder")
-    # The same file named twice (or in a folder and by name) is one take.
-    seen: set[pathlib.Path] = set()
-    unique = []
-    for p in out:
-        key = p.resolve()
-        if key not in seen:
-            seen.add(key)
-            unique.append(p)
-    return unique
-
-
-def _error_text(e: BaseException) -> str:
-    """One line for an error: the message of the errors meant for users
-    (ValueError, OSError and their kind), else the type too (a bug)."""
-    msg = str(e).strip() or type(e).__name__
-    return msg if isinstance(e, ValueError | OSError) else f"{type(e).__name__}: {msg}"
+# The rules of a batch (which files, which output folders) are quadrig.batch's.
+_captures = batch.captures
+_take_dirs = batch.take_dirs
+_error_text = batch.error_text
 
 
 def _gaps(column) -> tuple[int, int]:
@@ -147,88 +108,6 @@ def _segments_arg(value: str):
     return m
 
 
-def _fit_one(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict:
-    import quadrig
-    from quadrig import marker_sets, segment_map
-
-    t0 = time.perf_counter()
-    source = "prefix" if segments == "prefix" else str(args.segments)
-    cap = quadrig.read(str(path))
-    # Model outputs stored as points (angles, forces, joint centres) are not
-    # markers: segments are found among the markers only.
-    markers_only = cap.select_kinds()
-    if segments == "auto":
-        found = segment_map.find_beside(path)
-        match = None if found else marker_sets.match(markers_only.labels)
-        if found:
-            segments, source = segment_map.load(found), str(found)
-        elif match:
-            segments, source = match[1], f"marker set {match[0]}"
-        else:
-            segments, source = "prefix", "prefix"
-    skipped = cap.markers - markers_only.markers
-    parents = None
-    by_prefix = segments == "prefix"
-    if by_prefix:
-        cap = markers_only
-    else:
-        missing, present = segments.check_labels(cap.labels)
-        if missing:
-            raise ValueError(
-                f"{path}: {len(missing)} label(s) of the segment map are not in the capture: "
-                + ", ".join(missing[:10])
-                + (" ..." if len(missing) > 10 else "")
-            )
-        parents = segments.parents or None
-        segments = present
-    try:
-        body = quadrig.fit_body(
-            cap.positions,
-            cap.labels,
-            segments=segments,
-            parents=parents,
-            joint_types=args.joint_types,
-            model=args.model,
-            volume=not args.no_volume,
-            bound=args.bound,
-            units=cap.units,
-        )
-    except ValueError as e:
-        if args.segments == "auto" and str(e).startswith("no segments"):
-            raise ValueError(
-                f"{e}. No segment map beside the take ({path.stem}.segments.json or "
-                "segments.json) and no standard marker set (CGM 2, Plug-in Gait) matched its "
-                "labels: write a map and pass --segments MAP.json"
-            ) from e
-        raise
-    up = args.up_axis if args.up_axis != "auto" else ("Y" if path.suffix.lower() == ".trc" else "Z")
-    report = body.to_dict()
-    report["capture"] = {
-        "file": str(path),
-        "frames": int(cap.positions.shape[0]),
-        "markers": len(cap.labels),
-        "model_outputs_skipped": skipped if by_prefix else 0,
-        "segments_from": source,
-        "rate": cap.rate,
-        "units": cap.units,
-    }
-    report["seconds"] = time.perf_counter() - t0
-    _write_take(out_dir, body, report, name=path.stem, rate=cap.rate, up_axis=up)
-    return report
-
-
-def _write_take(out_dir: pathlib.Path, body, report: dict, **gltf) -> None:
-    """``rig.glb`` and ``report.json`` into ``out_dir``, replacing the
-    earlier ones together or not at all (``quadrig.outputs``)."""
-    from quadrig import outputs
-
-    text = json.dumps(report, indent=2, allow_nan=False)
-    with outputs.Staging(out_dir) as stage:
-        body.export_gltf(str(stage.path("rig.glb")), **gltf)
-        stage.path("report.json").write_text(text)
-        stage.commit()
-
-
 def _summary(report: dict) -> str:
     lines = []
     for name, seg in report["segments"].items():
@@ -245,59 +124,6 @@ def _summary(report: dict) -> str:
     return "\n".join(lines)
 
 
-class _Progress:
-    """One line on stderr: takes done of total, elapsed time."""
-
-    def __init__(self, total: int):
-        self.total, self.done, self.t0 = total, 0, time.perf_counter()
-        self.tty = sys.stderr.isatty()
-        self._stop = threading.Event()
-
-    def _line(self) -> str:
-        width = 30
-        filled = int(width * self.done / max(self.total, 1))
-        return (
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} takes, "
-            f"{time.perf_counter() - self.t0:.1f} s"
-        )
-
-    def tick(self):
-        self.done += 1
-        if self.tty:
-            sys.stderr.write(self._line())
-            sys.stderr.flush()
-
-    def run(self):
-        while self.tty and not self._stop.wait(0.5):
-            sys.stderr.write(self._line())
-            sys.stderr.flush()
-
-    def close(self):
-        self._stop.set()
-        if self.tty:
-            sys.stderr.write(self._line() + "\n")
-
-
-def _take_dirs(paths: list[pathlib.Path], out: pathlib.Path) -> dict[pathlib.Path, pathlib.Path]:
-    """The output folder of each take: ``out`` for a single take, else
-    ``out/<stem>``; takes sharing a stem (compared without case, for
-    case-insensitive file systems) keep it for the first in command-line
-    order and get ``<stem>-2``, ``<stem>-3``, ... (a name no other take has)."""
-    if len(paths) == 1:
-        return {paths[0]: out}
-    taken = {p.stem.casefold() for p in paths}
-    used: set[str] = set()
-    dirs = {}
-    for p in paths:
-        name, k = p.stem, 1
-        while name.casefold() in used or (k > 1 and name.casefold() in taken):
-            k += 1
-            name = f"{p.stem}-{k}"
-        used.add(name.casefold())
-        dirs[p] = out / name
-    return dirs
-
-
 def _check_out(out: pathlib.Path) -> None:
     """The output folder exists (made if needed) and takes files: else a
     usage error now, before any take is fitted."""
@@ -311,47 +137,61 @@ def _check_out(out: pathlib.Path) -> None:
         raise UsageError(f"--out: {_error_text(e)}") from e
 
 
-def _run_take(path: pathlib.Path, out_dir: pathlib.Path, args, segments) -> dict | Exception:
-    """The error boundary of one take: its report, or the exception that
-    failed it (any ``Exception``: a broken file, map, fit or output fails
-    this take only, and is reported by name)."""
-    try:
-        return _fit_one(path, out_dir, args, segments)
-    except Exception as e:
-        return e
+def _fit_options(args) -> dict:
+    """The fit options of ``quadrig.batch`` from the command line."""
+    return {
+        "segments": args.segments,
+        "model": args.model,
+        "joint_types": args.joint_types,
+        "volume": not args.no_volume,
+        "bound": args.bound,
+        "up_axis": args.up_axis,
+    }
+
+
+def _print_take(p, r) -> None:
+    if r["status"] == "failed":
+        print(f"FAILED {p}: {r['error']}")
+    elif r["status"] == "skipped":
+        print(f"skip   {p} -> {r['out']}/rig.glb (up to date: same input and options)")
+    else:
+        seg = r["report"]["capture"]["segments_from"]
+        print(f"ok     {p} -> {r['out']}/rig.glb ({r['seconds']:.2f} s, segments: {seg})")
+        print(_summary(r["report"]))
 
 
 def cmd_fit(args) -> int:
-    segments = _segments_arg(args.segments)
+    """Without --cluster: every take refitted in threads here (--summary
+    writes the table). With --cluster: a resumable batch on Dask (takes with
+    an up-to-date report skipped unless --force), summary at OUT/summary.*."""
+    _segments_arg(args.segments)  # a bad map is a usage error, before any take
     paths = _captures(args.captures)
     out = pathlib.Path(args.out)
     _check_out(out)
-    dirs = _take_dirs(paths, out)
-    progress = _Progress(len(paths))
-    ticker = threading.Thread(target=progress.run, daemon=True)
-    ticker.start()
-    results: dict[pathlib.Path, dict | Exception] = {}
-    # The core releases the GIL, so threads fit takes in parallel.
-    jobs = min(args.jobs or os.cpu_count() or 1, len(paths))
-    try:
-        with ThreadPoolExecutor(max_workers=jobs) as pool:
-            futures = {pool.submit(_run_take, p, dirs[p], args, segments): p for p in paths}
-            for fut in as_completed(futures):
-                results[futures[fut]] = fut.result()
-                progress.tick()
-    finally:
-        progress.close()
-    failed = 0
-    for p in paths:
-        r = results[p]
-        if isinstance(r, Exception):
-            failed += 1
-            print(f"FAILED {p}: {_error_text(r)}")
-        else:
-            seg = r["capture"]["segments_from"]
-            print(f"ok     {p} -> {dirs[p]}/rig.glb ({r['seconds']:.2f} s, segments: {seg})")
-            print(_summary(r))
-    print(f"{len(paths) - failed} of {len(paths)} takes fitted, {failed} failed")
+    options = _fit_options(args)
+    summary = args.summary
+    if args.cluster is None:
+        rows = batch.run_batch(paths, out, options, jobs=args.jobs, force=True)
+    else:
+        with batch.connect(args.cluster) as client:
+            rows = batch.run_batch(
+                paths, out, options, client=client, force=args.force, progress_lines=True
+            )
+        summary = batch.summary_path(out, summary)
+    for p, r in zip(paths, rows, strict=True):
+        _print_take(p, r)
+    failed = sum(r["status"] == "failed" for r in rows)
+    skipped = sum(r["status"] == "skipped" for r in rows)
+    print(
+        f"{len(paths) - failed} of {len(paths)} takes fitted, {failed} failed"
+        + (f", {skipped} skipped as up to date" if skipped else "")
+    )
+    if summary is not None:
+        try:
+            print(f"summary: {batch.write_summary(rows, summary)}")
+        except (OSError, ImportError) as e:
+            print(f"FAILED summary {summary}: {_error_text(e)}")
+            return 1
     return 1 if failed else 0
 
 
@@ -380,6 +220,18 @@ def _bound(value: str) -> float:
     return b
 
 
+def _cluster(value: str) -> str:
+    """``local:N`` (N worker processes here) or a scheduler address."""
+    if value.startswith("local:"):
+        _jobs(value[len("local:") :])
+        return value
+    if "://" in value and value.split("://", 1)[1]:
+        return value
+    raise argparse.ArgumentTypeError(
+        f"expected local:N or a scheduler address like tcp://HOST:8786, got {value!r}"
+    )
+
+
 def _out_dir(value: str) -> str:
     if not value.strip():
         raise argparse.ArgumentTypeError("must name a folder, got an empty path")
@@ -388,6 +240,8 @@ def _out_dir(value: str) -> str:
 
 def _check_fit_options(ap: argparse.ArgumentParser, args) -> None:
     """Options valid alone but not together (the core's check_options rule)."""
+    if args.command == "fit" and args.cluster and args.jobs:
+        ap.error("argument --jobs: not with --cluster (the cluster's workers run the takes)")
     if args.command == "fit" and not args.no_volume and args.bound >= 1.0:
         ap.error(
             f"argument --bound: must be below 1 with the volume constraint "
@@ -449,6 +303,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fit.add_argument(
         "--jobs", type=_jobs, default=None, help="takes in parallel, at least 1 (default: cores)"
+    )
+    fit.add_argument(
+        "--cluster",
+        type=_cluster,
+        default=None,
+        help="run the takes on Dask (pip install quadrig[dask]): local:N starts N worker "
+        "processes here, tcp://HOST:8786 uses a running scheduler; resumable: a take whose "
+        "report is for the same input and options is skipped; summary at OUT/summary.parquet "
+        "(or .csv without pyarrow)",
+    )
+    fit.add_argument(
+        "--force", action="store_true", help="with --cluster: refit takes that are up to date"
+    )
+    fit.add_argument(
+        "--summary",
+        default=None,
+        type=_out_dir,
+        metavar="PATH",
+        help="write the batch's table here (.parquet, else CSV)",
     )
     fit.set_defaults(func=cmd_fit)
     return ap
