@@ -138,16 +138,21 @@ def test_a_worker_killed_mid_batch_loses_and_duplicates_nothing(client, tmp_path
     runner.start()
     pids = client.run(os.getpid)  # worker address -> pid
     deadline = time.monotonic() + 60
-    victim = None
-    while victim is None and time.monotonic() < deadline:
-        busy = {w: ts for w, ts in client.processing().items() if ts}
-        # A task is running there (one thread per worker: the first listed).
-        victim = next(iter(busy), None)
-        time.sleep(0.05)
-    assert victim is not None, "no task ever ran"
+    running = {}
+    while not running and time.monotonic() < deadline:
+        # The takes each worker is executing right now (not only assigned).
+        now = client.run(lambda dask_worker: [t.key for t in dask_worker.state.executing])
+        running = {w: keys for w, keys in now.items() if keys}
+        time.sleep(0.02)
+    assert running, "no task ever ran"
+    victim, keys = next(iter(running.items()))
     os.kill(pids[victim], signal.SIGKILL)
     runner.join(timeout=300)
     assert not runner.is_alive()
+    # The killed worker's take was run again: its story on the scheduler
+    # (source, key, start, finish, ...) goes to "processing" twice.
+    story = client.story(*keys)
+    assert any(sum(1 for s in story if s[1] == k and s[3] == "processing") >= 2 for k in keys)
     rows = result["rows"]
     assert sorted(r["take"] for r in rows) == [f"take{k}" for k in range(6)]
     assert [r["status"] for r in rows] == ["ok"] * 6
