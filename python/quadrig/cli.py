@@ -170,6 +170,11 @@ def cmd_fit(args) -> int:
     _check_out(out)
     options = _fit_options(args)
     summary = args.summary
+    if summary and pathlib.Path(summary).suffix.lower() == ".parquet":
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise UsageError(f"--summary {summary}: Parquet needs pyarrow (or a .csv)") from None
     if args.cluster is None:
         rows = batch.run_batch(paths, out, options, jobs=args.jobs, force=True)
     else:
