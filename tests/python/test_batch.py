@@ -180,7 +180,8 @@ def test_an_interrupted_batch_resumes_where_it_stopped(tmp_path):
     )
     try:
         deadline = time.monotonic() + 240
-        while not list(out.glob("*/report.json")) and time.monotonic() < deadline:
+        # The first take written whole (its report and its rig).
+        while not list(out.glob("*/rig.glb")) and time.monotonic() < deadline:
             assert proc.poll() is None, proc.communicate()
             time.sleep(0.05)
         os.killpg(proc.pid, signal.SIGKILL)
