@@ -466,5 +466,6 @@ def connect(cluster: str, dashboard: bool = True):
         Client(local) as client,
     ):
         link = client.dashboard_link if dashboard else "off (install bokeh for it)"
-        print(f"dask: local cluster of {n} workers, dashboard {link}", file=sys.stderr)
+        workers = f"{n} worker" + ("s" if n > 1 else "")
+        print(f"dask: local cluster of {workers}, dashboard {link}", file=sys.stderr)
         yield client

@@ -199,7 +199,8 @@ def test_an_interrupted_batch_resumes_where_it_stopped(tmp_path):
     assert f"6 of 6 takes fitted, 0 failed, {len(done)} skipped as up to date" in r.stdout
     for name in done:
         assert f"skip   {folder / name}.trc" in r.stdout
-    assert "dask: local cluster of 2 workers" in r.stderr and "6/6 takes" in r.stderr
+    assert "dask: local cluster of 2 workers, dashboard http://" in r.stderr
+    assert "6/6 takes" in r.stderr
     table = batch.read_summary(out / "summary.parquet")
     assert sorted(t["take"] for t in table) == [f"take{k}" for k in range(6)]
     assert {t["take"] for t in table if t["status"] == "skipped"} == done
