@@ -101,27 +101,42 @@ def client():
 # -- on the cluster ------------------------------------------------------------------
 
 
+REAL = {  # real captures of three labs, each with its map beside it
+    "qtm": DATA / "qtm_walking_hybrid_1_1.c3d",
+    "c3dorg": DATA / "c3dorg_eb015pi_intel_int.c3d",
+    "opensim": DATA / "opensim_rajagopal_markers_walk.trc",
+}
+
+
+def real_takes(folder):
+    folder.mkdir(parents=True)
+    for name, src in REAL.items():
+        shutil.copy(src, folder / (name + src.suffix))
+        shutil.copy(DATA / "segments" / (src.stem + ".json"), folder / f"{name}.segments.json")
+    (folder / "broken.c3d").write_bytes(b"\x02\x50" + b"\x00" * 10)
+    return folder
+
+
 def test_cluster_reports_equal_the_serial_run_and_a_broken_file_is_a_row(client, tmp_path):
-    folder = takes(tmp_path / "takes", 3, broken=True)
-    serial = batch.fit_many([folder], out=tmp_path / "serial", jobs=1, **FIT)
-    dask = batch.fit_many([folder], client=client, out=tmp_path / "dask", **FIT)
-    assert [r["take"] for r in dask] == ["broken", "take0", "take1", "take2"]
+    folder = real_takes(tmp_path / "takes")
+    serial = batch.fit_many([folder], out=tmp_path / "serial", jobs=1)
+    dask = batch.fit_many([folder], client=client, out=tmp_path / "dask")
+    assert [r["take"] for r in dask] == ["broken", "c3dorg", "opensim", "qtm"]
     assert [r["status"] for r in dask] == ["failed", "ok", "ok", "ok"]
     assert "broken.c3d" in dask[0]["error"] and dask[0]["frames"] is None
     a, b = reports(tmp_path / "serial"), reports(tmp_path / "dask")
-    assert set(a) == set(b) == {"take0", "take1", "take2"}
+    assert set(a) == set(b) == {"c3dorg", "opensim", "qtm"}
     for name in a:
         assert numbers(a[name]) == numbers(b[name])
-    # The takes differ, so equal numbers are not one report copied thrice.
-    assert numbers(b["take0"])["joints"] != numbers(b["take2"])["joints"]
+        assert b[name]["capture"]["segments_from"].endswith(f"{name}.segments.json")
     for s, d in zip(serial, dask, strict=True):
         assert s["segment_errors"] == d["segment_errors"]
         assert s["joint_residuals"] == d["joint_residuals"]
     table = batch.read_summary(tmp_path / "dask" / "summary.parquet")
     assert [r["status"] for r in table] == ["failed", "ok", "ok", "ok"]
-    assert table[1]["segment_errors"] == dask[1]["segment_errors"]
-    assert table[1]["frames"] == 672 and table[1]["markers"] == 25
-    assert table[0]["error"] == dask[0]["error"]
+    assert [r["frames"] for r in table] == [None, 450, 238, 672]
+    assert table[3]["segment_errors"] == dask[3]["segment_errors"]
+    assert table[3]["markers"] == 25 and table[0]["error"] == dask[0]["error"]
     assert no_staging_left(tmp_path / "dask")
 
 
