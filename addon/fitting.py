@@ -258,7 +258,9 @@ def summary(report_json):
     segs = rep.get("segments", {})
     errs = [v.get("error_percent") for v in segs.values() if v.get("error_percent") is not None]
     worst = f", worst error {max(errs):.2f}%" if errs else ""
-    return f"{len(segs)} segments, {len(rep.get('joints', []))} joints{worst}"
+    n_out = sum(len(v.get("outliers") or []) for v in segs.values())
+    excluded = f", {n_out} outlier sample(s) excluded (see the report)" if n_out else ""
+    return f"{len(segs)} segments, {len(rep.get('joints', []))} joints{worst}{excluded}"
 
 
 class FitJob:

@@ -233,6 +233,40 @@ fn resolve_segments(
     Ok(groups)
 }
 
+/// How many outlier samples of the segment were excluded, naming the first
+/// few (marker label, frame, residual in capture units).
+fn outlier_warning(name: &str, fit: &SegmentFit, labels: &[String]) -> Option<String> {
+    const SHOWN: usize = 5;
+    if fit.outliers.is_empty() {
+        return None;
+    }
+    let first: Vec<String> = fit
+        .outliers
+        .iter()
+        .take(SHOWN)
+        .map(|o| {
+            format!(
+                "{} at frame {} ({}, residual {:.1})",
+                labels[o.marker],
+                o.frame,
+                o.reason.as_str(),
+                o.residual
+            )
+        })
+        .collect();
+    let more = fit.outliers.len().saturating_sub(SHOWN);
+    Some(format!(
+        "segment {name:?}: {} outlier sample(s) excluded from the fit: {}{}",
+        fit.outliers.len(),
+        first.join(", "),
+        if more > 0 {
+            format!(" and {more} more")
+        } else {
+            String::new()
+        }
+    ))
+}
+
 fn with_segment(e: Error, name: &str) -> Error {
     match e {
         Error::InvalidInput(m) => Error::InvalidInput(format!("segment {name:?}: {m}")),
@@ -349,7 +383,10 @@ fn fit_body_stages(
     let fits = fits?;
     progress.set_stage(Stage::Tree);
     let names: Vec<String> = groups.iter().map(|g| g.0.clone()).collect();
-    for (name, fit) in names.iter().zip(&fits) {
+    for ((name, fit), group) in names.iter().zip(&fits).zip(&groups) {
+        if let Some(w) = outlier_warning(name, fit, &group.2) {
+            warnings.push(w);
+        }
         if !fit.unsolved_frames.is_empty() {
             warnings.push(format!(
                 "segment {name:?}: {} frame(s) without 3 visible markers (first: {})",

@@ -5,7 +5,7 @@
 
 use crate::body::Body;
 use crate::capture::Units;
-use crate::fit::{coefficient_bounds, Model, COEFFICIENT_NAMES};
+use crate::fit::{coefficient_bounds, Model, OutlierReason, COEFFICIENT_NAMES};
 use serde_json::{json, Value};
 
 /// Finite floats as numbers, NaN and infinities as null (JSON has neither).
@@ -47,6 +47,23 @@ pub fn body_report(body: &Body, units: Option<Units>) -> Value {
                 );
             }
         }
+        let outliers: Vec<Value> = fit
+            .outliers
+            .iter()
+            .map(|o| {
+                json!({
+                    "marker": body.markers[i][o.marker],
+                    "frame": o.frame,
+                    "residual": num(o.residual),
+                    "residual_mm": to_mm.map(|s| num(o.residual * s)),
+                    "reason": o.reason.as_str(),
+                    "swapped_with": match o.reason {
+                        OutlierReason::Swap(k) => Some(&body.markers[i][k]),
+                        _ => None,
+                    },
+                })
+            })
+            .collect();
         segments.insert(
             name.clone(),
             json!({
@@ -57,6 +74,7 @@ pub fn body_report(body: &Body, units: Option<Units>) -> Value {
                 "iterations": fit.iterations,
                 "converged": fit.converged,
                 "unsolved_frames": fit.unsolved_frames,
+                "outliers": outliers,
                 "scale": num(fit.scale),
                 "coefficients": coefficients,
             }),

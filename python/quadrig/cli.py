@@ -186,6 +186,13 @@ def _summary(report: dict) -> str:
             f"    {name:<16} error {seg['error_percent']:6.2f}%  "
             f"{seg['iterations']:3d} it  {len(seg['markers'])} markers"
         )
+    for name, seg in report["segments"].items():
+        if out := seg.get("outliers"):
+            first = ", ".join(f"{o['marker']} frame {o['frame']}" for o in out[:3])
+            more = ", ..." if len(out) > 3 else ""
+            lines.append(
+                f"    warning: {name}: {len(out)} outlier sample(s) excluded ({first}{more})"
+            )
     for j in report["joints"]:
         flag = "  (degenerate)" if j.get("degenerate") else ""
         lines.append(

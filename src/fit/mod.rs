@@ -44,6 +44,7 @@ mod frame;
 // Index loops mirror the equations.
 #[allow(clippy::needless_range_loop)]
 mod linalg;
+pub mod outliers;
 // Index loops mirror the equations.
 #[allow(clippy::needless_range_loop)]
 mod quadratic;
@@ -62,6 +63,7 @@ use serde::Serialize;
 
 pub use coeffs::bounds as coefficient_bounds;
 pub use frame::principal_axes;
+pub use outliers::{Outlier, OutlierReason};
 
 pub const COEFFICIENT_NAMES: [&str; 18] = [
     "gamma_11",
@@ -146,6 +148,9 @@ pub struct FitOptions {
     /// `crate::fit::weighted` for why that suffices). Setting it makes a
     /// weighted fit reproduce the quadratic model's starting point exactly.
     pub weighted_iterations: Option<usize>,
+    /// Screen for outlier samples (spikes, swaps, ghost markers) and fit
+    /// without them; see `crate::fit::outliers`. Default on.
+    pub outliers: bool,
 }
 
 /// Weight of the prior ½ ρ n_i Σ_k (c_ik − c_rigid,k)² added to the LM cost
@@ -210,6 +215,7 @@ impl Default for FitOptions {
             tolerance: 1e-6,
             regularization: Regularization::Auto,
             weighted_iterations: None,
+            outliers: true,
         }
     }
 }
@@ -246,6 +252,8 @@ pub struct SegmentFit {
     pub summary: Vec<IterationSummary>,
     /// Frames with fewer than 3 visible non-collinear markers.
     pub unsolved_frames: Vec<usize>,
+    /// Samples excluded by the outlier screen, in frame order.
+    pub outliers: Vec<Outlier>,
 }
 
 /// Quadratic basis s̃ of a normalised point (paper eq. 17).
@@ -346,6 +354,18 @@ pub fn fit_segment_with(
     progress: &dyn Fn(usize, f64) -> bool,
 ) -> Result<SegmentFit> {
     check_options(options)?;
+    if options.outliers {
+        return outliers::fit_screened(positions, &|p| fit_unscreened(p, options, progress));
+    }
+    fit_unscreened(positions, options, progress)
+}
+
+/// The stages on the samples given (no outlier screen).
+fn fit_unscreened(
+    positions: &Positions,
+    options: &FitOptions,
+    progress: &dyn Fn(usize, f64) -> bool,
+) -> Result<SegmentFit> {
     let s = data::Samples::new(positions)?;
     let mut st = rigid::fit_rigid(&s);
     frame::orient(&s, &mut st, options.frame);
@@ -474,5 +494,6 @@ fn finish(
         converged,
         summary,
         unsolved_frames: unsolved,
+        outliers: Vec::new(),
     }
 }

@@ -152,6 +152,16 @@ impl PySegmentFit {
     fn unsolved_frames(&self) -> Vec<usize> {
         self.inner.unsolved_frames.clone()
     }
+    /// Samples excluded by the outlier screen: list of (marker, frame,
+    /// residual in capture units, reason "distances" / "swap" / "residual").
+    #[getter]
+    fn outliers(&self) -> Vec<(usize, usize, f64, &'static str)> {
+        self.inner
+            .outliers
+            .iter()
+            .map(|o| (o.marker, o.frame, o.residual, o.reason.as_str()))
+            .collect()
+    }
     #[getter]
     fn model(&self) -> &'static str {
         self.inner.model.as_str()
@@ -265,6 +275,7 @@ fn fit_segment(
         tolerance,
         regularization: parse_regularization(regularization)?,
         weighted_iterations,
+        ..FitOptions::default()
     };
     let inner = py
         .detach(|| fit::fit_segment(&p, &opts))
