@@ -86,6 +86,23 @@ fn main() -> quadrig::Result<()> {
         .iter()
         .map(|(n, m)| (n.to_string(), m.iter().map(|s| s.to_string()).collect()))
         .collect();
+    let columns: Vec<Vec<usize>> = spec
+        .iter()
+        .map(|(_, m)| {
+            m.iter()
+                .map(|x| labels.iter().position(|l| l == x).expect("marker"))
+                .collect()
+        })
+        .collect();
+    let t = Instant::now();
+    let flagged: usize = columns
+        .iter()
+        .map(|c| outliers::distance_screen(&cap.positions.select(c)).len())
+        .sum();
+    println!(
+        "CMU distance screens alone (11 segments, incl. column selection): {:.1} ms, {flagged} flagged",
+        t.elapsed().as_secs_f64() * 1e3
+    );
     let [off, on] = best(|screen| {
         let o = FitOptions {
             outliers: screen,

@@ -36,10 +36,38 @@
 //!    RMS radius) and `K_RESIDUAL` × its marker's median residual is
 //!    flagged, and the segment is fitted once more without it.
 //!
-//! Thresholds are fixed constants (never per take); their reasons, measured
-//! on the shared real captures, are given at each. `residual` of a reported
-//! outlier is its distance (capture units) to the final fit's model
-//! position of that marker in that frame.
+//! Thresholds are fixed constants (never per take). `residual` of a
+//! reported outlier is its distance (capture units) to the final fit's
+//! model position of that marker in that frame.
+//!
+//! Measured (`cargo run --release --example outlier_scan`, every segment of
+//! the 11 mapped shared captures and the 13 bone-pin takes, 99 segments):
+//! the distance-screen margin (1 = flagged) of clean segments is at most
+//! 0.91 (c3d.org eb015 R_shank; next 0.85 qtm L_shank, 0.83 eb015 R_thigh,
+//! 0.72 qtm R_thigh, all others below 0.5), which set K_DISTANCE = 10 and
+//! DISTANCE_FLOOR = 0.25 (at 8 and 0.2 those four flagged 1–9 samples each
+//! whose other distances did not move). Flagged, all verified as glitches
+//! (the marker's distances to every other marker change by the amount
+//! given, on segments that barely deform): eb015 pelvis PV3 frames
+//! 168–171 (61 mm of 296–411 mm distances), eb015 L_foot LFT3 25–42 (39 mm
+//! of 68–77 mm), CMU 01_01 head RFHD 995–1079 (43 mm of 133–182 mm, 85
+//! samples), OpenSim dataWithNaNs L_foot LMT5 265–275 (jumps 96 mm in and
+//! 104 mm out within a frame) and L_upperarm LMEL 415–426 (frozen while the
+//! arm moves, 116 mm). The largest residual of an unscreened clean fit is
+//! 0.30 × the RMS radius (quadratic) and 0.42 (rigid, eb015 R_shank) with
+//! at most 25× the marker's median, hence RESIDUAL_FLOOR = 1 with
+//! K_RESIDUAL = 10; it fires only in the weighted fit of eb015 R_shank
+//! (RSK1 frames 163–166, 70 mm from the model, the marker jumping 73 mm
+//! back into place after frame 166: a glitch the distance rule misses
+//! because one of its three distances stayed put). The synthetic cubes
+//! and chains of the test suite flag nothing.
+//!
+//! Not found: a swap of two markers closer than about the threshold (in
+//! the 12-marker test segment, markers 8.4 mm apart: their distances move
+//! by less than DISTANCE_FLOOR · D; the swap costs 1.23× the clean error,
+//! as without the screen) and a bad sample in a frame of fewer than 3
+//! visible markers. Cost on clean data: 7 ms for the paper's cube (156
+//! points, 500 frames, 936 pairs), 2–3 % of its fit (BENCH.md).
 
 use crate::error::{Error, Result};
 use crate::fit::SegmentFit;
@@ -53,7 +81,7 @@ const MAX_PARTNERS: usize = 12;
 /// A pair needs this many frames with both markers visible to be judged.
 const MIN_COVISIBLE: usize = 5;
 /// Off when beyond this many robust standard deviations of the pair's
-/// distance over the take.
+/// distance over the take (see the module docs for the measured margins).
 pub const K_DISTANCE: f64 = 10.0;
 /// ... and beyond this fraction of the segment's size D.
 pub const DISTANCE_FLOOR: f64 = 0.25;
@@ -374,7 +402,7 @@ impl FrameCheck<'_> {
                 let ok =
                     offa0 > 0 && offb0 > 0 && na >= 1 && nb >= 1 && 2 * offa < na && 2 * offb < nb;
                 debug_assert!(na == na0 && nb == nb0);
-                if ok && fixed > 0 && best.is_none_or(|(f, _)| fixed > f) {
+                if ok && fixed > 0 && best.map_or(true, |(f, _)| fixed > f) {
                     best = Some((fixed, (a, b)));
                 }
             }

@@ -70,6 +70,8 @@ def test_addon_summary_counts_outliers(qr):
         "joints": [{}],
     }
     text = qr.fitting.summary(json.dumps(rep))
-    assert text == "2 segments, 1 joints, worst error 2.00%, 2 outlier sample(s) excluded (see the report)"
+    assert text == (
+        "2 segments, 1 joints, worst error 2.00%, 2 outlier sample(s) excluded (see the report)"
+    )
     rep["segments"]["thigh"]["outliers"] = []
     assert "outlier" not in qr.fitting.summary(json.dumps(rep))
