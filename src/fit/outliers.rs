@@ -41,12 +41,12 @@
 //! model position of that marker in that frame.
 //!
 //! Measured (`cargo run --release --example outlier_scan`, every segment of
-//! the 11 mapped shared captures and the 13 bone-pin takes, 99 segments):
+//! the 11 mapped shared captures and the 13 bone-pin takes, 114 segments):
 //! the distance-screen margin (1 = flagged) of clean segments is at most
 //! 0.91 (c3d.org eb015 R_shank; next 0.85 qtm L_shank, 0.83 eb015 R_thigh,
 //! 0.72 qtm R_thigh, all others below 0.5), which set K_DISTANCE = 10 and
-//! DISTANCE_FLOOR = 0.25 (at 8 and 0.2 those four flagged 1–9 samples each
-//! whose other distances did not move). Flagged, all verified as glitches
+//! DISTANCE_FLOOR = 0.25 (at 8 and 0.2 the first three flagged 1–9 samples
+//! each, every one with one of its three distances unchanged). Flagged, all verified as glitches
 //! (the marker's distances to every other marker change by the amount
 //! given, on segments that barely deform): eb015 pelvis PV3 frames
 //! 168–171 (61 mm of 296–411 mm distances), eb015 L_foot LFT3 25–42 (39 mm
