@@ -271,3 +271,28 @@ fn a_body_fit_reports_the_spike_on_its_segment() {
         assert!(d < 1.0, "joint {} moved {d:.2} mm", a.name());
     }
 }
+
+#[test]
+fn a_spike_in_the_dense_cube_is_found() {
+    // 156 markers: pairs subsampled to 12 partners per marker, and missing
+    // samples (10 %, a 20-frame gap per marker).
+    let c = synthetic_cube(&CubeOptions {
+        frames: 100,
+        noise: 0.01,
+        missing: 0.1,
+        gap: 20,
+        ..Default::default()
+    });
+    let j = (0..156).find(|&j| c.positions.is_visible(40, j)).unwrap();
+    let mut bad = c.positions.clone();
+    bad.set(
+        40,
+        j,
+        Some(c.positions.get(40, j).unwrap() + Vector3::new(0.0, 1e4, 0.0)),
+    );
+    let fit = fit_segment(&bad, &FitOptions::default()).unwrap();
+    assert_eq!(reported(&fit), vec![(40, j, OutlierReason::Distances)]);
+    let clean = fit_segment(&c.positions, &FitOptions::default()).unwrap();
+    let (e, e0) = (fit.error_percent, clean.error_percent);
+    assert!((e - e0).abs() <= 0.01 * e0, "error {e} % vs clean {e0} %");
+}

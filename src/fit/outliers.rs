@@ -499,3 +499,37 @@ pub fn fit_screened(
         .collect();
     Ok(result)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_marker_has_all_or_max_partners() {
+        for p in [3, 4, 12, 13, 14, 40, 156] {
+            let idx = pair_indices(p);
+            let mut degree = vec![0; p];
+            for &(a, b) in &idx {
+                assert!(a < b && b < p);
+                degree[a] += 1;
+                degree[b] += 1;
+            }
+            let want = (p - 1).min(MAX_PARTNERS);
+            assert!(degree.iter().all(|&d| d == want), "{p}: {degree:?}");
+        }
+    }
+
+    #[test]
+    fn nothing_to_judge_flags_nothing() {
+        // Fewer than 3 markers, no frames, or pairs seen together too rarely.
+        assert!(distance_screen(&Positions::missing(10, 2)).is_empty());
+        assert!(distance_screen(&Positions::missing(0, 4)).is_empty());
+        let mut p = Positions::missing(MIN_COVISIBLE - 1, 3);
+        for f in 0..p.frames() {
+            for j in 0..3 {
+                p.set(f, j, Some(Vector3::new(j as f64, (f * j) as f64, 0.0)));
+            }
+        }
+        assert!(distance_screen(&p).is_empty());
+    }
+}
