@@ -17,8 +17,8 @@ use std::collections::BTreeMap;
 use crate::body::Body;
 use crate::capture::Units;
 use crate::fit::{
-    coefficient_bounds, LocalFrame, Model, Regularization, SegmentFit, Summary, Termination,
-    COEFFICIENT_NAMES,
+    coefficient_bounds, LocalFrame, Model, Outlier, OutlierReason, Regularization, SegmentFit,
+    Summary, Termination, COEFFICIENT_NAMES,
 };
 use crate::joints::{Joint, JointKind};
 use nalgebra::{Matrix3, Vector3};
@@ -97,13 +97,15 @@ pub struct SegmentReport<'a> {
     pub termination: Termination,
     pub message: &'a str,
     pub unsolved_frames: &'a [usize],
+    /// Samples the outlier screen excluded (`fit::outliers`).
+    pub outliers: Vec<OutlierReport<'a>>,
     pub scale: Num,
     /// Empty unless the model is quadratic.
     pub coefficients: BTreeMap<&'static str, CoefficientRange>,
 }
 
 impl<'a> SegmentReport<'a> {
-    pub fn new(fit: &'a SegmentFit, markers: &'a [String]) -> Self {
+    pub fn new(fit: &'a SegmentFit, markers: &'a [String], units: Option<Units>) -> Self {
         SegmentReport {
             model: fit.model,
             markers,
@@ -114,8 +116,43 @@ impl<'a> SegmentReport<'a> {
             termination: fit.summary.termination,
             message: &fit.summary.message,
             unsolved_frames: &fit.unsolved_frames,
+            outliers: fit
+                .outliers
+                .iter()
+                .map(|o| OutlierReport::new(o, markers, units))
+                .collect(),
             scale: Num(fit.scale),
             coefficients: coefficient_ranges(fit),
+        }
+    }
+}
+
+/// One excluded sample: the marker's label, the frame, its distance to the
+/// final model (capture units, and mm when the units are known), why it was
+/// excluded ("distances", "swap", "residual") and, for a swap, the other
+/// marker.
+#[derive(Serialize)]
+pub struct OutlierReport<'a> {
+    pub marker: &'a str,
+    pub frame: usize,
+    pub residual: Num,
+    pub residual_mm: Option<Num>,
+    pub reason: &'static str,
+    pub swapped_with: Option<&'a str>,
+}
+
+impl<'a> OutlierReport<'a> {
+    pub fn new(o: &Outlier, markers: &'a [String], units: Option<Units>) -> Self {
+        OutlierReport {
+            marker: &markers[o.marker],
+            frame: o.frame,
+            residual: Num(o.residual),
+            residual_mm: units.map(|u| Num(o.residual * u.to_metres() * 1000.0)),
+            reason: o.reason.as_str(),
+            swapped_with: match o.reason {
+                OutlierReason::Swap(k) => Some(&markers[k]),
+                _ => None,
+            },
         }
     }
 }
@@ -210,7 +247,7 @@ pub fn body_report(body: &Body, units: Option<Units>) -> BodyReport<'_> {
             .segments
             .iter()
             .zip(&body.markers)
-            .map(|((n, fit), m)| (n.as_str(), SegmentReport::new(fit, m)))
+            .map(|((n, fit), m)| (n.as_str(), SegmentReport::new(fit, m, units)))
             .collect(),
         segment_names: body.segments.iter().map(|s| s.0.as_str()).collect(),
         joints: body

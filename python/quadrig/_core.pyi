@@ -113,6 +113,11 @@ class SegmentFit:
     @property
     def termination(self) -> str:
         """Why the LM stopped: summary["termination"]."""
+    @property
+    def outliers(self) -> list[tuple[int, int, float, str]]:
+        """Samples the outlier screen excluded before the fit, as (marker
+        index, frame, residual to the final model in capture units, reason:
+        "distances", "swap" or "residual")."""
     def to_dict(self) -> dict[str, Any]:
         """Everything as plain lists and numbers (JSON-serialisable): model,
         frame, volume, bound, regularization ("auto" or ρ), the per-frame

@@ -136,6 +136,16 @@ impl PySegmentFit {
     fn unsolved_frames(&self) -> Vec<usize> {
         self.inner.unsolved_frames.clone()
     }
+    /// Samples excluded by the outlier screen: list of (marker, frame,
+    /// residual in capture units, reason "distances" / "swap" / "residual").
+    #[getter]
+    fn outliers(&self) -> Vec<(usize, usize, f64, &'static str)> {
+        self.inner
+            .outliers
+            .iter()
+            .map(|o| (o.marker, o.frame, o.residual, o.reason.as_str()))
+            .collect()
+    }
     #[getter]
     fn model(&self) -> &'static str {
         self.inner.model.as_str()
@@ -250,6 +260,7 @@ fn fit_options(
         tolerance: tolerance.or("tolerance", d.tolerance)?,
         regularization: regularization_arg(regularization)?,
         weighted_iterations: weighted_iterations.optional("weighted_iterations")?,
+        outliers: d.outliers,
     })
 }
 
