@@ -26,6 +26,9 @@ pub struct Samples {
 }
 
 impl Samples {
+    // Long on purpose: one pass per quantity in the order the stages need
+    // them (visible samples at exact capacity, centre, per-frame validity,
+    // the normalising scale), each depending on the previous.
     pub fn new(pos: &Positions) -> Result<Samples> {
         let (nf, np) = (pos.frames(), pos.markers());
         if np < 3 {

@@ -45,6 +45,9 @@ fn registered_block(s: &Samples, f: usize, out: &mut DMatrixViewMut<f64>) {
     }
 }
 
+// Long on purpose: Sec. 2.1 in order (registration, the W̃ᵀW̃ sums over
+// frame blocks, rank-3 SVD eqs. 3–5, metric upgrade eq. 6, rotations per
+// frame); each step consumes the previous one's matrices.
 fn svd_factorization(s: &Samples) -> Option<State> {
     let frames: Vec<usize> = s.valid_frames().collect();
     let (nv, np) = (frames.len(), s.markers);
