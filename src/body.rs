@@ -313,38 +313,11 @@ fn fit_body_stages(
         .map(|p| (0..positions.frames()).any(|f| positions.is_visible(f, p)))
         .collect();
     let groups = resolve_segments(labels, &present, segments, &mut warnings)?;
-    progress.begin(groups.len());
-    check_cancel(progress)?;
-    let fits = groups
-        .par_iter()
-        .map(|(name, idx, _)| {
-            // A segment not begun before the cancel is never begun.
-            check_cancel(progress)?;
-            progress.segment_started(name);
-            let fit = fit_segment_with(&positions.select(idx), &options.fit, &|_, _| {
-                progress.iteration()
-            })
-            .map_err(|e| with_segment(e, name))?;
-            progress.segment_done();
-            Ok(fit)
-        })
-        .collect::<Result<Vec<SegmentFit>>>();
-    // Whichever segment failed first, a cancelled fit reports the cancel.
-    check_cancel(progress)?;
-    let fits = fits?;
+    let fits = fit_segments(positions, &groups, options, progress)?;
     progress.set_stage(Stage::Tree);
     let names: Vec<String> = groups.iter().map(|g| g.0.clone()).collect();
     for ((name, fit), group) in names.iter().zip(&fits).zip(&groups) {
-        if let Some(w) = outlier_warning(name, fit, &group.2) {
-            warnings.push(w);
-        }
-        if !fit.unsolved_frames.is_empty() {
-            warnings.push(format!(
-                "segment {name:?}: {} frame(s) without 3 visible markers (first: {})",
-                fit.unsolved_frames.len(),
-                fit.unsolved_frames[0]
-            ));
-        }
+        warnings.extend(segment_warnings(name, fit, &group.2));
     }
     let motions: Vec<&crate::motion::RigidMotion> = fits.iter().map(|f| &f.motion).collect();
     let sizes: Vec<f64> = fits.iter().map(segment_size).collect();
@@ -358,33 +331,7 @@ fn fit_body_stages(
     )?;
     warnings.extend(tree.warnings.iter().cloned());
     check_cancel(progress)?;
-
-    // Joint type per edge.
-    let mut forced: HashMap<(usize, usize), JointKind> = HashMap::new();
-    if let JointTypes::Forced(list) = &joint_types {
-        for (key, kind) in list {
-            let hit = tree.edges.iter().find(|e| {
-                names[e.child] == *key || format!("{}-{}", names[e.parent], names[e.child]) == *key
-            });
-            let Some(e) = hit else {
-                let known: Vec<String> = tree
-                    .edges
-                    .iter()
-                    .map(|e| {
-                        format!(
-                            "{} ({}-{})",
-                            names[e.child], names[e.parent], names[e.child]
-                        )
-                    })
-                    .collect();
-                return Err(Error::invalid(format!(
-                    "joint type given for {key:?}, which is not a joint of the tree (joints: {})",
-                    known.join(", ")
-                )));
-            };
-            forced.insert((e.parent, e.child), *kind);
-        }
-    }
+    let forced = forced_joint_types(&joint_types, &tree, &names)?;
     progress.set_stage(Stage::Joints);
     progress.set_joints_total(tree.edges.len());
     let joints: Vec<Joint> = tree
@@ -419,4 +366,81 @@ fn fit_body_stages(
         root,
         warnings,
     })
+}
+
+/// Fit every segment in parallel, reporting into `progress`; a cancelled
+/// fit reports the cancel whichever segment failed first.
+fn fit_segments(
+    positions: &Positions,
+    groups: &[(String, Vec<usize>, Vec<String>)],
+    options: &BodyOptions,
+    progress: &FitProgress,
+) -> Result<Vec<SegmentFit>> {
+    progress.begin(groups.len());
+    check_cancel(progress)?;
+    let fits = groups
+        .par_iter()
+        .map(|(name, idx, _)| {
+            // A segment not begun before the cancel is never begun.
+            check_cancel(progress)?;
+            progress.segment_started(name);
+            let fit = fit_segment_with(&positions.select(idx), &options.fit, &|_, _| {
+                progress.iteration()
+            })
+            .map_err(|e| with_segment(e, name))?;
+            progress.segment_done();
+            Ok(fit)
+        })
+        .collect::<Result<Vec<SegmentFit>>>();
+    check_cancel(progress)?;
+    fits
+}
+
+/// The warnings of one segment's fit: excluded outliers, unsolved frames.
+fn segment_warnings(name: &str, fit: &SegmentFit, markers: &[String]) -> Vec<String> {
+    let mut out: Vec<String> = outlier_warning(name, fit, markers).into_iter().collect();
+    if !fit.unsolved_frames.is_empty() {
+        out.push(format!(
+            "segment {name:?}: {} frame(s) without 3 visible markers (first: {})",
+            fit.unsolved_frames.len(),
+            fit.unsolved_frames[0]
+        ));
+    }
+    out
+}
+
+/// The joint types the caller forced, by tree edge (parent, child); a key
+/// that names no joint of the tree is an error listing the joints.
+fn forced_joint_types(
+    joint_types: &JointTypes,
+    tree: &crate::joints::tree::Tree,
+    names: &[String],
+) -> Result<HashMap<(usize, usize), JointKind>> {
+    let mut forced = HashMap::new();
+    let JointTypes::Forced(list) = joint_types else {
+        return Ok(forced);
+    };
+    for (key, kind) in list {
+        let hit = tree.edges.iter().find(|e| {
+            names[e.child] == *key || format!("{}-{}", names[e.parent], names[e.child]) == *key
+        });
+        let Some(e) = hit else {
+            let known: Vec<String> = tree
+                .edges
+                .iter()
+                .map(|e| {
+                    format!(
+                        "{} ({}-{})",
+                        names[e.child], names[e.parent], names[e.child]
+                    )
+                })
+                .collect();
+            return Err(Error::invalid(format!(
+                "joint type given for {key:?}, which is not a joint of the tree (joints: {})",
+                known.join(", ")
+            )));
+        };
+        forced.insert((e.parent, e.child), *kind);
+    }
+    Ok(forced)
 }
