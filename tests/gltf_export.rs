@@ -9,7 +9,9 @@ use std::sync::OnceLock;
 use gltf::animation::util::ReadOutputs;
 use gltf::animation::Property;
 use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
-use quadrig::export::demo::demo_rig;
+#[path = "common/demo_rig.rs"]
+mod demo_rig;
+use demo_rig::demo_rig;
 use quadrig::export::gltf::{write, GltfOptions, UpAxis};
 use quadrig::rig::Rig;
 

@@ -5,7 +5,9 @@
 //! that could hang (FIFOs) run on a thread with a timeout.
 
 use quadrig::capture::{Capture, MAX_COORDINATE_MM, MAX_RATE_HZ, MIN_RATE_HZ};
-use quadrig::export::demo::demo_rig;
+#[path = "common/demo_rig.rs"]
+mod demo_rig;
+use demo_rig::demo_rig;
 use quadrig::export::gltf::{write as write_gltf, GltfOptions};
 use quadrig::io::{self, c3d, trc};
 use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions};

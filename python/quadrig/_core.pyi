@@ -377,9 +377,6 @@ def read_c3d(path: StrPath) -> Capture:
 def read_trc(path: StrPath) -> Capture:
     """Read an OpenSim TRC file."""
 
-def _export_demo_gltf(path: StrPath, up_axis: UpAxis = "Z", frames: int = 24) -> None:
-    """Export the built-in demo rig (3 bones, 3 meshes) as glTF."""
-
 def write_atomic(path: StrPath, data: bytes) -> None:
     """Write data to path atomically (temporary file in the same folder,
     fsync, rename): on failure the earlier file is left as it was and

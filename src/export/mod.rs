@@ -1,5 +1,4 @@
 //! Writers that turn a [`crate::rig::Rig`] into files for other tools.
 
-pub mod demo;
 pub mod gltf;
 mod gltf_buffer;

@@ -44,3 +44,15 @@ def datablock_counts(bpy):
         "scenes shape_keys texts worlds node_groups"
     ).split()
     return {k: len(getattr(bpy.data, k)) for k in kinds}
+
+
+def demo_glb(path, up_axis="Z", frames=24, name="demo"):
+    """A real rig as glTF for the tests that need one: a fitted synthetic
+    leg (pelvis, thigh, shank; quadratic) written by the core's writer.
+    Returns the body."""
+    import quadrig
+
+    c = quadrig.synthetic_chain(kind="leg", frames=frames, soft_tissue_mm=5.0, noise=0.2, seed=3)
+    body = quadrig.fit_body(c["positions"], c["labels"], units="mm")
+    body.export_gltf(str(path), name=name, rate=c["rate"], up_axis=up_axis)
+    return body

@@ -14,7 +14,7 @@ import re
 
 import numpy as np
 import pytest
-from helpers import FakeModalOp
+from helpers import FakeModalOp, demo_glb
 
 
 class _StubCore:
@@ -36,10 +36,9 @@ class _StubCore:
 
     def write_gltf(self, path):
         """The core's writer, on its built-in demo rig (the stub has no body)."""
-        import quadrig
 
         self.gltf_paths.append(path)
-        quadrig._core._export_demo_gltf(path, up_axis="Z", frames=5)
+        demo_glb(path, up_axis="Z", frames=5)
 
 
 @pytest.fixture

@@ -1,12 +1,13 @@
-"""The glTF export binding: quadrig._core._export_demo_gltf writes a valid-looking
-file of the demo rig (the Rust tests check it numerically and with the Khronos
+"""The glTF export binding: Body.export_gltf writes a valid-looking file of a
+fitted rig (the Rust tests check the writer numerically and with the Khronos
 validator); bad arguments raise ValueError."""
 
 import json
 import struct
 
 import pytest
-from quadrig import _core
+import quadrig
+from helpers import demo_glb
 
 
 def read_glb(path):
@@ -21,39 +22,39 @@ def read_glb(path):
     return doc
 
 
-def test_demo_glb(tmp_path):
-    path = tmp_path / "demo.glb"
-    _core._export_demo_gltf(str(path), up_axis="Z", frames=10)
+def test_body_glb(tmp_path):
+    """A fitted body's rig: one bone and one leaf joint per segment, one mesh
+    node each; 17 morph targets per quadratic mesh (the free coefficients
+    under the volume constraint), keyed at the capture's rate."""
+    path = tmp_path / "leg.glb"
+    body = demo_glb(path, up_axis="Z", frames=10, name="leg")
     doc = read_glb(path)
-    # 3 bones + 3 leaf joints + 3 mesh nodes; joints are bones and leaves.
-    assert len(doc["nodes"]) == 9
-    assert doc["skins"][0]["joints"] == list(range(6))
+    n = len(body.segments)
+    assert n == 3
+    assert len(doc["nodes"]) == 3 * n
+    assert doc["skins"][0]["joints"] == list(range(2 * n))
     names = [m["extras"]["targetNames"] for m in doc["meshes"]]
-    assert names == [
-        ["pelvis_key0", "pelvis_key1"],
-        ["thigh_key0", "thigh_key1", "thigh_key2"],
-        ["shank_key0"],
-    ]
+    free = [c for c in quadrig.COEFFICIENT_NAMES if c != "gamma_33"]
+    assert names == [free] * n
     (anim,) = doc["animations"]
-    assert anim["name"] == "demo"
-    # 2 channels per bone, 1 stretch, 3 morph-weight channels.
-    assert len(anim["channels"]) == 3 * 2 + 1 + 3
+    assert anim["name"] == "leg"
     times = doc["accessors"][anim["samplers"][0]["input"]]
-    assert times["count"] == 10 and times["max"] == [pytest.approx(0.09)]
+    assert times["count"] == 10 and times["max"] == [pytest.approx(9 / 100)]
 
 
-def test_demo_gltf_writes_bin(tmp_path):
+def test_gltf_writes_bin(tmp_path):
     path = tmp_path / "demo model.gltf"
-    _core._export_demo_gltf(path, up_axis="Y")
+    demo_glb(path, up_axis="Y", frames=6)
     doc = json.loads(path.read_text())
     assert doc["buffers"][0]["uri"] == "demo%20model.bin"
     assert (tmp_path / "demo model.bin").stat().st_size == doc["buffers"][0]["byteLength"]
 
 
 def test_bad_arguments(tmp_path):
+    body = demo_glb(tmp_path / "ok.glb", frames=6)
     with pytest.raises(ValueError, match="^up_axis: expected one of 'Z', 'Y', got 'X'"):
-        _core._export_demo_gltf(str(tmp_path / "a.glb"), up_axis="X")
+        body.export_gltf(str(tmp_path / "a.glb"), up_axis="X")
     with pytest.raises(ValueError, match=r"\.glb or \.gltf"):
-        _core._export_demo_gltf(str(tmp_path / "a.fbx"))
+        body.export_gltf(str(tmp_path / "a.fbx"))
     with pytest.raises(OSError):
-        _core._export_demo_gltf(str(tmp_path / "missing" / "a.glb"))
+        body.export_gltf(str(tmp_path / "missing" / "a.glb"))

@@ -18,7 +18,7 @@ import subprocess
 import numpy as np
 import pytest
 import quadrig
-from helpers import datablock_counts
+from helpers import datablock_counts, demo_glb
 
 # -- the scene, in full -----------------------------------------------------------
 
@@ -100,7 +100,7 @@ class StubCore:
     def write_gltf(self, path):
         if self.gltf_error is not None:
             raise self.gltf_error
-        quadrig._core._export_demo_gltf(path, up_axis="Z", frames=5)
+        demo_glb(path, up_axis="Z", frames=5)
 
 
 @pytest.fixture

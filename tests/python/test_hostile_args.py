@@ -191,8 +191,8 @@ def test_unusual_but_valid_forms_are_taken(leg, cube, tmp_path):
     body = quadrig.fit_body(leg["positions"], labels, model="rigid", parents=None)
     again = quadrig.fit_body(leg["positions"], tuple(leg["labels"]), model="rigid")
     assert body.tree == again.tree
-    quadrig._core._export_demo_gltf(tmp_path / "demo.glb", frames=np.int32(3))
-    assert (tmp_path / "demo.glb").stat().st_size > 0
+    body.export_gltf(tmp_path / "leg.glb", rate=np.float32(100.0), unit_to_metres=np.float64(1e-3))
+    assert (tmp_path / "leg.glb").stat().st_size > 0
 
 
 SYNTHETIC_CUBE = [
@@ -259,14 +259,6 @@ def test_body_segment_bad_name(body):
     _raises(TypeError, "name", lambda: body.segment(3))
     with pytest.raises(KeyError, match="no segment"):
         body.segment("arm")
-
-
-def test_export_demo_gltf_bad_arguments(tmp_path):
-    demo = quadrig._core._export_demo_gltf
-    _raises(TypeError, "path", lambda: demo(None))
-    _raises(ValueError, "up_axis", lambda: demo(tmp_path / "d.glb", up_axis="W"))
-    _raises(ValueError, "frames", lambda: demo(tmp_path / "d.glb", frames=-2))
-    assert not (tmp_path / "d.glb").exists()
 
 
 def test_readers_bad_path():

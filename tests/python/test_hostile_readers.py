@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import quadrig
+from helpers import demo_glb
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 INT_C3D = DATA / "c3dorg_eb015pi_intel_int.c3d"
@@ -232,8 +233,10 @@ def tree(folder: Path) -> list[str]:
 
 EXPORT_IN_CHILD = """
 import sys, quadrig
+c = quadrig.synthetic_chain(kind="leg", frames=int(sys.argv[2]), soft_tissue_mm=5.0, seed=3)
+body = quadrig.fit_body(c["positions"], c["labels"], units="mm")
 try:
-    quadrig._core._export_demo_gltf(sys.argv[1], frames=int(sys.argv[2]))
+    body.export_gltf(sys.argv[1], rate=c["rate"])
 except OSError as e:
     print("OSError:", e)
 else:
@@ -253,17 +256,17 @@ else:
 
 def test_failed_glb_export_leaves_the_earlier_file_byte_for_byte(tmp_path):
     out = tmp_path / "rig.glb"
-    quadrig._core._export_demo_gltf(out, frames=24)
+    demo_glb(out, frames=24)
     before = out.read_bytes()
     # A re-export far over 100 kB under RLIMIT_FSIZE = 100 kB fails...
-    r = child(EXPORT_IN_CHILD, str(out), "20000", limit=100_000)
+    r = child(EXPORT_IN_CHILD, str(out), "1500", limit=100_000)
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith("OSError:") and "rig.glb" in r.stdout, r.stdout
     # ... and leaves the old file whole, with no temporary file beside it.
     assert out.read_bytes() == before
     assert tree(tmp_path) == ["rig.glb"]
     # Without the limit the same export replaces it whole.
-    r = child(EXPORT_IN_CHILD, str(out), "20000")
+    r = child(EXPORT_IN_CHILD, str(out), "1500")
     assert r.stdout.strip() == "written", r.stdout + r.stderr
     after = out.read_bytes()
     assert len(after) > 100_000 and int.from_bytes(after[8:12], "little") == len(after)
@@ -272,10 +275,10 @@ def test_failed_glb_export_leaves_the_earlier_file_byte_for_byte(tmp_path):
 
 def test_failed_gltf_export_leaves_gltf_and_bin(tmp_path):
     out = tmp_path / "rig.gltf"
-    quadrig._core._export_demo_gltf(out, frames=24)
+    demo_glb(out, frames=24)
     before = {n: (tmp_path / n).read_bytes() for n in tree(tmp_path)}
     assert sorted(before) == ["rig.bin", "rig.gltf"]
-    r = child(EXPORT_IN_CHILD, str(out), "20000", limit=100_000)
+    r = child(EXPORT_IN_CHILD, str(out), "1500", limit=100_000)
     assert r.stdout.startswith("OSError:"), r.stdout + r.stderr
     assert {n: (tmp_path / n).read_bytes() for n in tree(tmp_path)} == before
 

@@ -1,11 +1,12 @@
-//! A small hand-built [`Rig`] for exporter tests and demos: a three-bone
-//! chain (pelvis → thigh → shank) in millimetres, Z up, with non-trivial
+//! A small hand-built [`Rig`] for the exporter tests (a fixture, not in the
+//! library): a three-bone chain (pelvis → thigh → shank) in millimetres, Z
+//! up, with non-trivial
 //! rest and per-frame poses, two boxed meshes (triangles) and one point
 //! mesh, shape keys with non-trivial weights and a stretched mesh.
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
-use crate::rig::{Rig, RigBone, RigMesh, ShapeKey};
+use quadrig::rig::{Rig, RigBone, RigMesh, ShapeKey};
 
 fn iso(t: [f64; 3], axis: [f64; 3], angle: f64) -> Isometry3<f64> {
     let axis = nalgebra::Unit::new_normalize(Vector3::from(axis));
@@ -74,6 +75,7 @@ fn weights(frames: usize, n: usize, phase: f64) -> Vec<f64> {
 // Long on purpose: a literal fixture, the rig's bones, meshes and keys
 // written out one after the other.
 /// The demo rig with `frames` frames at 100 Hz.
+#[allow(dead_code)]
 pub fn demo_rig(frames: usize) -> Rig {
     let t = |i: usize| i as f64 * 0.17;
     let rest = [
