@@ -1,6 +1,6 @@
 //! Capture file readers: C3D (`c3d`) and OpenSim TRC (`trc`), both giving
 //! a [`Capture`]. [`read`] picks the reader by file extension. Both read
-//! through [`read_bytes`], which refuses anything but a regular file (a
+//! through `read_bytes`, which refuses anything but a regular file (a
 //! FIFO would hang the read, `/dev/zero` would fill memory) and files over
 //! [`MAX_CAPTURE_BYTES`]. Everything the core writes goes through
 //! [`atomic::write_atomic`].

@@ -13,7 +13,7 @@
 //! input gives an [`Error::Format`] and never a panic or a huge allocation.
 //! The frame rate must pass [`check_rate`]; when POINT:SCALE and the header
 //! scale disagree in sign, the data size decides between float and int16
-//! storage ([`storage`]); coordinates beyond
+//! storage (`storage`); coordinates beyond
 //! [`crate::capture::MAX_COORDINATE_MM`] are marked missing with a warning.
 
 mod params;
