@@ -4,7 +4,9 @@
 //! BENCH.md, quadratic, automatic tree), best of `REPEAT` runs with the
 //! screen off and on, interleaved.
 //!
-//! `cargo run --release --example outlier_cost`
+//! `cargo run --release --features eval --example outlier_cost`
+
+mod common;
 
 use quadrig::body::{fit_body, JointTypes, SegmentSpec};
 use quadrig::fit::{fit_segment, outliers, FitOptions, LocalFrame};
@@ -12,20 +14,6 @@ use quadrig::synth::cube::{synthetic_cube, CubeOptions};
 use std::time::Instant;
 
 const REPEAT: usize = 7;
-
-const CMU_SEGMENTS: &[(&str, &[&str])] = &[
-    ("head", &["LFHD", "RFHD", "LBHD", "RBHD"]),
-    ("torso", &["C7", "T10", "CLAV", "STRN", "RBAC"]),
-    ("pelvis", &["LFWT", "RFWT", "LBWT", "RBWT"]),
-    ("lleg", &["LTHI", "LKNE", "LSHN", "LANK"]),
-    ("rleg", &["RTHI", "RKNE", "RSHN", "RANK"]),
-    ("lfoot", &["LHEE", "LTOE", "LMT5"]),
-    ("rfoot", &["RHEE", "RTOE", "RMT5"]),
-    ("lupperarm", &["LSHO", "LUPA", "LELB"]),
-    ("rupperarm", &["RSHO", "RUPA", "RELB"]),
-    ("lforearm", &["LFRM", "LWRA", "LWRB", "LFIN"]),
-    ("rforearm", &["RFRM", "RWRA", "RWRB", "RFIN"]),
-];
 
 /// Best wall time (s) of `f` with the screen off and on.
 fn best(mut f: impl FnMut(bool) -> String) -> [(f64, String); 2] {
@@ -82,10 +70,7 @@ fn main() -> quadrig::Result<()> {
         .iter()
         .map(|l| quadrig::io::split_subject(l).1.to_string())
         .collect();
-    let spec: Vec<(String, Vec<String>)> = CMU_SEGMENTS
-        .iter()
-        .map(|(n, m)| (n.to_string(), m.iter().map(|s| s.to_string()).collect()))
-        .collect();
+    let spec = common::cmu_segments();
     let columns: Vec<Vec<usize>> = spec
         .iter()
         .map(|(_, m)| {

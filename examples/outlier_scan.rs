@@ -5,7 +5,7 @@
 //! residual screen needs > RESIDUAL_FLOOR and > K_RESIDUAL × the marker's
 //! median residual).
 //!
-//! `cargo run --release --example outlier_scan`
+//! `cargo run --release --features eval --example outlier_scan`
 
 use quadrig::eval::segments::SegmentMap;
 use quadrig::fit::{fit_segment, outliers, FitOptions, Model};

@@ -4,23 +4,11 @@
 //!
 //! `cargo run --release --features eval --example profile_body [-- --model quadratic]`
 
+mod common;
+
 use quadrig::body::{fit_body, JointTypes, SegmentSpec};
 use quadrig::fit::{fit_segment, FitOptions, Model};
 use std::time::Instant;
-
-const CMU_SEGMENTS: &[(&str, &[&str])] = &[
-    ("head", &["LFHD", "RFHD", "LBHD", "RBHD"]),
-    ("torso", &["C7", "T10", "CLAV", "STRN", "RBAC"]),
-    ("pelvis", &["LFWT", "RFWT", "LBWT", "RBWT"]),
-    ("lleg", &["LTHI", "LKNE", "LSHN", "LANK"]),
-    ("rleg", &["RTHI", "RKNE", "RSHN", "RANK"]),
-    ("lfoot", &["LHEE", "LTOE", "LMT5"]),
-    ("rfoot", &["RHEE", "RTOE", "RMT5"]),
-    ("lupperarm", &["LSHO", "LUPA", "LELB"]),
-    ("rupperarm", &["RSHO", "RUPA", "RELB"]),
-    ("lforearm", &["LFRM", "LWRA", "LWRB", "LFIN"]),
-    ("rforearm", &["RFRM", "RWRA", "RWRB", "RFIN"]),
-];
 
 fn main() -> quadrig::Result<()> {
     let path = quadrig::eval::shared_data_dir().join("c3d/cmu_01_01.c3d");
@@ -32,10 +20,7 @@ fn main() -> quadrig::Result<()> {
         .iter()
         .map(|l| quadrig::io::split_subject(l).1.to_string())
         .collect();
-    let spec: Vec<(String, Vec<String>)> = CMU_SEGMENTS
-        .iter()
-        .map(|(n, m)| (n.to_string(), m.iter().map(|s| s.to_string()).collect()))
-        .collect();
+    let spec = common::cmu_segments();
     let per_segment = std::env::args().any(|a| a == "--segments");
     if per_segment {
         for (name, marks) in &spec {

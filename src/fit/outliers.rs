@@ -40,7 +40,7 @@
 //! reported outlier is its distance (capture units) to the final fit's
 //! model position of that marker in that frame.
 //!
-//! Measured (`cargo run --release --example outlier_scan`, every segment of
+//! Measured (`cargo run --release --features eval --example outlier_scan`, every segment of
 //! the 11 mapped shared captures and the 13 bone-pin takes, 114 segments):
 //! the distance-screen margin (1 = flagged) of clean segments is at most
 //! 0.91 (c3d.org eb015 R_shank; next 0.85 qtm L_shank, 0.83 eb015 R_thigh,

@@ -140,14 +140,26 @@ fn segment_labels<'py>(
     present: Option<Vec<bool>>,
     map: MapArg,
 ) -> PyResult<Bound<'py, PyDict>> {
+    policy(py, None, labels, method, present, map)
+}
+
+/// The policy for `segment_labels` (no path) and `segment_take` (a take:
+/// its map beside it under auto).
+fn policy<'py>(
+    py: Python<'py>,
+    path: Option<PathBuf>,
+    labels: Vec<String>,
+    method: &str,
+    present: Option<Vec<bool>>,
+    map: MapArg,
+) -> PyResult<Bound<'py, PyDict>> {
     let method = Method::parse(method).map_err(to_pyerr)?;
     let map = map_of(map)?;
-    let s = segments::segment(
-        &labels,
-        present.as_deref(),
-        method,
-        map.as_ref().map(|(m, s)| (m, s.as_str())),
-    )
+    let map = map.as_ref().map(|(m, s)| (m, s.as_str()));
+    let s = match path {
+        Some(path) => segments::for_take(&path, &labels, present.as_deref(), method, map),
+        None => segments::segment(&labels, present.as_deref(), method, map),
+    }
     .map_err(to_pyerr)?;
     seg_dict(py, s)
 }
@@ -166,17 +178,7 @@ fn segment_take<'py>(
     present: Option<Vec<bool>>,
     map: MapArg,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let method = Method::parse(method).map_err(to_pyerr)?;
-    let map = map_of(map)?;
-    let s = segments::for_take(
-        &path,
-        &labels,
-        present.as_deref(),
-        method,
-        map.as_ref().map(|(m, s)| (m, s.as_str())),
-    )
-    .map_err(to_pyerr)?;
-    seg_dict(py, s)
+    policy(py, Some(path), labels, method, present, map)
 }
 
 /// segments_from_groups(method: str, source: str, groups: SegmentGroups, parents: ParentPairs, labels: Sequence[str]) -> dict[str, Any]
