@@ -84,7 +84,7 @@ def main(argv) -> int:
     for seg_name, seg in res.get("segments", {}).items():
         lines.append(
             f"  segment {seg_name:<10} {len(seg['markers'])} markers  error "
-            f"{seg['error_percent']:6.3f}%  {seg['iterations']} iterations"
+            f"{seg['error_percent']:6.3f}%  {seg['iterations']} iterations ({seg['termination']})"
             + ("" if seg["converged"] else "  (not converged)")
             + (f"  {len(seg['unsolved_frames'])} unsolved frames" if seg["unsolved_frames"] else "")
         )
