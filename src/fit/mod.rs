@@ -43,6 +43,9 @@ mod data;
 mod frame;
 // Index loops mirror the equations.
 #[allow(clippy::needless_range_loop)]
+mod frame_search;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod linalg;
 // Index loops mirror the equations.
 #[allow(clippy::needless_range_loop)]
@@ -62,6 +65,7 @@ use serde::Serialize;
 
 pub use coeffs::bounds as coefficient_bounds;
 pub use frame::principal_axes;
+pub use frame_search::axes_angle;
 
 pub const COEFFICIENT_NAMES: [&str; 18] = [
     "gamma_11",
@@ -368,12 +372,26 @@ pub fn fit_segment_with(
             dense_schur: quadratic::structured_path_slower(s.markers),
             prior: options.regularization.weight(s.markers),
         };
-        quadratic::init_coefficients(&s, &mut st, &set);
-        let frames: Vec<usize> = s.valid_frames().collect();
-        if set.prior == 0.0 {
-            quadratic::gauge_centre(&mut st, &frames, options.bound, options.volume);
-        }
-        let res = quadratic::solve(&s, &mut st, &set, progress)?;
+        let res = if options.frame == LocalFrame::Optimal {
+            let starts = frame_search::starts(&s, &st, set.prior, set.bound, set.volume);
+            let mut best: Option<(data::State, Summary)> = None;
+            for q in starts {
+                let mut trial = st.clone();
+                frame::apply_axes(&mut trial, &q);
+                let r = run_lm(&s, &mut trial, &set, progress)?;
+                if best
+                    .as_ref()
+                    .is_none_or(|(_, b)| r.final_cost < b.final_cost)
+                {
+                    best = Some((trial, r));
+                }
+            }
+            let (b, r) = best.expect("at least the principal start");
+            st = b;
+            r
+        } else {
+            run_lm(&s, &mut st, &set, progress)?
+        };
         // The RMS constraint holds at convergence; remove any residual
         // deviation exactly (pure rescaling) and stay feasible.
         st.rescale_exact();
@@ -383,6 +401,22 @@ pub fn fit_segment_with(
         lm = Some(res);
     }
     Ok(finish(&s, st, options, lm))
+}
+
+/// Linear coefficient initialisation, the scaling gauge (unregularised)
+/// and the bounded LM from the rigid state `st`.
+fn run_lm(
+    s: &data::Samples,
+    st: &mut data::State,
+    set: &quadratic::LmSettings,
+    progress: &dyn Fn(usize, f64) -> bool,
+) -> Result<Summary> {
+    quadratic::init_coefficients(s, st, set);
+    if set.prior == 0.0 {
+        let frames: Vec<usize> = s.valid_frames().collect();
+        quadratic::gauge_centre(st, &frames, set.bound, set.volume);
+    }
+    quadratic::solve(s, st, set, progress)
 }
 
 impl FitOptions {
