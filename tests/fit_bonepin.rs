@@ -15,8 +15,7 @@ fn dir() -> PathBuf {
 }
 
 fn truth(segment: &str) -> Vec<Matrix3<f64>> {
-    let text =
-        std::fs::read_to_string(dir().join("sta_OTTAWA_walking_truth_poses.csv")).unwrap();
+    let text = std::fs::read_to_string(dir().join("sta_OTTAWA_walking_truth_poses.csv")).unwrap();
     text.lines()
         .skip(1)
         .filter_map(|l| {

@@ -7,10 +7,13 @@
 //!   then the third axis flipped if needed for a right-handed frame.
 //! - `First`: the axes of the shape as seen in the first valid frame, i.e.
 //!   R of the first valid frame is the identity.
-//! - `Optimal`: starts as `Principal`; the quadratic LM then optimises the
-//!   orientation of the local axes (3 shared parameters, realised by leaving
-//!   the global rotation gauge free, see `quadratic`). For the rigid and
-//!   weighted models it equals `Principal` (there is nothing to optimise).
+//! - `Optimal`: starts as `Principal`; for the quadratic model
+//!   `frame_search` then scores candidate orientations and the LM, which
+//!   optimises the orientation of the local axes (3 shared parameters,
+//!   realised by leaving the global rotation gauge free, see `quadratic`),
+//!   runs from the principal axes and the best 2 candidates, keeping the
+//!   lowest cost. For the rigid and weighted models it equals `Principal`
+//!   (there is nothing to optimise).
 
 use crate::fit::data::{Samples, State};
 use crate::fit::LocalFrame;

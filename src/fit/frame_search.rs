@@ -6,7 +6,7 @@
 //! maps the model onto itself: Γ → DΓD stays upper triangular, Ω's zero
 //! diagonal and Λ's pattern (eqs. 20–22) are kept, only signs change. No axis
 //! permutation does (Γ upper triangular becomes lower). So orientations only
-//! matter modulo the 4 flips (`FLIPS`), and the 24 rotations of the cube
+//! matter modulo the 4 flips (`flips`), and the 24 rotations of the cube
 //! group reduce to 6 classes, one per axis permutation (`cube_classes`).
 //!
 //! Stages:
@@ -15,15 +15,32 @@
 //!    fixed), all relative to the principal axes of the weighted fit.
 //! 2. Proxy score per candidate Q (in parallel, rayon): rest shape Qᵀŝ and
 //!    R_i Q from the weighted fit, then on at most `PROXY_FRAMES` evenly
-//!    strided frames `SWEEPS` alternations of the per-frame linear least
+//!    strided frames `SWEEPS` alternations of (per frame) the linear least
 //!    squares of the coefficients (`coeffs::linear_init`, projected onto the
-//!    bounds) and a Kabsch update of R_i, t_i; the score is the residual
-//!    after the last linear fit. O(F·P) per candidate, no LM.
+//!    bounds), a Kabsch update of R_i, t_i and the coefficients again, and
+//!    (per rest point) one Gauss–Newton step of ŝ_j; the score is the
+//!    residual after the last sweep. O(F·P) per candidate, no LM.
 //! 3. The best `STARTS` candidates distinct modulo the flips (≥ `DISTINCT`
 //!    apart), plus the principal axes, are each run through the full LM
 //!    (free rotation gauge); the lowest final cost wins. Including the
 //!    principal start means the result is never worse than the former
 //!    `Optimal` (a local optimum from the principal axes).
+//!
+//! Measured (`examples/frame_search.rs`, cube subsampled to 102 points,
+//! 240 frames, capture rotated by a random rotation, noise-free; error %
+//! principal / first / this search; the same data unrotated fitted with
+//! `first`): d = 0.3: 1.439 / 3.442 / 0.814 (0.510); d = 0.4: 2.355 /
+//! 4.147 / 2.337 (0.669). The search lowers the error but its best proxy
+//! candidates are not the true axes (84° and 108° away modulo the flips):
+//! injecting the true axes as a candidate, the proxy ranks them first
+//! before any refinement and the LM from them reaches 0.496 % at 1.25°, so
+//! the candidate set is too coarse for the proxy's narrow basins; a pattern
+//! search refining the 6 best candidates on the proxy (tried, 4 s) moved
+//! the true candidate 10° off and preferred wrong orientations, so the
+//! proxy with the weighted fit's pose is biased at d ≥ 0.3. Cost on the
+//! paper's case (156 points, 500 frames, d = 0.3): 3.6–5.8 s against
+//! 0.94–1.35 s for `principal` (shared 2-core machine), error 0.988 %
+//! against 1.37 %.
 
 use crate::fit::coeffs::{linear_init, project};
 use crate::fit::data::{Samples, State};

@@ -117,8 +117,11 @@ pub enum LocalFrame {
     /// Axes of the shape as seen in its first valid frame: R of the first
     /// solvable frame is the identity.
     First,
-    /// Orientation of the local axes fitted too (3 shared parameters),
-    /// started from `Principal`; a local optimum.
+    /// Orientation of the local axes fitted too (3 shared parameters): a
+    /// seeded search over orientations (`frame_search`), then the LM from
+    /// the principal axes and the 2 best candidates, lowest cost kept;
+    /// never worse than the local optimum from `Principal`, about 3–5× its
+    /// cost.
     Optimal,
 }
 
@@ -381,7 +384,7 @@ pub fn fit_segment_with(
                 let r = run_lm(&s, &mut trial, &set, progress)?;
                 if best
                     .as_ref()
-                    .is_none_or(|(_, b)| r.final_cost < b.final_cost)
+                    .map_or(true, |(_, b)| r.final_cost < b.final_cost)
                 {
                     best = Some((trial, r));
                 }
