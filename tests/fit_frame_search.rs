@@ -9,7 +9,13 @@ use quadrig::markers::Positions;
 use quadrig::synth::cube::{synthetic_cube, CubeOptions};
 use quadrig::synth::SplitMix64;
 
-fn hidden_cube(seed: u64, frames: usize, points: usize, d: f64) -> Positions {
+/// The hidden data and the true axes in capture coordinates per frame (G R_i).
+fn hidden_cube_truth(
+    seed: u64,
+    frames: usize,
+    points: usize,
+    d: f64,
+) -> (Positions, Vec<Matrix3<f64>>) {
     let cube = synthetic_cube(&CubeOptions {
         frames,
         deformation: d,
@@ -33,7 +39,12 @@ fn hidden_cube(seed: u64, frames: usize, points: usize, d: f64) -> Positions {
             out.set(f, j, cube.positions.get(f, k).map(|w| g * w));
         }
     }
-    out
+    let axes = cube.rotations.iter().map(|r| g * r).collect();
+    (out, axes)
+}
+
+fn hidden_cube(seed: u64, frames: usize, points: usize, d: f64) -> Positions {
+    hidden_cube_truth(seed, frames, points, d).0
 }
 
 fn fit(p: &Positions, frame: LocalFrame) -> quadrig::fit::SegmentFit {
@@ -80,4 +91,28 @@ fn optimal_is_deterministic_and_never_worse_than_principal() {
         let costs: Vec<f64> = op.summary.iterations.iter().map(|s| s.cost).collect();
         assert!(costs.windows(2).all(|w| w[1] <= w[0]));
     }
+}
+
+#[test]
+fn optimal_recovers_hidden_axes_where_principal_does_not() {
+    // 102 of the cube's points, 120 frames, d = 0.3, noise-free; axes hidden.
+    let (p, axes) = hidden_cube_truth(2, 120, 102, 0.3);
+    let pr = fit(&p, LocalFrame::Principal);
+    let op = fit(&p, LocalFrame::Optimal);
+    let angle = |f: &quadrig::fit::SegmentFit| {
+        (0..axes.len())
+            .map(|i| axes_angle(&axes[i], &f.motion.rotations[i]))
+            .fold(0.0f64, f64::max)
+            .to_degrees()
+    };
+    println!(
+        "principal {:.3} % at {:.1}°, optimal {:.3} % at {:.2}°",
+        pr.error_percent,
+        angle(&pr),
+        op.error_percent,
+        angle(&op)
+    );
+    assert!(angle(&op) < 3.0);
+    assert!(op.error_percent < 0.5);
+    assert!(angle(&pr) > 10.0 && pr.error_percent > 1.0);
 }

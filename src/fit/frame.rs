@@ -11,8 +11,8 @@
 //!   `frame_search` then scores candidate orientations and the LM, which
 //!   optimises the orientation of the local axes (3 shared parameters,
 //!   realised by leaving the global rotation gauge free, see `quadratic`),
-//!   runs from the principal axes and the best 2 candidates, keeping the
-//!   lowest cost. For the rigid and weighted models it equals `Principal`
+//!   is screened from the principal axes and the best 8 candidates, the
+//!   lowest-cost start continuing to convergence. For the rigid and weighted models it equals `Principal`
 //!   (there is nothing to optimise).
 
 use crate::fit::data::{Samples, State};

@@ -10,37 +10,51 @@
 //! group reduce to 6 classes, one per axis permutation (`cube_classes`).
 //!
 //! Stages:
-//! 1. Candidates: the principal axes (identity), the 6 cube classes and
+//! 1. Candidates: the 6 cube classes (the first is the principal axes) and
 //!    `RANDOM` seeded uniform rotations on SO(3) (deterministic; the seed is
 //!    fixed), all relative to the principal axes of the weighted fit.
-//! 2. Proxy score per candidate Q (in parallel, rayon): rest shape Qᵀŝ and
-//!    R_i Q from the weighted fit, then on at most `PROXY_FRAMES` evenly
-//!    strided frames `SWEEPS` alternations of (per frame) the linear least
-//!    squares of the coefficients (`coeffs::linear_init`, projected onto the
+//! 2. Proxy score per candidate Q (in parallel over candidates, rayon): rest
+//!    shape Qᵀŝ and R_i Q from the weighted fit, then on a few evenly
+//!    strided frames, alternations of (per frame) the linear least squares
+//!    of the coefficients (`coeffs::linear_init`, projected onto the
 //!    bounds), a Kabsch update of R_i, t_i and the coefficients again, and
 //!    (per rest point) one Gauss–Newton step of ŝ_j; the score is the
-//!    residual after the last sweep. O(F·P) per candidate, no LM.
-//! 3. The best `STARTS` candidates distinct modulo the flips (≥ `DISTINCT`
-//!    apart), plus the principal axes, are each run through the full LM
-//!    (free rotation gauge); the lowest final cost wins. Including the
-//!    principal start means the result is never worse than the former
-//!    `Optimal` (a local optimum from the principal axes).
+//!    residual after the last sweep. O(F·P) per candidate, no LM. Every
+//!    candidate is screened on `COARSE_FRAMES` frames with `COARSE_SWEEPS`
+//!    sweeps, the best `RESCORED` re-scored on `PROXY_FRAMES` with `SWEEPS`.
+//!    Injecting the true axes and rotations of them by 5–45° into the
+//!    candidates (cube, 102 points, 240 frames, d = 0.3), the proxy ranks
+//!    those within 20° of the truth above every random candidate on 2 of 3
+//!    seeds; its basin is ~20–30° wide, hence the dense candidate set.
+//! 3. The principal axes and the best `STARTS` candidates distinct modulo
+//!    the flips (≥ `DISTINCT` apart) each get `SCREEN_ITERATIONS` of the full
+//!    LM (free rotation gauge, `fit::optimal_lm`); only the lowest-cost one
+//!    continues to convergence.
 //!
-//! Measured (`examples/frame_search.rs`, cube subsampled to 102 points,
-//! 240 frames, capture rotated by a random rotation, noise-free; error %
-//! principal / first / this search; the same data unrotated fitted with
-//! `first`): d = 0.3: 1.439 / 3.442 / 0.814 (0.510); d = 0.4: 2.355 /
-//! 4.147 / 2.337 (0.669). The search lowers the error but its best proxy
-//! candidates are not the true axes (84° and 108° away modulo the flips):
-//! injecting the true axes as a candidate, the proxy ranks them first
-//! before any refinement and the LM from them reaches 0.496 % at 1.25°, so
-//! the candidate set is too coarse for the proxy's narrow basins; a pattern
-//! search refining the 6 best candidates on the proxy (tried, 4 s) moved
-//! the true candidate 10° off and preferred wrong orientations, so the
-//! proxy with the weighted fit's pose is biased at d ≥ 0.3. Cost on the
-//! paper's case (156 points, 500 frames, d = 0.3): 3.6–5.8 s against
-//! 0.94–1.35 s for `principal` (shared 2-core machine), error 0.988 %
-//! against 1.37 %.
+//! Measured (`examples/frame_search.rs`: cube subsampled to 102 points,
+//! 240 frames, capture rotated by a seeded random rotation, noise-free;
+//! error % principal / first / this search, angle of the recovered axes to
+//! the true ones modulo the flips; in brackets the unrotated data fitted
+//! with `first`, whose frame 0 is deformed so not exactly the true axes):
+//!
+//! | seed | d | principal | first | optimal | angle | (first, unrotated) |
+//! |---|---|---|---|---|---|---|
+//! | 0 | 0.3 | 1.439 | 3.442 | 0.496 | 1.25° | (0.510) |
+//! | 0 | 0.4 | 2.355 | 4.147 | 0.650 | 1.66° | (0.669) |
+//! | 1 | 0.3 | 1.770 | 2.208 | 0.265 | 1.13° | (0.265) |
+//! | 1 | 0.4 | 2.968 | 2.937 | 1.853 | 80.6° | (0.397) |
+//! | 2 | 0.3 | 1.717 | 2.785 | 0.345 | 0.54° | (0.346) |
+//! | 2 | 0.4 | 2.001 | 3.260 | 0.448 | 0.70° | (0.450) |
+//!
+//! With 120 random candidates, one proxy stage and 2 full LM starts besides
+//! the principal axes 2 of 6 found the true axes (seed 0, d = 0.3: 0.814 %
+//! at 84° before the injection test showed the coverage was too coarse), with 5 screened starts 4 of 6, with 8
+//! 5 of 6 (seed 1, d = 0.4: the true basin ranks 20th on the proxy). Cost
+//! on the paper's case (156 points, 500 frames, d = 0.3, axes not hidden,
+//! `examples/cube_quadratic.rs`): 2.52 s, error 1.9e-12 %, against
+//! 0.94–1.35 s and 1.37 % for `principal` (shared 2-core machine): ≈ 2–2.7×.
+//! The screening means the result is not guaranteed to be at most the local
+//! optimum from the principal axes (tested on cubes, not proved).
 
 use crate::fit::coeffs::{linear_init, project};
 use crate::fit::data::{Samples, State};
@@ -51,13 +65,20 @@ use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 /// Random rotations scored besides the cube classes.
-pub const RANDOM: usize = 120;
+pub const RANDOM: usize = 1000;
 /// Frames (evenly strided) the proxy sees.
 pub const PROXY_FRAMES: usize = 40;
+/// Frames and sweeps of the coarse proxy that screens every candidate.
+pub const COARSE_FRAMES: usize = 12;
+pub const COARSE_SWEEPS: usize = 2;
+/// Candidates re-scored by the full proxy.
+pub const RESCORED: usize = 40;
 /// Linear-fit / Kabsch alternations of the proxy.
 pub const SWEEPS: usize = 4;
 /// Candidates besides the principal axes run through the full LM.
-pub const STARTS: usize = 2;
+pub const STARTS: usize = 8;
+/// LM iterations of each start before only the best one continues.
+pub const SCREEN_ITERATIONS: usize = 8;
 /// Minimum angle (radians, modulo flips) between two LM starts.
 pub const DISTINCT: f64 = 0.35;
 const SEED: u64 = 0x6c6f_6361_6c66_7261;
@@ -128,11 +149,14 @@ pub fn candidates() -> Vec<Matrix3<f64>> {
 }
 
 /// Proxy cost of the axes `q` (see module docs, stage 2).
+// The LM settings it mirrors (prior, bound, volume) are passed as they are.
+#[allow(clippy::too_many_arguments)]
 pub fn proxy_cost(
     s: &Samples,
     st: &State,
     q: &Matrix3<f64>,
     frames: &[usize],
+    sweeps: usize,
     prior: f64,
     bound: f64,
     volume: bool,
@@ -143,7 +167,7 @@ pub fn proxy_cost(
     let mut coef = vec![crate::fit::RIGID_COEFFICIENTS; frames.len()];
     let sg = st.sigma;
     let mut total = 0.0;
-    for sweep in 0..SWEEPS {
+    for sweep in 0..sweeps {
         total = 0.0;
         for (a, &f) in frames.iter().enumerate() {
             total += frame_sweep(
@@ -159,7 +183,7 @@ pub fn proxy_cost(
                 volume,
             );
         }
-        if sweep + 1 < SWEEPS {
+        if sweep + 1 < sweeps {
             shape_step(s, frames, &mut shape, sg, &rot, &trans, &coef);
         }
     }
@@ -298,12 +322,29 @@ fn strided(s: &Samples, n: usize) -> Vec<usize> {
 /// The LM starts (relative axes, first = identity): the principal axes and
 /// the `STARTS` best-scoring candidates distinct modulo the flips.
 pub fn starts(s: &Samples, st: &State, prior: f64, bound: f64, volume: bool) -> Vec<Matrix3<f64>> {
+    let coarse = strided(s, COARSE_FRAMES);
     let frames = strided(s, PROXY_FRAMES);
     let cands = candidates();
     let mut scored: Vec<(f64, usize)> = cands
         .par_iter()
         .enumerate()
-        .map(|(i, q)| (proxy_cost(s, st, q, &frames, prior, bound, volume), i))
+        .map(|(i, q)| {
+            (
+                proxy_cost(s, st, q, &coarse, COARSE_SWEEPS, prior, bound, volume),
+                i,
+            )
+        })
+        .collect();
+    scored.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+    scored.truncate(RESCORED);
+    let mut scored: Vec<(f64, usize)> = scored
+        .par_iter()
+        .map(|&(_, i)| {
+            (
+                proxy_cost(s, st, &cands[i], &frames, SWEEPS, prior, bound, volume),
+                i,
+            )
+        })
         .collect();
     scored.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
     let mut out = vec![Matrix3::identity()];

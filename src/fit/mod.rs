@@ -118,10 +118,9 @@ pub enum LocalFrame {
     /// solvable frame is the identity.
     First,
     /// Orientation of the local axes fitted too (3 shared parameters): a
-    /// seeded search over orientations (`frame_search`), then the LM from
-    /// the principal axes and the 2 best candidates, lowest cost kept;
-    /// never worse than the local optimum from `Principal`, about 3–5× its
-    /// cost.
+    /// seeded search over orientations (`frame_search`), 8 LM iterations
+    /// from the principal axes and the 8 best candidates, the lowest-cost
+    /// start continued; about 2–3× the cost of `Principal`.
     Optimal,
 }
 
@@ -376,22 +375,7 @@ pub fn fit_segment_with(
             prior: options.regularization.weight(s.markers),
         };
         let res = if options.frame == LocalFrame::Optimal {
-            let starts = frame_search::starts(&s, &st, set.prior, set.bound, set.volume);
-            let mut best: Option<(data::State, Summary)> = None;
-            for q in starts {
-                let mut trial = st.clone();
-                frame::apply_axes(&mut trial, &q);
-                let r = run_lm(&s, &mut trial, &set, progress)?;
-                if best
-                    .as_ref()
-                    .map_or(true, |(_, b)| r.final_cost < b.final_cost)
-                {
-                    best = Some((trial, r));
-                }
-            }
-            let (b, r) = best.expect("at least the principal start");
-            st = b;
-            r
+            optimal_lm(&s, &mut st, &set, progress)?
         } else {
             run_lm(&s, &mut st, &set, progress)?
         };
@@ -420,6 +404,47 @@ fn run_lm(
         quadratic::gauge_centre(st, &frames, set.bound, set.volume);
     }
     quadratic::solve(s, st, set, progress)
+}
+
+/// `LocalFrame::Optimal`: `SCREEN_ITERATIONS` of the LM from each start of
+/// `frame_search::starts`, then only the lowest-cost one continues (the
+/// summary holds its screening and continued iterations).
+fn optimal_lm(
+    s: &data::Samples,
+    st: &mut data::State,
+    set: &quadratic::LmSettings,
+    progress: &dyn Fn(usize, f64) -> bool,
+) -> Result<Summary> {
+    let screen = quadratic::LmSettings {
+        max_iterations: frame_search::SCREEN_ITERATIONS.min(set.max_iterations),
+        ..set.clone()
+    };
+    let mut best: Option<(data::State, Summary)> = None;
+    for q in frame_search::starts(s, st, set.prior, set.bound, set.volume) {
+        let mut trial = st.clone();
+        frame::apply_axes(&mut trial, &q);
+        let r = run_lm(s, &mut trial, &screen, progress)?;
+        if best
+            .as_ref()
+            .map_or(true, |(_, b)| r.final_cost < b.final_cost)
+        {
+            best = Some((trial, r));
+        }
+    }
+    let (b, mut r) = best.expect("the principal start is always run");
+    *st = b;
+    if r.termination == Termination::MaxIterations && set.max_iterations > screen.max_iterations {
+        let rest = quadratic::LmSettings {
+            max_iterations: set.max_iterations - screen.max_iterations,
+            ..set.clone()
+        };
+        let more = quadratic::solve(s, st, &rest, progress)?;
+        r.iterations.extend(more.iterations);
+        r.termination = more.termination;
+        r.message = more.message;
+        r.final_cost = more.final_cost;
+    }
+    Ok(r)
 }
 
 impl FitOptions {
