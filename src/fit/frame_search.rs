@@ -53,6 +53,15 @@
 //! on the paper's case (156 points, 500 frames, d = 0.3, axes not hidden,
 //! `examples/cube_quadratic.rs`): 2.52 s, error 1.9e-12 %, against
 //! 0.94–1.35 s and 1.37 % for `principal` (shared 2-core machine): ≈ 2–2.7×.
+//!
+//! Real segments (`examples/evaluate.rs --stride 4`, the 50 shared
+//! segments with ≥ 4 markers): quadratic error with this search minus with
+//! `principal` is −0.207 % on average, lower on 49 segments (down to
+//! −1.13 %, ezc3d upper-limb upperarm; −1.10 % rajagopal pelvis; −0.98 %
+//! walking2 pelvis) and higher on one (opensim_walking2 head, 0.298 against
+//! 0.295 %); 0.12–0.45 s per segment against ≤ 0.07 s. The bone-pin table
+//! of `evaluate` fits with the default frame and was not re-measured with
+//! this one.
 //! The screening means the result is not guaranteed to be at most the local
 //! optimum from the principal axes (tested on cubes, not proved).
 
