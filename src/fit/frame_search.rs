@@ -59,9 +59,14 @@
 //! `principal` is −0.207 % on average, lower on 49 segments (down to
 //! −1.13 %, ezc3d upper-limb upperarm; −1.10 % rajagopal pelvis; −0.98 %
 //! walking2 pelvis) and higher on one (opensim_walking2 head, 0.298 against
-//! 0.295 %); 0.12–0.45 s per segment against ≤ 0.07 s. The bone-pin table
-//! of `evaluate` fits with the default frame and was not re-measured with
-//! this one.
+//! 0.295 %); 0.12–0.45 s per segment against ≤ 0.07 s. Bone pins
+//! (sta_OTTAWA_walking, stride 4, `evaluate`'s bone-pin table with this
+//! frame instead of the default; principal in brackets): relative rotation
+//! vs bone, mean, thigh 5.403° (5.494°), shank 3.442° (4.002°); mean
+//! translation thigh 13.08 (13.63) mm, shank 5.46 (4.93) mm; knee centre
+//! from skin vs from bones 55.77 (54.27) mm, ⊥ axis 21.42 (16.47) mm,
+//! hinge axis 10.21° (10.77°). Mixed for joints, so `principal` stays the
+//! default.
 //! The screening means the result is not guaranteed to be at most the local
 //! optimum from the principal axes (tested on cubes, not proved).
 
