@@ -43,6 +43,9 @@ mod data;
 mod frame;
 // Index loops mirror the equations.
 #[allow(clippy::needless_range_loop)]
+mod frame_search;
+// Index loops mirror the equations.
+#[allow(clippy::needless_range_loop)]
 mod linalg;
 pub mod outliers;
 // Index loops mirror the equations.
@@ -63,6 +66,7 @@ use serde::Serialize;
 
 pub use coeffs::bounds as coefficient_bounds;
 pub use frame::principal_axes;
+pub use frame_search::axes_angle;
 pub use outliers::{Outlier, OutlierReason};
 
 pub const COEFFICIENT_NAMES: [&str; 18] = [
@@ -123,8 +127,10 @@ pub enum LocalFrame {
     /// Axes of the shape as seen in its first valid frame: R of the first
     /// solvable frame is the identity.
     First,
-    /// Orientation of the local axes fitted too (3 shared parameters),
-    /// started from `Principal`; a local optimum.
+    /// Orientation of the local axes fitted too (3 shared parameters): a
+    /// seeded search over orientations (`frame_search`), 8 LM iterations
+    /// from the principal axes and the 8 best candidates, the lowest-cost
+    /// start continued; about 2–3× the cost of `Principal`.
     Optimal,
 }
 
@@ -417,12 +423,11 @@ fn fit_unscreened(
             dense_schur: quadratic::structured_path_slower(s.markers),
             prior: options.regularization.weight(s.markers),
         };
-        quadratic::init_coefficients(&s, &mut st, &set);
-        let frames: Vec<usize> = s.valid_frames().collect();
-        if set.prior == 0.0 {
-            quadratic::gauge_centre(&mut st, &frames, options.bound, options.volume);
-        }
-        let res = quadratic::solve(&s, &mut st, &set, progress)?;
+        let res = if options.frame == LocalFrame::Optimal {
+            optimal_lm(&s, &mut st, &set, progress)?
+        } else {
+            run_lm(&s, &mut st, &set, progress)?
+        };
         // The RMS constraint holds at convergence; remove any residual
         // deviation exactly (pure rescaling) and stay feasible.
         st.rescale_exact();
@@ -432,6 +437,63 @@ fn fit_unscreened(
         lm = Some(res);
     }
     Ok(finish(&s, st, options, lm))
+}
+
+/// Linear coefficient initialisation, the scaling gauge (unregularised)
+/// and the bounded LM from the rigid state `st`.
+fn run_lm(
+    s: &data::Samples,
+    st: &mut data::State,
+    set: &quadratic::LmSettings,
+    progress: &dyn Fn(usize, f64) -> bool,
+) -> Result<Summary> {
+    quadratic::init_coefficients(s, st, set);
+    if set.prior == 0.0 {
+        let frames: Vec<usize> = s.valid_frames().collect();
+        quadratic::gauge_centre(st, &frames, set.bound, set.volume);
+    }
+    quadratic::solve(s, st, set, progress)
+}
+
+/// `LocalFrame::Optimal`: `SCREEN_ITERATIONS` of the LM from each start of
+/// `frame_search::starts`, then only the lowest-cost one continues (the
+/// summary holds its screening and continued iterations).
+fn optimal_lm(
+    s: &data::Samples,
+    st: &mut data::State,
+    set: &quadratic::LmSettings,
+    progress: &dyn Fn(usize, f64) -> bool,
+) -> Result<Summary> {
+    let screen = quadratic::LmSettings {
+        max_iterations: frame_search::SCREEN_ITERATIONS.min(set.max_iterations),
+        ..set.clone()
+    };
+    let mut best: Option<(data::State, Summary)> = None;
+    for q in frame_search::starts(s, st, set.prior, set.bound, set.volume) {
+        let mut trial = st.clone();
+        frame::apply_axes(&mut trial, &q);
+        let r = run_lm(s, &mut trial, &screen, progress)?;
+        if best
+            .as_ref()
+            .map_or(true, |(_, b)| r.final_cost < b.final_cost)
+        {
+            best = Some((trial, r));
+        }
+    }
+    let (b, mut r) = best.expect("the principal start is always run");
+    *st = b;
+    if r.termination == Termination::MaxIterations && set.max_iterations > screen.max_iterations {
+        let rest = quadratic::LmSettings {
+            max_iterations: set.max_iterations - screen.max_iterations,
+            ..set.clone()
+        };
+        let more = quadratic::solve(s, st, &rest, progress)?;
+        r.iterations.extend(more.iterations);
+        r.termination = more.termination;
+        r.message = more.message;
+        r.final_cost = more.final_cost;
+    }
+    Ok(r)
 }
 
 impl FitOptions {

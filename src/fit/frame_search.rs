@@ -1,0 +1,374 @@
+//! Global search over the orientation of the local axes for
+//! `LocalFrame::Optimal` (the gauge G of eq. 1 is not a symmetry of the
+//! quadratic model, eqs. 17–22, and the cost is rugged over SO(3)).
+//!
+//! Symmetries. Conjugating by a sign flip D = diag(±1, ±1, ±1), det D = 1,
+//! maps the model onto itself: Γ → DΓD stays upper triangular, Ω's zero
+//! diagonal and Λ's pattern (eqs. 20–22) are kept, only signs change. No axis
+//! permutation does (Γ upper triangular becomes lower). So orientations only
+//! matter modulo the 4 flips (`flips`), and the 24 rotations of the cube
+//! group reduce to 6 classes, one per axis permutation (`cube_classes`).
+//!
+//! Stages:
+//! 1. Candidates: the 6 cube classes (the first is the principal axes) and
+//!    `RANDOM` seeded uniform rotations on SO(3) (deterministic; the seed is
+//!    fixed), all relative to the principal axes of the weighted fit.
+//! 2. Proxy score per candidate Q (in parallel over candidates, rayon): rest
+//!    shape Qᵀŝ and R_i Q from the weighted fit, then on a few evenly
+//!    strided frames, alternations of (per frame) the linear least squares
+//!    of the coefficients (`coeffs::linear_init`, projected onto the
+//!    bounds), a Kabsch update of R_i, t_i and the coefficients again, and
+//!    (per rest point) one Gauss–Newton step of ŝ_j; the score is the
+//!    residual after the last sweep. O(F·P) per candidate, no LM. Every
+//!    candidate is screened on `COARSE_FRAMES` frames with `COARSE_SWEEPS`
+//!    sweeps, the best `RESCORED` re-scored on `PROXY_FRAMES` with `SWEEPS`.
+//!    Injecting the true axes and rotations of them by 5–45° into the
+//!    candidates (cube, 102 points, 240 frames, d = 0.3), the proxy ranks
+//!    those within 20° of the truth above every random candidate on 2 of 3
+//!    seeds; its basin is ~20–30° wide, hence the dense candidate set.
+//! 3. The principal axes and the best `STARTS` candidates distinct modulo
+//!    the flips (≥ `DISTINCT` apart) each get `SCREEN_ITERATIONS` of the full
+//!    LM (free rotation gauge, `fit::optimal_lm`); only the lowest-cost one
+//!    continues to convergence.
+//!
+//! Measured (`examples/frame_search.rs`: cube subsampled to 102 points,
+//! 240 frames, capture rotated by a seeded random rotation, noise-free;
+//! error % principal / first / this search, angle of the recovered axes to
+//! the true ones modulo the flips; in brackets the unrotated data fitted
+//! with `first`, whose frame 0 is deformed so not exactly the true axes):
+//!
+//! | seed | d | principal | first | optimal | angle | (first, unrotated) |
+//! |---|---|---|---|---|---|---|
+//! | 0 | 0.3 | 1.439 | 3.442 | 0.496 | 1.25° | (0.510) |
+//! | 0 | 0.4 | 2.355 | 4.147 | 0.650 | 1.66° | (0.669) |
+//! | 1 | 0.3 | 1.770 | 2.208 | 0.265 | 1.13° | (0.265) |
+//! | 1 | 0.4 | 2.968 | 2.937 | 1.853 | 80.6° | (0.397) |
+//! | 2 | 0.3 | 1.717 | 2.785 | 0.345 | 0.54° | (0.346) |
+//! | 2 | 0.4 | 2.001 | 3.260 | 0.448 | 0.70° | (0.450) |
+//!
+//! With 120 random candidates, one proxy stage and 2 full LM starts besides
+//! the principal axes 2 of 6 found the true axes (seed 0, d = 0.3: 0.814 %
+//! at 84° before the injection test showed the coverage was too coarse), with 5 screened starts 4 of 6, with 8
+//! 5 of 6 (seed 1, d = 0.4: the true basin ranks 20th on the proxy). Cost
+//! on the paper's case (156 points, 500 frames, d = 0.3, axes not hidden,
+//! `examples/cube_quadratic.rs`): 2.52 s, error 1.9e-12 %, against
+//! 0.94–1.35 s and 1.37 % for `principal` (shared 2-core machine): ≈ 2–2.7×.
+//!
+//! Real segments (`examples/evaluate.rs --stride 4`, the 50 shared
+//! segments with ≥ 4 markers): quadratic error with this search minus with
+//! `principal` is −0.207 % on average, lower on 49 segments (down to
+//! −1.13 %, ezc3d upper-limb upperarm; −1.10 % rajagopal pelvis; −0.98 %
+//! walking2 pelvis) and higher on one (opensim_walking2 head, 0.298 against
+//! 0.295 %); 0.12–0.45 s per segment against ≤ 0.07 s. Bone pins
+//! (sta_OTTAWA_walking, stride 4, `evaluate`'s bone-pin table with this
+//! frame instead of the default; principal in brackets): relative rotation
+//! vs bone, mean, thigh 5.403° (5.494°), shank 3.442° (4.002°); mean
+//! translation thigh 13.08 (13.63) mm, shank 5.46 (4.93) mm; knee centre
+//! from skin vs from bones 55.77 (54.27) mm, ⊥ axis 21.42 (16.47) mm,
+//! hinge axis 10.21° (10.77°). Mixed for joints, so `principal` stays the
+//! default.
+//! The screening means the result is not guaranteed to be at most the local
+//! optimum from the principal axes (tested on cubes, not proved).
+
+use crate::fit::coeffs::{linear_init, project};
+use crate::fit::data::{Samples, State};
+use crate::fit::linalg::kabsch_centred;
+use crate::fit::{basis, deformation_matrix};
+use crate::synth::SplitMix64;
+use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
+use rayon::prelude::*;
+
+/// Random rotations scored besides the cube classes.
+pub const RANDOM: usize = 1000;
+/// Frames (evenly strided) the proxy sees.
+pub const PROXY_FRAMES: usize = 40;
+/// Frames and sweeps of the coarse proxy that screens every candidate.
+pub const COARSE_FRAMES: usize = 12;
+pub const COARSE_SWEEPS: usize = 2;
+/// Candidates re-scored by the full proxy.
+pub const RESCORED: usize = 40;
+/// Linear-fit / Kabsch alternations of the proxy.
+pub const SWEEPS: usize = 4;
+/// Candidates besides the principal axes run through the full LM.
+pub const STARTS: usize = 8;
+/// LM iterations of each start before only the best one continues.
+pub const SCREEN_ITERATIONS: usize = 8;
+/// Minimum angle (radians, modulo flips) between two LM starts.
+pub const DISTINCT: f64 = 0.35;
+const SEED: u64 = 0x6c6f_6361_6c66_7261;
+
+/// The sign flips with det +1: the model's symmetries of the local axes.
+pub fn flips() -> [Matrix3<f64>; 4] {
+    let d = |a: f64, b: f64, c: f64| Matrix3::from_diagonal(&Vector3::new(a, b, c));
+    [
+        d(1.0, 1.0, 1.0),
+        d(1.0, -1.0, -1.0),
+        d(-1.0, 1.0, -1.0),
+        d(-1.0, -1.0, 1.0),
+    ]
+}
+
+/// One rotation per axis permutation: the cube group modulo `flips`.
+pub fn cube_classes() -> Vec<Matrix3<f64>> {
+    let perms = [
+        [0, 1, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [1, 0, 2],
+        [0, 2, 1],
+        [2, 1, 0],
+    ];
+    perms
+        .iter()
+        .map(|p| {
+            let mut m = Matrix3::zeros();
+            for (c, &r) in p.iter().enumerate() {
+                m[(r, c)] = 1.0;
+            }
+            if m.determinant() < 0.0 {
+                m.column_mut(2).neg_mut();
+            }
+            m
+        })
+        .collect()
+}
+
+/// Angle (radians) between two sets of local axes (columns of `a`, `b` in
+/// a common frame) modulo the model's symmetries.
+pub fn axes_angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
+    flips()
+        .iter()
+        .map(|d| {
+            let r = a.transpose() * b * d;
+            ((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Candidate orientations (relative to the current axes): identity, the cube
+/// classes, then `RANDOM` seeded uniform rotations.
+pub fn candidates() -> Vec<Matrix3<f64>> {
+    let mut out = cube_classes();
+    let mut rng = SplitMix64::new(SEED);
+    for _ in 0..RANDOM {
+        // Uniform on SO(3): a normalised 4-D Gaussian quaternion.
+        let q = nalgebra::Quaternion::new(rng.normal(), rng.normal(), rng.normal(), rng.normal());
+        out.push(
+            UnitQuaternion::from_quaternion(q)
+                .to_rotation_matrix()
+                .into_inner(),
+        );
+    }
+    out
+}
+
+/// Proxy cost of the axes `q` (see module docs, stage 2).
+// The LM settings it mirrors (prior, bound, volume) are passed as they are.
+#[allow(clippy::too_many_arguments)]
+pub fn proxy_cost(
+    s: &Samples,
+    st: &State,
+    q: &Matrix3<f64>,
+    frames: &[usize],
+    sweeps: usize,
+    prior: f64,
+    bound: f64,
+    volume: bool,
+) -> f64 {
+    let mut shape: Vec<Vector3<f64>> = st.shape.iter().map(|p| q.transpose() * p).collect();
+    let mut rot: Vec<Matrix3<f64>> = frames.iter().map(|&f| st.rot[f] * q).collect();
+    let mut trans: Vec<Vector3<f64>> = frames.iter().map(|&f| st.trans[f]).collect();
+    let mut coef = vec![crate::fit::RIGID_COEFFICIENTS; frames.len()];
+    let sg = st.sigma;
+    let mut total = 0.0;
+    for sweep in 0..sweeps {
+        total = 0.0;
+        for (a, &f) in frames.iter().enumerate() {
+            total += frame_sweep(
+                s,
+                f,
+                &shape,
+                sg,
+                &mut rot[a],
+                &mut trans[a],
+                &mut coef[a],
+                prior,
+                bound,
+                volume,
+            );
+        }
+        if sweep + 1 < sweeps {
+            shape_step(s, frames, &mut shape, sg, &rot, &trans, &coef);
+        }
+    }
+    total
+}
+
+/// One frame of the proxy: linear coefficients, then Kabsch on the model
+/// points, then the coefficients again; returns the residual.
+#[allow(clippy::too_many_arguments)]
+fn frame_sweep(
+    s: &Samples,
+    f: usize,
+    shape: &[Vector3<f64>],
+    sg: f64,
+    r: &mut Matrix3<f64>,
+    t: &mut Vector3<f64>,
+    c: &mut [f64; 18],
+    prior: f64,
+    bound: f64,
+    volume: bool,
+) -> f64 {
+    let pts: Vec<Vector3<f64>> = s.range(f).map(|k| shape[s.marker[k] as usize]).collect();
+    let mut res = 0.0;
+    for pass in 0..2 {
+        let rt = r.transpose();
+        let tg: Vec<Vector3<f64>> = s.range(f).map(|k| rt * (s.w[k] - *t) / sg).collect();
+        let (mut cn, tau) = linear_init(&pts, &tg, prior);
+        project(&mut cn, bound, volume);
+        *c = cn;
+        *t += *r * tau * sg;
+        let m = deformation_matrix(c);
+        let model: Vec<Vector3<f64>> = pts
+            .iter()
+            .map(|p| m * SVector::<f64, 9>::from(basis(p)) * sg)
+            .collect();
+        res = s
+            .range(f)
+            .zip(&model)
+            .map(|(k, p)| (s.w[k] - *r * p - *t).norm_squared())
+            .sum();
+        if pass == 1 {
+            break;
+        }
+        let n = model.len() as f64;
+        let cm = model.iter().sum::<Vector3<f64>>() / n;
+        let cw = s.range(f).map(|k| s.w[k]).sum::<Vector3<f64>>() / n;
+        let data: Vec<Vector3<f64>> = s.range(f).map(|k| s.w[k] - cw).collect();
+        let centred: Vec<Vector3<f64>> = model.iter().map(|p| p - cm).collect();
+        if let Some(rn) = kabsch_centred(&centred, &data) {
+            *r = rn;
+            *t = cw - *r * cm;
+        }
+    }
+    res
+}
+
+/// One Gauss–Newton step of every rest point with the frames fixed, then
+/// the centroid and RMS radius restored.
+fn shape_step(
+    s: &Samples,
+    frames: &[usize],
+    shape: &mut [Vector3<f64>],
+    sg: f64,
+    rot: &[Matrix3<f64>],
+    trans: &[Vector3<f64>],
+    coef: &[[f64; 18]],
+) {
+    let np = shape.len();
+    let mut h = vec![Matrix3::<f64>::identity() * 1e-9; np];
+    let mut g = vec![Vector3::<f64>::zeros(); np];
+    for (a, &f) in frames.iter().enumerate() {
+        let m = deformation_matrix(&coef[a]);
+        let rt = rot[a].transpose();
+        for k in s.range(f) {
+            let j = s.marker[k] as usize;
+            let p = shape[j];
+            let v = rt * (s.w[k] - trans[a]) / sg;
+            let e = v - m * SVector::<f64, 9>::from(basis(&p));
+            // ∂s̃/∂s (9×3) for s̃ = [x y z x² y² z² xy yz zx].
+            let (x, y, z) = (p.x, p.y, p.z);
+            let d = nalgebra::SMatrix::<f64, 9, 3>::from_row_slice(&[
+                1.0,
+                0.0,
+                0.0,
+                0.0,
+                1.0,
+                0.0,
+                0.0,
+                0.0,
+                1.0,
+                2.0 * x,
+                0.0,
+                0.0,
+                0.0,
+                2.0 * y,
+                0.0,
+                0.0,
+                0.0,
+                2.0 * z,
+                y,
+                x,
+                0.0,
+                0.0,
+                z,
+                y,
+                z,
+                0.0,
+                x,
+            ]);
+            let jm = m * d;
+            h[j] += jm.transpose() * jm;
+            g[j] += jm.transpose() * e;
+        }
+    }
+    for j in 0..np {
+        if let Some(dx) = h[j].lu().solve(&g[j]) {
+            shape[j] += dx;
+        }
+    }
+    let c = shape.iter().sum::<Vector3<f64>>() / np as f64;
+    let rms = (shape.iter().map(|p| (p - c).norm_squared()).sum::<f64>() / np as f64).sqrt();
+    for p in shape.iter_mut() {
+        *p = (*p - c) / rms.max(f64::MIN_POSITIVE);
+    }
+}
+
+/// Evenly strided valid frames, at most `n`.
+fn strided(s: &Samples, n: usize) -> Vec<usize> {
+    let valid: Vec<usize> = s.valid_frames().collect();
+    if valid.len() <= n {
+        return valid;
+    }
+    (0..n).map(|i| valid[i * valid.len() / n]).collect()
+}
+
+/// The LM starts (relative axes, first = identity): the principal axes and
+/// the `STARTS` best-scoring candidates distinct modulo the flips.
+pub fn starts(s: &Samples, st: &State, prior: f64, bound: f64, volume: bool) -> Vec<Matrix3<f64>> {
+    let coarse = strided(s, COARSE_FRAMES);
+    let frames = strided(s, PROXY_FRAMES);
+    let cands = candidates();
+    let mut scored: Vec<(f64, usize)> = cands
+        .par_iter()
+        .enumerate()
+        .map(|(i, q)| {
+            (
+                proxy_cost(s, st, q, &coarse, COARSE_SWEEPS, prior, bound, volume),
+                i,
+            )
+        })
+        .collect();
+    scored.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+    scored.truncate(RESCORED);
+    let mut scored: Vec<(f64, usize)> = scored
+        .par_iter()
+        .map(|&(_, i)| {
+            (
+                proxy_cost(s, st, &cands[i], &frames, SWEEPS, prior, bound, volume),
+                i,
+            )
+        })
+        .collect();
+    scored.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+    let mut out = vec![Matrix3::identity()];
+    for &(_, i) in &scored {
+        if out.len() > STARTS {
+            break;
+        }
+        if out.iter().all(|o| axes_angle(o, &cands[i]) > DISTINCT) {
+            out.push(cands[i]);
+        }
+    }
+    out
+}
