@@ -243,7 +243,7 @@ def body_result(body, t, pos, extra):
         fit_body_s=t,
         segments=len(segs),
         joints=len(body.joints),
-        joint_kinds=sorted({j["kind"] for j in body.joints}),
+        joint_kinds=sorted({j.kind for j in body.joints}),
         max_segment_error_percent=max(errors.values()),
         segment_errors=errors,
         tree=body.tree,
