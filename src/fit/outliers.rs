@@ -74,6 +74,7 @@ use crate::fit::SegmentFit;
 use crate::markers::Positions;
 use nalgebra::{SVector, Vector3};
 use serde::Serialize;
+use std::borrow::Cow;
 
 /// Partners per marker above which pairs are subsampled (12: all pairs up
 /// to 13 markers; the paper's 156-point cube gets 936 pairs, not 12,090).
@@ -129,8 +130,6 @@ pub struct Outlier {
 struct Pair {
     a: usize,
     b: usize,
-    /// Column of the pair in `pair_distances`.
-    column: usize,
     median: f64,
     threshold: f64,
 }
@@ -169,39 +168,25 @@ fn distance(pos: &Positions, f: usize, a: usize, b: usize) -> Option<f64> {
     Some((pos.get(f, a)? - pos.get(f, b)?).norm())
 }
 
-/// Every judged pair's distance per frame, pair-major (`frames` values per
-/// pair, NaN where a marker is missing); f32 halves the memory of long
-/// takes and is exact enough (relative 6e-8) against thresholds of a
-/// fraction of the segment's size.
-fn pair_distances(pos: &Positions, idx: &[(usize, usize)]) -> Vec<f32> {
-    let nf = pos.frames();
-    let mut out = vec![f32::NAN; idx.len() * nf];
-    for (i, &(a, b)) in idx.iter().enumerate() {
-        for f in 0..nf {
-            if let Some(d) = distance(pos, f, a, b) {
-                out[i * nf + f] = d as f32;
-            }
-        }
-    }
-    out
+/// A pair's distance at frame f, rounded to f32 as the screen judges it
+/// (relative 6e-8, exact enough against thresholds of a fraction of the
+/// segment's size); None where a marker is missing.
+fn pair_distance(pos: &Positions, f: usize, a: usize, b: usize) -> Option<f64> {
+    distance(pos, f, a, b).map(|d| d as f32 as f64)
 }
 
 /// Median and threshold of every judged pair (pairs seen together in fewer
-/// than `MIN_COVISIBLE` frames are left out), and the pairs' distances.
-fn pair_statistics(pos: &Positions) -> (Vec<Pair>, Vec<f32>) {
+/// than `MIN_COVISIBLE` frames are left out). One pair's distances at a
+/// time, so memory is one column of frames, not pairs × frames (at 50,000
+/// frames × 40 markers the table of all pairs was 48 MB).
+fn pair_statistics(pos: &Positions) -> Vec<Pair> {
     let nf = pos.frames();
     let idx = pair_indices(pos.markers());
-    let dist = pair_distances(pos, &idx);
     let mut pairs = Vec::new();
     let mut d = Vec::with_capacity(nf);
-    for (i, &(a, b)) in idx.iter().enumerate() {
+    for &(a, b) in &idx {
         d.clear();
-        d.extend(
-            dist[i * nf..(i + 1) * nf]
-                .iter()
-                .filter(|x| !x.is_nan())
-                .map(|&x| x as f64),
-        );
+        d.extend((0..nf).filter_map(|f| pair_distance(pos, f, a, b)));
         if d.len() < MIN_COVISIBLE {
             continue;
         }
@@ -211,7 +196,6 @@ fn pair_statistics(pos: &Positions) -> (Vec<Pair>, Vec<f32>) {
         pairs.push(Pair {
             a,
             b,
-            column: i,
             median: med,
             threshold: K_DISTANCE * MAD_TO_SIGMA * mad,
         });
@@ -223,7 +207,7 @@ fn pair_statistics(pos: &Positions) -> (Vec<Pair>, Vec<f32>) {
             p.threshold = p.threshold.max(floor);
         }
     }
-    (pairs, dist)
+    pairs
 }
 
 /// Samples flagged by the distance screen, (frame, marker, reason), in
@@ -234,14 +218,14 @@ pub fn distance_screen(pos: &Positions) -> Vec<(usize, usize, OutlierReason)> {
     if np < 3 || nf == 0 {
         return out;
     }
-    let (pairs, dist) = pair_statistics(pos);
+    let pairs = pair_statistics(pos);
     // Frames with an off pair (the only ones that can flag anything).
     let mut hit = vec![false; nf];
     for p in &pairs {
-        let col = &dist[p.column * nf..(p.column + 1) * nf];
-        for (h, &d) in hit.iter_mut().zip(col) {
-            // NaN (missing) compares false.
-            *h |= (d as f64 - p.median).abs() > p.threshold;
+        for (f, h) in hit.iter_mut().enumerate() {
+            if let Some(d) = pair_distance(pos, f, p.a, p.b) {
+                *h |= (d - p.median).abs() > p.threshold;
+            }
         }
     }
     let mut of_marker: Vec<Vec<usize>> = vec![Vec::new(); np];
@@ -276,7 +260,7 @@ pub fn distance_margin(pos: &Positions) -> f64 {
     if np < 3 || pos.frames() == 0 {
         return 0.0;
     }
-    let (pairs, _) = pair_statistics(pos);
+    let pairs = pair_statistics(pos);
     let mut worst = 0.0f64;
     let mut e: Vec<Vec<f64>> = vec![Vec::new(); np];
     for f in 0..pos.frames() {
@@ -420,12 +404,15 @@ pub fn residual_screen(pos: &Positions, fit: &SegmentFit) -> Vec<(usize, usize)>
         .iter()
         .map(|s| SVector::from(crate::fit::basis(&(s / fit.scale))))
         .collect();
-    let mut res: Vec<Vec<(usize, f64)>> = vec![Vec::new(); np];
-    for f in (0..pos.frames()).filter(|&f| fit.motion.valid[f]) {
+    // Per marker its residual at every frame (NaN: missing or unsolved),
+    // 8 bytes a sample.
+    let nf = pos.frames();
+    let mut res: Vec<Vec<f64>> = vec![vec![f64::NAN; nf]; np];
+    for f in (0..nf).filter(|&f| fit.motion.valid[f]) {
         let m = crate::fit::deformation_matrix(&fit.coefficients[f]) * fit.scale;
         for (j, r) in res.iter_mut().enumerate() {
             if let Some(w) = pos.get(f, j) {
-                r.push((f, (w - fit.motion.apply(f, &(m * basis[j]))).norm()));
+                r[f] = (w - fit.motion.apply(f, &(m * basis[j]))).norm();
             }
         }
     }
@@ -433,13 +420,14 @@ pub fn residual_screen(pos: &Positions, fit: &SegmentFit) -> Vec<(usize, usize)>
     let mut out = Vec::new();
     let mut buf = Vec::new();
     for (j, r) in res.iter().enumerate() {
-        if !r.iter().any(|&(_, e)| e > floor) {
+        // NaN compares false: missing samples are never above the floor.
+        if !r.iter().any(|&e| e > floor) {
             continue;
         }
         buf.clear();
-        buf.extend(r.iter().map(|&(_, e)| e));
+        buf.extend(r.iter().copied().filter(|e| !e.is_nan()));
         let thr = floor.max(K_RESIDUAL * median(&mut buf));
-        out.extend(r.iter().filter(|&&(_, e)| e > thr).map(|&(f, _)| (f, j)));
+        out.extend((0..nf).filter(|&f| r[f] > thr).map(|f| (f, j)));
     }
     out.sort_unstable();
     out
@@ -464,11 +452,17 @@ pub fn fit_screened(
     fit: &dyn Fn(&Positions) -> Result<SegmentFit>,
 ) -> Result<SegmentFit> {
     let mut flags = distance_screen(pos);
-    let mut current = without(pos, flags.iter().map(|&(f, j, _)| (f, j)));
+    // The data as fitted: the input itself unless something was flagged
+    // (no copy of a long take for nothing).
+    let mut current: Cow<Positions> = if flags.is_empty() {
+        Cow::Borrowed(pos)
+    } else {
+        Cow::Owned(without(pos, flags.iter().map(|&(f, j, _)| (f, j))))
+    };
     let mut result = match fit(&current) {
         Err(Error::Unsolvable(_)) if !flags.is_empty() => {
             flags.clear();
-            current = pos.clone();
+            current = Cow::Borrowed(pos);
             fit(pos)?
         }
         other => other?,
