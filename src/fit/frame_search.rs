@@ -276,37 +276,7 @@ fn shape_step(
             let p = shape[j];
             let v = rt * (s.w[k] - trans[a]) / sg;
             let e = v - m * SVector::<f64, 9>::from(basis(&p));
-            // ∂s̃/∂s (9×3) for s̃ = [x y z x² y² z² xy yz zx].
-            let (x, y, z) = (p.x, p.y, p.z);
-            let d = nalgebra::SMatrix::<f64, 9, 3>::from_row_slice(&[
-                1.0,
-                0.0,
-                0.0,
-                0.0,
-                1.0,
-                0.0,
-                0.0,
-                0.0,
-                1.0,
-                2.0 * x,
-                0.0,
-                0.0,
-                0.0,
-                2.0 * y,
-                0.0,
-                0.0,
-                0.0,
-                2.0 * z,
-                y,
-                x,
-                0.0,
-                0.0,
-                z,
-                y,
-                z,
-                0.0,
-                x,
-            ]);
+            let d = crate::fit::basis_jacobian(&p);
             let jm = m * d;
             h[j] += jm.transpose() * jm;
             g[j] += jm.transpose() * e;

@@ -291,6 +291,41 @@ pub fn basis(s: &Vector3<f64>) -> [f64; 9] {
     [x, y, z, x * x, y * y, z * z, x * y, y * z, z * x]
 }
 
+/// K = ∂s̃/∂ŝ (9×3) for the basis order [x y z x² y² z² xy yz zx].
+#[inline]
+pub fn basis_jacobian(p: &Vector3<f64>) -> nalgebra::SMatrix<f64, 9, 3> {
+    let (x, y, z) = (p.x, p.y, p.z);
+    nalgebra::SMatrix::<f64, 9, 3>::from_row_slice(&[
+        1.0,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+        0.0,
+        0.0,
+        0.0,
+        1.0,
+        2.0 * x,
+        0.0,
+        0.0,
+        0.0,
+        2.0 * y,
+        0.0,
+        0.0,
+        0.0,
+        2.0 * z,
+        y,
+        x,
+        0.0,
+        0.0,
+        z,
+        y,
+        z,
+        0.0,
+        x,
+    ])
+}
+
 /// The 3×9 deformation matrix [Γ Ω Λ] from the 18 coefficients.
 pub fn deformation_matrix(c: &[f64; 18]) -> nalgebra::SMatrix<f64, 3, 9> {
     let mut m = nalgebra::SMatrix::<f64, 3, 9>::zeros();

@@ -7,43 +7,8 @@
 use super::{Jf, Mf};
 use crate::fit::data::State;
 use crate::fit::linalg::skew;
-use crate::fit::{basis, COEFFICIENT_POSITIONS, GAMMA_33};
+use crate::fit::{basis, basis_jacobian as dbasis, COEFFICIENT_POSITIONS, GAMMA_33};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
-
-/// K = ∂s̃/∂ŝ (9×3) for the basis order [x y z x² y² z² xy yz zx].
-#[inline]
-pub(super) fn dbasis(p: &Vector3<f64>) -> SMatrix<f64, 9, 3> {
-    let (x, y, z) = (p.x, p.y, p.z);
-    SMatrix::<f64, 9, 3>::from_row_slice(&[
-        1.0,
-        0.0,
-        0.0,
-        0.0,
-        1.0,
-        0.0,
-        0.0,
-        0.0,
-        1.0,
-        2.0 * x,
-        0.0,
-        0.0,
-        0.0,
-        2.0 * y,
-        0.0,
-        0.0,
-        0.0,
-        2.0 * z,
-        y,
-        x,
-        0.0,
-        0.0,
-        z,
-        y,
-        z,
-        0.0,
-        x,
-    ])
-}
 
 /// Per-sample quantities: local residual, frame Jacobian (3×24), shape
 /// Per-sample quantities: local residual, frame Jacobian (3×24), shape

@@ -8,12 +8,11 @@
 //! eliminates it in that basis). Independent of P, so cheaper than the
 //! general path beyond 20 markers (`structured_path_slower`).
 
-use super::jacobian::dbasis;
 use super::problem::{GroupSum, Pass, SegmentProblem};
 use super::{FrameSys, NF};
 use crate::fit::data::State;
 use crate::fit::linalg::skew;
-use crate::fit::{basis, COEFFICIENT_POSITIONS, GAMMA_33};
+use crate::fit::{basis, basis_jacobian as dbasis, COEFFICIENT_POSITIONS, GAMMA_33};
 use nalgebra::{DMatrix, Matrix3, SMatrix, SVector, Vector3};
 
 /// Exponents of φ = [1, s̃] = [1 x y z x² y² z² xy yz zx]; ψ = φ[..4].
