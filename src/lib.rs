@@ -18,6 +18,7 @@ pub mod export;
 pub mod fit;
 pub mod io;
 pub mod joints;
+pub mod kinematic;
 pub mod markers;
 pub mod motion;
 pub mod names;
