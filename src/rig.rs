@@ -46,6 +46,10 @@ pub struct RigBone {
     pub pose: Vec<Isometry3<f64>>,
     /// "root", "universal" or "hinge": the joint with the parent.
     pub joint: String,
+    /// The head is at the parent's tail at every frame (Blender's
+    /// `use_connect`; the bone then has no location channel). False for
+    /// the per-segment rigs, whose bones each move on their own.
+    pub connected: bool,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -184,6 +188,7 @@ mod tests {
             rest,
             pose,
             joint: "universal".into(),
+            connected: false,
         }
     }
 

@@ -94,6 +94,20 @@ impl UpAxis {
             UpAxis::Y => UnitQuaternion::identity(),
         }
     }
+    /// `to_y_up` applied to a vector, exactly (a permutation of the axes
+    /// with one sign: no rounding).
+    pub fn vector_to_y_up(self, v: &Vector3<f64>) -> Vector3<f64> {
+        match self {
+            UpAxis::Z => Vector3::new(v.x, v.z, -v.y),
+            UpAxis::Y => *v,
+        }
+    }
+    /// `to_y_up · q · to_y_up⁻¹` exactly: the same rotation seen in Y-up
+    /// axes (its quaternion's vector part turned, the scalar kept).
+    pub fn rotation_to_y_up(self, q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+        let v = self.vector_to_y_up(&q.vector().into_owned());
+        UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(q.w, v.x, v.y, v.z))
+    }
 }
 
 #[derive(Clone, Debug, Default)]

@@ -216,6 +216,48 @@ impl Animation {
             valid,
         })
     }
+    /// Checks what `new` checks (the tree, the lengths) and that every
+    /// number is usable: offsets, tails and root translations finite,
+    /// rotations finite unit quaternions (within 1e-6). The error names the
+    /// bone and the frame. Writers (BVH, rigs) call this before writing.
+    pub fn check(&self) -> Result<()> {
+        self.skeleton.validate()?;
+        let (nb, nf) = (self.bones(), self.frames());
+        if self.rotations.len() != nb * nf || self.valid.len() != nf {
+            return Err(Error::invalid(format!(
+                "animation: {} rotations and {} valid flags for {nf} frames of {nb} bones",
+                self.rotations.len(),
+                self.valid.len()
+            )));
+        }
+        let finite = |v: &Vector3<f64>| v.iter().all(|c| c.is_finite());
+        for bone in &self.skeleton.bones {
+            if !finite(&bone.offset) || !finite(&bone.tail) {
+                return Err(Error::invalid(format!(
+                    "animation: bone '{}' has an offset or tail that is not finite",
+                    bone.name
+                )));
+            }
+        }
+        for i in 0..nf {
+            if !finite(&self.root_translation[i]) {
+                return Err(Error::invalid(format!(
+                    "animation: root translation at frame {i} is not finite"
+                )));
+            }
+            for (b, bone) in self.skeleton.bones.iter().enumerate() {
+                let q = self.local_rotation(i, b).coords;
+                if !q.iter().all(|c| c.is_finite()) || (q.norm() - 1.0).abs() > 1e-6 {
+                    return Err(Error::invalid(format!(
+                        "animation: bone '{}' at frame {i}: rotation (w, x, y, z) = \
+                         ({}, {}, {}, {}) is not a finite unit quaternion",
+                        bone.name, q.w, q.x, q.y, q.z
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
     pub fn frames(&self) -> usize {
         self.root_translation.len()
     }

@@ -23,8 +23,10 @@
 //! diag(1, 1, Γ33) after the keys) and the other third-row entries' weights
 //! are divided by Γ33: 17 keys. Faces: convex hull of the rest shape.
 
+pub mod articulated;
 mod hull;
 
+pub use articulated::build_articulated_rig;
 pub use hull::convex_hull;
 
 use crate::body::{segment_size, Body};
@@ -292,6 +294,7 @@ pub fn build_rig(body: &Body, name: &str, rate: f64, unit_to_metres: f64) -> Res
             rest: pose[reference],
             pose,
             joint,
+            connected: false,
         });
         let (keys, weights, stretch) = mesh_keys(seg, fit)?;
         meshes.push(RigMesh {

@@ -117,6 +117,7 @@ pub fn demo_rig(frames: usize) -> Rig {
             rest: rest[b],
             pose: poses[b].clone(),
             joint: ["root", "universal", "hinge"][b].into(),
+            connected: false,
         })
         .collect();
 
