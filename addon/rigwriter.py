@@ -5,6 +5,9 @@ mode. Only copies numbers; every transform comes from the core.
 
 Blender conventions used (checked by tests/python/test_addon_rig.py):
 - ``EditBone.matrix`` is the bone frame -> armature space at rest (y = head -> tail);
+  ``use_connect`` where the core marks a bone ``connected`` (head on the parent's
+  tail: the articulated rig of ``quadrig.Animation.rig``); Blender then ignores a
+  connected bone's location, and the core gives none (``basis_location`` None);
 - pose_bone.matrix = parent_pose @ (parent_rest^-1 @ rest) @ basis, where basis is
   Translation(location) @ rotation_quaternion; the core computes location/rotation;
 - an object parented to a bone (parent_type 'BONE') is attached at the bone *tail*:
@@ -73,7 +76,15 @@ def _validate(rig):
         _arr(b["head"], (3,), f"bone {name!r} head")
         _arr(b["tail"], (3,), f"bone {name!r} tail")
         _arr(b["rest"], (4, 4), f"bone {name!r} rest")
-        _arr(b["basis_location"], (n, 3), f"bone {name!r} basis_location")
+        if b.get("connected") and p is None:
+            raise RigError(f"bone {name!r}: connected but has no parent")
+        if b.get("basis_location") is None:
+            if not b.get("connected"):
+                raise RigError(
+                    f"bone {name!r}: basis_location missing on a bone that is not connected"
+                )
+        else:
+            _arr(b["basis_location"], (n, 3), f"bone {name!r} basis_location")
         _arr(b["basis_rotation"], (n, 4), f"bone {name!r} basis_rotation")
     for m in meshes:
         mname = m["name"]
@@ -189,6 +200,8 @@ def _build_bones(context, arm_obj, bones):
         for b, eb in zip(bones, made, strict=True):
             if b.get("parent") is not None:
                 eb.parent = made[int(b["parent"])]
+                # The core says the head is on the parent's tail (RigBone.connected).
+                eb.use_connect = bool(b.get("connected", False))
         bpy.ops.object.mode_set(mode="OBJECT")
     if previous is not None and previous.name in view_layer.objects:
         view_layer.objects.active = previous
@@ -224,14 +237,16 @@ def _key_pose(arm_obj, bones, frames, fit_id, names, base):
         pb = arm_obj.pose.bones[b["name"]]
         pb.rotation_mode = "QUATERNION"
         path = f'pose.bones["{_esc(b["name"])}"]'
-        loc = np.asarray(b["basis_location"], dtype=np.float64)
         rot = np.asarray(b["basis_rotation"], dtype=np.float64)
-        anim.write_vector(action, arm_obj, path + ".location", frames, loc, group=b["name"])
         anim.write_vector(
             action, arm_obj, path + ".rotation_quaternion", frames, rot, group=b["name"]
         )
-        pb.location = loc[0]
         pb.rotation_quaternion = rot[0]
+        # Connected bones have no location channel (None from the core).
+        if b.get("basis_location") is not None:
+            loc = np.asarray(b["basis_location"], dtype=np.float64)
+            anim.write_vector(action, arm_obj, path + ".location", frames, loc, group=b["name"])
+            pb.location = loc[0]
 
 
 def _key_scale(k_min, k_max, w):

@@ -35,7 +35,9 @@ fn worst_error(anim: &Animation, back: &Animation, opts: &BvhOptions) -> f64 {
         for (b, bone) in anim.skeleton.bones.iter().enumerate() {
             let k = back.skeleton.index_of(&bone.name).unwrap();
             assert_eq!(
-                back.skeleton.bones[k].parent.map(|p| &back.skeleton.bones[p].name),
+                back.skeleton.bones[k]
+                    .parent
+                    .map(|p| &back.skeleton.bones[p].name),
                 bone.parent.map(|p| &anim.skeleton.bones[p].name)
             );
             let w = c * want[b].translation.vector * opts.scale;
@@ -55,7 +57,12 @@ fn round_trip_gives_the_joint_positions() {
     let anim = animation(40);
     for up in [UpAxis::Z, UpAxis::Y] {
         for scale in [1.0, 0.001, 0.1] {
-            for order in [EulerOrder::Zxy, EulerOrder::Xyz, EulerOrder::Zyx, EulerOrder::Yzx] {
+            for order in [
+                EulerOrder::Zxy,
+                EulerOrder::Xyz,
+                EulerOrder::Zyx,
+                EulerOrder::Yzx,
+            ] {
                 let opts = BvhOptions {
                     up_axis: up,
                     scale,
@@ -67,7 +74,10 @@ fn round_trip_gives_the_joint_positions() {
                 let back = read(&path).unwrap();
                 assert!((back.frame_time - 1.0 / 120.0).abs() < 1e-15);
                 let err = worst_error(&anim, &back.animation, &opts);
-                assert!(err < 1e-9, "{up:?} {scale} {order:?}: relative error {err:e}");
+                assert!(
+                    err < 1e-9,
+                    "{up:?} {scale} {order:?}: relative error {err:e}"
+                );
             }
         }
     }
@@ -101,7 +111,10 @@ fn file_layout_is_standard_bvh() {
     assert_eq!(text.matches("End Site").count(), 5);
     assert_eq!(text.matches('{').count(), text.matches('}').count());
     // Z up → Y up: the spine's offset (0, 0, 120) is written (0, 120, -0).
-    assert!(text.contains("JOINT spine\n\t{\n\t\tOFFSET 0 120 -0\n"), "{text}");
+    assert!(
+        text.contains("JOINT spine\n\t{\n\t\tOFFSET 0 120 -0\n"),
+        "{text}"
+    );
     let motion = lines.iter().position(|l| *l == "MOTION").unwrap();
     assert_eq!(lines[motion + 1], "Frames: 3");
     assert_eq!(lines[motion + 2], "Frame Time: 0.01");
@@ -168,16 +181,13 @@ fn bad_input_is_a_clear_error_and_keeps_the_old_file() {
     let path = out("bad_input.bvh");
     std::fs::write(&path, "earlier").unwrap();
     let opts = BvhOptions::default();
-    let err = |anim: &Animation, opts: &BvhOptions| write(anim, &path, opts).unwrap_err().to_string();
+    let err =
+        |anim: &Animation, opts: &BvhOptions| write(anim, &path, opts).unwrap_err().to_string();
 
     let mut nan = animation(5);
     let nb = nan.bones();
-    nan.rotations[2 * nb + 8] = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
-        f64::NAN,
-        0.0,
-        0.0,
-        0.0,
-    ));
+    nan.rotations[2 * nb + 8] =
+        UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(f64::NAN, 0.0, 0.0, 0.0));
     let e = err(&nan, &opts);
     assert!(e.contains("'shank_r'") && e.contains("frame 2"), "{e}");
 
@@ -200,7 +210,11 @@ fn bad_input_is_a_clear_error_and_keeps_the_old_file() {
 
     let anim = animation(2);
     for (scale, rate) in [(0.0, 100.0), (f64::NAN, 100.0), (1.0, -5.0)] {
-        let o = BvhOptions { scale, rate, ..opts };
+        let o = BvhOptions {
+            scale,
+            rate,
+            ..opts
+        };
         let e = err(&anim, &o);
         assert!(e.contains("scale") || e.contains("rate"), "{e}");
     }
@@ -216,7 +230,10 @@ fn reader_errors_name_line_and_joint() {
     // Truncated motion: the last frame is short.
     let cut = &text[..text.trim_end().rfind(' ').unwrap()];
     let msg = e(cut);
-    assert!(msg.starts_with("x.bvh: line") && msg.contains("frame 2"), "{msg}");
+    assert!(
+        msg.starts_with("x.bvh: line") && msg.contains("frame 2"),
+        "{msg}"
+    );
     // A channel the reader does not know, on a named joint.
     let bad = text.replacen("CHANNELS 3 Zrotation", "CHANNELS 3 Wrotation", 1);
     let msg = e(&bad);

@@ -288,6 +288,90 @@ class Body:
     ) -> None:
         """Write the rig as glTF 2.0 (``.glb``, or ``.gltf`` + ``.bin``)."""
 
+JointModel: TypeAlias = Literal["free", "spherical", "hinge", "hinge2"]
+EulerOrder: TypeAlias = Literal["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"]
+MarkerAttach: TypeAlias = tuple[str, str, npt.ArrayLike]
+"""(marker label, bone name, offset (3,) in the bone's frame)."""
+
+@final
+class Animation:
+    """An articulated skeleton's motion: bones in a tree (parents first, the
+    root first with a free joint), each bone's joint centre ``offsets[b]`` in
+    its parent's frame, per frame a local rotation per bone and the root's
+    translation. World pose: ``T_root = Trans(t) Rot(q_root)``,
+    ``T_b = T_parent Trans(offset_b) Rot(q_b)``. Lengths in the capture's
+    units; ``rate`` in frames per second."""
+
+    def __init__(
+        self,
+        names: Sequence[str],
+        parents: Sequence[int | None],
+        joints: Sequence[JointModel],
+        offsets: npt.ArrayLike,
+        tails: npt.ArrayLike,
+        rotations: npt.ArrayLike,
+        root_translation: npt.ArrayLike,
+        valid: Sequence[bool] | None = None,
+        axes: npt.ArrayLike | None = None,
+        rate: float = 100.0,
+        units: Units | None = None,
+    ) -> None:
+        """``offsets``, ``tails``: (B, 3); ``rotations``: (F, B, 4) unit
+        quaternions w, x, y, z; ``root_translation``: (F, 3); ``axes``:
+        (B, 2, 3), the hinge axis (two-dof hinge: flexion, second) in the
+        bone's frame, needed for hinge joints."""
+    @property
+    def names(self) -> list[str]: ...
+    @property
+    def parents(self) -> list[int | None]: ...
+    @property
+    def joints(self) -> list[JointModel]: ...
+    @property
+    def axes(self) -> FloatArray: ...
+    @property
+    def offsets(self) -> FloatArray: ...
+    @property
+    def tails(self) -> FloatArray: ...
+    @property
+    def rotations(self) -> FloatArray: ...
+    @property
+    def root_translation(self) -> FloatArray: ...
+    @property
+    def valid(self) -> list[bool]: ...
+    @property
+    def frames(self) -> int: ...
+    @property
+    def rate(self) -> float: ...
+    @property
+    def units(self) -> Units | None: ...
+    def joint_positions(self) -> FloatArray:
+        """(F, B, 3) world joint centres (forward kinematics)."""
+    def world_poses(self) -> FloatArray:
+        """(F, B, 4, 4) world pose of every bone frame."""
+    def write_bvh(
+        self, path: StrPath, up_axis: UpAxis = "Z", scale: float = 1.0, order: EulerOrder = "ZXY"
+    ) -> None:
+        """Write BVH (Y up: ``up_axis`` is the capture's; lengths times
+        ``scale``; rotation channels in ``order``), atomically."""
+    def rig(
+        self,
+        name: str = "quadrig",
+        markers: Sequence[MarkerAttach] | None = None,
+        unit_to_metres: float | None = None,
+    ) -> dict[str, Any]:
+        """The connected rig as plain lists and numpy arrays (what the
+        add-on writes): bones on their joints, ``connected`` where a bone's
+        head is its parent's tail; one mesh per bone with markers."""
+    def export_gltf(
+        self,
+        path: StrPath,
+        name: str = "quadrig",
+        markers: Sequence[MarkerAttach] | None = None,
+        unit_to_metres: float | None = None,
+        up_axis: UpAxis = "Z",
+    ) -> None:
+        """Write the connected rig as glTF 2.0 (``.glb``, or ``.gltf`` + ``.bin``)."""
+
 def fit_body(
     positions: Positions,
     labels: Sequence[str],

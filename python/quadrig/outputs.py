@@ -113,3 +113,13 @@ def _swap_in(stage: pathlib.Path, out_dir: pathlib.Path, names: list[str]) -> li
                 pass
         raise OutputError(f"{e.filename or out_dir}: cannot replace: {_describe(e)}") from e
     return targets
+
+
+def stage_bvh(stage: Staging, animation, name: str = "rig.bvh", **options) -> pathlib.Path:
+    """Write ``animation`` (a ``quadrig.Animation``) as BVH into ``stage``,
+    to be committed with the take's other outputs (``Staging.commit``).
+    ``options`` are ``Animation.write_bvh``'s (``up_axis``, ``scale``,
+    ``order``). A bad option raises before anything is committed."""
+    path = stage.path(name)
+    animation.write_bvh(str(path), **options)
+    return path

@@ -104,7 +104,10 @@ fn check(anim: &Animation, options: &BvhOptions) -> Result<()> {
     anim.check()?;
     for bone in &anim.skeleton.bones {
         let name = &bone.name;
-        if name.chars().any(|c| c.is_whitespace() || c == '{' || c == '}') {
+        if name
+            .chars()
+            .any(|c| c.is_whitespace() || c == '{' || c == '}')
+        {
             return bad(format!(
                 "bone name {name:?} has white space or a brace, which BVH cannot hold"
             ));
@@ -164,10 +167,7 @@ fn hierarchy(anim: &Animation, options: &BvhOptions, out: &mut String) {
         };
         let _ = writeln!(out, "{pad}\tOFFSET {}", vec_text(&offset));
         if b == 0 {
-            let _ = writeln!(
-                out,
-                "{pad}\tCHANNELS 6 Xposition Yposition Zposition {rot}"
-            );
+            let _ = writeln!(out, "{pad}\tCHANNELS 6 Xposition Yposition Zposition {rot}");
         } else {
             let _ = writeln!(out, "{pad}\tCHANNELS 3 {rot}");
         }

@@ -6,9 +6,10 @@
 //!
 //! Bones come in file order (depth first). Every joint is read as
 //! spherical (BVH does not say which joints are hinges); a bone's tail is
-//! its `End Site`, else its first child's offset. The root's `OFFSET` is
-//! added to its position channels. Errors name the file, the line and the
-//! joint.
+//! its `End Site`, else its first child's offset. The root's position
+//! channels are its position (its `OFFSET` is not added, as Blender's
+//! importer reads them; the writer's root `OFFSET` is 0 0 0 so either
+//! reading agrees). Errors name the file, the line and the joint.
 
 use std::path::Path;
 
@@ -289,7 +290,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Bvh> {
     for i in 0..frames {
         for j in &joints {
             let mut q = UnitQuaternion::identity();
-            let mut t = j.offset;
+            let mut t = Vector3::zeros();
             for ch in &j.channels {
                 let ctx = format!("frame {i}, joint {:?}", j.name);
                 let v = tokens.number(&ctx)?;

@@ -56,7 +56,7 @@ fn isos<'py>(py: Python<'py>, v: &[Isometry3<f64>]) -> PyResult<Bound<'py, PyAny
     array(py, flat, vec![v.len(), 4, 4])
 }
 
-fn rig_dict<'py>(py: Python<'py>, rig: &Rig) -> PyResult<Bound<'py, PyDict>> {
+pub(super) fn rig_dict<'py>(py: Python<'py>, rig: &Rig) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("name", &rig.name)?;
     d.set_item("rate", rig.rate)?;
@@ -75,10 +75,14 @@ fn rig_dict<'py>(py: Python<'py>, rig: &Rig) -> PyResult<Bound<'py, PyDict>> {
         // Blender's pose-bone channels, computed here so that the add-on
         // only copies numbers (see `Rig::blender_basis`).
         let (loc, rot) = rig.blender_basis_series(bi);
-        bd.set_item(
-            "basis_location",
-            array(py, loc.concat(), vec![rig.frames, 3])?,
-        )?;
+        // A connected bone's head is its parent's tail: no location channel.
+        bd.set_item("connected", b.connected)?;
+        let loc = if b.connected {
+            None
+        } else {
+            Some(array(py, loc.concat(), vec![rig.frames, 3])?)
+        };
+        bd.set_item("basis_location", loc)?;
         bd.set_item(
             "basis_rotation",
             array(py, rot.concat(), vec![rig.frames, 4])?,

@@ -27,18 +27,72 @@ pub fn skeleton() -> Skeleton {
     };
     let s = Dof::Spherical;
     let rows: Vec<(&str, Option<usize>, Dof, Vector3<f64>, Vector3<f64>)> = vec![
-        ("pelvis", None, Dof::Free, v(0.0, 0.0, 0.0), v(0.0, 0.0, 120.0)),
+        (
+            "pelvis",
+            None,
+            Dof::Free,
+            v(0.0, 0.0, 0.0),
+            v(0.0, 0.0, 120.0),
+        ),
         ("spine", Some(0), s, v(0.0, 0.0, 120.0), v(0.0, 10.0, 180.0)),
         ("chest", Some(1), s, v(0.0, 10.0, 180.0), v(0.0, 0.0, 200.0)),
         ("head", Some(2), s, v(0.0, 0.0, 200.0), v(0.0, 20.0, 220.0)),
-        ("upperarm_l", Some(2), s, v(-180.0, 0.0, 160.0), v(-280.0, 0.0, 0.0)),
-        ("forearm_l", Some(4), elbow, v(-280.0, 0.0, 0.0), v(-250.0, 0.0, 0.0)),
-        ("upperarm_r", Some(2), s, v(180.0, 0.0, 160.0), v(280.0, 0.0, 0.0)),
-        ("thigh_r", Some(0), s, v(90.0, 0.0, -60.0), v(0.0, 0.0, -420.0)),
-        ("shank_r", Some(7), knee, v(0.0, 0.0, -420.0), v(0.0, 0.0, -400.0)),
-        ("foot_r", Some(8), s, v(0.0, 0.0, -400.0), v(0.0, 150.0, -40.0)),
-        ("thigh_l", Some(0), s, v(-90.0, 0.0, -60.0), v(0.0, 0.0, -420.0)),
-        ("shank_l", Some(10), knee2, v(0.0, 0.0, -420.0), v(0.0, 0.0, -400.0)),
+        (
+            "upperarm_l",
+            Some(2),
+            s,
+            v(-180.0, 0.0, 160.0),
+            v(-280.0, 0.0, 0.0),
+        ),
+        (
+            "forearm_l",
+            Some(4),
+            elbow,
+            v(-280.0, 0.0, 0.0),
+            v(-250.0, 0.0, 0.0),
+        ),
+        (
+            "upperarm_r",
+            Some(2),
+            s,
+            v(180.0, 0.0, 160.0),
+            v(280.0, 0.0, 0.0),
+        ),
+        (
+            "thigh_r",
+            Some(0),
+            s,
+            v(90.0, 0.0, -60.0),
+            v(0.0, 0.0, -420.0),
+        ),
+        (
+            "shank_r",
+            Some(7),
+            knee,
+            v(0.0, 0.0, -420.0),
+            v(0.0, 0.0, -400.0),
+        ),
+        (
+            "foot_r",
+            Some(8),
+            s,
+            v(0.0, 0.0, -400.0),
+            v(0.0, 150.0, -40.0),
+        ),
+        (
+            "thigh_l",
+            Some(0),
+            s,
+            v(-90.0, 0.0, -60.0),
+            v(0.0, 0.0, -420.0),
+        ),
+        (
+            "shank_l",
+            Some(10),
+            knee2,
+            v(0.0, 0.0, -420.0),
+            v(0.0, 0.0, -400.0),
+        ),
     ];
     Skeleton {
         bones: rows
@@ -81,7 +135,13 @@ pub fn animation(frames: usize) -> Animation {
         .map(|(i, b)| rotation(&sk, b, i))
         .collect();
     let root = (0..frames)
-        .map(|i| v(12.0 * i as f64, 30.0 * (0.2 * i as f64).sin(), 950.0 + 20.0 * (0.4 * i as f64).cos()))
+        .map(|i| {
+            v(
+                12.0 * i as f64,
+                30.0 * (0.2 * i as f64).sin(),
+                950.0 + 20.0 * (0.4 * i as f64).cos(),
+            )
+        })
         .collect();
     let valid = (0..frames).map(|i| i % 7 != 3).collect();
     Animation::new(sk, rotations, root, valid).unwrap()
