@@ -302,8 +302,8 @@ class Animation:
     ``T_b = T_parent Trans(offset_b) Rot(q_b)``. Lengths in the capture's
     units; ``rate`` in frames per second."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         names: Sequence[str],
         parents: Sequence[int | None],
         joints: Sequence[JointModel],
@@ -315,7 +315,7 @@ class Animation:
         axes: npt.ArrayLike | None = None,
         rate: float = 100.0,
         units: Units | None = None,
-    ) -> None:
+    ) -> Animation:
         """``offsets``, ``tails``: (B, 3); ``rotations``: (F, B, 4) unit
         quaternions w, x, y, z; ``root_translation``: (F, 3); ``axes``:
         (B, 2, 3), the hinge axis (two-dof hinge: flexion, second) in the

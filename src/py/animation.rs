@@ -171,6 +171,9 @@ impl PyAnimation {
 impl PyAnimation {
     /// Animation(names, parents, joints, offsets, tails, rotations,
     ///     root_translation, valid=None, axes=None, rate=100.0, units=None)
+    ///
+    /// An articulated skeleton's motion from arrays (see `_core.pyi`);
+    /// checked by `quadrig::kinematic::Animation::check`.
     #[new]
     #[pyo3(signature = (names, parents, joints, offsets, tails, rotations, root_translation,
                         valid=Arg::Absent, axes=Arg::Absent, rate=Arg::Absent, units=Arg::Absent),
@@ -386,7 +389,12 @@ impl PyAnimation {
         )
     }
 
-    /// write_bvh(path, up_axis='Z', scale=1.0, order='ZXY')
+    /// write_bvh(path: StrPath, up_axis: UpAxis = 'Z', scale: float = 1.0,
+    ///     order: EulerOrder = 'ZXY') -> None
+    ///
+    /// Write BVH, Y up (`up_axis` is the capture's), lengths times `scale`,
+    /// rotation channels in `order`, `Frame Time` 1 / rate; atomically
+    /// (`quadrig::export::bvh`). The GIL is released while writing.
     #[pyo3(signature = (path, up_axis=Arg::Absent, scale=Arg::Absent, order=Arg::Absent),
            text_signature = "($self, path, up_axis='Z', scale=1.0, order='ZXY')")]
     fn write_bvh(
@@ -409,7 +417,12 @@ impl PyAnimation {
         Ok(py.detach(|| write_bvh_file(inner, &path, &options))?)
     }
 
-    /// rig(name='quadrig', markers=None, unit_to_metres=None) -> dict
+    /// rig(name: str = 'quadrig', markers: Sequence[MarkerAttach] | None = None,
+    ///     unit_to_metres: float | None = None) -> dict[str, Any]
+    ///
+    /// The connected rig as plain lists / numpy arrays (what the add-on
+    /// writes; `quadrig::rig_build::articulated`). `unit_to_metres`
+    /// defaults to the animation's units when known.
     #[pyo3(signature = (name=Arg::Absent, markers=Arg::Absent, unit_to_metres=Arg::Absent),
            text_signature = "($self, name='quadrig', markers=None, unit_to_metres=None)")]
     fn rig<'py>(
@@ -423,7 +436,12 @@ impl PyAnimation {
         rig_dict(py, &rig)
     }
 
-    /// export_gltf(path, name='quadrig', markers=None, unit_to_metres=None, up_axis='Z')
+    /// export_gltf(path: StrPath, name: str = 'quadrig',
+    ///     markers: Sequence[MarkerAttach] | None = None,
+    ///     unit_to_metres: float | None = None, up_axis: UpAxis = 'Z') -> None
+    ///
+    /// Write the connected rig as glTF 2.0 (`.glb`, or `.gltf` + `.bin`):
+    /// metres, Y up, node hierarchy as the skeleton, local TRS per frame.
     #[pyo3(signature = (path, name=Arg::Absent, markers=Arg::Absent, unit_to_metres=Arg::Absent,
                         up_axis=Arg::Absent),
            text_signature = "($self, path, name='quadrig', markers=None, unit_to_metres=None, up_axis='Z')")]

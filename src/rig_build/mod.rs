@@ -1,5 +1,6 @@
 //! Body → `Rig`: one bone per segment (parents first), one mesh per segment
-//! whose shape keys are the free entries of the quadratic model.
+//! whose shape keys are the free entries of the quadratic model. (The
+//! connected rig of an articulated skeleton's animation is `articulated`.)
 //!
 //! Bones. The bone frame is fixed in its segment (a constant transform B,
 //! bone frame → segment local frame), so `pose_i = M_i · B` with M_i the

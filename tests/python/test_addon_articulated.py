@@ -4,7 +4,7 @@ where the core's forward kinematics puts it, within 1e-4 of the body size."""
 
 import numpy as np
 import quadrig
-from helpers import articulated_arrays, articulated_markers
+from helpers import articulated_arrays, articulated_markers, world_vertices
 
 FRAMES = 12
 
@@ -46,16 +46,27 @@ def test_connected_armature_follows_the_joints(scene, qr):
     assert 'pose.bones["shank_r"].location' not in paths
     assert 'pose.bones["shank_r"].rotation_quaternion' in paths
     names = anim.names
+    worst = 0.0
     for i in range(FRAMES):
         scene.frame_set(1 + i)
         got = _heads(bpy, arm, names)
+        worst = max(worst, np.abs(got - p[i]).max())
         assert np.abs(got - p[i]).max() < tol, i
         for b in rig["bones"]:
             if b["connected"]:
                 parent = arm.pose.bones[b["name"]].parent
                 d = np.array(arm.pose.bones[b["name"]].head) - np.array(parent.tail)
                 assert np.linalg.norm(d) < tol, (b["name"], i)
-    # Marker meshes ride on their bones.
+    print(f"worst joint error {worst / _size(p):.2e} of the body size")
+    # Marker meshes ride on their bones: vertices at the markers.
+    poses = anim.world_poses()
+    scene.frame_set(1 + 7)
+    for m in rig["meshes"]:
+        bone = anim.names.index(m["name"])
+        offs = [o for (_, b, o) in articulated_markers() if b == m["name"]]
+        want = np.array([poses[7, bone, :3, :3] @ o + poses[7, bone, :3, 3] for o in offs])
+        got = world_vertices(bpy, bpy.data.objects[m["name"]])
+        assert np.abs(got - want).max() < tol, m["name"]
     assert {o.name for o in arm.children if o.type == "MESH"} == {
         "pelvis",
         "thigh_r",
@@ -87,6 +98,7 @@ def test_bvh_reimported_by_blender_gives_the_joints(scene, tmp_path):
     for i in range(FRAMES):
         scene.frame_set(1 + i)
         worst = max(worst, np.abs(_heads(bpy, arm, anim.names) - p[i]).max())
+    print(f"worst joint error {worst / _size(p):.2e} of the body size")
     assert worst < tol, worst
 
 
@@ -105,4 +117,5 @@ def test_gltf_reimported_by_blender_gives_the_joints(scene, tmp_path):
     for i in range(FRAMES):
         scene.frame_set(i)
         worst = max(worst, np.abs(_heads(bpy, arm, anim.names) - p[i]).max())
+    print(f"worst joint error {worst / _size(p):.2e} of the body size")
     assert worst < tol, worst

@@ -99,7 +99,9 @@ def test_write_bvh_and_gltf(tmp_path):
     (n,) = struct.unpack_from("<I", data, 12)
     doc = json.loads(data[20 : 20 + n])
     nodes = doc["nodes"]
-    idx = {nd["name"]: k for k, nd in enumerate(nodes)}
+    idx = {}
+    for k, nd in enumerate(nodes):  # bone nodes come first (mesh nodes share names)
+        idx.setdefault(nd["name"], k)
     assert nodes[idx["shank_r"]]["name"] == "shank_r"
     assert idx["foot_r"] in nodes[idx["shank_r"]]["children"]
     assert idx["spine"] in nodes[idx["pelvis"]]["children"]
@@ -137,7 +139,7 @@ def test_bad_input_names_what_is_wrong(tmp_path):
     with pytest.raises(ValueError, match="order"):
         anim.write_bvh(target, order="zxy")
     assert target.read_text() == "earlier"
-    with pytest.raises(ValueError, match="'nowhere'"):
+    with pytest.raises(ValueError, match='"nowhere"'):
         anim.rig(markers=[("M", "nowhere", np.zeros(3))], unit_to_metres=1.0)
     with pytest.raises(ValueError, match=r"markers\[0\] offset"):
         anim.rig(markers=[("M", "pelvis", np.zeros(2))], unit_to_metres=1.0)
