@@ -37,7 +37,7 @@ fn floats(
         && dims
             .iter()
             .zip(shape)
-            .all(|(d, s)| s.is_none_or(|s| s == *d));
+            .all(|(d, s)| s.map_or(true, |s| s == *d));
     if !fits {
         let want: Vec<String> = shape
             .iter()

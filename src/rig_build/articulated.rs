@@ -43,7 +43,7 @@ use super::convex_hull;
 /// error for a bone whose tail is at its joint centre.
 fn bone_frame(bone: &Bone) -> Result<UnitQuaternion<f64>> {
     let length = bone.tail.norm();
-    if !(length > 1e-12 * (1.0 + bone.offset.norm())) {
+    if length <= 1e-12 * (1.0 + bone.offset.norm()) {
         return Err(Error::invalid(format!(
             "bone '{}': its tail is at its joint centre (zero length), no rig bone can be drawn",
             bone.name

@@ -11,6 +11,9 @@ fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
     Vector3::new(x, y, z)
 }
 
+/// One row of the bone table: name, parent, joint, offset, tail.
+type Row = (&'static str, Option<usize>, Dof, Vector3<f64>, Vector3<f64>);
+
 // Long on purpose: a literal table of the 12 bones.
 /// The skeleton: (name, parent, dof, offset, tail).
 #[allow(dead_code)]
@@ -26,7 +29,7 @@ pub fn skeleton() -> Skeleton {
         axis: Unit::new_normalize(v(0.0, 1.0, 0.0)),
     };
     let s = Dof::Spherical;
-    let rows: Vec<(&str, Option<usize>, Dof, Vector3<f64>, Vector3<f64>)> = vec![
+    let rows: Vec<Row> = vec![
         (
             "pelvis",
             None,
