@@ -7,49 +7,18 @@
 use std::path::PathBuf;
 
 use nalgebra::{Quaternion, Unit, UnitQuaternion, Vector3};
-use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use super::body::rig_dict;
-use super::conversion::{extract, got, Arg};
+use super::conversion::{extract, float_array as floats, got, Arg};
 use crate::capture::Units;
 use crate::export::bvh::{write as write_bvh_file, BvhOptions};
 use crate::kinematic::{Animation, Bone, Dof, JointModel, MarkerAttach, Skeleton};
 use crate::rig::Rig;
 use crate::rig_build::build_articulated_rig;
-
-/// A float64 array of argument `name` with `shape` (None: any length), as
-/// (values in C order, shape).
-fn floats(
-    obj: &Bound<'_, PyAny>,
-    name: &str,
-    shape: &[Option<usize>],
-) -> PyResult<(Vec<f64>, Vec<usize>)> {
-    let np = obj.py().import("numpy")?;
-    let arr = np.call_method1("asarray", (obj, "float64")).map_err(|_| {
-        PyTypeError::new_err(format!("{name}: expected a float array, got {}", got(obj)))
-    })?;
-    let arr = arr.cast_into::<PyArrayDyn<f64>>().map_err(PyErr::from)?;
-    let dims = arr.shape().to_vec();
-    let fits = dims.len() == shape.len()
-        && dims
-            .iter()
-            .zip(shape)
-            .all(|(d, s)| s.map_or(true, |s| s == *d));
-    if !fits {
-        let want: Vec<String> = shape
-            .iter()
-            .map(|s| s.map_or("n".into(), |v| v.to_string()))
-            .collect();
-        return Err(PyValueError::new_err(format!(
-            "{name}: expected shape ({}), got {dims:?}",
-            want.join(", ")
-        )));
-    }
-    Ok((arr.readonly().as_array().iter().copied().collect(), dims))
-}
 
 fn array<'py>(py: Python<'py>, data: Vec<f64>, shape: Vec<usize>) -> PyResult<Bound<'py, PyAny>> {
     Ok(PyArray1::from_vec(py, data).reshape(shape)?.into_any())

@@ -15,7 +15,7 @@
 //!   → ValueError (also for an integer too large, which Python reports as
 //!   OverflowError).
 //! * numpy arrays of positions both ways; a masked array's masked samples
-//!   are missing (NaN).
+//!   are missing (NaN); float arrays of a given shape (`float_array`).
 //! * `to_python`: any `Serialize` view (`crate::report`) as plain Python
 //!   dicts, lists and numbers, the same as its JSON (serde_json, pythonize).
 
@@ -25,7 +25,7 @@ use crate::body::{JointTypes, SegmentSpec};
 use crate::joints::JointKind;
 use crate::markers::Positions;
 use crate::names::Named;
-use numpy::{PyArray3, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{PyArray3, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyOverflowError, PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyString};
@@ -348,6 +348,40 @@ pub fn positions_to_py<'py>(py: Python<'py>, p: &Positions) -> PyResult<Bound<'p
     let flat = numpy::PyArray1::from_slice(py, p.as_slice());
     flat.reshape([p.frames(), p.markers(), 3])
         .map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+// -- float arrays of any shape ------------------------------------------------
+
+/// A float64 array of argument `name` with `shape` (None: any length), as
+/// (values in C order, shape). Anything numpy turns into a float array is
+/// taken; otherwise TypeError, and a wrong shape ValueError, naming `name`.
+pub fn float_array(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    shape: &[Option<usize>],
+) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    let np = obj.py().import("numpy")?;
+    let arr = np.call_method1("asarray", (obj, "float64")).map_err(|_| {
+        PyTypeError::new_err(format!("{name}: expected a float array, got {}", got(obj)))
+    })?;
+    let arr = arr.cast_into::<PyArrayDyn<f64>>().map_err(PyErr::from)?;
+    let dims = arr.shape().to_vec();
+    let fits = dims.len() == shape.len()
+        && dims
+            .iter()
+            .zip(shape)
+            .all(|(d, s)| s.map_or(true, |s| s == *d));
+    if !fits {
+        let want: Vec<String> = shape
+            .iter()
+            .map(|s| s.map_or("n".into(), |v| v.to_string()))
+            .collect();
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape ({}), got {dims:?}",
+            want.join(", ")
+        )));
+    }
+    Ok((arr.readonly().as_array().iter().copied().collect(), dims))
 }
 
 // -- body specifications ------------------------------------------------------

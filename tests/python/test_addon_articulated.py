@@ -3,6 +3,7 @@ glTF re-imported with Blender's own importers: at every frame each joint is
 where the core's forward kinematics puts it, within 1e-4 of the body size."""
 
 import numpy as np
+import pytest
 import quadrig
 from helpers import articulated_arrays, articulated_markers, world_vertices
 
@@ -119,3 +120,20 @@ def test_gltf_reimported_by_blender_gives_the_joints(scene, tmp_path):
         worst = max(worst, np.abs(_heads(bpy, arm, anim.names) - p[i]).max())
     print(f"worst joint error {worst / _size(p):.2e} of the body size")
     assert worst < tol, worst
+
+
+def test_inconsistent_connection_writes_nothing(scene, qr):
+    import bpy
+
+    rig = _anim().rig(name="body")
+    src = bpy.data.collections.new("capture")
+    scene.collection.children.link(src)
+    before = len(bpy.data.objects), len(bpy.data.armatures)
+    rig["bones"][1]["connected"] = False  # spine: no location keys, yet free
+    with pytest.raises(ValueError, match="'spine'.*basis_location"):
+        qr.rigwriter.write_rig(bpy.context, rig, {}, src, "fit-b")
+    rig["bones"][1]["connected"] = True
+    rig["bones"][0]["connected"] = True
+    with pytest.raises(ValueError, match="'pelvis'.*no parent"):
+        qr.rigwriter.write_rig(bpy.context, rig, {}, src, "fit-b")
+    assert (len(bpy.data.objects), len(bpy.data.armatures)) == before
