@@ -1,5 +1,6 @@
 //! Body → `Rig`: one bone per segment (parents first), one mesh per segment
-//! whose shape keys are the free entries of the quadratic model.
+//! whose shape keys are the free entries of the quadratic model. (The
+//! connected rig of an articulated skeleton's animation is `articulated`.)
 //!
 //! Bones. The bone frame is fixed in its segment (a constant transform B,
 //! bone frame → segment local frame), so `pose_i = M_i · B` with M_i the
@@ -23,8 +24,10 @@
 //! diag(1, 1, Γ33) after the keys) and the other third-row entries' weights
 //! are divided by Γ33: 17 keys. Faces: convex hull of the rest shape.
 
+pub mod articulated;
 mod hull;
 
+pub use articulated::build_articulated_rig;
 pub use hull::convex_hull;
 
 use crate::body::{segment_size, Body};
@@ -292,6 +295,7 @@ pub fn build_rig(body: &Body, name: &str, rate: f64, unit_to_metres: f64) -> Res
             rest: pose[reference],
             pose,
             joint,
+            connected: false,
         });
         let (keys, weights, stretch) = mesh_keys(seg, fit)?;
         meshes.push(RigMesh {
