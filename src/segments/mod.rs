@@ -8,6 +8,7 @@ pub mod map;
 pub mod marker_sets;
 pub mod policy;
 pub mod prefix;
+pub mod skeletons;
 
 pub use map::{find_beside, match_labels, SegmentMap};
 pub use policy::{default_up_axis, for_take, segment, Method, Segmentation, MIN_MARKERS};

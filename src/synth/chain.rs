@@ -235,7 +235,7 @@ fn definitions(kind: ChainKind) -> Vec<SegDef> {
 
 /// A smooth random signal in [−1, 1] over the frames (sum of three
 /// sinusoids, rescaled so that it reaches both ends).
-fn smooth_signal(rng: &mut SplitMix64, frames: usize, rate: f64) -> Vec<f64> {
+pub(crate) fn smooth_signal(rng: &mut SplitMix64, frames: usize, rate: f64) -> Vec<f64> {
     let comps: Vec<(f64, f64, f64)> = (0..3)
         .map(|_| {
             (
@@ -303,7 +303,10 @@ const FIELD_TERMS: [(usize, usize); 12] = [
     (0, 0),
 ];
 
-struct SoftField {
+/// A fixed smooth displacement field over one segment (module docs),
+/// normalised to 1 at its largest marker displacement. Shared with
+/// `crate::synth::humanoid`.
+pub(crate) struct SoftField {
     centre: Vector3<f64>,
     half: f64,
     coef: Vec<f64>,
@@ -312,9 +315,20 @@ struct SoftField {
 }
 
 impl SoftField {
-    fn new(rng: &mut SplitMix64, markers: &[Vector3<f64>]) -> SoftField {
-        let centre = markers.iter().sum::<Vector3<f64>>() / markers.len() as f64;
-        let half = markers
+    pub(crate) fn new(rng: &mut SplitMix64, markers: &[Vector3<f64>]) -> SoftField {
+        Self::with_support(rng, markers, markers)
+    }
+
+    /// The field centred and scaled on `support` (a segment's markers, and
+    /// for a segment of 1–2 markers its joint centres too, so the field is
+    /// not degenerate), normalised on `markers`.
+    pub(crate) fn with_support(
+        rng: &mut SplitMix64,
+        support: &[Vector3<f64>],
+        markers: &[Vector3<f64>],
+    ) -> SoftField {
+        let centre = support.iter().sum::<Vector3<f64>>() / support.len() as f64;
+        let half = support
             .iter()
             .map(|m| (m - centre).norm())
             .fold(0.0, f64::max)
@@ -348,7 +362,7 @@ impl SoftField {
         d * 0.9 + self.sine.component_mul(&wave) * 0.1
     }
 
-    fn at(&self, p: &Vector3<f64>) -> Vector3<f64> {
+    pub(crate) fn at(&self, p: &Vector3<f64>) -> Vector3<f64> {
         self.raw(p) / self.norm
     }
 }
