@@ -20,6 +20,13 @@ use super::policy::MIN_MARKERS;
 /// markers) is not one.
 pub const MIN_COVERAGE: f64 = 0.5;
 
+/// The coverage rule, for segment sets here and the full-body skeletons
+/// (`super::skeletons`): a set matching `covered` of a take's `total`
+/// labels is the take's set when it holds `MIN_COVERAGE` of them.
+pub fn covers(covered: usize, total: usize) -> bool {
+    covered as f64 >= MIN_COVERAGE * total as f64
+}
+
 /// A standard marker set: its segments (`{s}` in a name and `{x}` in a
 /// label stand for the side, L and R) and its joints as (child, parent).
 struct MarkerSet {
@@ -145,7 +152,7 @@ pub fn match_set(labels: &[String]) -> Option<(&'static str, SegmentMap)> {
             .filter(|(_, ls)| ls.len() >= MIN_MARKERS)
             .collect();
         let covered: usize = segs.iter().map(|(_, l)| l.len()).sum();
-        if segs.len() < 2 || (covered as f64) < MIN_COVERAGE * labels.len() as f64 {
+        if segs.len() < 2 || !covers(covered, labels.len()) {
             continue;
         }
         if best
