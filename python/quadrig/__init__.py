@@ -17,6 +17,7 @@ message starts with the argument's name, e.g. ``model: expected one of
 
 from . import _core
 from ._core import (
+    BODY_MARKER_SET_NAMES,
     COEFFICIENT_NAMES,
     MARKER_SET_NAMES,
     MIN_MARKERS,
@@ -28,6 +29,7 @@ from ._core import (
     FitProgress,
     Joint,
     SegmentFit,
+    body_spec,
     check_fit_options,
     check_positions,
     check_segment_map,
@@ -49,12 +51,14 @@ from ._core import (
     segments_from_groups,
     synthetic_chain,
     synthetic_cube,
+    synthetic_humanoid,
     write_atomic,
 )
 
 __version__ = _core.__version__
 
 __all__ = [
+    "BODY_MARKER_SET_NAMES",
     "COEFFICIENT_NAMES",
     "MARKER_SET_NAMES",
     "MIN_MARKERS",
@@ -66,6 +70,7 @@ __all__ = [
     "FitProgress",
     "Joint",
     "SegmentFit",
+    "body_spec",
     "check_fit_options",
     "check_positions",
     "check_segment_map",
@@ -87,5 +92,6 @@ __all__ = [
     "segments_from_groups",
     "synthetic_chain",
     "synthetic_cube",
+    "synthetic_humanoid",
     "write_atomic",
 ]

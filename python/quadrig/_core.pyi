@@ -322,6 +322,55 @@ def synthetic_chain(
     segments, parents (of each segment), markers, rate, units, motions and
     the true joints."""
 
+# -- full bodies ----------------------------------------------------------------
+
+BODY_MARKER_SET_NAMES: Final[list[str]]
+"""The full-body marker sets ``body_spec`` knows (its ``marker_set`` values
+besides "auto")."""
+
+def synthetic_humanoid(
+    frames: int = 600,
+    seed: int = 1,
+    soft_tissue_mm: float = 15.0,
+    gaps: int = 12,
+    clusters: bool = False,
+    noise: float = 0.0,
+    rate: float = 100.0,
+    gap_frames: int = 30,
+    amplitude: float = 1.0,
+) -> dict[str, Any]:
+    """A synthetic full body with its truth, in mm: 15 bones, Plug-in Gait's
+    39 markers (``clusters``: 4-marker plates on thighs and shanks), a walk
+    plus a random range of motion scaled by ``amplitude``, soft tissue of
+    about ``soft_tissue_mm`` growing with joint angle, ``gaps`` occlusions of
+    3 to ``gap_frames`` frames.
+
+    Keys: positions (F, M, 3), labels, bones, parents (index or None),
+    joint_models, markers and columns (per bone), offsets (B, 3: each joint
+    centre in its parent's frame), bone_lengths (B, NaN for the root),
+    joint_positions (F, B, 3), local_rotations (F, B, 3, 3),
+    root_translation (F, 3), marker_bones, marker_offsets (M, 3: true rest
+    offsets in the bone's frame), soft_tissue (F, M, 3, in the bone's frame),
+    gaps ((marker, start, frames)), rate, units."""
+
+def body_spec(
+    labels: Sequence[str],
+    marker_set: str = "auto",
+    present: Sequence[bool] | npt.NDArray[np.bool_] | None = None,
+    segments: Mapping[str, Sequence[str]] | None = None,
+    parents: ParentPairs | Mapping[str, str] | None = None,
+) -> dict[str, Any]:
+    """The full-body skeleton of a take's labels, by a marker set ("auto":
+    the one the labels follow, or one of ``BODY_MARKER_SET_NAMES``) or by a
+    segment map (``segments`` and ``parents``: joints "auto"). ``present``:
+    which labels are ever seen (the others count as absent).
+
+    Keys: source, bones, parents (index or None), joint_models, markers and
+    columns (per bone), dropped (bones left out, having no markers),
+    missing ((label, bone) of the set not in the take), unassigned (labels
+    on no bone), warnings. A bone without markers that a bone below it
+    needs, or labels of no set, raise ValueError naming it."""
+
 # -- captures -------------------------------------------------------------------
 
 @final

@@ -10,6 +10,7 @@ mod capture;
 mod conversion;
 mod export;
 pub(crate) mod fit;
+mod humanoid;
 mod progress;
 mod segments;
 
@@ -20,6 +21,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     body::register(m)?;
     capture::register(m)?;
     export::register(m)?;
+    humanoid::register(m)?;
     fit::register(m)?;
     progress::register(m)?;
     segments::register(m)?;

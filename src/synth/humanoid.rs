@@ -5,10 +5,10 @@
 //! tissue and gaps.
 //!
 //! **Frames** (the contract's, `crate::kinematic::skeleton`): every bone's
-//! origin is its proximal joint centre (the pelvis': the middle of the
-//! four pelvis markers' box), and at zero rotation all frames are parallel
-//! to the root's: x to the subject's left, y up, z forward; limbs hang
-//! along −y. Millimetres, a plausible adult (thigh 430, shank 420, upper
+//! origin is its proximal joint centre (the pelvis': 75 mm above and 15
+//! mm behind the hip centres' midpoint), and at zero rotation all frames
+//! are parallel to the root's: x to the subject's left, y up, z forward;
+//! limbs hang along −y. Millimetres, a plausible adult (thigh 430, shank 420, upper
 //! arm 300, forearm 255, hip centres 170 apart, shoulders 350 apart),
 //! every length scaled by one factor in [0.92, 1.08] drawn per seed.
 //!
@@ -49,9 +49,11 @@
 //! (`noise_mm`) and `gaps` occlusions, each one marker missing for 3 to
 //! `gap_frames` frames.
 //!
-//! Measured (seed 1, 600 frames at 100 Hz, defaults): see the tests; the
-//! largest soft-tissue displacement per bone is its `a`, reached at the
-//! frame of its joint's largest angle.
+//! Measured (seed 1, defaults: 600 frames at 100 Hz): largest soft-tissue
+//! displacement per bone 10.7–19.8 mm (its `a`, reached at the frame of its
+//! joint's largest angle), largest joint rotations hip 47–59°, knee 75°,
+//! shoulder 53–55°, elbow 58–63°; 1.1 % of the samples missing; the ankle
+//! centre 59–130 mm above y = 0 (the floor).
 
 use crate::error::{Error, Result};
 use crate::kinematic::{Animation, BodySpec, Bone, BoneSpec, Dof, MarkerAttach, Skeleton};
@@ -222,6 +224,8 @@ fn hinge2(flex: V) -> Dof {
     }
 }
 
+// Long on purpose: a table, one entry per bone (offset, tail, joint, and
+// its angles' centre, walk and range).
 /// The template of a bone by its name without side.
 fn template(bone: &str) -> Template {
     let t = |offset, tail, dof, c: [Channel; 3]| Template {
