@@ -585,6 +585,7 @@ fn trajectories(
     let nm = attach.len();
     let mut positions = Positions::missing(o.frames, nm);
     let mut soft = Vec::with_capacity(o.frames * nm);
+    #[allow(clippy::needless_range_loop)] // f indexes poses, gains and positions
     for f in 0..o.frames {
         let poses = truth.world_poses(f);
         for (m, a) in attach.iter().enumerate() {
