@@ -362,8 +362,10 @@ def body_spec(
 ) -> dict[str, Any]:
     """The full-body skeleton of a take's labels, by a marker set ("auto":
     the one the labels follow, or one of ``BODY_MARKER_SET_NAMES``) or by a
-    segment map (``segments`` and ``parents``: joints "auto"). ``present``:
-    which labels are ever seen (the others count as absent).
+    segment map (``segments`` and ``parents``: joints "auto"). ``labels``:
+    the take's markers (``Capture.select_kinds().labels``; model outputs
+    would count against the set's coverage). ``present``: which labels are
+    ever seen (``missing_fraction() < 1``; the others count as absent).
 
     Keys: source, bones, parents (index or None), joint_models, markers and
     columns (per bone), dropped (bones left out, having no markers),
