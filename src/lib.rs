@@ -9,6 +9,7 @@
 //! The core is pure Rust and never touches Python; `src/py` (feature
 //! `python`) is a thin pyo3 layer over it.
 
+pub mod bind;
 pub mod body;
 pub mod capture;
 pub mod error;

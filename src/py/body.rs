@@ -445,6 +445,85 @@ impl PyBody {
         super::export::export_rig(py, &rig, path, up)
     }
 
+    /// bind(vertices: FloatArray, weights: FloatArray, rest_frame: int, *,
+    ///     compress: bool = True, energy: float = 0.99, attenuate: bool = True,
+    ///     progress: Callable[[float], bool | None] | None = None) -> Bound
+    ///
+    /// Bind a character mesh to this body (`quadrig::bind`). `vertices`:
+    /// (V, 3) world coordinates (capture units and axes) of the mesh placed
+    /// over the rig at frame `rest_frame`; `weights`: (V, S) per-vertex
+    /// segment weights, columns in `segment_names` order, rows summing to
+    /// 1 (or all 0: not deformed). `compress`: per segment the principal
+    /// components keeping `energy` of the displacement, else the 18 exact
+    /// keys. `attenuate`: the far-field rule. `progress(fraction)` is
+    /// called after each segment; returning False raises
+    /// `quadrig.Cancelled`. The GIL is released while binding.
+    #[pyo3(
+        signature = (vertices, weights, rest_frame, *, compress=Arg::Absent, energy=Arg::Absent,
+                     attenuate=Arg::Absent, progress=Arg::Absent),
+        text_signature = "($self, vertices, weights, rest_frame, *, compress=True, energy=0.99, \
+                          attenuate=True, progress=None)"
+    )]
+    #[allow(clippy::too_many_arguments)]
+    fn bind<'py>(
+        &self,
+        py: Python<'py>,
+        vertices: &Bound<'py, PyAny>,
+        weights: &Bound<'py, PyAny>,
+        rest_frame: &Bound<'py, PyAny>,
+        compress: Arg<'py>,
+        energy: Arg<'py>,
+        attenuate: Arg<'py>,
+        progress: Arg<'py>,
+    ) -> PyResult<super::bind::PyBound> {
+        super::bind::bind(
+            py,
+            &self.inner,
+            self.units,
+            vertices,
+            weights,
+            rest_frame,
+            compress,
+            energy,
+            attenuate,
+            progress,
+        )
+    }
+
+    /// deformation_at(points: FloatArray, segment_weights: FloatArray,
+    ///     frames: Sequence[int] | None = None, *, rest_frame: int | None = None,
+    ///     attenuate: bool = True) -> FloatArray
+    ///
+    /// (F, P, 3) soft-tissue displacement, world axes, of points given in
+    /// world coordinates at `rest_frame` (default: the rig's rest frame)
+    /// with (P, S) segment weights, at each of `frames` (default: all):
+    /// the field `bind` carries onto a mesh (exact keys).
+    #[pyo3(
+        signature = (points, segment_weights, frames=Arg::Absent, *, rest_frame=Arg::Absent,
+                     attenuate=Arg::Absent),
+        text_signature = "($self, points, segment_weights, frames=None, *, rest_frame=None, \
+                          attenuate=True)"
+    )]
+    fn deformation_at<'py>(
+        &self,
+        py: Python<'py>,
+        points: &Bound<'py, PyAny>,
+        segment_weights: &Bound<'py, PyAny>,
+        frames: Arg<'py>,
+        rest_frame: Arg<'py>,
+        attenuate: Arg<'py>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        super::bind::deformation_at(
+            py,
+            &self.inner,
+            points,
+            segment_weights,
+            frames,
+            rest_frame,
+            attenuate,
+        )
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Body(segments={:?}, root={:?}, joints={}, warnings={})",

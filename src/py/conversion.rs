@@ -464,3 +464,47 @@ pub fn check_positions<'py>(
     let missing = p.missing_fraction();
     Ok((positions_to_py(py, &p)?, missing))
 }
+
+// -- 2-D arrays -----------------------------------------------------------------
+
+/// Argument `name` as a 2-D numpy array of float64 (or float32, widened):
+/// (rows, columns, row-major values). `columns`: the width required, if
+/// any. Not a float array → TypeError; wrong shape or a NaN / infinite
+/// value → ValueError naming the row. Errors start with `name`.
+pub fn matrix_from_py(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    columns: Option<usize>,
+) -> PyResult<(usize, usize, Vec<f64>)> {
+    let want = columns.map_or("(rows, columns)".to_string(), |c| format!("(rows, {c})"));
+    let Ok(arr) = obj.cast::<numpy::PyUntypedArray>() else {
+        return Err(PyTypeError::new_err(format!(
+            "{name}: expected a numpy array of shape {want} and dtype float64, got {}",
+            got(obj)
+        )));
+    };
+    let shape = arr.shape().to_vec();
+    if shape.len() != 2 || columns.is_some_and(|c| shape[1] != c) {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape {want}, got {shape:?}"
+        )));
+    }
+    let values: Vec<f64> = if let Ok(a) = obj.cast::<numpy::PyArray2<f64>>() {
+        a.readonly().as_array().iter().copied().collect()
+    } else if let Ok(a) = obj.cast::<numpy::PyArray2<f32>>() {
+        a.readonly().as_array().iter().map(|&v| v as f64).collect()
+    } else {
+        return Err(PyTypeError::new_err(format!(
+            "{name}: expected dtype float64, got {}",
+            arr.dtype()
+        )));
+    };
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name}: row {} holds {}, expected finite numbers",
+            i / shape[1].max(1),
+            values[i]
+        )));
+    }
+    Ok((shape[0], shape[1], values))
+}

@@ -5,6 +5,7 @@
 
 use pyo3::prelude::*;
 
+mod bind;
 mod body;
 mod capture;
 mod conversion;
@@ -17,6 +18,7 @@ mod segments;
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::version())?;
     m.add_function(wrap_pyfunction!(conversion::check_positions, m)?)?;
+    bind::register(m)?;
     body::register(m)?;
     capture::register(m)?;
     export::register(m)?;

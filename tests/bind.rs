@@ -1,0 +1,358 @@
+//! Bind Character core (#15): a cylinder mesh on the synthetic leg whose
+//! vertices include the markers' rest positions follows the core's marker
+//! reconstruction at every frame (exact keys); compressed keys stay within
+//! their residual; no vertex exceeds the far-field bound.
+
+use nalgebra::Vector3;
+use quadrig::bind::{bind, deformation_at, BindOptions, Bound};
+use quadrig::body::{fit_body_with, Body, BodyOptions, JointTypes, SegmentSpec};
+use quadrig::rig::Rig;
+use quadrig::rig_build::build_rig;
+use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
+use quadrig::Error;
+
+const REST: usize = 37;
+
+fn leg() -> (Body, Rig, f64) {
+    let c = synthetic_chain(&ChainOptions {
+        kind: ChainKind::Leg,
+        frames: 200,
+        soft_tissue_mm: 15.0,
+        noise_mm: 0.1,
+        seed: 4,
+        ..Default::default()
+    })
+    .unwrap();
+    let body = fit_body_with(
+        &c.positions,
+        &c.labels,
+        SegmentSpec::Prefix,
+        None,
+        JointTypes::Auto,
+        &BodyOptions::default(),
+    )
+    .unwrap();
+    let rig = build_rig(&body, "leg", 100.0, 0.001).unwrap();
+    // Capture size: diagonal of the box of every visible sample.
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for f in 0..c.positions.frames() {
+        for p in 0..c.positions.markers() {
+            if let Some(x) = c.positions.get(f, p) {
+                lo = lo.inf(&x);
+                hi = hi.sup(&x);
+            }
+        }
+    }
+    (body, rig, (hi - lo).norm())
+}
+
+/// Per segment a cylinder around its markers (local frame: along the box's
+/// longest side, 2× its length, radius 1.5× the markers' largest distance
+/// from the axis) plus the rest-shape markers themselves, all in world
+/// coordinates at `REST`, weighted 100 % to the segment. Returns vertices,
+/// weights (V × S) and, per segment, the index of its first marker vertex.
+fn cylinder_mesh(body: &Body) -> (Vec<Vector3<f64>>, Vec<f64>, Vec<usize>) {
+    let ns = body.segments.len();
+    let mut verts = Vec::new();
+    let mut weights = Vec::new();
+    let mut first = Vec::new();
+    for (s, (_, fit)) in body.segments.iter().enumerate() {
+        let lo = fit
+            .rest_shape
+            .iter()
+            .fold(Vector3::repeat(f64::INFINITY), |a, p| a.inf(p));
+        let hi = fit
+            .rest_shape
+            .iter()
+            .fold(Vector3::repeat(f64::NEG_INFINITY), |a, p| a.sup(p));
+        let ax = (hi - lo).imax();
+        let (u, w) = ((ax + 1) % 3, (ax + 2) % 3);
+        let centre = (lo + hi) / 2.0;
+        let len = hi[ax] - lo[ax];
+        let radius = 1.5
+            * fit
+                .rest_shape
+                .iter()
+                .map(|p| ((p[u] - centre[u]).powi(2) + (p[w] - centre[w]).powi(2)).sqrt())
+                .fold(0.0, f64::max);
+        let mut local = Vec::new();
+        for ring in 0..=16 {
+            for k in 0..24 {
+                let t = std::f64::consts::TAU * k as f64 / 24.0;
+                let mut p = centre;
+                p[ax] += len * (ring as f64 / 16.0 - 0.5) * 2.0;
+                p[u] += radius * t.cos();
+                p[w] += radius * t.sin();
+                local.push(p);
+            }
+        }
+        first.push(verts.len() + local.len());
+        local.extend(fit.rest_shape.iter().copied());
+        for x in &local {
+            verts.push(fit.motion.apply(REST, x));
+            let mut row = vec![0.0; ns];
+            row[s] = 1.0;
+            weights.extend(row);
+        }
+    }
+    (verts, weights, first)
+}
+
+fn exact() -> BindOptions {
+    BindOptions {
+        compress: false,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn marker_vertices_follow_the_reconstruction_at_every_frame() {
+    let (body, rig, size) = leg();
+    let (verts, weights, first) = cylinder_mesh(&body);
+    let b = bind(&body, &rig, &verts, &weights, REST, &exact(), &|_| true).unwrap();
+    assert_eq!(b.key_count(), 18 * body.segments.len());
+    let mut worst: f64 = 0.0;
+    for i in 0..body.frames() {
+        let got = b.evaluate(i);
+        for (s, (_, fit)) in body.segments.iter().enumerate() {
+            for j in 0..fit.rest_shape.len() {
+                let want = fit.reconstruct(i, j);
+                worst = worst.max((got[first[s] + j] - want).norm() / size);
+            }
+        }
+    }
+    println!("marker vertices vs reconstruction: {worst:.3e} of the capture size {size:.0} mm");
+    assert!(worst < 1e-4, "{worst}");
+    // The model really deforms: the markers move off their rigid positions.
+    let rigid_gap = body.segments.iter().enumerate().map(|(s, (_, fit))| {
+        (0..body.frames())
+            .map(|i| (b.evaluate(i)[first[s]] - fit.motion.apply(i, &fit.rest_shape[0])).norm())
+            .fold(0.0, f64::max)
+    });
+    assert!(rigid_gap.fold(0.0, f64::max) > 1.0);
+}
+
+#[test]
+fn basis_skins_back_to_the_vertices_at_the_rest_frame() {
+    let (body, rig, size) = leg();
+    let (verts, mut weights, _) = cylinder_mesh(&body);
+    // Blend a few vertices across two segments.
+    let ns = body.segments.len();
+    for v in (0..verts.len()).step_by(7) {
+        let row = &mut weights[v * ns..(v + 1) * ns];
+        let s = row.iter().position(|&w| w == 1.0).unwrap();
+        row[s] = 0.6;
+        row[(s + 1) % ns] = 0.4;
+    }
+    let b = bind(&body, &rig, &verts, &weights, REST, &exact(), &|_| true).unwrap();
+    let d = b.displacement(REST);
+    let bones: Vec<usize> = b.segments.iter().map(|s| s.bone).collect();
+    for (v, p) in verts.iter().enumerate() {
+        // LBS of the basis alone (no keys) at the rest frame.
+        let mut q = Vector3::zeros();
+        for &(s, w) in &b.influences[v] {
+            let bone = &rig.bones[bones[s]];
+            let a = bone.pose[REST] * bone.rest.inverse();
+            q += (a * nalgebra::Point3::from(b.basis[v])).coords * w;
+        }
+        assert!((q - p).norm() < 1e-9 * size, "vertex {v}");
+    }
+    // evaluate = LBS of basis + displacement.
+    let e = b.evaluate(REST);
+    let wd = b.world_displacement(REST);
+    for v in 0..verts.len() {
+        assert!((e[v] - verts[v] - wd[v]).norm() < 1e-9 * size);
+        let _ = d[v];
+    }
+}
+
+/// ‖X − X_n‖² / ‖X‖² of one segment's region over the take.
+fn left_out(exact: &Bound, comp: &Bound) -> Vec<f64> {
+    (0..exact.segments.len())
+        .map(|s| {
+            let (mut num, mut den) = (0.0, 0.0);
+            for i in 0..exact.frames {
+                let dx = exact.segments[s].values.row(i) * &exact.segments[s].offsets;
+                let dc = comp.segments[s].values.row(i) * &comp.segments[s].offsets;
+                num += (&dx - &dc).norm_squared();
+                den += dx.norm_squared();
+            }
+            num / den
+        })
+        .collect()
+}
+
+#[test]
+fn compressed_keys_stay_within_their_residual() {
+    let (body, rig, _) = leg();
+    let (verts, weights, _) = cylinder_mesh(&body);
+    let ex = bind(&body, &rig, &verts, &weights, REST, &exact(), &|_| true).unwrap();
+    for energy in [0.9, 0.99, 0.999] {
+        let opts = BindOptions {
+            energy,
+            ..Default::default()
+        };
+        let c = bind(&body, &rig, &verts, &weights, REST, &opts, &|_| true).unwrap();
+        let left = left_out(&ex, &c);
+        for (s, seg) in c.segments.iter().enumerate() {
+            println!(
+                "energy {energy}: {} keeps {} keys, residual {:.2e} (measured {:.2e})",
+                seg.name,
+                seg.key_names.len(),
+                seg.residual,
+                left[s]
+            );
+            assert!(seg.residual <= 1.0 - energy + 1e-12);
+            assert!(
+                (left[s] - seg.residual).abs() < 1e-9,
+                "{} {}",
+                left[s],
+                seg.residual
+            );
+            assert!(seg.key_names.len() < 18);
+            assert!(seg
+                .key_names
+                .iter()
+                .all(|n| n.starts_with(&format!("{}:pc", seg.name))));
+        }
+    }
+}
+
+#[test]
+fn no_vertex_exceeds_the_far_field_bound() {
+    let (body, rig, _) = leg();
+    let (verts, weights, _) = cylinder_mesh(&body);
+    let ns = body.segments.len();
+    let bound_of = |b: &Bound, v: usize| {
+        b.influences[v]
+            .iter()
+            .map(|&(s, _)| b.segments[s].limit)
+            .fold(0.0, f64::max)
+    };
+    let on = bind(&body, &rig, &verts, &weights, REST, &exact(), &|_| true).unwrap();
+    let off = bind(
+        &body,
+        &rig,
+        &verts,
+        &weights,
+        REST,
+        &BindOptions {
+            attenuate: false,
+            ..exact()
+        },
+        &|_| true,
+    )
+    .unwrap();
+    let (m_on, m_off) = (on.max_displacement(), off.max_displacement());
+    let mut worst_on: f64 = 0.0;
+    let mut worst_off: f64 = 0.0;
+    for v in 0..verts.len() {
+        let l = bound_of(&on, v);
+        worst_on = worst_on.max(m_on[v] / l);
+        worst_off = worst_off.max(m_off[v] / l);
+        assert!(m_on[v] <= l * (1.0 + 1e-9), "vertex {v}: {} > {l}", m_on[v]);
+    }
+    // max_displacement is the largest norm of `displacement` over frames.
+    for i in (0..on.frames).step_by(17) {
+        for (v, d) in on.displacement(i).iter().enumerate() {
+            assert!(d.norm() <= m_on[v] * (1.0 + 1e-9) + 1e-12);
+        }
+    }
+    let limits: Vec<f64> = on.segments.iter().map(|s| s.limit).collect();
+    println!(
+        "far field: largest displacement / bound {worst_on:.3} attenuated, {worst_off:.3} not; limits {limits:?} ({ns} segments)"
+    );
+    assert!(
+        worst_off > 1.5,
+        "the cylinder should reach the far field: {worst_off}"
+    );
+    assert!(limits.iter().all(|&l| l > 0.0));
+    assert!(limits.iter().fold(0.0f64, |a, &l| a.max(l)) > 1.0);
+}
+
+#[test]
+fn deformation_at_markers_is_the_model_displacement() {
+    let (body, rig, size) = leg();
+    let ns = body.segments.len();
+    let (_, fit) = &body.segments[1];
+    let pts: Vec<Vector3<f64>> = fit
+        .rest_shape
+        .iter()
+        .map(|x| fit.motion.apply(REST, x))
+        .collect();
+    let mut w = vec![0.0; pts.len() * ns];
+    for p in 0..pts.len() {
+        w[p * ns + 1] = 1.0;
+    }
+    let frames = [0, 50, 199];
+    let d = deformation_at(&body, &rig, &pts, &w, REST, &frames, true).unwrap();
+    for (n, &i) in frames.iter().enumerate() {
+        for j in 0..pts.len() {
+            let want = fit.reconstruct(i, j) - fit.motion.apply(i, &fit.rest_shape[j]);
+            assert!((d[n * pts.len() + j] - want).norm() < 1e-9 * size);
+        }
+    }
+}
+
+#[test]
+fn bad_input_names_the_argument() {
+    let (body, rig, _) = leg();
+    let (verts, weights, _) = cylinder_mesh(&body);
+    let ns = body.segments.len();
+    let o = exact();
+    let msg = |r: quadrig::Result<Bound>| match r {
+        Err(Error::InvalidInput(m)) => m,
+        Err(e) => panic!("unexpected error {e}"),
+        Ok(_) => panic!("accepted"),
+    };
+    let mut nan = verts.clone();
+    nan[3].y = f64::NAN;
+    assert!(msg(bind(&body, &rig, &nan, &weights, REST, &o, &|_| true))
+        .starts_with("vertices: vertex 3"));
+    let mut w = weights.clone();
+    w[5 * ns] = 0.5;
+    w[5 * ns + 1] = 0.0;
+    w[5 * ns + 2] = 0.0;
+    assert!(msg(bind(&body, &rig, &verts, &w, REST, &o, &|_| true))
+        .starts_with("weights: row 5 sums to 0.5"));
+    assert!(
+        msg(bind(&body, &rig, &verts, &weights[1..], REST, &o, &|_| {
+            true
+        }))
+        .starts_with("weights:")
+    );
+    assert!(
+        msg(bind(&body, &rig, &verts, &weights, 200, &o, &|_| true)).starts_with("rest_frame: 200")
+    );
+    let far: Vec<Vector3<f64>> = verts
+        .iter()
+        .map(|p| p + Vector3::new(1e5, 0.0, 0.0))
+        .collect();
+    let m = msg(bind(&body, &rig, &far, &weights, REST, &o, &|_| true));
+    assert!(
+        m.starts_with("vertices: no vertex lies within reach"),
+        "{m}"
+    );
+    let zero = vec![0.0; weights.len()];
+    assert!(msg(bind(&body, &rig, &verts, &zero, REST, &o, &|_| true))
+        .starts_with("weights: every row is 0"));
+    let bad_energy = BindOptions {
+        energy: 0.0,
+        ..Default::default()
+    };
+    assert!(msg(bind(
+        &body,
+        &rig,
+        &verts,
+        &weights,
+        REST,
+        &bad_energy,
+        &|_| true
+    ))
+    .starts_with("energy:"));
+    assert!(matches!(
+        bind(&body, &rig, &verts, &weights, REST, &o, &|_| false),
+        Err(Error::Cancelled)
+    ));
+}
