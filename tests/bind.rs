@@ -356,3 +356,100 @@ fn bad_input_names_the_argument() {
         Err(Error::Cancelled)
     ));
 }
+
+#[path = "common/gltf_eval.rs"]
+mod gltf_eval;
+
+#[test]
+fn gltf_is_valid_and_reproduces_evaluate() {
+    use quadrig::export::gltf::{GltfOptions, UpAxis};
+    use quadrig::export::gltf_bound::{write_bound, BoundGltfOptions};
+    let (body, rig, _) = leg();
+    let (verts, mut weights, _) = cylinder_mesh(&body);
+    let ns = body.segments.len();
+    // Blended vertices, and a few vertices no segment deforms.
+    for v in (0..verts.len()).step_by(5) {
+        let row = &mut weights[v * ns..(v + 1) * ns];
+        let s = row.iter().position(|&w| w == 1.0).unwrap();
+        row.fill(0.0);
+        if v % 3 != 0 {
+            row[s] = 0.55;
+            row[(s + 1) % ns] = 0.3;
+            row[(s + 2) % ns] = 0.15;
+        }
+    }
+    // Triangles between consecutive rings of the first cylinder.
+    let faces: Vec<[u32; 3]> = (0..16u32)
+        .flat_map(|r| {
+            (0..24u32).flat_map(move |k| {
+                let a = r * 24 + k;
+                let b = r * 24 + (k + 1) % 24;
+                [[a, b, a + 24], [b, b + 24, a + 24]]
+            })
+        })
+        .collect();
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"));
+    for compress in [false, true] {
+        let b = bind(
+            &body,
+            &rig,
+            &verts,
+            &weights,
+            REST,
+            &BindOptions {
+                compress,
+                ..Default::default()
+            },
+            &|_| true,
+        )
+        .unwrap();
+        for (up, ext) in [(UpAxis::Z, "glb"), (UpAxis::Y, "gltf")] {
+            let path = dir.join(format!("bound_{compress}_{up:?}.{ext}"));
+            let opts = BoundGltfOptions {
+                gltf: GltfOptions { up_axis: up },
+                faces: faces.clone(),
+                ..Default::default()
+            };
+            write_bound(&b, &path, &opts).unwrap();
+            let report = gltf_eval::validate(&path);
+            let issues = &report["issues"];
+            assert_eq!(issues["numErrors"], 0, "{:#}", issues["messages"]);
+            assert_eq!(issues["numWarnings"], 0, "{:#}", issues["messages"]);
+            let f = gltf_eval::load(&path);
+            let c = up.to_y_up();
+            let mut worst: f64 = 0.0;
+            let mut scale: f64 = 0.0;
+            for i in [0, REST, 120, 199] {
+                let got = gltf_eval::positions(&f, i as f64 / rig.rate);
+                assert_eq!(got.len(), 1);
+                let want: Vec<Vector3<f64>> = b
+                    .evaluate(i)
+                    .iter()
+                    .map(|p| c * (p * rig.unit_to_metres))
+                    .collect();
+                for (g, w) in got[0].iter().zip(&want) {
+                    worst = worst.max((g - w).norm());
+                    scale = scale.max(w.norm());
+                }
+            }
+            println!(
+                "glTF {compress} {up:?}: {} keys, worst {:.2e} m of {scale:.2} m, infos {}",
+                b.key_count(),
+                worst,
+                issues["numInfos"]
+            );
+            assert!(worst < 1e-4 * scale, "{worst}");
+        }
+    }
+    let b = bind(&body, &rig, &verts, &weights, REST, &exact(), &|_| true).unwrap();
+    let bad = BoundGltfOptions {
+        faces: vec![[0, 1, verts.len() as u32]],
+        ..Default::default()
+    };
+    let e = write_bound(&b, &dir.join("bad.glb"), &bad)
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("faces: face 0"), "{e}");
+    let e = write_bound(&b, &dir.join("bad.obj"), &BoundGltfOptions::default()).unwrap_err();
+    assert!(e.to_string().contains(".glb or .gltf"), "{e}");
+}

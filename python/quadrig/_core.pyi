@@ -8,7 +8,7 @@ a message that starts with the argument's name.
 
 import os
 import pathlib
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, Final, Literal, TypeAlias, final
 
 import numpy as np
@@ -287,6 +287,88 @@ class Body:
         up_axis: UpAxis = "Z",
     ) -> None:
         """Write the rig as glTF 2.0 (``.glb``, or ``.gltf`` + ``.bin``)."""
+    def bind(
+        self,
+        vertices: FloatArray,
+        weights: FloatArray,
+        rest_frame: int,
+        *,
+        compress: bool = True,
+        energy: float = 0.99,
+        attenuate: bool = True,
+        progress: Callable[[float], bool | None] | None = None,
+    ) -> Bound:
+        """Bind a character mesh: ``vertices`` (V, 3) world coordinates at
+        ``rest_frame``, ``weights`` (V, S) segment weights (columns in
+        ``segment_names`` order, rows summing to 1 or all 0). Compressed
+        keys keep ``energy`` of each segment's displacement; ``attenuate``
+        applies the far-field rule. ``progress(fraction)`` after each
+        segment; returning False raises ``Cancelled``."""
+    def deformation_at(
+        self,
+        points: FloatArray,
+        segment_weights: FloatArray,
+        frames: Sequence[int] | None = None,
+        *,
+        rest_frame: int | None = None,
+        attenuate: bool = True,
+    ) -> FloatArray:
+        """(F, P, 3) soft-tissue displacement (world axes) of points given
+        in world coordinates at ``rest_frame`` (default: the rig's rest
+        frame), at each of ``frames`` (default: all)."""
+
+@final
+class Bound:
+    """A character mesh bound to a fitted body (``Body.bind``): rest-space
+    basis, shape keys (offsets and per-frame values) and, per segment, what
+    the compression and the far-field rule did. Capture units and axes."""
+
+    @property
+    def segments(self) -> list[str]:
+        """Segment of each column of the weights (``Body.segment_names``)."""
+    @property
+    def keys(self) -> list[str]:
+        """Shape-key names: ``"<segment>:<coefficient>"`` (exact keys, Γ33
+        included) or ``"<segment>:pc01"``... (compressed)."""
+    @property
+    def key_segment(self) -> list[int]:
+        """Index into ``segments`` of each key."""
+    @property
+    def bone_of(self) -> dict[str, str]:
+        """Segment -> name of the rig bone that carries it."""
+    @property
+    def rest_frame(self) -> int: ...
+    @property
+    def frames(self) -> int: ...
+    @property
+    def basis(self) -> FloatArray:
+        """(V, 3) rest-space vertices: skinned with the rig's bones at
+        ``rest_frame`` they give the vertices passed to ``bind``."""
+    @property
+    def offsets(self) -> npt.NDArray[np.float32]:
+        """(K, V, 3) float32: each key's displacement at value 1, rest space
+        (weights and attenuation included); a new array on every access."""
+    @property
+    def values(self) -> FloatArray:
+        """(F, K) key values per frame."""
+    @property
+    def residual(self) -> dict[str, float]:
+        """Segment -> relative residual energy of the compression (0 for
+        exact keys)."""
+    @property
+    def components(self) -> dict[str, int]:
+        """Segment -> number of keys kept."""
+    @property
+    def limit(self) -> dict[str, float]:
+        """Segment -> far-field bound: its largest marker displacement over
+        the take."""
+    def max_displacement(self) -> FloatArray:
+        """(V,) largest soft-tissue displacement of each vertex over the take."""
+    def displacement(self, frame: int) -> FloatArray:
+        """(V, 3) ``values[frame] @ offsets``, rest space."""
+    def evaluate(self, frame: int) -> FloatArray:
+        """(V, 3) world positions at ``frame``: shape keys, then
+        linear-blend skinning with the rig's bones."""
 
 def fit_body(
     positions: Positions,

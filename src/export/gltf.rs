@@ -107,22 +107,31 @@ pub struct GltfOptions {
 /// Files are written atomically (`crate::io::atomic`): on failure the files
 /// that were there before are left as they were.
 pub fn write(rig: &Rig, path: &Path, options: &GltfOptions) -> Result<()> {
-    let binary = match path
+    binary_by_extension(path)?;
+    let (root, bin) = build(rig, options)?;
+    write_document(path, root, bin)
+}
+
+/// True for `.glb`, false for `.gltf`, else an error naming the path.
+fn binary_by_extension(path: &Path) -> Result<bool> {
+    match path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase)
     {
-        Some(e) if e == "glb" => true,
-        Some(e) if e == "gltf" => false,
-        _ => {
-            return Err(Error::invalid(format!(
-                "{}: glTF output needs a .glb or .gltf extension",
-                path.display()
-            )))
-        }
-    };
-    let (mut root, bin) = build(rig, options)?;
-    if binary {
+        Some(e) if e == "glb" => Ok(true),
+        Some(e) if e == "gltf" => Ok(false),
+        _ => Err(Error::invalid(format!(
+            "{}: glTF output needs a .glb or .gltf extension",
+            path.display()
+        ))),
+    }
+}
+
+/// Write a built document (`build`, `build_with`) to `path` as `.glb`, or
+/// `.gltf` + `.bin`, by its extension, atomically.
+pub(super) fn write_document(path: &Path, mut root: json::Root, bin: Vec<u8>) -> Result<()> {
+    if binary_by_extension(path)? {
         let text = root
             .to_vec()
             .map_err(|e| Error::invalid(format!("{}: {e}", path.display())))?;
@@ -365,11 +374,22 @@ fn vec_layout(type_: Type, target: Option<Target>, min_max: bool) -> Layout {
     }
 }
 
+/// Build the JSON document and its binary buffer.
+fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
+    build_with(rig, options, false)
+}
+
 // Long on purpose: the glTF document assembled in the order of the spec's
 // top-level arrays (scene, nodes, skin, meshes, animation), each step
 // reading the indices the previous ones made.
-/// Build the JSON document and its binary buffer.
-fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
+/// `build`, with the common root node (a static joint carrying the axis
+/// rotation) also when there is one root bone if `common_root` (the bound
+/// character binds its unweighted vertices to it, `gltf_bound`).
+pub(super) fn build_with(
+    rig: &Rig,
+    options: &GltfOptions,
+    common_root: bool,
+) -> Result<(json::Root, Vec<u8>)> {
     check(rig)?;
     let s = rig.unit_to_metres;
     let c = options.up_axis.to_y_up();
@@ -378,7 +398,7 @@ fn build(rig: &Rig, options: &GltfOptions) -> Result<(json::Root, Vec<u8>)> {
     // glTF needs the joints under one root: with several root bones a
     // common root node (also a joint) carries the axis rotation.
     let roots: Vec<usize> = (0..nb).filter(|&b| rig.bones[b].parent.is_none()).collect();
-    let common = (roots.len() > 1).then_some(c);
+    let common = (roots.len() > 1 || common_root).then_some(c);
     let root_node = nb + 2 * nm;
     let joints = nb + nm + usize::from(common.is_some());
     if joints > u16::MAX as usize {

@@ -31,7 +31,7 @@ fn pad4(data: &mut Vec<u8>, fill: u8) {
 
 impl BinBuilder {
     /// Append `bytes` as a new tightly packed buffer view.
-    fn view(
+    pub fn view(
         &mut self,
         root: &mut json::Root,
         bytes: &[u8],
