@@ -369,6 +369,18 @@ class Bound:
     def evaluate(self, frame: int) -> FloatArray:
         """(V, 3) world positions at ``frame``: shape keys, then
         linear-blend skinning with the rig's bones."""
+    def export_gltf(
+        self,
+        path: StrPath,
+        faces: npt.NDArray[np.integer[Any]] | None = None,
+        name: str = "quadrig",
+        rate: float = 100.0,
+        unit_to_metres: float | None = None,
+        up_axis: UpAxis = "Z",
+    ) -> None:
+        """Write the bound character as glTF 2.0 (``.glb``, or ``.gltf`` +
+        ``.bin``): the rig's skin, the mesh (``faces`` (T, 3) triangles, or
+        points), one morph target per key, animated bones and key values."""
 
 def fit_body(
     positions: Positions,

@@ -30,9 +30,11 @@
 //! min(1, L_s / max_i |d_s,i|), so that no vertex moves more than the
 //! largest marker displacement L_s of its segments (exact keys; compressed
 //! keys within their residual). Measured (`tests/bind.rs`, synthetic leg,
-//! 15 mm soft tissue, cylinder of radius 2.5× the markers' spread and
-//! 1.5× their length): unattenuated the largest vertex displacement
-//! reaches several times L_s; attenuated it stays ≤ L_s, markers exact.
+//! 15 mm soft tissue, L = 0.27 / 2.90 / 7.93 mm for pelvis / thigh / shank;
+//! per segment a cylinder of 1.5× the markers' radius and twice their
+//! length): unattenuated the largest vertex displacement reaches 3.66 L_s,
+//! attenuated 1.000 L_s, with the marker vertices still exact (8e-16 of
+//! the capture size).
 //!
 //! Cost: the clamp needs max_i |d_s,i(v)| over every frame, evaluated as
 //! blocked matrix products (`field::frame_max`) in parallel.

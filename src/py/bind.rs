@@ -4,12 +4,14 @@
 
 use std::sync::Mutex;
 
-use super::conversion::{extract, got, matrix_from_py, Arg};
+use super::conversion::{extract, got, matrix_from_py, triangles_from_py, Arg};
 use crate::bind::{
     bind as core_bind, deformation_at as core_deformation, BindOptions, Bound as CoreBound,
 };
 use crate::body::Body;
 use crate::capture::Units;
+use crate::export::gltf::GltfOptions;
+use crate::export::gltf_bound::{write_bound, BoundGltfOptions};
 use crate::rig::Rig;
 use crate::rig_build::{build_rig, reference_frame};
 use nalgebra::Vector3;
@@ -17,6 +19,7 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use std::path::PathBuf;
 
 fn array<'py, T: numpy::Element>(
     py: Python<'py>,
@@ -300,6 +303,74 @@ impl PyBound {
     ) -> PyResult<Bound<'py, PyAny>> {
         let f = self.frame_arg(frame)?;
         vecs(py, &self.inner.evaluate(f))
+    }
+    /// export_gltf(path: StrPath, faces: IntArray | None = None, name: str = 'quadrig',
+    ///     rate: float = 100.0, unit_to_metres: float | None = None, up_axis: UpAxis = 'Z')
+    ///     -> None
+    ///
+    /// Write the bound character as glTF 2.0 (`.glb`, or `.gltf` + `.bin`):
+    /// the rig's bones as the skin's joints, the mesh (triangles `faces`, or
+    /// points) skinned with its segment weights, one morph target per key,
+    /// bones and key values animated at `rate`. Metres, Y-up;
+    /// `unit_to_metres` defaults to the body's units. The GIL is released
+    /// while writing.
+    #[pyo3(
+        signature = (path, faces=Arg::Absent, name=Arg::Absent, rate=Arg::Absent,
+                     unit_to_metres=Arg::Absent, up_axis=Arg::Absent),
+        text_signature = "($self, path, faces=None, name='quadrig', rate=100.0, \
+                          unit_to_metres=None, up_axis='Z')"
+    )]
+    #[allow(clippy::too_many_arguments)]
+    fn export_gltf<'py>(
+        &self,
+        py: Python<'py>,
+        path: &Bound<'py, PyAny>,
+        faces: Arg<'py>,
+        name: Arg<'py>,
+        rate: Arg<'py>,
+        unit_to_metres: Arg<'py>,
+        up_axis: Arg<'py>,
+    ) -> PyResult<()> {
+        let path: PathBuf = extract(path, "path")?;
+        let faces = match &faces {
+            Arg::Given(obj) if !obj.is_none() => triangles_from_py(obj, "faces")?,
+            _ => Vec::new(),
+        };
+        let name: String = name.or("name", "quadrig".into())?;
+        let rate: f64 = rate.or("rate", 100.0)?;
+        if rate <= 0.0 {
+            return Err(PyValueError::new_err(format!(
+                "rate: expected a positive frame rate, got {rate}"
+            )));
+        }
+        let unit = match (
+            unit_to_metres.optional::<f64>("unit_to_metres")?,
+            self.units,
+        ) {
+            (Some(u), _) => u,
+            (None, Some(units)) => units.to_metres(),
+            (None, None) => {
+                return Err(PyValueError::new_err(
+                    "unit_to_metres: required when the body's units are unknown \
+                     (pass units= to fit_body, or unit_to_metres= here)",
+                ))
+            }
+        };
+        if unit <= 0.0 {
+            return Err(PyValueError::new_err(format!(
+                "unit_to_metres: expected a positive length, got {unit}"
+            )));
+        }
+        let options = BoundGltfOptions {
+            gltf: GltfOptions {
+                up_axis: super::export::up_axis_arg(&up_axis)?,
+            },
+            name: Some(name),
+            rate: Some(rate),
+            unit_to_metres: Some(unit),
+            faces,
+        };
+        Ok(py.detach(|| write_bound(&self.inner, &path, &options))?)
     }
     fn __repr__(&self) -> String {
         format!(

@@ -508,3 +508,47 @@ pub fn matrix_from_py(
     }
     Ok((shape[0], shape[1], values))
 }
+
+/// Argument `name` as (T, 3) triangle vertex indices: a 2-D numpy array of
+/// any integer dtype. Not an integer array → TypeError; wrong shape or a
+/// negative / too large index → ValueError naming the row.
+pub fn triangles_from_py(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<[u32; 3]>> {
+    let Ok(arr) = obj.cast::<numpy::PyUntypedArray>() else {
+        return Err(PyTypeError::new_err(format!(
+            "{name}: expected a numpy integer array of shape (triangles, 3), got {}",
+            got(obj)
+        )));
+    };
+    let shape = arr.shape().to_vec();
+    if shape.len() != 2 || shape[1] != 3 {
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape (triangles, 3), got {shape:?}"
+        )));
+    }
+    let kind: String = arr.dtype().getattr("kind")?.extract()?;
+    if kind != "i" && kind != "u" {
+        return Err(PyTypeError::new_err(format!(
+            "{name}: expected an integer dtype, got {}",
+            arr.dtype()
+        )));
+    }
+    let wide = obj.call_method1("astype", ("int64",))?;
+    let a = wide
+        .cast::<numpy::PyArray2<i64>>()
+        .map_err(|e| PyTypeError::new_err(format!("{name}: {e}")))?;
+    let flat: Vec<i64> = a.readonly().as_array().iter().copied().collect();
+    flat.chunks(3)
+        .enumerate()
+        .map(|(t, c)| {
+            let mut f = [0u32; 3];
+            for (k, &i) in c.iter().enumerate() {
+                f[k] = u32::try_from(i).map_err(|_| {
+                    PyValueError::new_err(format!(
+                        "{name}: row {t} holds the vertex index {i}, expected 0..2^32"
+                    ))
+                })?;
+            }
+            Ok(f)
+        })
+        .collect()
+}

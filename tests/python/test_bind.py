@@ -212,3 +212,132 @@ def test_bad_options(leg):
         body.deformation_at(v[:, :2], w)
     with pytest.raises(ValueError, match="^frames\\[1\\]"):
         body.deformation_at(v, w, [0, -2])
+
+
+def read_glb_full(path):
+    """(document, binary chunk) of a .glb."""
+    import json
+    import struct
+
+    data = path.read_bytes()
+    jlen = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20 : 20 + jlen])
+    blen = struct.unpack_from("<I", data, 20 + jlen)[0]
+    return doc, data[28 + jlen : 28 + jlen + blen]
+
+
+_DTYPES = {5121: np.uint8, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
+_WIDTH = {"SCALAR": 1, "VEC3": 3, "VEC4": 4, "MAT4": 16}
+
+
+def accessor(doc, bin_, i):
+    """An accessor as a float64 / int array (count, width), sparse included."""
+    a = doc["accessors"][i]
+    width, n = _WIDTH[a["type"]], a["count"]
+
+    def view(v, dtype, count):
+        bv = doc["bufferViews"][v]
+        off = bv.get("byteOffset", 0)
+        return np.frombuffer(bin_, dtype, count, off)
+
+    dtype = _DTYPES[a["componentType"]]
+    if "bufferView" in a:
+        out = view(a["bufferView"], dtype, n * width).reshape(n, width).astype(np.float64)
+    else:
+        out = np.zeros((n, width))
+    if "sparse" in a:
+        sp = a["sparse"]
+        idx = view(
+            sp["indices"]["bufferView"], _DTYPES[sp["indices"]["componentType"]], sp["count"]
+        )
+        out[idx] = view(sp["values"]["bufferView"], dtype, sp["count"] * width).reshape(-1, width)
+    return out
+
+
+def quat(q):
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def gltf_vertices(doc, bin_, key):
+    """Skinned + morphed vertices of the one skinned mesh at keyframe `key`."""
+    nodes = doc["nodes"]
+    trs = [[n.get("translation", [0, 0, 0]), n.get("rotation", [0, 0, 0, 1])] for n in nodes]
+    morph = None
+    anim = doc["animations"][0]
+    for ch in anim["channels"]:
+        out = accessor(doc, bin_, anim["samplers"][ch["sampler"]]["output"])
+        node, path = ch["target"]["node"], ch["target"]["path"]
+        if path == "translation":
+            trs[node][0] = out[key]
+        elif path == "rotation":
+            trs[node][1] = out[key]
+        elif path == "weights":
+            morph = out[:, 0].reshape(-1, len(doc["meshes"][nodes[node]["mesh"]]["weights"]))[key]
+    world = {}
+
+    def walk(i, parent):
+        m = np.eye(4)
+        m[:3, :3] = quat(trs[i][1])
+        m[:3, 3] = trs[i][0]
+        world[i] = parent @ m
+        for c in nodes[i].get("children", []):
+            walk(c, world[i])
+
+    for i in doc["scenes"][0]["nodes"]:
+        walk(i, np.eye(4))
+    (node,) = [n for n in nodes if "skin" in n]
+    skin = doc["skins"][node["skin"]]
+    ibm = accessor(doc, bin_, skin["inverseBindMatrices"]).reshape(-1, 4, 4).transpose(0, 2, 1)
+    jm = np.stack([world[j] @ ibm[k] for k, j in enumerate(skin["joints"])])
+    prim = doc["meshes"][node["mesh"]]["primitives"][0]
+    p = accessor(doc, bin_, prim["attributes"]["POSITION"])
+    for k, t in enumerate(prim.get("targets", [])):
+        p = p + morph[k] * accessor(doc, bin_, t["POSITION"])
+    blend = np.zeros((len(p), 4, 4))
+    s = 0
+    while f"JOINTS_{s}" in prim["attributes"]:
+        j = accessor(doc, bin_, prim["attributes"][f"JOINTS_{s}"]).astype(int)
+        w = accessor(doc, bin_, prim["attributes"][f"WEIGHTS_{s}"])
+        for c in range(4):
+            blend += w[:, c, None, None] * jm[j[:, c]]
+        s += 1
+    return np.einsum("vij,vj->vi", blend[:, :3], np.c_[p, np.ones(len(p))])
+
+
+def test_export_gltf_reproduces_evaluate(leg, tmp_path):
+    """The written file, evaluated from its own accessors (skin, sparse
+    morph targets, animation), gives Bound.evaluate in metres and Y-up."""
+    body, _ = leg
+    v, w, _ = cylinder(body)
+    w[::4] = 0.0  # not deformed: bound to the static common root
+    b = body.bind(v, w, REST)
+    faces = np.array([[0, 1, 20], [1, 21, 20]], dtype=np.int32)
+    path = tmp_path / "character.glb"
+    b.export_gltf(path, faces=faces, name="leg", rate=50.0)
+    doc, bin_ = read_glb_full(path)
+    prim = doc["meshes"][0]["primitives"][0]
+    assert doc["meshes"][0]["extras"]["targetNames"] == b.keys
+    assert len(prim["targets"]) == len(b.keys) and prim.get("mode", 4) == 4
+    assert accessor(doc, bin_, prim["indices"]).ravel().tolist() == faces.ravel().tolist()
+    c = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]])  # Z up -> Y up
+    times = accessor(doc, bin_, doc["animations"][0]["samplers"][0]["input"])[:, 0]
+    assert times[1] == pytest.approx(1 / 50.0)
+    for i in (0, REST, 149):
+        got = gltf_vertices(doc, bin_, i)
+        want = b.evaluate(i) @ c.T * 0.001
+        assert np.abs(got - want).max() < 1e-6, i
+    with pytest.raises(ValueError, match="^faces: face 0"):
+        b.export_gltf(path, faces=np.array([[0, 1, len(v)]]))
+    with pytest.raises(TypeError, match="^faces:"):
+        b.export_gltf(path, faces=faces.astype(float))
+    with pytest.raises(ValueError, match="^rate:"):
+        b.export_gltf(path, rate=0.0)
+    with pytest.raises(ValueError, match="glb or .gltf"):
+        b.export_gltf(tmp_path / "x.obj")
