@@ -84,6 +84,7 @@ def main():
     print(f"bind (exact keys): {t_e:.2f} s, {len(be.keys)} keys")
     t_m, m = best(bc.max_displacement, args.repeat)
     print(f"max_displacement: {t_m:.2f} s (largest {m.max():.2f} {body.units})")
+    print("far-field bounds:", {s: round(v, 2) for s, v in bc.limit.items()})
     t_o, _ = best(lambda: bc.offsets, args.repeat)
     print(f"offsets array: {t_o:.2f} s")
 

@@ -14,8 +14,12 @@ use quadrig::Error;
 const REST: usize = 37;
 
 fn leg() -> (Body, Rig, f64) {
+    chain(ChainKind::Leg)
+}
+
+fn chain(kind: ChainKind) -> (Body, Rig, f64) {
     let c = synthetic_chain(&ChainOptions {
-        kind: ChainKind::Leg,
+        kind,
         frames: 200,
         soft_tissue_mm: 15.0,
         noise_mm: 0.1,
@@ -452,4 +456,55 @@ fn gltf_is_valid_and_reproduces_evaluate() {
     assert!(e.starts_with("faces: face 0"), "{e}");
     let e = write_bound(&b, &dir.join("bad.obj"), &BoundGltfOptions::default()).unwrap_err();
     assert!(e.to_string().contains(".glb or .gltf"), "{e}");
+}
+
+#[test]
+fn more_than_four_influences_use_a_second_joint_set() {
+    use quadrig::export::gltf::GltfOptions;
+    use quadrig::export::gltf_bound::{write_bound, BoundGltfOptions};
+    let (body, rig, _) = chain(ChainKind::TwoLegs);
+    let ns = body.segments.len();
+    assert_eq!(ns, 5);
+    let (verts, mut weights, _) = cylinder_mesh(&body);
+    for v in (0..verts.len()).step_by(11) {
+        let row = &mut weights[v * ns..(v + 1) * ns];
+        row.copy_from_slice(&[0.3, 0.25, 0.2, 0.15, 0.1]);
+    }
+    let b = bind(
+        &body,
+        &rig,
+        &verts,
+        &weights,
+        REST,
+        &BindOptions::default(),
+        &|_| true,
+    )
+    .unwrap();
+    let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("bound_legs.glb");
+    write_bound(
+        &b,
+        &path,
+        &BoundGltfOptions {
+            gltf: GltfOptions::default(),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let issues = &gltf_eval::validate(&path)["issues"];
+    assert_eq!(issues["numErrors"], 0, "{:#}", issues["messages"]);
+    assert_eq!(issues["numWarnings"], 0, "{:#}", issues["messages"]);
+    let f = gltf_eval::load(&path);
+    let prim = f.doc.meshes().next().unwrap().primitives().next().unwrap();
+    assert!(prim.get(&gltf::Semantic::Joints(1)).is_some());
+    let c = GltfOptions::default().up_axis.to_y_up();
+    for i in [0, 150] {
+        let got = gltf_eval::positions(&f, i as f64 / rig.rate);
+        let want = b.evaluate(i);
+        let worst = got[0]
+            .iter()
+            .zip(&want)
+            .map(|(g, w)| (g - c * (w * rig.unit_to_metres)).norm())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-6, "frame {i}: {worst} m");
+    }
 }

@@ -420,7 +420,7 @@ impl Bound {
         self.segments
             .iter()
             .enumerate()
-            .flat_map(|(s, b)| std::iter::repeat_n(s, b.key_names.len()))
+            .flat_map(|(s, b)| std::iter::repeat(s).take(b.key_names.len()))
             .collect()
     }
     pub fn key_count(&self) -> usize {

@@ -110,7 +110,7 @@ pub fn bind<'py>(
     let report = |f: f64| -> bool {
         let Some(cb) = &callback else { return true };
         Python::attach(|py| match cb.call1(py, (f,)) {
-            Ok(r) => !r.bind(py).is(&pyo3::types::PyBool::new(py, false)),
+            Ok(r) => !r.bind(py).is(pyo3::types::PyBool::new(py, false)),
             Err(e) => {
                 *raised.lock().unwrap() = Some(e);
                 false

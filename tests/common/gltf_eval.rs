@@ -86,7 +86,7 @@ pub fn positions(f: &Loaded, t: f64) -> Vec<Vec<Vector3<f64>>> {
     let mut weights: Vec<Option<Vec<f64>>> = f
         .doc
         .nodes()
-        .map(|node| node.mesh().and_then(|m| m.weights()).map(|w| to64(w)))
+        .map(|node| node.mesh().and_then(|m| m.weights()).map(to64))
         .collect();
     for anim in f.doc.animations() {
         for ch in anim.channels() {
