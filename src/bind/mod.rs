@@ -86,7 +86,7 @@ pub struct SegmentBinding {
     pub bone: usize,
     /// Vertices with a positive weight for this segment, ascending.
     pub region: Vec<u32>,
-    /// Key names, "<segment>:<coefficient>" or "<segment>:pcNN".
+    /// Key names, `"<segment>:<coefficient>"` or `"<segment>:pcNN"`.
     pub key_names: Vec<String>,
     /// K_s × 3n: each key's rest-space offsets over the region (column
     /// 3p + c for region vertex p).
@@ -459,7 +459,7 @@ impl Bound {
         }
         out
     }
-    /// Σ_k values[frame, k] · offsets[k] (rest space).
+    /// `Σ_k values[frame, k] · offsets[k]` (rest space).
     pub fn displacement(&self, frame: usize) -> Vec<Vector3<f64>> {
         let mut out = vec![Vector3::zeros(); self.vertices()];
         for seg in &self.segments {
