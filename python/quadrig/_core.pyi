@@ -45,6 +45,7 @@ ParentPairs: TypeAlias = list[tuple[str, str]]
 MapParts: TypeAlias = tuple[SegmentGroups, ParentPairs, str]
 """(segments, parents, source) of a segment map."""
 FloatArray: TypeAlias = npt.NDArray[np.float64]
+IntArray: TypeAlias = npt.NDArray[np.integer[Any]]
 Positions: TypeAlias = FloatArray | np.ma.MaskedArray[Any, np.dtype[np.float64]]
 """(frames, markers, 3) float64, NaN where missing; masked samples of a
 ``numpy.ma`` array are missing too."""
@@ -372,7 +373,7 @@ class Bound:
     def export_gltf(
         self,
         path: StrPath,
-        faces: npt.NDArray[np.integer[Any]] | None = None,
+        faces: IntArray | None = None,
         name: str = "quadrig",
         rate: float = 100.0,
         unit_to_metres: float | None = None,

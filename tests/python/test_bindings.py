@@ -51,7 +51,8 @@ def _runtime(key):
 
 
 def _params(fn, method):
-    """[(name, annotation source, default source or None)] of a FunctionDef."""
+    """[(name, annotation source, default source or None)] of a FunctionDef,
+    keyword-only parameters (after ``*``) included."""
     a = fn.args
     args = a.args[1:] if method else a.args
     defaults = [None] * (len(args) - len(a.defaults)) + list(a.defaults)
@@ -61,7 +62,7 @@ def _params(fn, method):
             ast.unparse(arg.annotation) if arg.annotation else None,
             None if d is None else ast.unparse(d),
         )
-        for arg, d in zip(args, defaults, strict=True)
+        for arg, d in zip(args + a.kwonlyargs, defaults + a.kw_defaults, strict=True)
     ]
 
 
