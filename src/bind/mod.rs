@@ -34,7 +34,14 @@
 //! per segment a cylinder of 1.5× the markers' radius and twice their
 //! length): unattenuated the largest vertex displacement reaches 3.66 L_s,
 //! attenuated 1.000 L_s, with the marker vertices still exact (8e-16 of
-//! the capture size).
+//! the capture size). Compressed keys approximate the attenuated field, so
+//! they may pass L_s by their residual: 1.011 L_s at energy 0.99 and 0.9,
+//! 1.003 L_s at 0.999 on the same mesh (`tests/python/test_bind.py` setup).
+//!
+//! Speed (`scripts/bench_bind.py`): a 50,000-vertex mesh on the CMU 01_01
+//! body (2,751 frames, 11 segments) binds in 1.9–2.5 s (compressed, 44
+//! keys) and 1.6–2.5 s (exact, 198 keys) on 2 cores shared with a load
+//! average of 10; 2.4 s on one thread.
 //!
 //! Cost: the clamp needs max_i |d_s,i(v)| over every frame, evaluated as
 //! blocked matrix products (`field::frame_max`) in parallel.
