@@ -5,4 +5,5 @@ pub mod bvh;
 pub mod bvh_read;
 pub mod euler;
 pub mod gltf;
+pub mod gltf_bound;
 mod gltf_buffer;

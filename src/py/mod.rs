@@ -6,6 +6,7 @@
 use pyo3::prelude::*;
 
 mod animation;
+mod bind;
 mod body;
 mod capture;
 mod conversion;
@@ -20,6 +21,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", crate::version())?;
     m.add_function(wrap_pyfunction!(conversion::check_positions, m)?)?;
     animation::register(m)?;
+    bind::register(m)?;
     body::register(m)?;
     capture::register(m)?;
     export::register(m)?;
