@@ -7,6 +7,8 @@ data. All math lives in the core. Nothing runs at import time.
 
 from . import (  # noqa: F401  (modules for scripts and tests: bl_ext.user_default.quadrig.*)
     anim,
+    bind_ops,
+    binding,
     fitting,
     importer,
     markers,
@@ -16,9 +18,10 @@ from . import (  # noqa: F401  (modules for scripts and tests: bl_ext.user_defau
     props,
     rigwriter,
     segments,
+    standin,
 )
 
-_modules = (props, operators, importer, panel)
+_modules = (props, operators, bind_ops, importer, panel)
 
 
 def register():

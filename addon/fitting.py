@@ -184,11 +184,13 @@ def is_cancelled_error(error):
 
 class CoreResult(tuple):
     """(rig dict, report dict) of ``_fit``, with ``write_gltf(path)``: the
-    core's glTF writer for this rig (None when the result has none)."""
+    core's glTF writer for this rig (None when the result has none), and
+    ``body``: the core's ``quadrig.Body`` (kept for Bind Character)."""
 
-    def __new__(cls, rig, report, write_gltf=None):
+    def __new__(cls, rig, report, write_gltf=None, body=None):
         r = super().__new__(cls, (rig, report))
         r.write_gltf = write_gltf
+        r.body = body
         return r
 
 
@@ -220,7 +222,7 @@ def _fit(positions, labels, segments, options, progress=None):
         # Blender is Z-up: the writer rotates to glTF's Y-up once, at the root.
         body.export_gltf(path, up_axis="Z", **gltf)
 
-    return CoreResult(rig, body.to_dict(), write_gltf)
+    return CoreResult(rig, body.to_dict(), write_gltf, body)
 
 
 def run_core(inp, progress=None):
@@ -254,6 +256,7 @@ class Staged:
     report: dict
     files: object = None
     gltf_path: str = ""
+    body: object = None  # the core's Body (``CoreResult.body``), for binding
 
     def discard(self):
         if self.files is not None:
@@ -274,7 +277,7 @@ def stage(inp, result):
     full = dict(report or {})
     full["segmentation"] = inp.segmentation.method
     full["addon_warnings"] = inp.segmentation.problems() + list(inp.warnings)
-    staged = Staged(rig, full)
+    staged = Staged(rig, full, body=getattr(result, "body", None))
     if inp.settings.export_gltf:
         staged.gltf_path = errors.output_path(inp.settings.export_gltf, "glTF export")
         staged.files = _stage_gltf(getattr(result, "write_gltf", None), staged.gltf_path)
@@ -342,6 +345,7 @@ def commit(context, inp, staged):
     finally:
         staged.discard()
     arm = pending.commit()
+    remember_body(arm, staged.body, inp)
     props = context.scene.quadrig
     props.results_json = rigwriter.report_json(staged.report)
     props.last_rig = arm.name
@@ -418,3 +422,68 @@ class FitJob:
             f"QuadRig: fitting segments {p.segments_done}/{total}{current}, "
             f"{p.iterations} LM iterations (Esc to cancel)"
         )
+
+
+# -- the core Body of a rig, for Bind Character ------------------------------------
+#
+# The core's Body is not stored in the .blend (it has no serialised form):
+# the Body of the last fit of each fit id is kept in memory, and after a
+# re-open (or an add-on reload) it is found again by re-running the core fit
+# on the marker source with the settings the rig was fitted with (stored on
+# the armature as ``FIT_SETTINGS``). The fit is deterministic, so that Body
+# is the same; a changed marker range is refused (fit again instead).
+
+FIT_SETTINGS = "quadrig_fit_settings"
+FIT_FRAMES = "quadrig_frames"
+_BODIES = {}
+
+
+def remember_body(arm, body, inp):
+    """Keep ``body`` for ``arm``'s fit id and store what a re-fit needs."""
+    fid = str(arm.get(rigwriter.FIT_ID))
+    settings = {k: v for k, v in vars(inp.settings).items() if k != "export_gltf"}
+    arm[FIT_SETTINGS] = json.dumps(settings)
+    arm[FIT_FRAMES] = int(inp.positions.shape[0])
+    if body is None:
+        _BODIES.pop(fid, None)
+    else:
+        _BODIES[fid] = body
+
+
+def _source_of_fit(fid):
+    for c in bpy.data.collections:
+        if c.get(SOURCE_FIT_ID) == fid:
+            return c
+    for o in bpy.data.objects:
+        if o.get(SOURCE_FIT_ID) == fid:
+            return o
+    return None
+
+
+def body_of(context, arm, progress=None):
+    """The core Body of the rig ``arm``: kept from its fit, else re-fitted
+    (see above). Raises ``FitError`` when neither can be had."""
+    fid = arm.get(rigwriter.FIT_ID)
+    if not fid:
+        raise FitError(f"'{arm.name}' is not a rig written by Fit Rig")
+    fid = str(fid)
+    if fid in _BODIES:
+        return _BODIES[fid]
+    text, frames = arm.get(FIT_SETTINGS), arm.get(FIT_FRAMES)
+    source = _source_of_fit(fid)
+    if not text or frames is None or source is None:
+        raise FitError(
+            f"the fit of '{arm.name}' is not in memory and its marker source or settings "
+            "are gone: run Fit Rig again"
+        )
+    inp = prepare(context, FitSettings(**json.loads(text)), source)
+    start = int(arm.get("quadrig_frame_start", inp.frame_start))
+    if inp.frame_start != start or inp.positions.shape[0] != int(frames):
+        raise FitError(
+            f"the markers of '{arm.name}' now cover frames {inp.frame_start}.."
+            f"{inp.frame_start + inp.positions.shape[0] - 1}, the rig {start}.."
+            f"{start + int(frames) - 1}: run Fit Rig again"
+        )
+    body = run_core(inp, progress).body
+    _BODIES[fid] = body
+    return body

@@ -112,6 +112,34 @@ class QUADRIG_PT_main(bpy.types.Panel):
         res = parsed_results(props.results_json)
         if res:
             _draw_results(layout, props, res)
+        _draw_bind(layout, props)
+
+
+def _draw_bind(layout, props):
+    """Bind Character: the user's mesh on the fitted rig (bind_ops)."""
+    box = layout.box()
+    box.label(text="Character", icon="OUTLINER_OB_MESH")
+    row = box.row(align=True)
+    row.prop(props, "bind_mesh", text="")
+    row.operator("quadrig.make_standin", text="", icon="MESH_CAPSULE")
+    box.prop(props, "bind_rig")
+    row = box.row()
+    row.prop(props, "bind_rest_current")
+    sub = row.row()
+    sub.enabled = not props.bind_rest_current
+    sub.prop(props, "bind_rest_frame", text="")
+    box.prop(props, "bind_fit_extent")
+    row = box.row()
+    row.prop(props, "bind_compress")
+    sub = row.row()
+    sub.enabled = props.bind_compress
+    sub.prop(props, "bind_energy")
+    box.prop(props, "bind_attenuate")
+    box.operator("quadrig.bind_character", icon="MOD_ARMATURE")
+    row = box.row(align=True)
+    row.prop(props, "bind_gltf_path", text="")
+    op = row.operator("quadrig.export_bound_gltf", text="Export", icon="EXPORT")
+    op.filepath = props.bind_gltf_path
 
 
 _classes = (QUADRIG_UL_segments, QUADRIG_PT_main)

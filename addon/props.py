@@ -48,6 +48,10 @@ def _is_armature(self, obj):
     return obj.type == "ARMATURE"
 
 
+def _is_mesh(self, obj):
+    return obj.type == "MESH" and not obj.get("quadrig_fit_id")
+
+
 def _update_hinge_limits(self, context):
     from . import rigwriter
 
@@ -116,6 +120,52 @@ class QuadrigSceneProps(bpy.types.PropertyGroup):
     )
     export_gltf: BoolProperty(name="Export glTF", default=False)
     gltf_path: StringProperty(name="glTF File", subtype="FILE_PATH", default="//quadrig_rig.glb")
+    # Bind Character (issue #15): binding.BindSettings, read by bind_ops.settings_of.
+    bind_mesh: PointerProperty(
+        name="Character",
+        description="Mesh to bind to the rig",
+        type=bpy.types.Object,
+        poll=_is_mesh,
+    )
+    bind_rig: PointerProperty(
+        name="Rig",
+        description="Fitted armature to bind to (empty: the last fitted rig)",
+        type=bpy.types.Object,
+        poll=_is_armature,
+    )
+    bind_rest_current: BoolProperty(
+        name="Rest at Current Frame",
+        description="The mesh stands over the rig at the current frame (else at Rest Frame)",
+        default=True,
+    )
+    bind_rest_frame: IntProperty(name="Rest Frame", default=1)
+    bind_fit_extent: BoolProperty(
+        name="Fit to Skeleton",
+        description="Scale and move the mesh so that its box fits the skeleton's at the rest frame",
+        default=False,
+    )
+    bind_compress: BoolProperty(
+        name="Compress",
+        description="Principal components of each segment's displacement instead of its 18 "
+        "exact mode fields",
+        default=True,
+    )
+    bind_energy: FloatProperty(
+        name="Energy",
+        description="Share of each segment's displacement energy the compressed keys keep",
+        default=0.99,
+        min=0.5,
+        max=1.0,
+    )
+    bind_attenuate: BoolProperty(
+        name="Attenuate Far Field",
+        description="Fade the quadratic field beyond the markers' extent (no vertex moves more "
+        "than the largest marker displacement of its segments)",
+        default=True,
+    )
+    bind_gltf_path: StringProperty(
+        name="Character glTF", subtype="FILE_PATH", default="//quadrig_character.glb"
+    )
     # Find Segments results.
     segments: CollectionProperty(type=QuadrigSegmentItem)
     segments_index: IntProperty()

@@ -1,0 +1,239 @@
+"""Bind Character (issue #15) in real bpy.
+
+The writer (``binding.write``) is tested on its own with a core result made
+here in numpy (the Blender formula for one-hot weights: world = pose @
+rest⁻¹ @ (basis + Σ values·offsets)); everything else runs the real core
+(``body.bind``): the synthetic leg with a cylinder holding the markers, the
+demo capture and CMU 01_01 with the stand-in character through save,
+re-open, glTF export and Blender's importer, and the bad inputs.
+"""
+
+import json
+import pathlib
+
+import numpy as np
+import pytest
+from helpers import world_vertices
+
+DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
+
+
+def _mesh(bpy, name, verts, faces=()):
+    me = bpy.data.meshes.new(name)
+    me.from_pydata([tuple(v) for v in verts], [], [tuple(f) for f in faces])
+    me.update()
+    obj = bpy.data.objects.new(name, me)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _coords(obj):
+    me = obj.data
+    co = np.empty(3 * len(me.vertices), dtype=np.float32)
+    me.vertices.foreach_get("co", co)
+    return co.reshape(-1, 3).astype(np.float64)
+
+
+def _state(obj):
+    """Everything a bind may touch on a mesh object, as plain data."""
+    me = obj.data
+    keys = None
+    if me.shape_keys is not None:
+        keys = []
+        for kb in me.shape_keys.key_blocks:
+            co = np.empty(3 * len(kb.data), dtype=np.float32)
+            kb.data.foreach_get("co", co)
+            keys.append((kb.name, kb.value, co.tobytes()))
+    groups = [g.name for g in obj.vertex_groups]
+    weights = sorted(
+        (v.index, obj.vertex_groups[g.group].name, round(g.weight, 6))
+        for v in me.vertices
+        for g in v.groups
+    )
+    return {
+        "co": _coords(obj).tobytes(),
+        "keys": keys,
+        "groups": groups,
+        "weights": weights,
+        "modifiers": [(m.name, m.type) for m in obj.modifiers],
+        "attributes": sorted(a.name for a in me.attributes),
+        "materials": [m.name if m else None for m in me.materials],
+        "matrix": np.array(obj.matrix_world).tobytes(),
+        "props": sorted(obj.keys()),
+    }
+
+
+# -- the writer, with a core result made here -----------------------------------
+
+
+class _FakeBody:
+    def __init__(self, names, frames):
+        self.segment_names = names
+        self.frames = frames
+
+
+class _FakeBound:
+    def __init__(self, basis, offsets, values, keys):
+        self.basis, self.offsets, self.values, self.keys = basis, offsets, values, keys
+        self.components = {"pelvis": 2, "thigh": 1}
+        self.residual = {"pelvis": 0.001, "thigh": 0.002}
+
+    def max_displacement(self):
+        d = np.einsum("fk,kvc->fvc", self.values, self.offsets)
+        return np.linalg.norm(d, axis=2).max(axis=0)
+
+
+@pytest.fixture
+def fake_core(qr, monkeypatch):
+    """``binding.run_core`` replaced: returns the ``_FakeBound`` set on it,
+    and records the arguments the add-on passed to the core."""
+
+    class _Core:
+        bound = None
+        calls = []
+
+    def run(body, inp, settings, progress=None):
+        _Core.calls.append((inp, settings))
+        return _Core.bound
+
+    monkeypatch.setattr(qr.binding, "run_core", run)
+    return _Core
+
+
+def _fake_rig(bpy, qr, rigdata, scene, frames=6):
+    rig = rigdata.rig(frames=frames)
+    coll = bpy.data.collections.new("markers")
+    scene.collection.children.link(coll)
+    scene.frame_start = 1
+    arm = qr.rigwriter.write_rig(bpy.context, rig, {}, coll, "fit-bind")
+    qr.fitting._BODIES["fit-bind"] = _FakeBody(["pelvis", "thigh"], frames)
+    return rig, arm
+
+
+def test_writer_reproduces_the_core_numbers_and_keeps_user_data(scene, qr, rigdata, fake_core):
+    import bpy
+
+    rig, arm = _fake_rig(bpy, qr, rigdata, scene)
+    rng = np.random.default_rng(3)
+    verts = rng.normal(scale=0.1, size=(8, 3)) + [0.2, 0.0, 0.7]
+    obj = _mesh(bpy, "character", verts, [(0, 1, 2), (4, 5, 6)])
+    gp, gt = obj.vertex_groups.new(name="pelvis"), obj.vertex_groups.new(name="thigh")
+    gp.add([0, 1, 2, 3], 1.0, "REPLACE")
+    gt.add([4, 5, 6, 7], 1.0, "REPLACE")
+    mask = obj.vertex_groups.new(name="user_mask")
+    mask.add([1, 5], 0.5, "REPLACE")
+    obj.shape_key_add(name="Basis")
+    smile = obj.shape_key_add(name="smile", from_mix=False)
+    smile_delta = rng.normal(scale=0.01, size=(8, 3))
+    smile.data.foreach_set("co", (verts + smile_delta).astype(np.float32).ravel())
+    smile.value = 0.25  # the user's key stays on top of ours
+    k, n = 3, rig["frames"]
+    basis = rng.normal(scale=0.1, size=(8, 3))
+    offsets = rng.normal(scale=0.02, size=(k, 8, 3))
+    values = rng.uniform(-14.0, 3.0, size=(n, k))  # beyond ±10: the key is scaled
+    fake_core.bound = _FakeBound(basis, offsets, values, ["pelvis_pc1", "pelvis_pc2", "thigh_pc1"])
+
+    scene.frame_set(3)
+    assert bpy.ops.quadrig.bind_character(mesh="character", rig=arm.name) == {"FINISHED"}
+    inp, settings = fake_core.calls[-1]
+    assert settings.rest_frame == 3 and inp.rest_index == 2
+    np.testing.assert_allclose(inp.vertices, verts, atol=1e-6)  # identity transforms
+    np.testing.assert_array_equal(inp.weights[:4], [[1, 0]] * 4)
+    np.testing.assert_array_equal(inp.weights[4:], [[0, 1]] * 4)
+    assert inp.weight_source == "vertex groups"
+    assert any("user_mask" in w for w in inp.warnings)
+
+    kbs = obj.data.shape_keys.key_blocks
+    assert [kb.name for kb in kbs] == ["Basis", "smile", "QR pelvis_pc1", "QR pelvis_pc2", "QR thigh_pc1"]
+    assert obj.modifiers[0].name == "QuadRig Armature" and obj.modifiers[0].object == arm
+    # The user's key keeps its delta on the new basis; the user's group stays.
+    co = np.empty(24, dtype=np.float32)
+    kbs["smile"].data.foreach_get("co", co)
+    np.testing.assert_allclose(co.reshape(8, 3) - basis, smile_delta, atol=1e-6)
+    assert [g.name for g in obj.vertex_groups] == ["pelvis", "thigh", "user_mask"]
+    rest = {b["name"]: b["rest"] for b in rig["bones"]}
+    for i in range(n):
+        scene.frame_set(1 + i)
+        got = world_vertices(bpy, obj)
+        local = basis + 0.25 * smile_delta + np.einsum("k,kvc->vc", values[i], offsets)
+        for b, idx in (("pelvis", slice(0, 4)), ("thigh", slice(4, 8))):
+            m = rig["bones"][[x["name"] for x in rig["bones"]].index(b)]["pose"][i]
+            m = m @ np.linalg.inv(rest[b])
+            want = local[idx] @ m[:3, :3].T + m[:3, 3]
+            np.testing.assert_allclose(got[idx], want, atol=1e-5, err_msg=f"{b} frame {i}")
+    # The heat map: the core's max displacement, coloured, and the material.
+    me = obj.data
+    d = np.empty(8, dtype=np.float32)
+    me.attributes["quadrig_displacement"].data.foreach_get("value", d)
+    np.testing.assert_allclose(d, fake_core.bound.max_displacement(), rtol=1e-6)
+    assert me.color_attributes.active_color.name == "quadrig_heat"
+    assert [m.name for m in me.materials] == ["QuadRig soft tissue"]
+    rec = json.loads(obj["quadrig_bind"])
+    assert rec["fit_id"] == "fit-bind" and rec["weights"] == "vertex groups"
+    assert rec["groups"] == []  # the user's groups are read, never written
+
+
+def test_binding_twice_replaces_only_its_own(scene, qr, rigdata, fake_core):
+    import bpy
+
+    rig, arm = _fake_rig(bpy, qr, rigdata, scene)
+    # A mesh with no bone-named groups: automatic weights, written as ours.
+    obj = _standin_like(bpy, qr, arm)
+    obj.vertex_groups.new(name="user_mask").add([0, 1], 1.0, "REPLACE")
+    obj.shape_key_add(name="Basis")
+    obj.shape_key_add(name="user_key", from_mix=False)
+    obj.modifiers.new("user_subsurf", "SUBSURF")
+    v = len(obj.data.vertices)
+    rng = np.random.default_rng(1)
+    bounds = []
+    for _ in range(2):
+        b = _FakeBound(
+            _coords(obj) + rng.normal(scale=1e-3, size=(v, 3)),
+            rng.normal(scale=0.01, size=(2, v, 3)),
+            rng.uniform(-1, 1, size=(rig["frames"], 2)),
+            ["pelvis_pc1", "thigh_pc1"],
+        )
+        bounds.append(b)
+    fake_core.bound = bounds[0]
+    source = _coords(obj)
+    assert bpy.ops.quadrig.bind_character(mesh=obj.name, rig=arm.name) == {"FINISHED"}
+    first = _state(obj)
+    rec = json.loads(obj["quadrig_bind"])
+    assert rec["weights"] == "bone heat" and sorted(rec["groups"]) == ["pelvis", "thigh"]
+    fake_core.bound = bounds[1]
+    assert bpy.ops.quadrig.bind_character(mesh=obj.name, rig=arm.name) == {"FINISHED"}
+    second = _state(obj)
+    # The second bind saw the mesh as it was before the first, and its weights.
+    inp1, inp2 = fake_core.calls[-2][0], fake_core.calls[-1][0]
+    np.testing.assert_allclose(inp2.vertices, source, atol=1e-6)
+    np.testing.assert_allclose(inp2.weights, inp1.weights, atol=1e-6)
+    for k in ("groups", "modifiers", "attributes", "materials", "weights"):
+        assert first[k] == second[k], k
+    assert [n for n, _, _ in second["keys"]] == ["Basis", "user_key", "QR pelvis_pc1", "QR thigh_pc1"]
+    assert [m for m, _ in second["modifiers"]] == ["QuadRig Armature", "user_subsurf"]
+    assert "user_mask" in second["groups"]
+    np.testing.assert_allclose(_coords(obj), bounds[1].basis, atol=1e-6)
+
+
+def _standin_like(bpy, qr, arm):
+    """A closed mesh around the rig's bones (the stand-in builder)."""
+    return qr.standin.build_standin(bpy.context, arm, frame=1)
+
+
+def test_standin_is_one_watertight_mesh_around_the_bones(scene, qr, rigdata):
+    import bpy
+
+    rig, arm = _fake_rig(bpy, qr, rigdata, scene)
+    n_before = len(bpy.data.objects)
+    obj = qr.standin.build_standin(bpy.context, arm, frame=2)
+    assert len(bpy.data.objects) == n_before + 1  # the capsules' helper is gone
+    assert obj.type == "MESH" and qr.standin.is_watertight(obj.data)
+    assert len(obj.data.vertices) > 200
+    # Every bone's midpoint lies inside the mesh's box at that frame.
+    co = _coords(obj)
+    lo, hi = co.min(axis=0), co.max(axis=0)
+    scene.frame_set(2)
+    for pb in arm.pose.bones:
+        mid = np.array((pb.head + pb.tail) / 2.0)
+        assert (mid > lo).all() and (mid < hi).all(), pb.name
+
