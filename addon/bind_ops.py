@@ -46,10 +46,15 @@ def settings_of(op, context):
 
 def _core_with_progress(context, body, inp, settings):
     """``binding.run_core`` in a thread, the window manager's progress bar
-    fed from the core's ``quadrig.FitProgress`` meanwhile."""
-    import quadrig
+    fed meanwhile from the core's ``progress(fraction)`` calls (which may
+    come from any thread, so they only store the number); Ctrl-C makes the
+    callback return False, which stops the core (``quadrig.Cancelled``)."""
+    state = {"fraction": 0.0, "stop": False}
 
-    progress = quadrig.FitProgress()
+    def progress(fraction):
+        state["fraction"] = float(fraction)
+        return not state["stop"]
+
     out = {}
 
     def run():
@@ -65,9 +70,9 @@ def _core_with_progress(context, body, inp, settings):
         t.start()
         while t.is_alive():
             t.join(POLL_SECONDS)
-            wm.progress_update(progress.fraction)
+            wm.progress_update(state["fraction"])
     except BaseException:
-        progress.cancel()
+        state["stop"] = True
         t.join()
         raise
     finally:

@@ -315,13 +315,27 @@ def prepare(context, obj, arm, body, settings, matrix=None):
         raise BindError(f"rig '{arm.name}' has no bone for segment(s) {', '.join(missing)}")
     w, source, groups, warnings = skin_weights(context, obj, arm, segs, matrix)
     vertices = _transform(np.linalg.inv(np.asarray(arm.matrix_world)), world)
-    return BindInput(vertices, w, rest_index, local, source, groups, warnings)
+    return BindInput(vertices, armature_weights(w), rest_index, local, source, groups, warnings)
+
+
+def armature_weights(w):
+    """The weights Blender's Armature modifier deforms with: each vertex's
+    group weights divided by their sum (``armature_deform``: a total at or
+    below 1e-4 does not deform the vertex), as the core expects them (rows
+    summing to 1, or all 0)."""
+    total = w.sum(axis=1, keepdims=True)
+    out = np.zeros_like(w)
+    ok = total[:, 0] > 1e-4
+    out[ok] = w[ok] / total[ok]
+    return out
 
 
 def run_core(body, inp, settings, progress=None):
-    """The single call into the core; core errors become ``BindError``."""
+    """The single call into the core; core errors become ``BindError``
+    (``quadrig.Cancelled`` is passed on). ``progress(fraction)``: the core's
+    callback (False stops it)."""
     try:
-        return body.bind(
+        bound = body.bind(
             np.ascontiguousarray(inp.vertices),
             np.ascontiguousarray(inp.weights),
             inp.rest_index,
@@ -332,6 +346,14 @@ def run_core(body, inp, settings, progress=None):
         )
     except (ValueError, TypeError) as e:
         raise BindError(str(e)) from None
+    wrong = {s: b for s, b in dict(bound.bone_of).items() if s != b}
+    if wrong:
+        raise BindError(
+            "the rig's bones are not named after their segments ("
+            + ", ".join(f"{s} on {b}" for s, b in wrong.items())
+            + "): the vertex groups would not match"
+        )
+    return bound
 
 
 def check_bound(bound, n_vertices, n_frames):
@@ -575,6 +597,7 @@ def write(context, obj, arm, inp, bound, settings, fit_id, n_frames, start, matr
         "basis_added": basis_added,
         "components": _plain(getattr(bound, "components", {})),
         "residual": _plain(getattr(bound, "residual", {})),
+        "limit": _plain(getattr(bound, "limit", {})),
     }
     obj[BIND_RECORD] = json.dumps(record)
     context.scene.frame_set(context.scene.frame_current)

@@ -77,6 +77,7 @@ class _FakeBound:
         self.basis, self.offsets, self.values, self.keys = basis, offsets, values, keys
         self.components = {"pelvis": 2, "thigh": 1}
         self.residual = {"pelvis": 0.001, "thigh": 0.002}
+        self.limit = {"pelvis": 0.01, "thigh": 0.02}
 
     def max_displacement(self):
         d = np.einsum("fk,kvc->fvc", self.values, self.offsets)
@@ -236,4 +237,136 @@ def test_standin_is_one_watertight_mesh_around_the_bones(scene, qr, rigdata):
     for pb in arm.pose.bones:
         mid = np.array((pb.head + pb.tail) / 2.0)
         assert (mid > lo).all() and (mid < hi).all(), pb.name
+
+
+
+# -- the real core: synthetic leg ------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def leg():
+    import quadrig
+
+    c = quadrig.synthetic_chain(kind="leg", frames=60, soft_tissue_mm=12.0, noise=0.3, seed=5)
+    c["positions_m"] = (c["positions"] * 1e-3).astype(np.float32).astype(np.float64)
+    return c
+
+
+def _fit_leg(bpy, qr, scene, leg):
+    coll = qr.importer.create_marker_empties(
+        bpy.context, "leg", leg["labels"], leg["positions_m"], leg["rate"], 1
+    )
+    scene.quadrig.source = coll
+    assert bpy.ops.quadrig.fit(model="quadratic", segmentation="PREFIX") == {"FINISHED"}
+    arm = bpy.data.objects[scene.quadrig.last_rig]
+    return arm, qr.fitting.body_of(bpy.context, arm)
+
+
+def _cylinder_with_markers(bpy, body, rest, rings=6, sides=10):
+    """Per segment a closed cylinder round its markers at fit frame ``rest``
+    (radius 2× their spread from the axis, 1.4× their length: far-field
+    vertices too), plus one vertex at each rest-shape marker placed by the
+    segment's motion at ``rest`` (M_r s_j), every vertex in a one-hot group
+    of its segment. Returns (object, {segment: (cylinder idx, marker idx)})."""
+    verts, faces, groups, parts = [], [], {}, {}
+    for seg, fit in body.segments.items():
+        m = fit.rotations[rest] @ fit.rest_shape.T
+        pts = (m.T + fit.translations[rest]) * 1.0
+        c = pts.mean(axis=0)
+        u, s, vt = np.linalg.svd(pts - c)
+        axis = vt[0]
+        half = 0.7 * np.ptp((pts - c) @ axis)
+        radial = pts - c - np.outer((pts - c) @ axis, axis)
+        r = 2.0 * np.linalg.norm(radial, axis=1).max()
+        e1 = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        first = len(verts)
+        for i in range(rings):
+            h = -half + 2.0 * half * i / (rings - 1)
+            for j in range(sides):
+                a = 2.0 * np.pi * j / sides
+                verts.append(c + h * axis + r * (np.cos(a) * e1 + np.sin(a) * e2))
+        for i in range(rings - 1):
+            for j in range(sides):
+                a, b = first + i * sides + j, first + i * sides + (j + 1) % sides
+                faces.append((a, b, b + sides, a + sides))
+        faces.append(tuple(first + j for j in range(sides)))
+        faces.append(tuple(first + (rings - 1) * sides + j for j in reversed(range(sides))))
+        cyl = list(range(first, len(verts)))
+        mk = list(range(len(verts), len(verts) + len(pts)))
+        verts.extend(pts)
+        groups[seg] = cyl + mk
+        parts[seg] = (cyl, mk)
+    obj = _mesh(bpy, "leg_skin", verts, faces)
+    for seg, idx in groups.items():
+        obj.vertex_groups.new(name=seg).add(idx, 1.0, "REPLACE")
+    return obj, parts
+
+
+def _evaluated(bpy, scene, obj, frames):
+    out = []
+    for f in frames:
+        scene.frame_set(f)
+        out.append(world_vertices(bpy, obj))
+    return np.array(out)
+
+
+def test_synthetic_leg_markers_follow_the_core(scene, qr, leg):
+    """Exact keys: the marker vertices of the evaluated Blender mesh are the
+    core's reconstruction of the markers at every frame (1e-4 of the capture
+    size); compressed keys: Blender's mesh within the stated residual
+    energy; attenuated: no vertex moves more than its segment's limit."""
+    import bpy
+
+    arm, body = _fit_leg(bpy, qr, scene, leg)
+    start, n = scene.frame_start, body.frames
+    rest = 20
+    obj, parts = _cylinder_with_markers(bpy, body, rest)
+    size = np.linalg.norm(
+        np.nanmax(leg["positions_m"], axis=(0, 1)) - np.nanmin(leg["positions_m"], axis=(0, 1))
+    )
+    frames = [start + i for i in range(n)]
+    scene.frame_set(start + rest)
+    assert bpy.ops.quadrig.bind_character(mesh=obj.name, compress=False) == {"FINISHED"}
+    rec = json.loads(obj["quadrig_bind"])
+    assert rec["weights"] == "vertex groups" and rec["rest_frame"] == start + rest
+    assert len(rec["keys"]) == 18 * len(body.segment_names)
+    exact = _evaluated(bpy, scene, obj, frames)
+    for seg, fit in body.segments.items():
+        _, mk = parts[seg]
+        err = np.abs(exact[:, mk] - fit.reconstruction).max()
+        assert err < 1e-4 * size, (seg, err, size)
+    # The rigid part alone (keys muted): the soft tissue is what the keys add.
+    for kb in obj.data.shape_keys.key_blocks[1:]:
+        kb.mute = True
+    rigid = _evaluated(bpy, scene, obj, frames)
+    for kb in obj.data.shape_keys.key_blocks[1:]:
+        kb.mute = False
+    moved = np.linalg.norm(exact - rigid, axis=2)  # F x V, rotations keep lengths
+    # Far field: the limit per segment is the core's (the bind record keeps
+    # it); the far cylinder vertices of Blender's mesh stay within it.
+    for seg in body.segment_names:
+        limit = rec["limit"][seg]
+        cyl, mk = parts[seg]
+        assert limit > 0.0
+        assert moved[:, cyl + mk].max() <= limit * (1 + 1e-4) + 1e-6 * size, seg
+        assert moved[:, mk].max() > 0.5 * limit
+    # Compressed keys (99 % energy): Blender's mesh is the core's evaluation,
+    # and leaves out at most the stated residual energy of the exact motion.
+    scene.frame_set(start + rest)
+    assert bpy.ops.quadrig.bind_character(mesh=obj.name, compress=True, energy=0.99) == {
+        "FINISHED"
+    }
+    rec = json.loads(obj["quadrig_bind"])
+    assert len(rec["keys"]) < 18 * len(body.segment_names)
+    comp = _evaluated(bpy, scene, obj, frames)
+    for seg in body.segment_names:
+        cyl, mk = parts[seg]
+        idx = cyl + mk
+        left = ((comp[:, idx] - exact[:, idx]) ** 2).sum()
+        total = ((exact[:, idx] - rigid[:, idx]) ** 2).sum()
+        stated = rec["residual"][seg]
+        assert 0.0 <= stated <= 0.01 + 1e-9
+        assert left / total <= stated * (1 + 1e-3) + 1e-9, (seg, left / total, stated)
 
