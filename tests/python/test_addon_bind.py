@@ -370,3 +370,130 @@ def test_synthetic_leg_markers_follow_the_core(scene, qr, leg):
         assert 0.0 <= stated <= 0.01 + 1e-9
         assert left / total <= stated * (1 + 1e-3) + 1e-9, (seg, left / total, stated)
 
+
+
+# -- bad input ---------------------------------------------------------------------
+
+
+def test_a_mesh_near_no_segment_is_refused_and_left_alone(scene, qr, leg):
+    import bmesh
+    import bpy
+
+    _fit_leg(bpy, qr, scene, leg)
+    me = bpy.data.meshes.new("far")
+    bm = bmesh.new()
+    bmesh.ops.create_cube(bm, size=0.3)
+    bm.to_mesh(me)
+    bm.free()
+    obj = bpy.data.objects.new("far", me)
+    scene.collection.objects.link(obj)
+    obj.location = (40.0, 40.0, 40.0)
+    bpy.context.view_layer.update()
+    before = _state(obj)
+    with pytest.raises(RuntimeError, match="no vertex lies within reach of any segment"):
+        bpy.ops.quadrig.bind_character(mesh="far")
+    assert _state(obj) == before
+    empty = _mesh(bpy, "empty", [])
+    with pytest.raises(RuntimeError, match="has no vertices"):
+        bpy.ops.quadrig.bind_character(mesh="empty")
+    assert not empty.vertex_groups and empty.data.shape_keys is None
+
+
+def _open_shells(bpy, arm, seed=0):
+    """A non-manifold mesh: 25 small open icospheres (one face removed)
+    round each bone. Posed at fit frame 9 of the leg, Blender 5.0.1's bone
+    heat leaves two of them (at the hip, between two bone ends) unweighted;
+    the test checks that it does before it tests the fallback."""
+    import bmesh
+    from mathutils import Matrix, Vector
+
+    rng = np.random.default_rng(seed)
+    bm = bmesh.new()
+    for pb in arm.pose.bones:
+        for _ in range(25):
+            p = pb.head.lerp(pb.tail, rng.uniform()) + Vector(rng.normal(scale=0.03, size=3))
+            r = bmesh.ops.create_icosphere(
+                bm, subdivisions=1, radius=0.012, matrix=Matrix.Translation(p)
+            )
+            face = next(iter(r["verts"][0].link_faces))
+            bmesh.ops.delete(bm, geom=[face], context="FACES_ONLY")
+    me = bpy.data.meshes.new("shells")
+    bm.to_mesh(me)
+    bm.free()
+    obj = bpy.data.objects.new("shells", me)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def test_non_manifold_mesh_falls_back_to_envelopes_and_says_so(scene, qr, leg, capfd):
+    import bpy
+
+    arm, body = _fit_leg(bpy, qr, scene, leg)
+    scene.frame_set(scene.frame_start + 9)
+    obj = _open_shells(bpy, arm)
+    assert qr.binding.non_manifold_edges(obj.data) > 0
+    heat = qr.binding._auto_weights(bpy.context, obj, arm, "ARMATURE_AUTO")
+    unweighted = int((heat.sum(axis=1) <= 0).sum())
+    assert unweighted > 0  # what the fallback is for
+    capfd.readouterr()
+    assert bpy.ops.quadrig.bind_character(mesh="shells") == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert f"bone heat left {unweighted} of {len(obj.data.vertices)} vertices" in out
+    assert "non-manifold edges" in out and "envelope weights for those" in out
+    rec = json.loads(obj["quadrig_bind"])
+    assert rec["weights"] == "bone heat + envelope"
+    w = qr.binding.read_group_weights(obj, list(body.segment_names))
+    assert (w.sum(axis=1) > 0).all()  # every vertex follows a bone now
+
+
+def test_vertex_groups_matching_no_bone_are_reported_and_kept(scene, qr, leg, capfd):
+    import bpy
+
+    arm, body = _fit_leg(bpy, qr, scene, leg)
+    scene.frame_set(scene.frame_start + 5)
+    obj = qr.standin.build_standin(bpy.context, arm)
+    hips = obj.vertex_groups.new(name="Hips")
+    hips.add(list(range(10)), 0.7, "REPLACE")
+    obj.vertex_groups.new(name="LeftUpLeg")
+    capfd.readouterr()
+    assert bpy.ops.quadrig.bind_character(mesh=obj.name) == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert "none of the 2 vertex group(s)" in out and "Hips, LeftUpLeg" in out
+    assert "automatic weights instead" in out
+    rec = json.loads(obj["quadrig_bind"])
+    assert rec["weights"] == "bone heat"
+    names = [g.name for g in obj.vertex_groups]
+    assert names[:2] == ["Hips", "LeftUpLeg"] and sorted(names[2:]) == sorted(rec["groups"])
+    assert set(rec["groups"]) <= set(body.segment_names)
+    assert qr.binding.read_group_weights(obj, ["Hips"])[:10, 0] == pytest.approx(0.7)
+    # With one bone-named group among them, the mesh's own groups are the
+    # weights (the others reported as unused).
+    obj2 = qr.standin.build_standin(bpy.context, arm, name="own_weights")
+    obj2.vertex_groups.new(name="Hips")
+    obj2.vertex_groups.new(name="thigh").add(list(range(len(obj2.data.vertices))), 1.0, "REPLACE")
+    capfd.readouterr()
+    assert bpy.ops.quadrig.bind_character(mesh=obj2.name) == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert "1 vertex group(s) of 'own_weights' match no bone" in out and "Hips" in out
+    assert json.loads(obj2["quadrig_bind"])["weights"] == "vertex groups"
+
+
+def test_undo_after_bind_restores_the_mesh_exactly(scene, qr, leg):
+    import bpy
+
+    arm, body = _fit_leg(bpy, qr, scene, leg)
+    scene.frame_set(scene.frame_start + 10)
+    obj = qr.standin.build_standin(bpy.context, arm, name="undo_me")
+    obj.shape_key_add(name="Basis")
+    kb = obj.shape_key_add(name="user_key", from_mix=False)
+    kb.data[0].co.x += 0.01
+    obj.vertex_groups.new(name="user_group").add([0, 1, 2], 0.5, "REPLACE")
+    bpy.ops.ed.undo_push(message="user edits")
+    before = _state(obj)
+    assert bpy.ops.quadrig.bind_character(mesh="undo_me") == {"FINISHED"}
+    bound = _state(bpy.data.objects["undo_me"])
+    assert bound != before and len(bound["keys"]) > 2
+    assert bpy.ops.ed.undo() == {"FINISHED"}
+    assert _state(bpy.data.objects["undo_me"]) == before
+    assert bpy.ops.ed.redo() == {"FINISHED"}
+    assert _state(bpy.data.objects["undo_me"]) == bound
