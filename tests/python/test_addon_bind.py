@@ -497,3 +497,106 @@ def test_undo_after_bind_restores_the_mesh_exactly(scene, qr, leg):
     assert _state(bpy.data.objects["undo_me"]) == before
     assert bpy.ops.ed.redo() == {"FINISHED"}
     assert _state(bpy.data.objects["undo_me"]) == bound
+
+
+# -- real takes with the stand-in character ----------------------------------------
+
+QTM = DATA / "qtm_walking_hybrid_1_1.c3d"
+
+
+def _take(shared, name):
+    """(capture file, frames to fit: None for all): the demo's capture, and
+    CMU 01_01 cut to its first 150 frames (1.25 s) to keep the test short."""
+    if name == "qtm":
+        return QTM, None
+    return shared / "data" / "c3d" / "cmu_01_01.c3d", 150
+
+
+def _capture_size(qr, scene):
+    src = qr.segments.gather(scene.quadrig.source, scene.frame_start, scene.frame_end)
+    p = src.positions
+    return float(np.linalg.norm(np.nanmax(p, axis=(0, 1)) - np.nanmin(p, axis=(0, 1))))
+
+
+@pytest.mark.parametrize("take", ["qtm", "cmu"])
+def test_real_take_bound_saved_reopened_exported_reimported(qr, scene, shared, take, tmp_path):
+    """The stand-in character on a real take: Blender's evaluated mesh is the
+    core's model of it (``Bound.evaluate``) at every checked frame; it
+    survives save and re-open (the core Body re-fitted from the markers);
+    the glTF export, re-imported with Blender's importer, has the same
+    evaluated vertices (1e-4 of the capture size throughout)."""
+    import bpy
+
+    path, n_frames = _take(shared, take)
+    assert bpy.ops.quadrig.import_markers(filepath=str(path)) == {"FINISHED"}
+    if n_frames:
+        scene.frame_end = scene.frame_start + n_frames - 1
+    assert bpy.ops.quadrig.fit() == {"FINISHED"}
+    arm = bpy.data.objects[scene.quadrig.last_rig]
+    start, end = scene.frame_start, scene.frame_end
+    rate = scene.render.fps / scene.render.fps_base
+    size = _capture_size(qr, scene)
+    rest = (start + end) // 2
+    scene.frame_set(rest)
+    assert bpy.ops.quadrig.make_standin() == {"FINISHED"}
+    obj = scene.quadrig.bind_mesh
+    assert obj is not None and qr.standin.is_watertight(obj.data)
+    at_rest = world_vertices(bpy, obj)
+    assert bpy.ops.quadrig.bind_character() == {"FINISHED"}
+    rec = json.loads(obj["quadrig_bind"])
+    assert rec["weights"] == "bone heat" and rec["rest_frame"] == rest
+    assert len(rec["keys"]) == sum(int(v) for v in rec["components"].values()) > 0
+    assert all(0.0 <= r <= 0.01 + 1e-9 for r in rec["residual"].values())
+    frames = sorted({start, rest, end, *np.linspace(start, end, 6).round().astype(int)})
+    blender = _evaluated(bpy, scene, obj, frames)
+    # At the rest frame the bones put the mesh where the user placed it (the
+    # keys add that frame's soft tissue, at most the largest segment limit).
+    keys = obj.data.shape_keys.key_blocks[1:]
+    for kb in keys:
+        kb.mute = True
+    rigid = _evaluated(bpy, scene, obj, [rest])[0]
+    for kb in keys:
+        kb.mute = False
+    assert np.abs(rigid - at_rest).max() < 1e-4 * size
+    soft = np.linalg.norm(blender[frames.index(rest)] - at_rest, axis=1).max()
+    assert soft <= max(rec["limit"].values()) * (1 + 1e-4) + 1e-4 * size
+    # Blender's mesh (shape keys, then the armature) is the core's model.
+    body = qr.fitting.body_of(bpy.context, arm)
+    settings = qr.binding.BindSettings(rest_frame=rest)
+    inp = qr.binding.prepare(bpy.context, obj, arm, body, settings)
+    bound = qr.binding.run_core(body, inp, settings)
+    for k, f in enumerate(frames):
+        err = np.abs(blender[k] - bound.evaluate(f - start)).max()
+        assert err < 1e-4 * size, (f, err, size)
+    moved = np.linalg.norm(blender - blender[frames.index(rest)], axis=2).max()
+    assert moved > 0.05 * size  # the take moves: the check is not trivial
+
+    name = obj.name
+    blend = tmp_path / f"{take}.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    qr.fitting._BODIES.clear()  # as in a new session: the Body is re-fitted
+    obj = bpy.data.objects[name]
+    scene = bpy.context.scene
+    assert json.loads(obj["quadrig_bind"]) == rec
+    reopened = _evaluated(bpy, scene, obj, frames)
+    assert np.abs(reopened - blender).max() < 1e-6 * size
+
+    glb = tmp_path / f"{take}_character.glb"
+    assert bpy.ops.quadrig.export_bound_gltf(mesh=obj.name, filepath=str(glb)) == {"FINISHED"}
+    assert glb.is_file()
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.fps, scene.render.fps_base = round(rate), round(rate) / rate
+    assert bpy.ops.import_scene.gltf(filepath=str(glb), disable_bone_shape=True) == {"FINISHED"}
+    meshes = [o for o in bpy.data.objects if o.type == "MESH" and o.data.shape_keys]
+    assert len(meshes) == 1
+    imported = meshes[0]
+    # Blender 5.0's importer sets each slider range from the first weight only
+    # (see test_e2e_blender); a user widens them, so does this test.
+    for kb in imported.data.shape_keys.key_blocks[1:]:
+        kb.slider_min, kb.slider_max = -10.0, 10.0
+    assert len(imported.data.shape_keys.key_blocks) == 1 + len(rec["keys"])
+    got = _evaluated(bpy, scene, imported, [f - start for f in frames])
+    assert got.shape == blender.shape
+    assert np.abs(got - blender).max() < 1e-4 * size
