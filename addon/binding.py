@@ -469,11 +469,27 @@ def _point_attr(me, name, kind, values, prop):
     return a
 
 
-def heat_colours(d):
+HEAT_PERCENTILE = 99.0
+
+
+def heat_scale(d):
+    """The displacement shown red: the 99th percentile of ``d`` (a few
+    extreme vertices would leave everything else blue), else its largest
+    value; 1 when nothing moves."""
+    d = np.asarray(d, dtype=np.float64)
+    if not d.size or d.max() <= 0.0:
+        return 1.0
+    top = float(np.percentile(d, HEAT_PERCENTILE))
+    return top if top > 0.0 else float(d.max())
+
+
+def heat_colours(d, top=None):
     """Linear RGBA colours of a per-vertex displacement ``d`` for the heat
-    map: 0 = blue, half the largest = yellow, the largest = red (display
-    only: the numbers are the core's ``max_displacement``)."""
-    top = float(d.max()) if d.size and d.max() > 0 else 1.0
+    map: 0 = blue, half of ``top`` (default ``heat_scale(d)``) = yellow,
+    ``top`` and above = red (display only: the numbers are the core's
+    ``max_displacement``, stored beside as ``DISPLACEMENT_ATTR``)."""
+    d = np.asarray(d, dtype=np.float64)
+    top = heat_scale(d) if top is None else float(top)
     t = np.clip(d / top, 0.0, 1.0)[:, None]
     stops = np.array([[0.05, 0.15, 0.75], [0.95, 0.85, 0.10], [0.85, 0.08, 0.05]])
     lo = np.where(t < 0.5, stops[0], stops[1])

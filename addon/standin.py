@@ -15,9 +15,10 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
-RADIUS_FACTOR = 0.8
-RADIUS_RANGE = (0.08, 0.35)  # of the bone length
+RADIUS_FACTOR = 0.9
+RADIUS_RANGE = (0.08, 1.0)  # of the bone length
 DEFAULT_RADIUS = 0.18
+VOXELS_PER_BONE = 20.0
 STANDIN_TAG = "quadrig_standin"
 
 
@@ -68,8 +69,8 @@ def _capsule(bm, head, tail, radius, segments=16):
 def build_standin(context, arm, frame=None, voxel_size=None, name=None):
     """A new mesh object: the capsules of ``arm``'s bones at scene ``frame``
     (default the current one), voxel-remeshed into one watertight mesh
-    (``voxel_size`` in Blender units; default 1/12 of the median bone
-    length). Linked to the scene collection; returns it."""
+    (``voxel_size`` in Blender units; default the median bone
+    length / ``VOXELS_PER_BONE``). Linked to the scene collection; returns it."""
     scene = context.scene
     if arm is None or arm.type != "ARMATURE" or not len(arm.pose.bones):
         raise ValueError("the stand-in needs an armature with bones")
@@ -93,9 +94,9 @@ def build_standin(context, arm, frame=None, voxel_size=None, name=None):
         _capsule(bm, head, tail, r)
     if not lengths:
         raise ValueError(f"'{arm.name}' has no bone of non-zero length")
-    # Voxels of 1/12 of the median bone length: a few thousand vertices for
-    # a full body, fine enough for the capsules' curvature.
-    size = float(voxel_size) if voxel_size else float(np.median(lengths)) / 12.0
+    # Voxels of 1/20 of the median bone length (2 cm on the demo's legs): a
+    # few thousand vertices, fine enough for the capsules' curvature.
+    size = float(voxel_size) if voxel_size else float(np.median(lengths)) / VOXELS_PER_BONE
     name = name or f"{arm.name}_standin"
     raw = bpy.data.meshes.new(name + "_capsules")
     bm.to_mesh(raw)

@@ -1,9 +1,13 @@
 """The main job in headless Blender: install the built extension in a
 throw-away user folder and run it on a bundled capture: import the markers,
 fit the rig, export glTF (Fit Rig's export: the core's writer, the one the
-``quadrig fit`` command uses, not Blender's exporter), save a .blend, render
-a picture (``demo_render``:
-per-segment skin, bones, markers, the gait, a floor). Prints what it did.
+``quadrig fit`` command uses, not Blender's exporter), build the stand-in
+character (capsules per bone, voxel-remeshed) at the pictured frame and bind
+it to the rig (Bind Character: bone-heat weights, Armature modifier, soft
+tissue as keyed shape keys) and export it to glTF too, save a .blend, render
+a picture (``demo_render``: per-segment skin, bones, markers, the gait, a
+floor, and beside the rig the bound character coloured by its largest
+soft-tissue displacement). Prints what it did.
 
 Usage: scripts/demo [capture file [segments.json]]
 Default: the bundled Qualisys walking sample tests/data/qtm_walking_hybrid_1_1.c3d
@@ -11,8 +15,8 @@ Default: the bundled Qualisys walking sample tests/data/qtm_walking_hybrid_1_1.c
 A segment map given as second argument is applied with the panel's From Map
 operator: one child collection per segment; without any, the add-on finds
 segments by label prefix.
-Writes out/<name>.blend, out/<name>.glb, out/<name>.png and out/<name>.txt
-(another folder with QUADRIG_DEMO_OUT).
+Writes out/<name>.blend, out/<name>.glb, out/<name>_character.glb,
+out/<name>.png and out/<name>.txt (another folder with QUADRIG_DEMO_OUT).
 """
 
 import glob
@@ -96,13 +100,6 @@ def main(argv) -> int:
         )
     for w in res.get("warnings", []):
         lines.append(f"  warning: {w}")
-    report = "\n".join(lines)
-    print(report)
-    (out / f"{name}.txt").write_text(report + "\n")
-
-    blend = out / f"{name}.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
-
     # Render a frame where every segment was solved, nearest the middle, with
     # two earlier ones (0.3 s apart) as faint copies: the gait.
     unsolved = set()
@@ -117,6 +114,30 @@ def main(argv) -> int:
         g = min(good, key=lambda i, k=k: abs(i - (frame - k * step)))
         if g < frame and g not in ghosts and abs(g - (frame - k * step)) < step // 3:
             ghosts.append(g)
+
+    # The stand-in character, built and bound at the pictured frame.
+    t1 = time.monotonic()
+    scene.frame_set(scene.frame_start + frame)
+    if bpy.ops.quadrig.make_standin() != {"FINISHED"}:
+        raise SystemExit("could not build the stand-in character")
+    character = scene.quadrig.bind_mesh
+    char_glb = out / f"{name}_character.glb"
+    if bpy.ops.quadrig.bind_character(export_gltf=str(char_glb)) != {"FINISHED"}:
+        raise SystemExit("could not bind the stand-in character")
+    bind = json.loads(character["quadrig_bind"])
+    lines.append(
+        f"  character {character.name}: {len(character.data.vertices)} vertices bound at frame "
+        f"{scene.frame_start + frame} in {time.monotonic() - t1:.1f} s, weights from "
+        f"{bind['weights']}, {len(bind['keys'])} shape keys, largest soft-tissue displacement "
+        f"{1000 * bind['max_displacement']:.1f} mm"
+    )
+    report = "\n".join(lines)
+    print(report)
+    (out / f"{name}.txt").write_text(report + "\n")
+
+    blend = out / f"{name}.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+
     arm = bpy.data.objects[scene.quadrig.last_rig]
     png = out / f"{name}.png"
     t1 = time.monotonic()
@@ -128,9 +149,10 @@ def main(argv) -> int:
         scene.frame_start + frame,
         ghosts=[scene.frame_start + g for g in ghosts],
         walk_frames=[scene.frame_start + i for i in good[:: max(1, len(good) // 20)]],
+        character=character,
     )
     print(f"rendered frame {scene.frame_start + frame} in {time.monotonic() - t1:.1f} s")
-    print(f"wrote {blend}, {gltf}, {png}, {out / (name + '.txt')}")
+    print(f"wrote {blend}, {gltf}, {char_glb}, {png}, {out / (name + '.txt')}")
     print(f"demo took {time.monotonic() - t0:.1f} s")
     return 0
 

@@ -9,6 +9,16 @@ checkered floor; a perspective camera from the side of the walking
 direction; Workbench with studio light (a few seconds headless; ``engine=
 "CYCLES"`` also works, with alpha-blended skins, but takes ~50 s on 2 cores).
 
+With ``character`` (a mesh bound by Bind Character), its evaluated mesh at
+the frame stands beside the rig (ahead of it along the walk), its faces
+coloured by the largest soft-tissue displacement of their vertices over the
+take (the bind's ``quadrig_displacement`` attribute, the core's
+``Bound.max_displacement``): blue none, yellow half, red the most (the 99th
+percentile, ``binding.heat_scale``) — where the muscles bulge. Workbench
+shows material colours, so the heat map is drawn with ``HEAT_BINS``
+materials of the add-on's own ramp (``binding.heat_colours``) rather than
+the colour attribute.
+
 Everything made here lives in its own collection; ``render_showcase`` is
 meant to run after the .blend was saved (the skin is one frame's hull, not
 an animated mesh).
@@ -236,6 +246,55 @@ def _floor(source):
     return (low if math.isfinite(low) else 0.0) - 0.015
 
 
+HEAT_BINS = 16
+CHARACTER_GAP = 0.35  # metres between the rig's extent and the character's
+
+
+def _addon_binding():
+    import importlib
+
+    return importlib.import_module("bl_ext.user_default.quadrig.binding")
+
+
+def _heat_copy(context, character, coll, walk, extent):
+    """The character's evaluated mesh at the current frame, moved beside the
+    rig along ``walk`` (past ``extent``, the rig's farthest point that way),
+    each face in the heat-map material of its vertices' mean displacement."""
+    binding = _addon_binding()
+    deps = context.evaluated_depsgraph_get()
+    ev = character.evaluated_get(deps)
+    me = bpy.data.meshes.new_from_object(ev)
+    me.transform(character.matrix_world)
+    n = len(me.vertices)
+    d = np.zeros(n, dtype=np.float32)
+    attr = me.attributes.get(binding.DISPLACEMENT_ATTR)
+    if attr is not None:
+        attr.data.foreach_get("value", d)
+    co = np.empty(3 * n, dtype=np.float32)
+    me.vertices.foreach_get("co", co)
+    co = co.reshape(n, 3)
+    behind = float((co @ np.array(walk)).min())
+    shift = (extent - behind + CHARACTER_GAP) * np.array(walk)
+    me.transform(Matrix.Translation(Vector(shift.tolist())))
+    top = binding.heat_scale(d)
+    levels = (np.arange(HEAT_BINS) + 0.5) / HEAT_BINS * top
+    me.materials.clear()
+    for k, c in enumerate(binding.heat_colours(levels, top)):
+        me.materials.append(_material(f"heat_{k}", tuple(c[:3]), roughness=0.5))
+    loops = np.empty(sum(len(p.vertices) for p in me.polygons), dtype=np.int32)
+    me.polygons.foreach_get("vertices", loops)
+    sizes = np.empty(len(me.polygons), dtype=np.int32)
+    me.polygons.foreach_get("loop_total", sizes)
+    face_d = np.add.reduceat(d[loops], np.r_[0, np.cumsum(sizes)[:-1]]) / sizes
+    bins = np.clip((face_d / top * HEAT_BINS).astype(np.int32), 0, HEAT_BINS - 1)
+    me.polygons.foreach_set("material_index", bins)
+    me.shade_smooth()
+    obj = bpy.data.objects.new("showcase_character", me)
+    coll.objects.link(obj)
+    character.hide_render = True
+    return obj
+
+
 def render_showcase(
     context,
     arm,
@@ -247,12 +306,14 @@ def render_showcase(
     size=(960, 600),
     engine="BLENDER_WORKBENCH",
     samples=16,
+    character=None,
 ):
     """Render ``arm`` (the fitted rig) at ``frame`` with the markers of
     ``source`` (the marker collection) to the PNG ``filepath``; ``ghosts``:
     earlier frames drawn as faint skins; ``walk_frames``: frames over which the
-    direction of travel is measured (default: ``ghosts`` and ``frame``).
-    Returns the path written."""
+    direction of travel is measured (default: ``ghosts`` and ``frame``);
+    ``character``: a bound mesh drawn beside the rig as a heat map (module
+    doc). Returns the path written."""
     scene = context.scene
     coll = bpy.data.collections.new("quadrig_showcase")
     scene.collection.children.link(coll)
@@ -286,6 +347,12 @@ def render_showcase(
     _marker_dots(_captured_markers(source, frame), coll, marker_mat)
     for o in skin:
         coords.extend(v.co.copy() for v in o.data.vertices)
+    if character is not None:
+        ahead = max(c.dot(walk) for c in coords)
+        heat = _heat_copy(context, character, coll, walk, ahead)
+        verts = heat.data.vertices
+        step = max(1, len(verts) // 400)
+        coords.extend(verts[k].co.copy() for k in range(0, len(verts), step))
 
     # Ground: a checkered floor (half-metre squares) under the subject.
     floor = _floor(source)
