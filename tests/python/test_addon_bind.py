@@ -108,6 +108,7 @@ def _fake_rig(bpy, qr, rigdata, scene, frames=6):
     scene.frame_start = 1
     arm = qr.rigwriter.write_rig(bpy.context, rig, {}, coll, "fit-bind")
     qr.fitting._BODIES["fit-bind"] = _FakeBody(["pelvis", "thigh"], frames)
+    scene.quadrig.last_rig = arm.name
     return rig, arm
 
 
@@ -145,7 +146,13 @@ def test_writer_reproduces_the_core_numbers_and_keeps_user_data(scene, qr, rigda
     assert any("user_mask" in w for w in inp.warnings)
 
     kbs = obj.data.shape_keys.key_blocks
-    assert [kb.name for kb in kbs] == ["Basis", "smile", "QR pelvis_pc1", "QR pelvis_pc2", "QR thigh_pc1"]
+    assert [kb.name for kb in kbs] == [
+        "Basis",
+        "smile",
+        "QR pelvis_pc1",
+        "QR pelvis_pc2",
+        "QR thigh_pc1",
+    ]
     assert obj.modifiers[0].name == "QuadRig Armature" and obj.modifiers[0].object == arm
     # The user's key keeps its delta on the new basis; the user's group stays.
     co = np.empty(24, dtype=np.float32)
@@ -210,10 +217,75 @@ def test_binding_twice_replaces_only_its_own(scene, qr, rigdata, fake_core):
     np.testing.assert_allclose(inp2.weights, inp1.weights, atol=1e-6)
     for k in ("groups", "modifiers", "attributes", "materials", "weights"):
         assert first[k] == second[k], k
-    assert [n for n, _, _ in second["keys"]] == ["Basis", "user_key", "QR pelvis_pc1", "QR thigh_pc1"]
+    assert [n for n, _, _ in second["keys"]] == [
+        "Basis",
+        "user_key",
+        "QR pelvis_pc1",
+        "QR thigh_pc1",
+    ]
     assert [m for m, _ in second["modifiers"]] == ["QuadRig Armature", "user_subsurf"]
     assert "user_mask" in second["groups"]
     np.testing.assert_allclose(_coords(obj), bounds[1].basis, atol=1e-6)
+
+
+def test_fit_to_skeleton_places_the_mesh_on_the_bones(scene, qr, rigdata, fake_core):
+    import bpy
+
+    rig, arm = _fake_rig(bpy, qr, rigdata, scene)
+    rng = np.random.default_rng(5)
+    verts = rng.uniform(-1.0, 1.0, size=(20, 3)) * [3.0, 1.0, 2.0] + [7.0, -4.0, 2.0]
+    obj = _mesh(bpy, "big", verts)
+    obj.vertex_groups.new(name="pelvis").add(list(range(20)), 1.0, "REPLACE")
+    fake_core.bound = _FakeBound(
+        np.zeros((20, 3)), np.zeros((1, 20, 3)), np.zeros((rig["frames"], 1)), ["pelvis_pc1"]
+    )
+    scene.frame_set(2)
+    lo, hi = qr.binding.bone_extent(bpy.context, arm, 2)
+    assert bpy.ops.quadrig.bind_character(mesh="big", fit_extent=True) == {"FINISHED"}
+    inp = fake_core.calls[-1][0]
+    got_lo, got_hi = inp.vertices.min(axis=0), inp.vertices.max(axis=0)
+    # Uniform scale: the largest sides agree, and so do the box centres.
+    assert (got_hi - got_lo).max() == pytest.approx((hi - lo).max(), rel=1e-6)
+    np.testing.assert_allclose((got_lo + got_hi) / 2, (lo + hi) / 2, atol=1e-6)
+    aspect = np.ptp(verts, axis=0) / np.ptp(verts, axis=0).max()
+    np.testing.assert_allclose((got_hi - got_lo) / (got_hi - got_lo).max(), aspect, rtol=1e-5)
+    world = qr.binding._transform(obj.matrix_world, _source_coords(obj))
+    np.testing.assert_allclose(world, inp.vertices, atol=1e-5)  # the object moved there
+
+
+def _source_coords(obj):
+    me = obj.data
+    co = np.empty(3 * len(me.vertices), dtype=np.float32)
+    me.attributes["quadrig_bind_source"].data.foreach_get("vector", co)
+    return co.reshape(-1, 3).astype(np.float64)
+
+
+def test_a_failed_export_or_missing_rig_leaves_the_mesh_alone(scene, qr, rigdata, fake_core):
+    import bpy
+
+    rig, arm = _fake_rig(bpy, qr, rigdata, scene)
+    obj = _mesh(bpy, "m", [(0, 0, 0), (0.1, 0, 0), (0, 0.1, 0)], [(0, 1, 2)])
+    obj.vertex_groups.new(name="thigh").add([0, 1, 2], 1.0, "REPLACE")
+    fake_core.bound = _FakeBound(
+        np.zeros((3, 3)), np.zeros((1, 3, 3)), np.zeros((rig["frames"], 1)), ["thigh_pc1"]
+    )
+    bpy.context.view_layer.update()
+    before = _state(obj)
+    with pytest.raises(RuntimeError, match="relative to the .blend file, which is not saved"):
+        bpy.ops.quadrig.bind_character(mesh="m", export_gltf="//character.glb")
+    assert _state(obj) == before
+    fake_core.bound = _FakeBound(  # the core's result must fit the mesh
+        np.zeros((4, 3)), np.zeros((1, 4, 3)), np.zeros((rig["frames"], 1)), ["thigh_pc1"]
+    )
+    with pytest.raises(RuntimeError, match="invalid basis"):
+        bpy.ops.quadrig.bind_character(mesh="m")
+    assert _state(obj) == before
+    scene.quadrig.last_rig = ""
+    with pytest.raises(RuntimeError, match="no fitted rig: run Fit Rig first"):
+        bpy.ops.quadrig.bind_character(mesh="m")
+    with pytest.raises(RuntimeError, match="is not bound: run Bind Character first"):
+        bpy.ops.quadrig.export_bound_gltf(mesh="m", filepath="/tmp/never.glb")
+    assert _state(obj) == before
 
 
 def _standin_like(bpy, qr, arm):
@@ -237,7 +309,6 @@ def test_standin_is_one_watertight_mesh_around_the_bones(scene, qr, rigdata):
     for pb in arm.pose.bones:
         mid = np.array((pb.head + pb.tail) / 2.0)
         assert (mid > lo).all() and (mid < hi).all(), pb.name
-
 
 
 # -- the real core: synthetic leg ------------------------------------------------
@@ -355,9 +426,7 @@ def test_synthetic_leg_markers_follow_the_core(scene, qr, leg):
     # Compressed keys (99 % energy): Blender's mesh is the core's evaluation,
     # and leaves out at most the stated residual energy of the exact motion.
     scene.frame_set(start + rest)
-    assert bpy.ops.quadrig.bind_character(mesh=obj.name, compress=True, energy=0.99) == {
-        "FINISHED"
-    }
+    assert bpy.ops.quadrig.bind_character(mesh=obj.name, compress=True, energy=0.99) == {"FINISHED"}
     rec = json.loads(obj["quadrig_bind"])
     assert len(rec["keys"]) < 18 * len(body.segment_names)
     comp = _evaluated(bpy, scene, obj, frames)
@@ -369,7 +438,6 @@ def test_synthetic_leg_markers_follow_the_core(scene, qr, leg):
         stated = rec["residual"][seg]
         assert 0.0 <= stated <= 0.01 + 1e-9
         assert left / total <= stated * (1 + 1e-3) + 1e-9, (seg, left / total, stated)
-
 
 
 # -- bad input ---------------------------------------------------------------------

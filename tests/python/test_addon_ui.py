@@ -107,6 +107,9 @@ def test_panel_draws_settings_segments_and_results(scene, qr, rigdata):
         "quadrig.group_by_map",
         "quadrig.fit",
         "quadrig.render_preview",
+        "quadrig.make_standin",
+        "quadrig.bind_character",
+        "quadrig.export_bound_gltf",
     ]
     labels = [e[2].get("text", "") for e in log if e[0] == "label"]
     assert any(t.startswith("pelvis: 1.50%, 10 it") for t in labels)
