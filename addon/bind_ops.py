@@ -12,6 +12,7 @@ import os
 import threading
 
 import bpy
+import numpy as np
 from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 
 from . import binding, errors, fitting, standin
@@ -82,16 +83,36 @@ def _core_with_progress(context, body, inp, settings):
     return out["bound"]
 
 
-def _stage_export(bound, path, name, rate):
-    """The core's glTF writer into a staging folder beside ``path``
-    (``quadrig.outputs.Staging``, the Fit Rig export's order): the caller
-    commits it once the scene is written, or discards it."""
+def triangles(obj):
+    """(T, 3) vertex indices of the mesh's triangles (Blender's own
+    triangulation of its faces, ``Mesh.loop_triangles``)."""
+    me = obj.data
+    me.calc_loop_triangles()
+    tris = np.empty(3 * len(me.loop_triangles), dtype=np.int64)
+    me.loop_triangles.foreach_get("vertices", tris)
+    return tris.reshape(-1, 3)
+
+
+def _stage_export(bound, path, obj, rate):
+    """The core's glTF writer (``Bound.export_gltf``: the rig's skin, the
+    mesh's triangles, one morph target per key) into a staging folder beside
+    ``path`` (``quadrig.outputs.Staging``, the Fit Rig export's order): the
+    caller commits it once the scene is written, or discards it."""
     from quadrig import outputs
 
+    faces = triangles(obj)
     files = outputs.Staging(os.path.dirname(path))
     try:
         target = str(files.path(os.path.basename(path)))
-        bound.export_gltf(target, up_axis="Z", name=name, rate=rate)
+        # Blender units are metres and Z is up: the writer turns to glTF's Y-up.
+        bound.export_gltf(
+            target,
+            faces=faces if len(faces) else None,
+            name=obj.name,
+            rate=rate,
+            unit_to_metres=1.0,
+            up_axis="Z",
+        )
     except ValueError as e:
         files.discard()
         raise binding.BindError(f"glTF export to {path} failed: {errors.error_text(e)}") from None
@@ -121,7 +142,7 @@ def bind(op, context, obj, arm, settings, export_path="", undo=False):
     bound = _core_with_progress(context, body, inp, settings)
     binding.check_bound(bound, len(inp.vertices), body.frames)
     path = errors.output_path(export_path, "glTF export") if export_path else ""
-    files = _stage_export(bound, path, obj.name, _rate(context)) if path else None
+    files = _stage_export(bound, path, obj, _rate(context)) if path else None
     try:
         if undo:
             _undo_push("Before Bind Character")
@@ -280,7 +301,7 @@ def export_bound(context, obj, filepath):
     body = fitting.body_of(context, arm)
     inp = binding.prepare(context, obj, arm, body, settings)
     bound = _core_with_progress(context, body, inp, settings)
-    files = _stage_export(bound, path, obj.name, _rate(context))
+    files = _stage_export(bound, path, obj, _rate(context))
     try:
         files.commit()
     finally:

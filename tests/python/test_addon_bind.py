@@ -14,6 +14,7 @@ import pathlib
 import numpy as np
 import pytest
 from helpers import world_vertices
+from test_hostile_addon import khronos_validate
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data"
 
@@ -653,6 +654,8 @@ def test_real_take_bound_saved_reopened_exported_reimported(qr, scene, shared, t
     glb = tmp_path / f"{take}_character.glb"
     assert bpy.ops.quadrig.export_bound_gltf(mesh=obj.name, filepath=str(glb)) == {"FINISHED"}
     assert glb.is_file()
+    issues = khronos_validate(glb)
+    assert (issues["numErrors"], issues["numWarnings"]) == (0, 0), issues["messages"]
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = round(rate), round(rate) / rate
