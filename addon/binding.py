@@ -470,6 +470,17 @@ def _point_attr(me, name, kind, values, prop):
 
 
 HEAT_PERCENTILE = 99.0
+# Linear RGB stops, evenly spaced from 0 to the scale: blue, cyan, green,
+# yellow, red.
+HEAT_RAMP = np.array(
+    [
+        [0.02, 0.06, 0.60],
+        [0.02, 0.45, 0.75],
+        [0.10, 0.60, 0.12],
+        [0.90, 0.75, 0.03],
+        [0.80, 0.04, 0.02],
+    ]
+)
 
 
 def heat_scale(d):
@@ -485,18 +496,15 @@ def heat_scale(d):
 
 def heat_colours(d, top=None):
     """Linear RGBA colours of a per-vertex displacement ``d`` for the heat
-    map: 0 = blue, half of ``top`` (default ``heat_scale(d)``) = yellow,
-    ``top`` and above = red (display only: the numbers are the core's
+    map: 0 = blue, then cyan, green, yellow, and ``top`` (default
+    ``heat_scale(d)``) and above red (display only: the numbers are the core's
     ``max_displacement``, stored beside as ``DISPLACEMENT_ATTR``)."""
     d = np.asarray(d, dtype=np.float64)
     top = heat_scale(d) if top is None else float(top)
-    t = np.clip(d / top, 0.0, 1.0)[:, None]
-    stops = np.array([[0.05, 0.15, 0.75], [0.95, 0.85, 0.10], [0.85, 0.08, 0.05]])
-    lo = np.where(t < 0.5, stops[0], stops[1])
-    hi = np.where(t < 0.5, stops[1], stops[2])
-    u = np.where(t < 0.5, 2.0 * t, 2.0 * t - 1.0)
-    rgb = lo + (hi - lo) * u
-    return np.concatenate([rgb, np.ones_like(t)], axis=1)
+    t = np.clip(d / top, 0.0, 1.0)
+    at = np.linspace(0.0, 1.0, len(HEAT_RAMP))
+    rgb = np.stack([np.interp(t, at, HEAT_RAMP[:, c]) for c in range(3)], axis=1)
+    return np.concatenate([rgb, np.ones((len(t), 1))], axis=1)
 
 
 def heat_material():

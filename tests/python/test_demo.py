@@ -28,6 +28,9 @@ def test_demo_writes_blend_glb_png_and_report(tmp_path):
         assert f"segment {seg} " in report
     assert report.count("  joint ") == len(mapping) - 1
     assert (tmp_path / f"{stem}.glb").read_bytes()[:4] == b"glTF"
+    # The stand-in character, bound and exported by the core's writer.
+    assert "  character " in report and "weights from bone heat" in report
+    assert (tmp_path / f"{stem}_character.glb").read_bytes()[:4] == b"glTF"
     # The core's writer, not Blender's exporter (whose warnings these were).
     assert "has no primitives" not in r.stdout + r.stderr
     assert "Baking animation" not in r.stdout + r.stderr
