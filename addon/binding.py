@@ -168,11 +168,46 @@ def read_group_weights(obj, names):
     return w
 
 
+def _posed_armature(context, arm):
+    """A throw-away copy of ``arm`` whose rest pose is ``arm``'s pose at the
+    current frame (``pose.armature_apply``): Blender's automatic weights are
+    computed against the rest pose, and the mesh stands over the rig as
+    posed at the rest frame. The caller removes it (``_remove_armature``)."""
+    copy = arm.copy()
+    copy.data = arm.data.copy()
+    context.scene.collection.objects.link(copy)
+    view_layer = context.view_layer
+    previous = view_layer.objects.active
+    view_layer.objects.active = copy
+    try:
+        with context.temp_override(active_object=copy, object=copy, selected_objects=[copy]):
+            bpy.ops.object.mode_set(mode="POSE")
+            bpy.ops.pose.armature_apply(selected=False)
+            bpy.ops.object.mode_set(mode="OBJECT")
+        copy.animation_data_clear()
+        for pb in copy.pose.bones:
+            for c in list(pb.constraints):
+                pb.constraints.remove(c)
+    except BaseException:
+        _remove_armature(copy)
+        raise
+    finally:
+        view_layer.objects.active = previous
+    return copy
+
+
+def _remove_armature(copy):
+    data = copy.data
+    bpy.data.objects.remove(copy)
+    bpy.data.armatures.remove(data)
+
+
 def _auto_weights(context, obj, arm, kind, matrix=None):
-    """Blender's automatic weights on a throw-away copy of ``obj``
-    (``parent_set`` type ``ARMATURE_AUTO`` or ``ARMATURE_ENVELOPE``, which
-    parents and adds groups: the copy takes that, the user's object not).
-    Returns (V, B) weights per bone of ``arm``."""
+    """Blender's automatic weights on a throw-away copy of ``obj`` at its
+    source coordinates (``parent_set`` type ``ARMATURE_AUTO`` or
+    ``ARMATURE_ENVELOPE``, which parents and adds groups: the copy takes
+    that, the user's object not), against ``_posed_armature(arm)`` at the
+    current frame. Returns (V, B) weights per bone of ``arm``."""
     bones = [b.name for b in arm.data.bones]
     copy = obj.copy()
     copy.data = obj.data.copy()
@@ -182,13 +217,18 @@ def _auto_weights(context, obj, arm, kind, matrix=None):
     copy.vertex_groups.clear()
     if copy.data.shape_keys is not None:
         copy.shape_key_clear()
+    co = source_coordinates(obj).astype(np.float32).ravel()
+    copy.data.vertices.foreach_set("co", co)
+    copy.data.update()
     context.scene.collection.objects.link(copy)
+    posed = None
     try:
+        posed = _posed_armature(context, arm)
         with context.temp_override(
-            active_object=arm,
-            object=arm,
-            selected_objects=[copy, arm],
-            selected_editable_objects=[copy, arm],
+            active_object=posed,
+            object=posed,
+            selected_objects=[copy, posed],
+            selected_editable_objects=[copy, posed],
         ):
             bpy.ops.object.parent_set(type=kind)
         w = read_group_weights(copy, bones)
@@ -196,6 +236,8 @@ def _auto_weights(context, obj, arm, kind, matrix=None):
         data = copy.data
         bpy.data.objects.remove(copy)
         bpy.data.meshes.remove(data)
+        if posed is not None:
+            _remove_armature(posed)
     return w
 
 
@@ -313,7 +355,13 @@ def prepare(context, obj, arm, body, settings, matrix=None):
     missing = [s for s in segs if s not in arm.data.bones]
     if missing:
         raise BindError(f"rig '{arm.name}' has no bone for segment(s) {', '.join(missing)}")
-    w, source, groups, warnings = skin_weights(context, obj, arm, segs, matrix)
+    scene = context.scene
+    old = scene.frame_current
+    scene.frame_set(int(settings.rest_frame))  # the pose the mesh stands over
+    try:
+        w, source, groups, warnings = skin_weights(context, obj, arm, segs, matrix)
+    finally:
+        scene.frame_set(old)
     vertices = _transform(np.linalg.inv(np.asarray(arm.matrix_world)), world)
     return BindInput(vertices, armature_weights(w), rest_index, local, source, groups, warnings)
 

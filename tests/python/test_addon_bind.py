@@ -468,11 +468,11 @@ def test_a_mesh_near_no_segment_is_refused_and_left_alone(scene, qr, leg):
     assert not empty.vertex_groups and empty.data.shape_keys is None
 
 
-def _open_shells(bpy, arm, seed=0):
+def _open_shells(bpy, arm, seed=1):
     """A non-manifold mesh: 25 small open icospheres (one face removed)
     round each bone. Posed at fit frame 9 of the leg, Blender 5.0.1's bone
-    heat leaves two of them (at the hip, between two bone ends) unweighted;
-    the test checks that it does before it tests the fallback."""
+    heat leaves two of them unweighted; the test checks that it does before
+    it tests the fallback."""
     import bmesh
     from mathutils import Matrix, Vector
 
