@@ -320,10 +320,19 @@ def skin_weights(context, obj, arm, segment_names, matrix=None):
             f"{int(left.sum())} of {n} vertices of '{obj.name}' are near no bone: they stay "
             "where they are"
         )
-    groups = {b: heat[:, j] for j, b in enumerate(bones) if heat[:, j].any()}
+    # Only bones that carry a segment get a group: the Armature modifier then
+    # deforms with exactly the weights the core is given.
+    segs = set(segment_names)
+    groups = {b: heat[:, j] for j, b in enumerate(bones) if b in segs and heat[:, j].any()}
     col = {b: j for j, b in enumerate(bones)}
     w = np.stack([heat[:, col[s]] if s in col else np.zeros(n) for s in segment_names], axis=1)
     return w, source, groups, warnings
+
+
+def unweighted_segments(w, segment_names):
+    """Segments whose column of ``w`` weights no vertex (their soft tissue
+    does not reach the mesh): a warning for the user."""
+    return [s for j, s in enumerate(segment_names) if not (w[:, j] > 0.0).any()]
 
 
 def prepare(context, obj, arm, body, settings, matrix=None):
@@ -362,6 +371,18 @@ def prepare(context, obj, arm, body, settings, matrix=None):
         w, source, groups, warnings = skin_weights(context, obj, arm, segs, matrix)
     finally:
         scene.frame_set(old)
+    other = [g.name for g in obj.vertex_groups if g.name in arm.data.bones and g.name not in segs]
+    if other:
+        raise BindError(
+            f"vertex group(s) {', '.join(other)} of '{obj.name}' name bones of '{arm.name}' "
+            "that carry no segment: Blender would deform with them, the core not"
+        )
+    idle = unweighted_segments(w, segs)
+    if idle:
+        warnings.append(
+            f"segment(s) {', '.join(idle)} weight no vertex of '{obj.name}': their soft "
+            "tissue is not carried onto it"
+        )
     vertices = _transform(np.linalg.inv(np.asarray(arm.matrix_world)), world)
     return BindInput(vertices, armature_weights(w), rest_index, local, source, groups, warnings)
 
