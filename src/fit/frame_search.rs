@@ -72,7 +72,8 @@
 
 use crate::fit::coeffs::{linear_init, project};
 use crate::fit::data::{Samples, State};
-use crate::fit::linalg::kabsch_centred;
+use crate::fit::linalg::{kabsch_centred, nearest_rotation, non_collinear};
+use crate::fit::quadratic::{structured_path_slower, LmSettings};
 use crate::fit::{basis, deformation_matrix};
 use crate::synth::SplitMix64;
 use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
@@ -89,10 +90,13 @@ pub const COARSE_SWEEPS: usize = 2;
 pub const RESCORED: usize = 40;
 /// Linear-fit / Kabsch alternations of the proxy.
 pub const SWEEPS: usize = 4;
-/// Candidates besides the principal axes run through the full LM.
-pub const STARTS: usize = 8;
-/// LM iterations of each start before only the best one continues.
-pub const SCREEN_ITERATIONS: usize = 8;
+/// Candidates besides the principal axes run through the LM screen.
+pub const SCREENED: usize = 24;
+/// Frames and markers (evenly strided) of the screen's sub-problem.
+pub const SCREEN_FRAMES: usize = 48;
+pub const SCREEN_MARKERS: usize = 48;
+/// LM iterations of each start on the sub-problem.
+pub const SCREEN_ITERATIONS: usize = 6;
 /// Minimum angle (radians, modulo flips) between two LM starts.
 pub const DISTINCT: f64 = 0.35;
 const SEED: u64 = 0x6c6f_6361_6c66_7261;
@@ -304,7 +308,7 @@ fn strided(s: &Samples, n: usize) -> Vec<usize> {
 }
 
 /// The LM starts (relative axes, first = identity): the principal axes and
-/// the `STARTS` best-scoring candidates distinct modulo the flips.
+/// the `SCREENED` best-scoring candidates distinct modulo the flips.
 pub fn starts(s: &Samples, st: &State, prior: f64, bound: f64, volume: bool) -> Vec<Matrix3<f64>> {
     let coarse = strided(s, COARSE_FRAMES);
     let frames = strided(s, PROXY_FRAMES);
@@ -333,7 +337,7 @@ pub fn starts(s: &Samples, st: &State, prior: f64, bound: f64, volume: bool) -> 
     scored.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
     let mut out = vec![Matrix3::identity()];
     for &(_, i) in &scored {
-        if out.len() > STARTS {
+        if out.len() > SCREENED {
             break;
         }
         if out.iter().all(|o| axes_angle(o, &cands[i]) > DISTINCT) {
@@ -341,4 +345,127 @@ pub fn starts(s: &Samples, st: &State, prior: f64, bound: f64, volume: bool) -> 
         }
     }
     out
+}
+
+/// Evenly strided indices of `0..n`, at most `k`.
+fn strided_indices(n: usize, k: usize) -> Vec<usize> {
+    if n <= k {
+        return (0..n).collect();
+    }
+    (0..k).map(|i| i * n / k).collect()
+}
+
+/// The samples and the state restricted to `frames` and `markers`
+/// (renumbered), the state renormalised (`State::normalise_rigid`). None
+/// when a kept marker is never visible in a solvable kept frame.
+fn sub_problem(
+    s: &Samples,
+    st: &State,
+    frames: &[usize],
+    markers: &[usize],
+) -> Option<(Samples, State)> {
+    let mut index = vec![u32::MAX; s.markers];
+    for (n, &j) in markers.iter().enumerate() {
+        index[j] = n as u32;
+    }
+    let mut sub = Samples {
+        frames: frames.len(),
+        markers: markers.len(),
+        centre: s.centre,
+        scale0: s.scale0,
+        start: vec![0],
+        marker: Vec::new(),
+        w: Vec::new(),
+        valid: Vec::with_capacity(frames.len()),
+    };
+    let mut seen = vec![false; markers.len()];
+    for &f in frames {
+        let first = sub.w.len();
+        for k in s.range(f) {
+            let j = index[s.marker[k] as usize];
+            if j != u32::MAX {
+                sub.marker.push(j);
+                sub.w.push(s.w[k]);
+            }
+        }
+        sub.start.push(sub.w.len());
+        let pts = &sub.w[first..];
+        let c = pts.iter().sum::<Vector3<f64>>() / pts.len().max(1) as f64;
+        let scatter = pts
+            .iter()
+            .map(|p| (p - c) * (p - c).transpose())
+            .sum::<Matrix3<f64>>();
+        let valid = pts.len() >= 3 && non_collinear(&scatter);
+        if valid {
+            for &j in &sub.marker[first..] {
+                seen[j as usize] = true;
+            }
+        }
+        sub.valid.push(valid);
+    }
+    if !seen.iter().all(|&v| v) {
+        return None;
+    }
+    let mut sst = State {
+        rot: frames.iter().map(|&f| st.rot[f]).collect(),
+        trans: frames.iter().map(|&f| st.trans[f]).collect(),
+        coef: frames.iter().map(|&f| st.coef[f]).collect(),
+        shape: markers.iter().map(|&j| st.shape[j]).collect(),
+        sigma: st.sigma,
+    };
+    sst.normalise_rigid();
+    Some((sub, sst))
+}
+
+/// Stage 3: the LM screen. Every start of `starts` gets
+/// `SCREEN_ITERATIONS` of the free-gauge LM on the sub-problem of
+/// `SCREEN_FRAMES` frames and `SCREEN_MARKERS` markers (in parallel over the
+/// starts); returns the axes of the lowest final cost (ties: the earlier
+/// start), corrected by the common rotation the LM gave the local axes
+/// there (the chordal mean of (R_i Q)ᵀ R_i' over the sub-problem's frames).
+pub fn search(s: &Samples, st: &State, set: &LmSettings) -> Matrix3<f64> {
+    let starts = starts(s, st, set.prior, set.bound, set.volume);
+    let valid: Vec<usize> = s.valid_frames().collect();
+    let frames: Vec<usize> = strided_indices(valid.len(), SCREEN_FRAMES)
+        .into_iter()
+        .map(|i| valid[i])
+        .collect();
+    let markers = strided_indices(s.markers, SCREEN_MARKERS);
+    let sub = sub_problem(s, st, &frames, &markers)
+        .or_else(|| sub_problem(s, st, &valid, &(0..s.markers).collect::<Vec<_>>()));
+    let Some((sub, sst)) = sub else {
+        return Matrix3::identity();
+    };
+    let screen = LmSettings {
+        max_iterations: SCREEN_ITERATIONS.min(set.max_iterations),
+        fix_rotation: None,
+        principal: false,
+        dense_schur: structured_path_slower(sub.markers),
+        ..set.clone()
+    };
+    let results: Vec<(f64, Matrix3<f64>)> = starts
+        .par_iter()
+        .map(|q| {
+            let mut trial = sst.clone();
+            crate::fit::frame::apply_axes(&mut trial, q);
+            let before = trial.rot.clone();
+            match super::run_lm(&sub, &mut trial, &screen, &|_, _| true) {
+                Ok(r) if r.final_cost.is_finite() => {
+                    let mut m = Matrix3::zeros();
+                    for f in sub.valid_frames() {
+                        m += before[f].transpose() * trial.rot[f];
+                    }
+                    (r.final_cost, q * nearest_rotation(&m))
+                }
+                _ => (f64::INFINITY, *q),
+            }
+        })
+        .collect();
+    let mut best = (f64::INFINITY, Matrix3::identity());
+    for r in results {
+        if r.0 < best.0 {
+            best = r;
+        }
+    }
+    best.1
 }

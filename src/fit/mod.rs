@@ -490,45 +490,31 @@ fn run_lm(
     quadratic::solve(s, st, set, progress)
 }
 
-/// `LocalFrame::Optimal`: `SCREEN_ITERATIONS` of the LM from each start of
-/// `frame_search::starts`, then only the lowest-cost one continues (the
-/// summary holds its screening and continued iterations).
+/// `LocalFrame::Optimal`: the `Principal` fit converged, and the full LM
+/// (free rotation gauge) from the orientation `frame_search::search`
+/// selects; the lower final cost is kept, so the result is never worse than
+/// `Principal` in the fit's own objective (its summary is the kept run's).
 fn optimal_lm(
     s: &data::Samples,
     st: &mut data::State,
     set: &quadratic::LmSettings,
     progress: &dyn Fn(usize, f64) -> bool,
 ) -> Result<Summary> {
-    let screen = quadratic::LmSettings {
-        max_iterations: frame_search::SCREEN_ITERATIONS.min(set.max_iterations),
+    let mut principal = st.clone();
+    let principal_set = quadratic::LmSettings {
+        principal: true,
         ..set.clone()
     };
-    let mut best: Option<(data::State, Summary)> = None;
-    for q in frame_search::starts(s, st, set.prior, set.bound, set.volume) {
-        let mut trial = st.clone();
-        frame::apply_axes(&mut trial, &q);
-        let r = run_lm(s, &mut trial, &screen, progress)?;
-        if best
-            .as_ref()
-            .map_or(true, |(_, b)| r.final_cost < b.final_cost)
-        {
-            best = Some((trial, r));
-        }
+    let pr = run_lm(s, &mut principal, &principal_set, progress)?;
+    let q = frame_search::search(s, st, set);
+    frame::apply_axes(st, &q);
+    let r = run_lm(s, st, set, progress)?;
+    if r.final_cost < pr.final_cost {
+        Ok(r)
+    } else {
+        *st = principal;
+        Ok(pr)
     }
-    let (b, mut r) = best.expect("the principal start is always run");
-    *st = b;
-    if r.termination == Termination::MaxIterations && set.max_iterations > screen.max_iterations {
-        let rest = quadratic::LmSettings {
-            max_iterations: set.max_iterations - screen.max_iterations,
-            ..set.clone()
-        };
-        let more = quadratic::solve(s, st, &rest, progress)?;
-        r.iterations.extend(more.iterations);
-        r.termination = more.termination;
-        r.message = more.message;
-        r.final_cost = more.final_cost;
-    }
-    Ok(r)
 }
 
 impl FitOptions {
