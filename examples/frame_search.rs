@@ -10,14 +10,16 @@
 //! with `frame = first`, which then are the true axes.
 //!
 //! `cargo run --release --example frame_search -- [frames] [points] [noise]
-//! [missing] [seeds] [d,d,...]`, defaults 240 102 0 0 1 0.3,0.4. Prints
+//! [missing] [seeds] [d,d,...] [recentred]`, defaults 240 102 0 0 1 0.3,0.4 1
+//! (`examples/hidden`: 1 re-centres the subset so the true axes fit
+//! exactly, 0 is last session's construction). Prints
 //! error %, wall time and, for `optimal`, the angle between the recovered
 //! and the true axes modulo the model's symmetries (`fit::axes_angle`).
-use nalgebra::{Matrix3, UnitQuaternion};
-use quadrig::fit::{axes_angle, fit_segment, FitOptions, LocalFrame, SegmentFit};
+mod hidden;
+
+use hidden::{hidden_cube, mean_angle_deg, Case};
+use quadrig::fit::{fit_segment, FitOptions, LocalFrame, SegmentFit};
 use quadrig::markers::Positions;
-use quadrig::synth::cube::{synthetic_cube, CubeOptions};
-use quadrig::synth::SplitMix64;
 use std::time::Instant;
 
 fn arg<T: std::str::FromStr>(i: usize, default: T) -> T {
@@ -25,24 +27,6 @@ fn arg<T: std::str::FromStr>(i: usize, default: T) -> T {
         .nth(i)
         .and_then(|a| a.parse().ok())
         .unwrap_or(default)
-}
-
-fn random_rotation(rng: &mut SplitMix64) -> Matrix3<f64> {
-    let q = nalgebra::Quaternion::new(rng.normal(), rng.normal(), rng.normal(), rng.normal());
-    UnitQuaternion::from_quaternion(q)
-        .to_rotation_matrix()
-        .into_inner()
-}
-
-/// Keep markers `keep` of `p`, every sample rotated by `g`.
-fn hide_axes(p: &Positions, keep: &[usize], g: &Matrix3<f64>) -> Positions {
-    let mut out = Positions::missing(p.frames(), keep.len());
-    for f in 0..p.frames() {
-        for (j, &k) in keep.iter().enumerate() {
-            out.set(f, j, p.get(f, k).map(|w| g * w));
-        }
-    }
-    out
 }
 
 fn fit(p: &Positions, frame: LocalFrame) -> (SegmentFit, f64) {
@@ -62,44 +46,33 @@ fn main() {
     let missing: f64 = arg(4, 0.0);
     let seeds: u64 = arg(5, 1);
     let ds: String = arg(6, "0.3,0.4".to_string());
-    println!("frames {frames} points {points} noise {noise} missing {missing}");
+    let recentred = arg::<u8>(7, 1) == 1;
+    println!(
+        "frames {frames} points {points} noise {noise} missing {missing} recentred {recentred}"
+    );
     println!("| seed | d | principal | first | optimal | true axes | optimal axes angle | t principal | t optimal |");
     for seed in 0..seeds {
         for d in ds.split(',').map(|x| x.parse::<f64>().expect("d")) {
-            let cube = synthetic_cube(&CubeOptions {
+            let h = hidden_cube(&Case {
+                seed,
                 frames,
-                deformation: d,
+                points,
+                d,
                 noise,
                 missing,
-                gap: 0,
-                seed,
+                recentred,
             });
-            let mut rng = SplitMix64::new(0x9e37 ^ seed);
-            let mut idx: Vec<usize> = (0..156).collect();
-            for i in (1..idx.len()).rev() {
-                idx.swap(i, rng.below(i + 1));
-            }
-            let mut keep: Vec<usize> = idx[..points.min(156)].to_vec();
-            keep.sort_unstable();
-            let g = random_rotation(&mut rng);
-            let hidden = hide_axes(&cube.positions, &keep, &g);
-            let plain = hide_axes(&cube.positions, &keep, &Matrix3::identity());
-            let (fp, tp) = fit(&hidden, LocalFrame::Principal);
-            let (ff, _) = fit(&hidden, LocalFrame::First);
-            let (fo, to) = fit(&hidden, LocalFrame::Optimal);
-            let (ft, _) = fit(&plain, LocalFrame::First);
-            // True axes in capture coordinates at frame i: G R_i.
-            let angle = (0..frames)
-                .map(|i| axes_angle(&(g * cube.rotations[i]), &fo.motion.rotations[i]))
-                .sum::<f64>()
-                / frames as f64;
+            let (fp, tp) = fit(&h.positions, LocalFrame::Principal);
+            let (ff, _) = fit(&h.positions, LocalFrame::First);
+            let (fo, to) = fit(&h.positions, LocalFrame::Optimal);
+            let (ft, _) = fit(&h.plain, LocalFrame::First);
             println!(
                 "| {seed} | {d} | {:.3} % | {:.3} % | {:.3} % | {:.2e} % | {:.2}° | {tp:.2} s | {to:.2} s |",
                 fp.error_percent,
                 ff.error_percent,
                 fo.error_percent,
                 ft.error_percent,
-                angle.to_degrees(),
+                mean_angle_deg(&h, &fo.motion.rotations),
             );
         }
     }

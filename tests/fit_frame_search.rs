@@ -3,44 +3,31 @@
 //! subsampled, capture rotated by a fixed random rotation; the measurements
 //! of the issue's table are `examples/frame_search.rs`).
 
+#[path = "../examples/hidden/mod.rs"]
+mod hidden;
+
+use hidden::{mean_angle_deg, Case};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use quadrig::fit::{axes_angle, fit_segment, FitOptions, LocalFrame};
 use quadrig::markers::Positions;
-use quadrig::synth::cube::{synthetic_cube, CubeOptions};
-use quadrig::synth::SplitMix64;
 
-/// The hidden data and the true axes in capture coordinates per frame (G R_i).
+/// Last session's construction (not re-centred).
 fn hidden_cube_truth(
     seed: u64,
     frames: usize,
     points: usize,
     d: f64,
 ) -> (Positions, Vec<Matrix3<f64>>) {
-    let cube = synthetic_cube(&CubeOptions {
-        frames,
-        deformation: d,
+    let h = hidden::hidden_cube(&Case {
         seed,
-        ..Default::default()
+        frames,
+        points,
+        d,
+        noise: 0.0,
+        missing: 0.0,
+        recentred: false,
     });
-    let mut rng = SplitMix64::new(0x9e37 ^ seed);
-    let mut idx: Vec<usize> = (0..156).collect();
-    for i in (1..idx.len()).rev() {
-        idx.swap(i, rng.below(i + 1));
-    }
-    let mut keep = idx[..points].to_vec();
-    keep.sort_unstable();
-    let q = nalgebra::Quaternion::new(rng.normal(), rng.normal(), rng.normal(), rng.normal());
-    let g = UnitQuaternion::from_quaternion(q)
-        .to_rotation_matrix()
-        .into_inner();
-    let mut out = Positions::missing(frames, points);
-    for f in 0..frames {
-        for (j, &k) in keep.iter().enumerate() {
-            out.set(f, j, cube.positions.get(f, k).map(|w| g * w));
-        }
-    }
-    let axes = cube.rotations.iter().map(|r| g * r).collect();
-    (out, axes)
+    (h.positions, h.axes)
 }
 
 fn hidden_cube(seed: u64, frames: usize, points: usize, d: f64) -> Positions {
@@ -115,4 +102,102 @@ fn optimal_recovers_hidden_axes_where_principal_does_not() {
     assert!(angle(&op) < 3.0);
     assert!(op.error_percent < 0.5);
     assert!(angle(&pr) > 10.0 && pr.error_percent > 1.0);
+}
+
+/// One row of the recovery table: principal, optimal, the true-axes fit of
+/// the same data (`first` on the unrotated capture: the floor), and the mean
+/// angle of optimal's axes to the true ones modulo the flips.
+fn recovery(c: &Case) -> (f64, f64, f64, f64) {
+    let h = hidden::hidden_cube(c);
+    let pr = fit(&h.positions, LocalFrame::Principal);
+    let op = fit(&h.positions, LocalFrame::Optimal);
+    let floor = fit(&h.plain, LocalFrame::First);
+    let angle = mean_angle_deg(&h, &op.motion.rotations);
+    println!(
+        "seed {} frames {} points {} d {} noise {} missing {}: principal {:.3} %, optimal {:.3e} % at {:.3}°, true axes {:.3e} %",
+        c.seed,
+        c.frames,
+        c.points,
+        c.d,
+        c.noise,
+        c.missing,
+        pr.error_percent,
+        op.error_percent,
+        angle,
+        floor.error_percent
+    );
+    assert!(op.error_percent <= pr.error_percent * (1.0 + 1e-12));
+    (
+        pr.error_percent,
+        op.error_percent,
+        floor.error_percent,
+        angle,
+    )
+}
+
+fn case(seed: u64, frames: usize, points: usize, d: f64, noise: f64, missing: f64) -> Case {
+    Case {
+        seed,
+        frames,
+        points,
+        d,
+        noise,
+        missing,
+        recentred: true,
+    }
+}
+
+/// Recovered axes to the true ones, noise-free (exact data: the true axes
+/// fit to round-off) and with σ = 0.01.
+const ANGLE_NOISE_FREE: f64 = 0.1;
+const ANGLE_NOISY: f64 = 0.5;
+
+/// Issue 14's bounds: below 0.5 % at d ≤ 0.3 and 1 % at d = 0.4.
+fn bound(d: f64) -> f64 {
+    if d <= 0.3 {
+        0.5
+    } else {
+        1.0
+    }
+}
+
+#[test]
+fn recovers_hidden_axes_noise_free() {
+    for c in [
+        case(0, 120, 102, 0.1, 0.0, 0.0),
+        case(1, 160, 80, 0.2, 0.0, 0.0),
+        case(2, 120, 102, 0.3, 0.0, 0.0),
+        case(3, 160, 60, 0.3, 0.0, 0.0),
+        case(1, 120, 102, 0.4, 0.0, 0.0),
+        case(4, 160, 80, 0.4, 0.0, 0.0),
+    ] {
+        let (pr, op, _, angle) = recovery(&c);
+        assert!(op < bound(c.d), "{op} %");
+        assert!(angle < ANGLE_NOISE_FREE, "{angle}°");
+        assert!(pr > op, "principal {pr} %");
+    }
+}
+
+#[test]
+fn recovers_hidden_axes_with_noise_within_the_floor() {
+    for c in [
+        case(0, 120, 102, 0.2, 0.01, 0.0),
+        case(1, 120, 80, 0.4, 0.01, 0.0),
+    ] {
+        let (_, op, floor, angle) = recovery(&c);
+        assert!(op <= 1.2 * floor, "{op} % against the floor {floor} %");
+        assert!(angle < ANGLE_NOISY, "{angle}°");
+    }
+}
+
+#[test]
+fn recovers_hidden_axes_with_missing_samples() {
+    for c in [
+        case(2, 120, 102, 0.3, 0.0, 0.15),
+        case(3, 120, 80, 0.4, 0.0, 0.15),
+    ] {
+        let (_, op, _, angle) = recovery(&c);
+        assert!(op < bound(c.d), "{op} %");
+        assert!(angle < ANGLE_NOISE_FREE, "{angle}°");
+    }
 }

@@ -492,8 +492,11 @@ fn run_lm(
 
 /// `LocalFrame::Optimal`: the `Principal` fit converged, and the full LM
 /// (free rotation gauge) from the orientation `frame_search::search`
-/// selects; the lower final cost is kept, so the result is never worse than
-/// `Principal` in the fit's own objective (its summary is the kept run's).
+/// selects. The search's fit is kept only when it is lower in the fit's own
+/// objective (eq. 25 plus the prior) and not higher in the data residual
+/// (error_percent; the two differ by the prior toward rigid on segments
+/// under 20 markers), otherwise the `Principal` fit is returned: never worse
+/// than `Principal` in either (its summary is the kept run's).
 fn optimal_lm(
     s: &data::Samples,
     st: &mut data::State,
@@ -509,7 +512,8 @@ fn optimal_lm(
     let q = frame_search::search(s, st, set);
     frame::apply_axes(st, &q);
     let r = run_lm(s, st, set, progress)?;
-    if r.final_cost < pr.final_cost {
+    let residual = |x: &data::State| data::residual_norms(s, x).0;
+    if r.final_cost < pr.final_cost && residual(st) <= residual(&principal) {
         Ok(r)
     } else {
         *st = principal;
