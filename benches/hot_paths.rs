@@ -6,6 +6,8 @@
 //!   Schur reduction, back-substitution, trial cost): the fit module exposes
 //!   no single-iteration entry point, so the benches time `fit_segment` with
 //!   `max_iterations = 1` and `2`; their difference is one iteration,
+//! - the whole default quadratic fit with `frame = principal` and `optimal`
+//!   (the local-frame search's cost, issue 14),
 //! - the C3D reader on the CMU take (2,751 frames, 41 markers).
 //!
 //! Data: the paper's cube (156 points, d = 0.3, noise-free), 500 frames.
@@ -55,6 +57,29 @@ fn fit_stages(c: &mut Criterion) {
     g.finish();
 }
 
+/// The local frame's cost (issue 14): the default quadratic fit of the
+/// paper's case to convergence with `frame = principal` and `optimal`.
+fn local_frame(c: &mut Criterion) {
+    let p = cube();
+    let mut g = c.benchmark_group("cube_500x156_frame");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(10));
+    for (name, frame) in [
+        ("principal", LocalFrame::Principal),
+        ("optimal", LocalFrame::Optimal),
+    ] {
+        let o = FitOptions {
+            frame,
+            ..Default::default()
+        };
+        g.bench_function(name, |b| {
+            b.iter(|| fit_segment(black_box(&p), &o).expect("fit"))
+        });
+    }
+    g.finish();
+}
+
 /// The shared data folder: $QUADRIG_SHARED, ../shared beside the repository,
 /// or /work/shared.
 fn shared() -> PathBuf {
@@ -88,5 +113,5 @@ fn reader(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, fit_stages, reader);
+criterion_group!(benches, fit_stages, local_frame, reader);
 criterion_main!(benches);

@@ -3,7 +3,8 @@
 //! motion error against the bone (degrees, mm; `eval::relative`) of
 //! per-frame least-squares rigid (Kabsch on the markers visible in that
 //! frame, against the first complete frame) beside quadrig's rigid,
-//! weighted and quadratic fits (default options). Parameters are the same
+//! weighted and quadratic fits (default options), and the quadratic fit with
+//! `frame = optimal` (last column). Parameters are the same
 //! for every take; the last lines average per lab and over all segments.
 //!
 //! `cargo run --release --features eval --example bonepin_all`
@@ -11,7 +12,7 @@
 use nalgebra::{Matrix3, Vector3};
 use quadrig::eval::relative::relative_motion_errors;
 use quadrig::eval::truth::read_truth_poses;
-use quadrig::fit::{fit_segment, FitOptions, Model};
+use quadrig::fit::{fit_segment, FitOptions, LocalFrame, Model};
 use quadrig::markers::Positions;
 use quadrig::motion::RigidMotion;
 use std::collections::BTreeMap;
@@ -78,7 +79,7 @@ fn main() -> quadrig::Result<()> {
         })
         .collect();
     takes.sort();
-    let methods = ["kabsch", "rigid", "weighted", "quadratic"];
+    let methods = ["kabsch", "rigid", "weighted", "quadratic", "optimal"];
     println!(
         "{:<28} {:<10} {:>3} {:>5}  {}",
         "take",
@@ -117,6 +118,11 @@ fn main() -> quadrig::Result<()> {
                         };
                         let opts = FitOptions {
                             model,
+                            frame: if m == "optimal" {
+                                LocalFrame::Optimal
+                            } else {
+                                FitOptions::default().frame
+                            },
                             ..Default::default()
                         };
                         fit_segment(&pos, &opts)?.motion

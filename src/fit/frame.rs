@@ -8,12 +8,13 @@
 //! - `First`: the axes of the shape as seen in the first valid frame, i.e.
 //!   R of the first valid frame is the identity.
 //! - `Optimal`: starts as `Principal`; for the quadratic model
-//!   `frame_search` then scores candidate orientations and the LM, which
-//!   optimises the orientation of the local axes (3 shared parameters,
-//!   realised by leaving the global rotation gauge free, see `quadratic`),
-//!   is screened from the principal axes and the best 8 candidates, the
-//!   lowest-cost start continuing to convergence. For the rigid and weighted models it equals `Principal`
-//!   (there is nothing to optimise).
+//!   `frame_search` then scores candidate orientations and screens the
+//!   LM, which optimises the orientation of the local axes (3 shared
+//!   parameters, realised by leaving the global rotation gauge free, see
+//!   `quadratic`), from the principal axes and the best 24 candidates on a
+//!   sub-problem; the winner is fitted in full beside the `Principal` fit and
+//!   kept only where it is better (`fit::optimal_lm`). For the rigid and
+//!   weighted models it equals `Principal` (there is nothing to optimise).
 
 use crate::fit::data::{Samples, State};
 use crate::fit::LocalFrame;

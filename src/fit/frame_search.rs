@@ -26,49 +26,54 @@
 //!    candidates (cube, 102 points, 240 frames, d = 0.3), the proxy ranks
 //!    those within 20° of the truth above every random candidate on 2 of 3
 //!    seeds; its basin is ~20–30° wide, hence the dense candidate set.
-//! 3. The principal axes and the best `STARTS` candidates distinct modulo
-//!    the flips (≥ `DISTINCT` apart) each get `SCREEN_ITERATIONS` of the full
-//!    LM (free rotation gauge, `fit::optimal_lm`); only the lowest-cost one
-//!    continues to convergence.
+//! 3. LM screen (`search`): the principal axes and the best `SCREENED`
+//!    candidates distinct modulo the flips (≥ `DISTINCT` apart) each get
+//!    `SCREEN_ITERATIONS` of the full free-gauge LM on a sub-problem of
+//!    `SCREEN_FRAMES` evenly strided frames and `SCREEN_MARKERS` evenly
+//!    strided markers (in parallel over the starts, rayon; each LM is itself
+//!    deterministic), and the lowest final cost wins, its axes corrected by
+//!    the common rotation the screen's LM gave them.
+//! 4. (`fit::optimal_lm`) The full LM from the winner to convergence, beside
+//!    the `Principal` fit converged; the search's fit is kept only when it is
+//!    lower in the objective and not higher in the residual, so `optimal` is
+//!    never worse than `principal` in either.
 //!
-//! Measured (`examples/frame_search.rs`: cube subsampled to 102 points,
-//! 240 frames, capture rotated by a seeded random rotation, noise-free;
-//! error % principal / first / this search, angle of the recovered axes to
-//! the true ones modulo the flips; in brackets the unrotated data fitted
-//! with `first`, whose frame 0 is deformed so not exactly the true axes):
+//! Measured (`examples/frame_search.rs`, `examples/hidden`: 102 of the
+//! cube's points re-centred, 240 frames, capture rotated by a seeded random
+//! rotation; error %, angle of the recovered axes to the true ones modulo
+//! the flips, mean over frames; "true axes" fits the unrotated data with
+//! `first`):
 //!
-//! | seed | d | principal | first | optimal | angle | (first, unrotated) |
-//! |---|---|---|---|---|---|---|
-//! | 0 | 0.3 | 1.439 | 3.442 | 0.496 | 1.25° | (0.510) |
-//! | 0 | 0.4 | 2.355 | 4.147 | 0.650 | 1.66° | (0.669) |
-//! | 1 | 0.3 | 1.770 | 2.208 | 0.265 | 1.13° | (0.265) |
-//! | 1 | 0.4 | 2.968 | 2.937 | 1.853 | 80.6° | (0.397) |
-//! | 2 | 0.3 | 1.717 | 2.785 | 0.345 | 0.54° | (0.346) |
-//! | 2 | 0.4 | 2.001 | 3.260 | 0.448 | 0.70° | (0.450) |
+//! | case (seeds 0–3, d = 0.1–0.4) | principal | optimal | true axes | angle |
+//! |---|---|---|---|---|
+//! | noise-free | 0.168–3.024 | ≤ 1e-9 (16 of 16) | ≤ 3e-10 | 0.00° |
+//! | σ = 0.01 | 1.232–3.242 | 1.144–1.227 | 1.14–1.23 | 0.11–0.24° |
+//! | 15 % missing | 0.167–3.011 | ≤ 1e-9 (16 of 16) | ≤ 3e-10 | 0.00° |
 //!
-//! With 120 random candidates, one proxy stage and 2 full LM starts besides
-//! the principal axes 2 of 6 found the true axes (seed 0, d = 0.3: 0.814 %
-//! at 84° before the injection test showed the coverage was too coarse), with 5 screened starts 4 of 6, with 8
-//! 5 of 6 (seed 1, d = 0.4: the true basin ranks 20th on the proxy). Cost
-//! on the paper's case (156 points, 500 frames, d = 0.3, axes not hidden,
-//! `examples/cube_quadratic.rs`): 2.52 s, error 1.9e-12 %, against
-//! 0.94–1.35 s and 1.37 % for `principal` (shared 2-core machine): ≈ 2–2.7×.
+//! so optimal equals the true-axes fit (within 1.0× the noise floor). On
+//! last session's construction (subset not re-centred, where even the true
+//! axes leave 0.07–0.92 %: the centroid shift moves quadratic terms into
+//! Γ's lower triangle) all 24 noise-free cases (seeds 0–5) now match the
+//! true-axes fit to ≤ 0.024 pp, including d = 0.4 seed 1 (0.396 % at 1.49°,
+//! was 1.853 % at 80.6° with 8 full-size LM starts: its basin ranked 20th
+//! on the proxy, and 24 screened starts reach it).
 //!
-//! Real segments (`examples/evaluate.rs --stride 4`, the 50 shared
-//! segments with ≥ 4 markers): quadratic error with this search minus with
-//! `principal` is −0.207 % on average, lower on 49 segments (down to
-//! −1.13 %, ezc3d upper-limb upperarm; −1.10 % rajagopal pelvis; −0.98 %
-//! walking2 pelvis) and higher on one (opensim_walking2 head, 0.298 against
-//! 0.295 %); 0.12–0.45 s per segment against ≤ 0.07 s. Bone pins
-//! (sta_OTTAWA_walking, stride 4, `evaluate`'s bone-pin table with this
-//! frame instead of the default; principal in brackets): relative rotation
-//! vs bone, mean, thigh 5.403° (5.494°), shank 3.442° (4.002°); mean
-//! translation thigh 13.08 (13.63) mm, shank 5.46 (4.93) mm; knee centre
-//! from skin vs from bones 55.77 (54.27) mm, ⊥ axis 21.42 (16.47) mm,
-//! hinge axis 10.21° (10.77°). Mixed for joints, so `principal` stays the
+//! Cost on the paper's case (156 points, 500 frames, d = 0.3, axes not
+//! hidden, default options; `cargo bench --bench hot_paths`, group
+//! `cube_500x156_frame`): see BENCH.md. Real segments
+//! (`examples/evaluate.rs --stride 4`, the 50 shared segments with ≥ 4
+//! markers): optimal minus principal −0.205 % on average, lower on 49, equal
+//! on one (opensim_walking2 head, where the search's fit was lower in the
+//! objective but 0.298 against 0.295 % in error, so principal is kept);
+//! none worse. The search costs a fixed ~1 s per small segment on a loaded
+//! 2-core machine (75 s against 3.4 s for the 50 segments at load ≈ 10),
+//! see README. Bone pins (sta_OTTAWA_walking, all frames, optimal;
+//! principal in brackets): relative rotation vs bone, mean, thigh 5.586°
+//! (5.494°), shank 3.440° (4.002°); mean translation thigh 13.95 (13.63)
+//! mm, shank 5.46 (4.93) mm; knee centre from skin vs from bones 56.62
+//! (54.27) mm, ⊥ axis 22.21 (16.47) mm, hinge axis 10.42° (10.77°). Worse
+//! for the knee centre and the translations, so `principal` stays the
 //! default.
-//! The screening means the result is not guaranteed to be at most the local
-//! optimum from the principal axes (tested on cubes, not proved).
 
 use crate::fit::coeffs::{linear_init, project};
 use crate::fit::data::{Samples, State};

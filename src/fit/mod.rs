@@ -128,9 +128,11 @@ pub enum LocalFrame {
     /// solvable frame is the identity.
     First,
     /// Orientation of the local axes fitted too (3 shared parameters): a
-    /// seeded search over orientations (`frame_search`), 8 LM iterations
-    /// from the principal axes and the 8 best candidates, the lowest-cost
-    /// start continued; about 2–3× the cost of `Principal`.
+    /// seeded search over orientations (`frame_search`), a short LM screen
+    /// of the principal axes and the 24 best candidates on a sub-problem,
+    /// the winner fitted in full and kept only where it beats the
+    /// `Principal` fit (never worse than it); about 2.5× the cost of
+    /// `Principal` on the paper's cube, a fixed ~0.3–1 s on small segments.
     Optimal,
 }
 
