@@ -72,8 +72,11 @@
 //! (5.494°), shank 3.440° (4.002°); mean translation thigh 13.95 (13.63)
 //! mm, shank 5.46 (4.93) mm; knee centre from skin vs from bones 56.62
 //! (54.27) mm, ⊥ axis 22.21 (16.47) mm, hinge axis 10.42° (10.77°). Worse
-//! for the knee centre and the translations, so `principal` stays the
-//! default.
+//! for the knee centre and the translations, and over the 26 segments of
+//! every bone-pin take (`examples/bonepin_all.rs`, mean relative-motion
+//! error against the bone) 5.15° / 11.24 mm against 4.71° / 9.94 mm for
+//! principal (worse in rotation on 17, in translation on 14), so
+//! `principal` stays the default.
 
 use crate::fit::coeffs::{linear_init, project};
 use crate::fit::data::{Samples, State};
