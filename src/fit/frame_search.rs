@@ -26,53 +26,62 @@
 //!    candidates (cube, 102 points, 240 frames, d = 0.3), the proxy ranks
 //!    those within 20° of the truth above every random candidate on 2 of 3
 //!    seeds; its basin is ~20–30° wide, hence the dense candidate set.
-//! 3. The principal axes and the best `STARTS` candidates distinct modulo
-//!    the flips (≥ `DISTINCT` apart) each get `SCREEN_ITERATIONS` of the full
-//!    LM (free rotation gauge, `fit::optimal_lm`); only the lowest-cost one
-//!    continues to convergence.
+//! 3. LM screen (`search`): the principal axes and the best `SCREENED`
+//!    candidates distinct modulo the flips (≥ `DISTINCT` apart) each get
+//!    `SCREEN_ITERATIONS` of the full free-gauge LM on a sub-problem of
+//!    `SCREEN_FRAMES` evenly strided frames and `SCREEN_MARKERS` evenly
+//!    strided markers (in parallel over the starts, rayon; each LM is itself
+//!    deterministic), and the lowest final cost wins, its axes corrected by
+//!    the common rotation the screen's LM gave them.
+//! 4. (`fit::optimal_lm`) The full LM from the winner to convergence, beside
+//!    the `Principal` fit converged; the search's fit is kept only when it is
+//!    lower in the objective and not higher in the residual, so `optimal` is
+//!    never worse than `principal` in either.
 //!
-//! Measured (`examples/frame_search.rs`: cube subsampled to 102 points,
-//! 240 frames, capture rotated by a seeded random rotation, noise-free;
-//! error % principal / first / this search, angle of the recovered axes to
-//! the true ones modulo the flips; in brackets the unrotated data fitted
-//! with `first`, whose frame 0 is deformed so not exactly the true axes):
+//! Measured (`examples/frame_search.rs`, `examples/hidden`: 102 of the
+//! cube's points re-centred, 240 frames, capture rotated by a seeded random
+//! rotation; error %, angle of the recovered axes to the true ones modulo
+//! the flips, mean over frames; "true axes" fits the unrotated data with
+//! `first`):
 //!
-//! | seed | d | principal | first | optimal | angle | (first, unrotated) |
-//! |---|---|---|---|---|---|---|
-//! | 0 | 0.3 | 1.439 | 3.442 | 0.496 | 1.25° | (0.510) |
-//! | 0 | 0.4 | 2.355 | 4.147 | 0.650 | 1.66° | (0.669) |
-//! | 1 | 0.3 | 1.770 | 2.208 | 0.265 | 1.13° | (0.265) |
-//! | 1 | 0.4 | 2.968 | 2.937 | 1.853 | 80.6° | (0.397) |
-//! | 2 | 0.3 | 1.717 | 2.785 | 0.345 | 0.54° | (0.346) |
-//! | 2 | 0.4 | 2.001 | 3.260 | 0.448 | 0.70° | (0.450) |
+//! | case (seeds 0–3, d = 0.1–0.4) | principal | optimal | true axes | angle |
+//! |---|---|---|---|---|
+//! | noise-free | 0.168–3.024 | ≤ 1e-9 (16 of 16) | ≤ 3e-10 | 0.00° |
+//! | σ = 0.01 | 1.232–3.242 | 1.144–1.227 | 1.14–1.23 | 0.11–0.24° |
+//! | 15 % missing | 0.167–3.011 | ≤ 1e-9 (16 of 16) | ≤ 3e-10 | 0.00° |
 //!
-//! With 120 random candidates, one proxy stage and 2 full LM starts besides
-//! the principal axes 2 of 6 found the true axes (seed 0, d = 0.3: 0.814 %
-//! at 84° before the injection test showed the coverage was too coarse), with 5 screened starts 4 of 6, with 8
-//! 5 of 6 (seed 1, d = 0.4: the true basin ranks 20th on the proxy). Cost
-//! on the paper's case (156 points, 500 frames, d = 0.3, axes not hidden,
-//! `examples/cube_quadratic.rs`): 2.52 s, error 1.9e-12 %, against
-//! 0.94–1.35 s and 1.37 % for `principal` (shared 2-core machine): ≈ 2–2.7×.
+//! so optimal equals the true-axes fit (within 1.0× the noise floor). On
+//! last session's construction (subset not re-centred, where even the true
+//! axes leave 0.07–0.92 %: the centroid shift moves quadratic terms into
+//! Γ's lower triangle) all 24 noise-free cases (seeds 0–5) now match the
+//! true-axes fit to ≤ 0.024 pp, including d = 0.4 seed 1 (0.396 % at 1.49°,
+//! was 1.853 % at 80.6° with 8 full-size LM starts: its basin ranked 20th
+//! on the proxy, and 24 screened starts reach it).
 //!
-//! Real segments (`examples/evaluate.rs --stride 4`, the 50 shared
-//! segments with ≥ 4 markers): quadratic error with this search minus with
-//! `principal` is −0.207 % on average, lower on 49 segments (down to
-//! −1.13 %, ezc3d upper-limb upperarm; −1.10 % rajagopal pelvis; −0.98 %
-//! walking2 pelvis) and higher on one (opensim_walking2 head, 0.298 against
-//! 0.295 %); 0.12–0.45 s per segment against ≤ 0.07 s. Bone pins
-//! (sta_OTTAWA_walking, stride 4, `evaluate`'s bone-pin table with this
-//! frame instead of the default; principal in brackets): relative rotation
-//! vs bone, mean, thigh 5.403° (5.494°), shank 3.442° (4.002°); mean
-//! translation thigh 13.08 (13.63) mm, shank 5.46 (4.93) mm; knee centre
-//! from skin vs from bones 55.77 (54.27) mm, ⊥ axis 21.42 (16.47) mm,
-//! hinge axis 10.21° (10.77°). Mixed for joints, so `principal` stays the
-//! default.
-//! The screening means the result is not guaranteed to be at most the local
-//! optimum from the principal axes (tested on cubes, not proved).
+//! Cost on the paper's case (156 points, 500 frames, d = 0.3, axes not
+//! hidden, default options; `cargo bench --bench hot_paths`, group
+//! `cube_500x156_frame`): see BENCH.md. Real segments
+//! (`examples/evaluate.rs --stride 4`, the 50 shared segments with ≥ 4
+//! markers): optimal minus principal −0.205 % on average, lower on 49, equal
+//! on one (opensim_walking2 head, where the search's fit was lower in the
+//! objective but 0.298 against 0.295 % in error, so principal is kept);
+//! none worse. The search costs a fixed ~1 s per small segment on a loaded
+//! 2-core machine (75 s against 3.4 s for the 50 segments at load ≈ 10),
+//! see README. Bone pins (sta_OTTAWA_walking, all frames, optimal;
+//! principal in brackets): relative rotation vs bone, mean, thigh 5.586°
+//! (5.494°), shank 3.440° (4.002°); mean translation thigh 13.95 (13.63)
+//! mm, shank 5.46 (4.93) mm; knee centre from skin vs from bones 56.62
+//! (54.27) mm, ⊥ axis 22.21 (16.47) mm, hinge axis 10.42° (10.77°). Worse
+//! for the knee centre and the translations, and over the 26 segments of
+//! every bone-pin take (`examples/bonepin_all.rs`, mean relative-motion
+//! error against the bone) 5.15° / 11.24 mm against 4.71° / 9.94 mm for
+//! principal (worse in rotation on 17, in translation on 14), so
+//! `principal` stays the default.
 
 use crate::fit::coeffs::{linear_init, project};
 use crate::fit::data::{Samples, State};
-use crate::fit::linalg::kabsch_centred;
+use crate::fit::linalg::{kabsch_centred, nearest_rotation, non_collinear};
+use crate::fit::quadratic::{structured_path_slower, LmSettings};
 use crate::fit::{basis, deformation_matrix};
 use crate::synth::SplitMix64;
 use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
@@ -89,10 +98,13 @@ pub const COARSE_SWEEPS: usize = 2;
 pub const RESCORED: usize = 40;
 /// Linear-fit / Kabsch alternations of the proxy.
 pub const SWEEPS: usize = 4;
-/// Candidates besides the principal axes run through the full LM.
-pub const STARTS: usize = 8;
-/// LM iterations of each start before only the best one continues.
-pub const SCREEN_ITERATIONS: usize = 8;
+/// Candidates besides the principal axes run through the LM screen.
+pub const SCREENED: usize = 24;
+/// Frames and markers (evenly strided) of the screen's sub-problem.
+pub const SCREEN_FRAMES: usize = 48;
+pub const SCREEN_MARKERS: usize = 48;
+/// LM iterations of each start on the sub-problem.
+pub const SCREEN_ITERATIONS: usize = 6;
 /// Minimum angle (radians, modulo flips) between two LM starts.
 pub const DISTINCT: f64 = 0.35;
 const SEED: u64 = 0x6c6f_6361_6c66_7261;
@@ -304,7 +316,7 @@ fn strided(s: &Samples, n: usize) -> Vec<usize> {
 }
 
 /// The LM starts (relative axes, first = identity): the principal axes and
-/// the `STARTS` best-scoring candidates distinct modulo the flips.
+/// the `SCREENED` best-scoring candidates distinct modulo the flips.
 pub fn starts(s: &Samples, st: &State, prior: f64, bound: f64, volume: bool) -> Vec<Matrix3<f64>> {
     let coarse = strided(s, COARSE_FRAMES);
     let frames = strided(s, PROXY_FRAMES);
@@ -333,7 +345,7 @@ pub fn starts(s: &Samples, st: &State, prior: f64, bound: f64, volume: bool) -> 
     scored.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
     let mut out = vec![Matrix3::identity()];
     for &(_, i) in &scored {
-        if out.len() > STARTS {
+        if out.len() > SCREENED {
             break;
         }
         if out.iter().all(|o| axes_angle(o, &cands[i]) > DISTINCT) {
@@ -341,4 +353,127 @@ pub fn starts(s: &Samples, st: &State, prior: f64, bound: f64, volume: bool) -> 
         }
     }
     out
+}
+
+/// Evenly strided indices of `0..n`, at most `k`.
+fn strided_indices(n: usize, k: usize) -> Vec<usize> {
+    if n <= k {
+        return (0..n).collect();
+    }
+    (0..k).map(|i| i * n / k).collect()
+}
+
+/// The samples and the state restricted to `frames` and `markers`
+/// (renumbered), the state renormalised (`State::normalise_rigid`). None
+/// when a kept marker is never visible in a solvable kept frame.
+fn sub_problem(
+    s: &Samples,
+    st: &State,
+    frames: &[usize],
+    markers: &[usize],
+) -> Option<(Samples, State)> {
+    let mut index = vec![u32::MAX; s.markers];
+    for (n, &j) in markers.iter().enumerate() {
+        index[j] = n as u32;
+    }
+    let mut sub = Samples {
+        frames: frames.len(),
+        markers: markers.len(),
+        centre: s.centre,
+        scale0: s.scale0,
+        start: vec![0],
+        marker: Vec::new(),
+        w: Vec::new(),
+        valid: Vec::with_capacity(frames.len()),
+    };
+    let mut seen = vec![false; markers.len()];
+    for &f in frames {
+        let first = sub.w.len();
+        for k in s.range(f) {
+            let j = index[s.marker[k] as usize];
+            if j != u32::MAX {
+                sub.marker.push(j);
+                sub.w.push(s.w[k]);
+            }
+        }
+        sub.start.push(sub.w.len());
+        let pts = &sub.w[first..];
+        let c = pts.iter().sum::<Vector3<f64>>() / pts.len().max(1) as f64;
+        let scatter = pts
+            .iter()
+            .map(|p| (p - c) * (p - c).transpose())
+            .sum::<Matrix3<f64>>();
+        let valid = pts.len() >= 3 && non_collinear(&scatter);
+        if valid {
+            for &j in &sub.marker[first..] {
+                seen[j as usize] = true;
+            }
+        }
+        sub.valid.push(valid);
+    }
+    if !seen.iter().all(|&v| v) {
+        return None;
+    }
+    let mut sst = State {
+        rot: frames.iter().map(|&f| st.rot[f]).collect(),
+        trans: frames.iter().map(|&f| st.trans[f]).collect(),
+        coef: frames.iter().map(|&f| st.coef[f]).collect(),
+        shape: markers.iter().map(|&j| st.shape[j]).collect(),
+        sigma: st.sigma,
+    };
+    sst.normalise_rigid();
+    Some((sub, sst))
+}
+
+/// Stage 3: the LM screen. Every start of `starts` gets
+/// `SCREEN_ITERATIONS` of the free-gauge LM on the sub-problem of
+/// `SCREEN_FRAMES` frames and `SCREEN_MARKERS` markers (in parallel over the
+/// starts); returns the axes of the lowest final cost (ties: the earlier
+/// start), corrected by the common rotation the LM gave the local axes
+/// there (the chordal mean of (R_i Q)ᵀ R_i' over the sub-problem's frames).
+pub fn search(s: &Samples, st: &State, set: &LmSettings) -> Matrix3<f64> {
+    let starts = starts(s, st, set.prior, set.bound, set.volume);
+    let valid: Vec<usize> = s.valid_frames().collect();
+    let frames: Vec<usize> = strided_indices(valid.len(), SCREEN_FRAMES)
+        .into_iter()
+        .map(|i| valid[i])
+        .collect();
+    let markers = strided_indices(s.markers, SCREEN_MARKERS);
+    let sub = sub_problem(s, st, &frames, &markers)
+        .or_else(|| sub_problem(s, st, &valid, &(0..s.markers).collect::<Vec<_>>()));
+    let Some((sub, sst)) = sub else {
+        return Matrix3::identity();
+    };
+    let screen = LmSettings {
+        max_iterations: SCREEN_ITERATIONS.min(set.max_iterations),
+        fix_rotation: None,
+        principal: false,
+        dense_schur: structured_path_slower(sub.markers),
+        ..set.clone()
+    };
+    let results: Vec<(f64, Matrix3<f64>)> = starts
+        .par_iter()
+        .map(|q| {
+            let mut trial = sst.clone();
+            crate::fit::frame::apply_axes(&mut trial, q);
+            let before = trial.rot.clone();
+            match super::run_lm(&sub, &mut trial, &screen, &|_, _| true) {
+                Ok(r) if r.final_cost.is_finite() => {
+                    let mut m = Matrix3::zeros();
+                    for f in sub.valid_frames() {
+                        m += before[f].transpose() * trial.rot[f];
+                    }
+                    (r.final_cost, q * nearest_rotation(&m))
+                }
+                _ => (f64::INFINITY, *q),
+            }
+        })
+        .collect();
+    let mut best = (f64::INFINITY, Matrix3::identity());
+    for r in results {
+        if r.0 < best.0 {
+            best = r;
+        }
+    }
+    best.1
 }
