@@ -7,7 +7,19 @@
 //! (`crate::synth::humanoid`), the standard marker sets' skeletons
 //! (`crate::segments::skeletons`), BVH (`crate::export::bvh`), the rig writer
 //! and the add-on's connected armature.
+//!
+//! The solver: `fit` (entry, options, outputs), `init` (initialisation and
+//! gauge), `track` (per-frame rigid tracks for the initialisation),
+//! `problem` (residuals, Jacobians, Schur step), `params` (layout, state,
+//! step) and `hip_regression` (Harrington 2007).
 
+pub mod fit;
+pub mod hip_regression;
+pub mod init;
+pub mod params;
+pub mod problem;
 pub mod skeleton;
+pub mod track;
 
+pub use fit::{fit_articulated, ArticulatedFit, ArticulatedOptions};
 pub use skeleton::{Animation, BodySpec, Bone, BoneSpec, Dof, JointModel, MarkerAttach, Skeleton};

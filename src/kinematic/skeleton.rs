@@ -146,10 +146,12 @@ impl Skeleton {
                     )))
                 }
                 (_, Some(p), dof) if p < b && dof != Dof::Free => {}
-                _ => return Err(Error::invalid(format!(
+                _ => {
+                    return Err(Error::invalid(format!(
                     "skeleton bone '{}' must have a parent listed before it and a non-free joint",
                     bone.name
-                ))),
+                )))
+                }
             }
         }
         Ok(())

@@ -13,6 +13,7 @@
 //! accepted step.
 
 pub mod block;
+pub mod dynamic;
 pub mod minimizer;
 pub mod schur;
 pub mod strategy;

@@ -1,0 +1,296 @@
+//! The whole-body kinematic fit (issue #17): one articulated skeleton
+//! fitted to the whole take at once (multi-body kinematic optimisation,
+//! Lu & O'Connor 1999), on the reusable LM (`crate::solver`).
+//!
+//! Minimises ½ Σ_i Σ_k |T_b(k)(i)·m_k − y_k(i)|² over the visible samples
+//! (`problem`), with per-frame root translation and joint rotations
+//! eliminated by Schur (`solver::dynamic`), and shared bone offsets,
+//! marker offsets and hinge axes in the reduced system; the gauge is
+//! fixed by linear rows (`init`), the hips of a pelvis with ASIS/PSIS
+//! markers carry the Harrington prior (`hip_regression`) with weight
+//! `hip_prior_weight` per frame (the prior counts like that fraction of a
+//! marker seen at the regression centre in every frame).
+//!
+//! Rigid bones only: the soft-tissue term of the brief (the paper's
+//! quadratic model per frame on bones with ≥ 4 markers) is not built yet.
+
+use crate::error::{Error, Result};
+use crate::joints::JointOptions;
+use crate::kinematic::init::{initialise, InitOptions};
+use crate::kinematic::params::{local_rotation, BodyState, Kind, Layout};
+use crate::kinematic::problem::{marker_rows, pose, BodyProblem};
+use crate::kinematic::skeleton::{
+    Animation, BodySpec, Bone, Dof, JointModel, MarkerAttach, Skeleton,
+};
+use crate::markers::Positions;
+use crate::progress::FitProgress;
+use crate::solver::{minimize, MinimizerOptions, Summary};
+use nalgebra::{UnitQuaternion, Vector3};
+
+/// Options of `fit_articulated`; checked by `validate` only.
+#[derive(Clone, Debug)]
+pub struct ArticulatedOptions {
+    pub max_iterations: usize,
+    /// Relative cost decrease below which the LM stops.
+    pub function_tolerance: f64,
+    pub parameter_tolerance: f64,
+    pub gradient_tolerance: f64,
+    /// Weight of the hip-regression prior per frame (0 turns it off).
+    pub hip_prior_weight: f64,
+    /// Millimetres per capture unit (the regression is in mm).
+    pub mm_per_unit: f64,
+    /// SCoRE/SARA thresholds for the initial joint centres.
+    pub joints: JointOptions,
+}
+
+impl Default for ArticulatedOptions {
+    fn default() -> Self {
+        ArticulatedOptions {
+            max_iterations: 50,
+            function_tolerance: 1e-8,
+            parameter_tolerance: 1e-10,
+            gradient_tolerance: 1e-10,
+            hip_prior_weight: 0.05,
+            mm_per_unit: 1.0,
+            joints: JointOptions::default(),
+        }
+    }
+}
+
+impl ArticulatedOptions {
+    pub fn validate(&self) -> Result<()> {
+        self.minimizer().validate()?;
+        if self.max_iterations == 0 {
+            return Err(Error::invalid("max_iterations must be at least 1"));
+        }
+        if !(self.hip_prior_weight.is_finite() && self.hip_prior_weight >= 0.0) {
+            return Err(Error::invalid(format!(
+                "hip_prior_weight must be a non-negative finite number, got {}",
+                self.hip_prior_weight
+            )));
+        }
+        if !(self.mm_per_unit.is_finite() && self.mm_per_unit > 0.0) {
+            return Err(Error::invalid(format!(
+                "mm_per_unit must be positive, got {}",
+                self.mm_per_unit
+            )));
+        }
+        Ok(())
+    }
+    fn minimizer(&self) -> MinimizerOptions {
+        MinimizerOptions {
+            max_iterations: self.max_iterations,
+            function_tolerance: self.function_tolerance,
+            parameter_tolerance: self.parameter_tolerance,
+            gradient_tolerance: self.gradient_tolerance,
+            cost_floor: 0.0,
+        }
+    }
+}
+
+/// A fitted articulated body.
+#[derive(Clone, Debug)]
+pub struct ArticulatedFit {
+    pub animation: Animation,
+    pub markers: Vec<MarkerAttach>,
+    /// RMS residual per attached marker (same order), capture units.
+    pub marker_rms: Vec<f64>,
+    /// RMS residual of each bone's markers (NaN for a bone without).
+    pub bone_rms: Vec<f64>,
+    pub summary: Summary,
+    pub warnings: Vec<String>,
+    /// Where each bone's initial joint centre came from: "root", "score",
+    /// "regression" or "marker".
+    pub centre_source: Vec<String>,
+}
+
+/// Checks the spec against the take and the joint models.
+fn check_spec(positions: &Positions, spec: &BodySpec) -> Result<()> {
+    spec.validate()?;
+    if spec.labels.len() != positions.markers() {
+        return Err(Error::invalid(format!(
+            "body spec has {} labels, the take has {} marker columns",
+            spec.labels.len(),
+            positions.markers()
+        )));
+    }
+    if positions.frames() < 2 {
+        return Err(Error::invalid(format!(
+            "a body fit needs at least 2 frames, got {}",
+            positions.frames()
+        )));
+    }
+    for (b, bone) in spec.bones.iter().enumerate() {
+        match (b, bone.joint) {
+            (0, JointModel::Free | JointModel::Auto) => {}
+            (0, j) => {
+                return Err(Error::invalid(format!(
+                    "body root '{}' must have a free joint, got {}",
+                    bone.name,
+                    j.as_str()
+                )))
+            }
+            (_, JointModel::Free) => {
+                return Err(Error::invalid(format!(
+                    "body bone '{}': only the root has a free joint",
+                    bone.name
+                )))
+            }
+            _ => {}
+        }
+        let leaf = !spec.bones.iter().any(|o| o.parent == Some(b));
+        if bone.markers.is_empty() && leaf {
+            return Err(Error::invalid(format!(
+                "body bone '{}' has no markers and no children: nothing places it",
+                bone.name
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Fit `spec`'s skeleton to the take (module docs).
+pub fn fit_articulated(
+    positions: &Positions,
+    spec: &BodySpec,
+    options: &ArticulatedOptions,
+    progress: Option<&FitProgress>,
+) -> Result<ArticulatedFit> {
+    options.validate()?;
+    check_spec(positions, spec)?;
+    if let Some(p) = progress {
+        p.begin(1);
+        p.segment_started("body");
+    }
+    let init = initialise(
+        positions,
+        spec,
+        &InitOptions {
+            joints: &options.joints,
+            hip_prior_weight: options.hip_prior_weight,
+            mm_per_unit: options.mm_per_unit,
+        },
+    )?;
+    let mut problem = BodyProblem {
+        layout: &init.layout,
+        positions,
+        priors: init.priors,
+    };
+    let mut x = init.state;
+    let callback = |_: usize, _: f64| progress.is_none_or(|p| p.iteration());
+    let summary = minimize(&mut problem, &mut x, &options.minimizer(), &callback)?;
+    let mut warnings = init.warnings;
+    if !summary.converged() {
+        warnings.push(format!("body fit: {}", summary.message));
+    }
+    let (marker_rms, bone_rms) = residuals(&init.layout, &x, positions, spec.bones.len());
+    let fit = ArticulatedFit {
+        animation: animation(&init.layout, &x, spec, positions)?,
+        markers: (0..init.layout.marker_bone.len())
+            .map(|k| MarkerAttach {
+                label: spec.labels[init.layout.marker_column[k]].clone(),
+                bone: init.layout.marker_bone[k],
+                offset: x.shared.markers[k],
+            })
+            .collect(),
+        marker_rms,
+        bone_rms,
+        summary,
+        warnings,
+        centre_source: init.centre_source.iter().map(|s| s.to_string()).collect(),
+    };
+    if let Some(p) = progress {
+        p.segment_done();
+        p.set_stage(crate::progress::Stage::Done);
+    }
+    Ok(fit)
+}
+
+/// RMS residual per marker and per bone.
+fn residuals(l: &Layout, x: &BodyState, pos: &Positions, bones: usize) -> (Vec<f64>, Vec<f64>) {
+    let nm = l.marker_bone.len();
+    let mut ss = vec![(0.0, 0usize); nm];
+    for i in 0..pos.frames() {
+        let p = pose(l, x, i);
+        for (k, acc) in ss.iter_mut().enumerate() {
+            if let Some(y) = pos.get(i, l.marker_column[k]) {
+                acc.0 += (marker_rows(l, x, &p, i, k, None) - y).norm_squared();
+                acc.1 += 1;
+            }
+        }
+    }
+    let rms = |(s, n): (f64, usize)| {
+        if n > 0 {
+            (s / n as f64).sqrt()
+        } else {
+            f64::NAN
+        }
+    };
+    let per_bone = (0..bones)
+        .map(|b| {
+            let t = (0..nm)
+                .filter(|&k| l.marker_bone[k] == b)
+                .fold((0.0, 0), |a, k| (a.0 + ss[k].0, a.1 + ss[k].1));
+            rms(t)
+        })
+        .collect();
+    (ss.into_iter().map(rms).collect(), per_bone)
+}
+
+/// The skeleton and its motion from the fitted state.
+fn animation(l: &Layout, x: &BodyState, spec: &BodySpec, pos: &Positions) -> Result<Animation> {
+    let nb = l.bones.len();
+    let bones = (0..nb)
+        .map(|b| {
+            let dof = match l.bones[b].kind {
+                Kind::Root => Dof::Free,
+                Kind::Spherical => Dof::Spherical,
+                Kind::Hinge => Dof::Hinge {
+                    axis: x.shared.axes[b],
+                },
+                Kind::Hinge2 => Dof::Hinge2 {
+                    flex: x.shared.axes[b],
+                    second: x.shared.seconds[b],
+                },
+            };
+            Bone {
+                name: spec.bones[b].name.clone(),
+                parent: spec.bones[b].parent,
+                dof,
+                offset: if b == 0 {
+                    Vector3::zeros()
+                } else {
+                    x.shared.offsets[b]
+                },
+                tail: tail(l, x, spec, b),
+            }
+        })
+        .collect();
+    let nf = pos.frames();
+    let mut rotations = Vec::with_capacity(nf * nb);
+    for i in 0..nf {
+        for b in 0..nb {
+            rotations.push(UnitQuaternion::from_matrix(&local_rotation(l, x, i, b)));
+        }
+    }
+    let all: Vec<usize> = l.marker_column.clone();
+    let valid = (0..nf)
+        .map(|i| all.iter().filter(|&&c| pos.get(i, c).is_some()).count() >= 3)
+        .collect();
+    Animation::new(Skeleton { bones }, rotations, x.frames.root.clone(), valid)
+}
+
+/// The single child's joint centre, else the farthest marker.
+fn tail(l: &Layout, x: &BodyState, spec: &BodySpec, b: usize) -> Vector3<f64> {
+    let children: Vec<usize> = (0..spec.bones.len())
+        .filter(|&c| spec.bones[c].parent == Some(b))
+        .collect();
+    if children.len() == 1 {
+        return x.shared.offsets[children[0]];
+    }
+    (0..l.marker_bone.len())
+        .filter(|&k| l.marker_bone[k] == b)
+        .map(|k| x.shared.markers[k])
+        .max_by(|a, c| a.norm().total_cmp(&c.norm()))
+        .unwrap_or_else(Vector3::zeros)
+}

@@ -1,0 +1,562 @@
+//! Initialisation of the articulated fit from what the per-segment tools
+//! give, and the gauge rows.
+//!
+//! 1. Every bone with ≥ 3 markers: a per-frame rigid track (`track`).
+//! 2. In tree order, each joint centre in the parent's frame: SCoRE/SARA
+//!    (`crate::joints::estimate_joint`) when both bones have a track and
+//!    the estimate is not degenerate; else the Harrington regression for
+//!    a hip (`hip_regression`); else the parent's marker nearest to the
+//!    bone's markers (the marker on the joint: knee, ankle, elbow, wrist).
+//!    A bone with 1–2 markers is then tracked from its joint centre plus
+//!    its markers (plus its children's markers if it has none).
+//! 3. Bone frames: the root's is its track frame (origin at its markers'
+//!    centroid), every other bone's is its parent's at the reference frame
+//!    (all local rotations ≈ identity there); hinge axes are the principal
+//!    direction of the local rotation vectors; angles are the twists.
+//!
+//! **Gauge.** A bone's frame orientation is arbitrary (q_b → q_b·C with
+//! its markers and children's offsets rotated by Cᵀ), the root's origin too
+//! (t → t + R c with its points moved by −c). Fixed by linear rows on the
+//! shared parameters that are exactly zero on the gauge orbit's point
+//! nearest the initialisation: per bone Σ_p p⁰ × p = 0 over its markers
+//! and its children's offsets (the Procrustes condition; for a hinge only
+//! its component along the axis, for a hinge2 along the second axis), and
+//! for the root mean(p) = mean(p⁰).
+
+use crate::error::{Error, Result};
+use crate::joints::{estimate_joint, JointChoice, JointKind, JointOptions};
+use crate::kinematic::hip_regression::{find_pelvis_markers, harrington};
+use crate::kinematic::params::{BodyState, Frames, Kind, Layout, Shared};
+use crate::kinematic::problem::{Prior, Ref};
+use crate::kinematic::skeleton::{BodySpec, JointModel};
+use crate::kinematic::track::{track_points, track_two, PointTracks, Track};
+use crate::markers::Positions;
+use nalgebra::{Matrix3, Unit, UnitQuaternion, Vector3};
+
+/// The initial state with its layout and rows.
+pub struct Init {
+    pub layout: Layout,
+    pub state: BodyState,
+    pub priors: Vec<Prior>,
+    pub warnings: Vec<String>,
+    /// Per bone: where its joint centre came from ("score", "regression",
+    /// "marker", "root").
+    pub centre_source: Vec<&'static str>,
+}
+
+/// Settings the initialisation reads.
+pub struct InitOptions<'a> {
+    pub joints: &'a JointOptions,
+    pub hip_prior_weight: f64,
+    pub mm_per_unit: f64,
+}
+
+/// Tracks and joint centres in track coordinates, before the bone frames.
+struct Centres {
+    tracks: Vec<Track>,
+    /// Joint centre in the parent's track coordinates.
+    parent_side: Vec<Vector3<f64>>,
+    /// Bone origin in its own track coordinates.
+    origin: Vec<Vector3<f64>>,
+    kinds: Vec<Kind>,
+    source: Vec<&'static str>,
+    /// Hip regression per bone (parent track coordinates).
+    hip: Vec<Option<Vector3<f64>>>,
+}
+
+fn column_points(pos: &Positions, cols: &[usize]) -> PointTracks {
+    cols.iter()
+        .map(|&c| (0..pos.frames()).map(|f| pos.get(f, c)).collect())
+        .collect()
+}
+
+/// The frame with the most visible markers of the body (first of ties).
+fn reference_frame(pos: &Positions, spec: &BodySpec) -> usize {
+    let cols: Vec<usize> = spec
+        .bones
+        .iter()
+        .flat_map(|b| b.markers.iter().copied())
+        .collect();
+    (0..pos.frames())
+        .max_by_key(|&f| {
+            let n = cols.iter().filter(|&&c| pos.get(f, c).is_some()).count();
+            (n, usize::MAX - f)
+        })
+        .unwrap_or(0)
+}
+
+fn kind_of(model: JointModel) -> Kind {
+    match model {
+        JointModel::Free => Kind::Root,
+        JointModel::Spherical | JointModel::Auto => Kind::Spherical,
+        JointModel::Hinge => Kind::Hinge,
+        JointModel::Hinge2 => Kind::Hinge2,
+    }
+}
+
+/// All markers of bone b's descendants (for bones with no markers).
+fn descendant_markers(spec: &BodySpec, b: usize) -> Vec<usize> {
+    let mut out = Vec::new();
+    for (c, bone) in spec.bones.iter().enumerate() {
+        if bone.parent == Some(b) {
+            out.extend(bone.markers.iter().copied());
+            if bone.markers.is_empty() {
+                out.extend(descendant_markers(spec, c));
+            }
+        }
+    }
+    out
+}
+
+/// Hip centres (root track coordinates) for the root's children that sit
+/// below the pelvis on one side, when the pelvis markers are on the root.
+fn hip_centres(
+    pos: &Positions,
+    spec: &BodySpec,
+    root: &Track,
+    o: &InitOptions,
+) -> Vec<Option<Vector3<f64>>> {
+    let mut out = vec![None; spec.bones.len()];
+    let Some(pm) = find_pelvis_markers(&spec.labels) else {
+        return out;
+    };
+    if ![pm.lasi, pm.rasi, pm.lpsi, pm.rpsi]
+        .iter()
+        .all(|c| spec.bones[0].markers.contains(c))
+    {
+        return out;
+    }
+    let (mut sum, mut n) = ([Vector3::zeros(); 2], 0usize);
+    for f in (0..pos.frames()).filter(|&f| root.valid[f]) {
+        if let Some(h) = harrington(pos, &pm, f, o.mm_per_unit) {
+            sum[0] += root.to_local(f, &h[0]);
+            sum[1] += root.to_local(f, &h[1]);
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return out;
+    }
+    let hips = [sum[0] / n as f64, sum[1] / n as f64];
+    let mid = (hips[0] + hips[1]) * 0.5;
+    let lateral = (hips[1] - hips[0]).normalize();
+    let taken = &mut [false; 2];
+    for (c, bone) in spec.bones.iter().enumerate().skip(1) {
+        if bone.parent != Some(0) || bone.markers.is_empty() || bone.joint == JointModel::Hinge {
+            continue;
+        }
+        let mean = mean_local(pos, &bone.markers, root);
+        let Some(m) = mean else { continue };
+        // Below the hips (farther from the pelvis centre than the hips, on
+        // the side of the hips relative to the ASIS midpoint) and lateral.
+        let side = if (m - mid).dot(&lateral) > 0.0 { 1 } else { 0 };
+        let down = (hips[side] - mid) - lateral * lateral.dot(&(hips[side] - mid));
+        if (m - mid).dot(&down) > down.norm_squared() && !taken[side] {
+            taken[side] = true;
+            out[c] = Some(hips[side]);
+        }
+    }
+    out
+}
+
+/// Mean of the markers' samples in a track's coordinates.
+fn mean_local(pos: &Positions, cols: &[usize], t: &Track) -> Option<Vector3<f64>> {
+    let step = (pos.frames() / 200).max(1);
+    let (mut s, mut n) = (Vector3::zeros(), 0usize);
+    for f in (0..pos.frames()).step_by(step).filter(|&f| t.valid[f]) {
+        for &c in cols {
+            if let Some(y) = pos.get(f, c) {
+                s += t.to_local(f, &y);
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| s / n as f64)
+}
+
+/// The parent's point (marker or origin) nearest on average to `cols`.
+fn nearest_parent_point(
+    pos: &Positions,
+    parent: &Track,
+    origin: &Vector3<f64>,
+    cols: &[usize],
+) -> Vector3<f64> {
+    let Some(target) = mean_local(pos, cols, parent) else {
+        return *origin;
+    };
+    parent
+        .local
+        .iter()
+        .chain(std::iter::once(origin))
+        .min_by(|a, b| (*a - target).norm().total_cmp(&(*b - target).norm()))
+        .copied()
+        .unwrap_or(*origin)
+}
+
+fn choice(model: JointModel) -> JointChoice {
+    match model {
+        JointModel::Hinge | JointModel::Hinge2 => JointChoice::Forced(JointKind::Hinge),
+        JointModel::Auto => JointChoice::Auto,
+        _ => JointChoice::Forced(JointKind::Universal),
+    }
+}
+
+/// Joint centre of non-root bone b (parent already placed) and its track;
+/// returns the track and the bone's markers in track coordinates.
+#[allow(clippy::too_many_arguments)] // the initialisation's shared context
+fn place_bone(
+    pos: &Positions,
+    spec: &BodySpec,
+    b: usize,
+    c: &mut Centres,
+    own: Option<Track>,
+    reference: usize,
+    o: &InitOptions,
+    warnings: &mut Vec<String>,
+) -> Result<(Track, Vec<Vector3<f64>>)> {
+    let bone = &spec.bones[b];
+    let p = bone.parent.expect("non-root bone");
+    let pname = &spec.bones[p].name;
+    if let Some(t) = &own {
+        match estimate_joint(
+            pname,
+            &c.tracks[p].motion(),
+            &bone.name,
+            &t.motion(),
+            choice(bone.joint),
+            o.joints,
+        ) {
+            Ok(j) if !j.degenerate => {
+                if bone.joint == JointModel::Auto && j.kind == JointKind::Hinge {
+                    c.kinds[b] = Kind::Hinge;
+                }
+                c.parent_side[b] = j.centre_parent;
+                c.origin[b] = j.centre_child;
+                c.source[b] = "score";
+                warnings.extend(j.warnings);
+                let local = t.local.clone();
+                return Ok((own.expect("checked"), local));
+            }
+            Ok(_) => warnings.push(format!(
+                "joint {pname}-{}: the motion does not determine the centre (SCoRE degenerate)",
+                bone.name
+            )),
+            Err(e) => warnings.push(e.to_string()),
+        }
+    }
+    let cols = if bone.markers.is_empty() {
+        descendant_markers(spec, b)
+    } else {
+        bone.markers.clone()
+    };
+    if cols.is_empty() {
+        return Err(Error::invalid(format!(
+            "body bone '{}' has no markers and no children with markers: nothing places it",
+            bone.name
+        )));
+    }
+    let ptrack = &c.tracks[p];
+    let (cp, src) = match c.hip[b] {
+        Some(h) => (h, "regression"),
+        None => (
+            nearest_parent_point(pos, ptrack, &c.origin[p], &cols),
+            "marker",
+        ),
+    };
+    c.parent_side[b] = cp;
+    c.source[b] = src;
+    let nf = pos.frames();
+    let centre: Vec<Vector3<f64>> = (0..nf).map(|f| ptrack.apply(f, &cp)).collect();
+    if let Some(t) = own {
+        let (s, n) = (0..nf)
+            .filter(|&f| t.valid[f])
+            .fold((Vector3::zeros(), 0usize), |(s, n), f| {
+                (s + t.to_local(f, &centre[f]), n + 1)
+            });
+        c.origin[b] = s / n.max(1) as f64;
+        let local = t.local.clone();
+        return Ok((t, local));
+    }
+    let mut pts: PointTracks = vec![centre.iter().map(|v| Some(*v)).collect()];
+    pts.extend(column_points(pos, &cols));
+    let t = if pts.len() >= 3 {
+        track_points(&pts, nf, reference)
+    } else {
+        track_two(&centre, &pts[1], &ptrack.rot, reference)
+    }
+    .ok_or_else(|| {
+        Error::Unsolvable(format!(
+            "body bone '{}': no frame shows its markers",
+            bone.name
+        ))
+    })?;
+    c.origin[b] = t.local[0];
+    let local = if bone.markers.is_empty() {
+        Vec::new()
+    } else {
+        t.local[1..].to_vec()
+    };
+    Ok((t, local))
+}
+
+/// Twist angle of q about the unit axis a, in (−π, π].
+fn twist(q: &UnitQuaternion<f64>, a: &Vector3<f64>) -> f64 {
+    let t = 2.0 * q.imag().dot(a).atan2(q.w);
+    if t > std::f64::consts::PI {
+        t - std::f64::consts::TAU
+    } else if t <= -std::f64::consts::PI {
+        t + std::f64::consts::TAU
+    } else {
+        t
+    }
+}
+
+/// Principal direction of the local rotation vectors of bone b.
+fn hinge_axis(quats: &[UnitQuaternion<f64>], nb: usize, b: usize) -> Unit<Vector3<f64>> {
+    let mut m = Matrix3::zeros();
+    for q in quats.iter().skip(b).step_by(nb) {
+        let w = q.scaled_axis();
+        m += w * w.transpose();
+    }
+    let e = m.symmetric_eigen();
+    let k = e.eigenvalues.imax();
+    let a = e.eigenvectors.column(k).into_owned();
+    Unit::new_normalize(if a.norm() > 0.5 { a } else { Vector3::x() })
+}
+
+/// Initial state, layout, gauge rows and hip priors (module docs).
+pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<Init> {
+    let (nb, nf) = (spec.bones.len(), pos.frames());
+    let reference = reference_frame(pos, spec);
+    let mut warnings = Vec::new();
+    let own: Vec<Option<Track>> = spec
+        .bones
+        .iter()
+        .map(|b| {
+            (b.markers.len() >= 3)
+                .then(|| track_points(&column_points(pos, &b.markers), nf, reference))
+                .flatten()
+        })
+        .collect();
+    let Some(root) = own[0].clone() else {
+        return Err(Error::invalid(format!(
+            "body root '{}' needs at least 3 markers visible together in some frame",
+            spec.bones[0].name
+        )));
+    };
+    let hip = hip_centres(pos, spec, &root, o);
+    let mut c = Centres {
+        origin: vec![Vector3::zeros(); nb],
+        parent_side: vec![Vector3::zeros(); nb],
+        kinds: spec.bones.iter().map(|b| kind_of(b.joint)).collect(),
+        source: vec!["root"; nb],
+        hip,
+        tracks: vec![root.clone()],
+    };
+    c.kinds[0] = Kind::Root;
+    let mut marker_local = vec![root.local.clone()];
+    c.origin[0] = root.local.iter().sum::<Vector3<f64>>() / root.local.len() as f64;
+    for (b, t) in own.into_iter().enumerate().skip(1) {
+        let (track, local) = place_bone(pos, spec, b, &mut c, t, reference, o, &mut warnings)?;
+        c.tracks.push(track);
+        marker_local.push(local);
+    }
+    let (layout, state) = assemble(spec, &c, &marker_local, reference, nf);
+    let mut priors = gauge_rows(&layout, &state, &spec_children(spec));
+    for (b, h) in c.hip.iter().enumerate() {
+        if let Some(h) = h {
+            priors.push(Prior {
+                terms: vec![(Ref::Offset(b), Matrix3::identity())],
+                target: h - c.origin[0],
+                weight: (o.hip_prior_weight * nf as f64).sqrt(),
+            });
+        }
+    }
+    Ok(Init {
+        layout,
+        state,
+        priors,
+        warnings,
+        centre_source: c.source,
+    })
+}
+
+fn spec_children(spec: &BodySpec) -> Vec<Vec<usize>> {
+    (0..spec.bones.len())
+        .map(|b| {
+            (0..spec.bones.len())
+                .filter(|&c| spec.bones[c].parent == Some(b))
+                .collect()
+        })
+        .collect()
+}
+
+/// Bone frames, offsets, markers and per-frame parameters (module docs, 3).
+fn assemble(
+    spec: &BodySpec,
+    c: &Centres,
+    marker_local: &[Vec<Vector3<f64>>],
+    reference: usize,
+    nf: usize,
+) -> (Layout, BodyState) {
+    let nb = spec.bones.len();
+    let parents: Vec<Option<usize>> = spec.bones.iter().map(|b| b.parent).collect();
+    let mut cm = vec![Matrix3::identity(); nb];
+    for b in 1..nb {
+        let p = parents[b].expect("non-root");
+        cm[b] = cm[p] * c.tracks[p].rot[reference].transpose() * c.tracks[b].rot[reference];
+    }
+    let mut offsets = vec![Vector3::zeros(); nb];
+    for b in 1..nb {
+        let p = parents[b].expect("non-root");
+        offsets[b] = cm[p] * (c.parent_side[b] - c.origin[p]);
+    }
+    let mut attach = Vec::new();
+    let mut markers = Vec::new();
+    for (b, bone) in spec.bones.iter().enumerate() {
+        for (j, &col) in bone.markers.iter().enumerate() {
+            attach.push((b, col));
+            markers.push(cm[b] * (marker_local[b][j] - c.origin[b]));
+        }
+    }
+    let layout = Layout::new(&c.kinds, &parents, &attach);
+    let mut quats = Vec::with_capacity(nf * nb);
+    let mut root = Vec::with_capacity(nf);
+    for f in 0..nf {
+        let world: Vec<Matrix3<f64>> = (0..nb)
+            .map(|b| c.tracks[b].rot[f] * cm[b].transpose())
+            .collect();
+        for b in 0..nb {
+            let local = match parents[b] {
+                None => world[b],
+                Some(p) => world[p].transpose() * world[b],
+            };
+            quats.push(UnitQuaternion::from_matrix(&local));
+        }
+        root.push(c.tracks[0].apply(f, &c.origin[0]));
+    }
+    let mut shared = Shared {
+        offsets,
+        markers,
+        axes: vec![Vector3::x_axis(); nb],
+        seconds: vec![Vector3::z_axis(); nb],
+    };
+    let mut angles = vec![[0.0; 2]; nf * nb];
+    for b in (1..nb).filter(|&b| layout.bones[b].kind.has_axis()) {
+        let a = hinge_axis(&quats, nb, b);
+        shared.axes[b] = a;
+        let long = long_axis(&layout, &shared, b, &spec_children(spec)[b]);
+        let s = a.cross(&long);
+        shared.seconds[b] = Unit::try_new(s, 1e-9)
+            .unwrap_or_else(|| Unit::new_normalize(a.cross(&Vector3::new(a.z, a.x, a.y))));
+        for f in 0..nf {
+            let q = quats[f * nb + b];
+            let t1 = twist(&q, &a);
+            let rest = UnitQuaternion::from_axis_angle(&a, -t1) * q;
+            angles[f * nb + b] = [t1, twist(&rest, &shared.seconds[b])];
+        }
+    }
+    let children = spec_children(spec);
+    for b in (1..nb).filter(|&b| layout.bones[b].kind == Kind::Hinge) {
+        slide_hinge_centre(&layout, &mut shared, b, &children[b]);
+    }
+    let frames = Frames {
+        bones: nb,
+        quats,
+        angles,
+        root,
+    };
+    (layout, BodyState { frames, shared })
+}
+
+/// A hinge's centre is free along its axis (the cost does not change when
+/// o_b moves by s·a and b's points by −s·a): put it at the projection of
+/// the mean of b's points (markers, children's centres) onto the axis.
+fn slide_hinge_centre(l: &Layout, s: &mut Shared, b: usize, children: &[usize]) {
+    let a = s.axes[b].into_inner();
+    let shift = a * a.dot(&long_axis(l, s, b, children));
+    s.offsets[b] += shift;
+    for k in (0..l.marker_bone.len()).filter(|&k| l.marker_bone[k] == b) {
+        s.markers[k] -= shift;
+    }
+    for &c in children {
+        s.offsets[c] -= shift;
+    }
+}
+
+/// Mean of bone b's marker and children offsets (its long axis direction).
+fn long_axis(l: &Layout, s: &Shared, b: usize, children: &[usize]) -> Vector3<f64> {
+    let pts: Vec<Vector3<f64>> = (0..l.marker_bone.len())
+        .filter(|&k| l.marker_bone[k] == b)
+        .map(|k| s.markers[k])
+        .chain(children.iter().map(|&c| s.offsets[c]))
+        .collect();
+    pts.iter().sum::<Vector3<f64>>() / pts.len().max(1) as f64
+}
+
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// The gauge rows of the module docs at the initial state.
+pub fn gauge_rows(l: &Layout, x: &BodyState, children: &[Vec<usize>]) -> Vec<Prior> {
+    let mut out = Vec::new();
+    for (b, bl) in l.bones.iter().enumerate() {
+        let refs: Vec<Ref> = (0..l.marker_bone.len())
+            .filter(|&k| l.marker_bone[k] == b)
+            .map(Ref::Marker)
+            .chain(children[b].iter().map(|&c| Ref::Offset(c)))
+            .collect();
+        let value = |r: &Ref| match r {
+            Ref::Marker(k) => x.shared.markers[*k],
+            Ref::Offset(c) => x.shared.offsets[*c],
+        };
+        let size: f64 = refs
+            .iter()
+            .map(|r| value(r).norm_squared())
+            .sum::<f64>()
+            .sqrt();
+        if refs.is_empty() || size == 0.0 {
+            continue;
+        }
+        let project = match bl.kind {
+            Kind::Root | Kind::Spherical => Matrix3::identity(),
+            Kind::Hinge => x.shared.axes[b].into_inner() * x.shared.axes[b].transpose(),
+            Kind::Hinge2 => x.shared.seconds[b].into_inner() * x.shared.seconds[b].transpose(),
+        };
+        out.push(Prior {
+            terms: refs
+                .iter()
+                .map(|r| (*r, project * skew(&value(r))))
+                .collect(),
+            target: Vector3::zeros(),
+            weight: 1.0 / size,
+        });
+        if bl.kind == Kind::Hinge {
+            // The slide along the axis (`slide_hinge_centre`): mean(aᵀp) fixed.
+            let a = x.shared.axes[b].into_inner();
+            let n = refs.len() as f64;
+            let row = Matrix3::from_rows(&[
+                a.transpose() / n,
+                Vector3::zeros().transpose(),
+                Vector3::zeros().transpose(),
+            ]);
+            let mean = refs.iter().map(|r| a.dot(&value(r))).sum::<f64>() / n;
+            out.push(Prior {
+                terms: refs.iter().map(|r| (*r, row)).collect(),
+                target: Vector3::new(mean, 0.0, 0.0),
+                weight: 1.0,
+            });
+        }
+        if bl.kind == Kind::Root {
+            let n = refs.len() as f64;
+            let mean = refs.iter().map(value).sum::<Vector3<f64>>() / n;
+            out.push(Prior {
+                terms: refs.iter().map(|r| (*r, Matrix3::identity() / n)).collect(),
+                target: mean,
+                weight: 1.0,
+            });
+        }
+    }
+    out
+}

@@ -1,0 +1,198 @@
+//! Parameters of the articulated fit: their layout (which column of the
+//! per-frame and shared blocks each one is), the state and how a step is
+//! applied to it.
+//!
+//! Per frame i (eliminated by Schur): the root's translation (3) and
+//! rotation increment (3), then each joint's dofs in bone order —
+//! spherical 3 (q ← q·exp(δ), δ in the bone's frame), hinge 1 (θ),
+//! hinge2 2 (θ1, θ2). Shared: each non-root bone's offset (3, its joint
+//! centre in the parent's frame), every marker's offset in its bone's
+//! frame (3), and each hinge's axis (2: a ← exp(B δ) a, B a tangent basis
+//! of a). A hinge2's second axis stays where the initialisation put it.
+
+use nalgebra::{Matrix3, Unit, UnitQuaternion, Vector3};
+
+/// A bone's joint as the solver parametrises it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Kind {
+    Root,
+    Spherical,
+    Hinge,
+    Hinge2,
+}
+
+impl Kind {
+    pub fn frame_dofs(self) -> usize {
+        match self {
+            Kind::Root => 6,
+            Kind::Spherical => 3,
+            Kind::Hinge => 1,
+            Kind::Hinge2 => 2,
+        }
+    }
+    pub fn has_axis(self) -> bool {
+        matches!(self, Kind::Hinge | Kind::Hinge2)
+    }
+}
+
+/// Columns of one bone's parameters.
+#[derive(Clone, Debug)]
+pub struct BoneLayout {
+    pub kind: Kind,
+    pub parent: Option<usize>,
+    /// First per-frame column.
+    pub frame_col: usize,
+    /// First shared column of the offset (non-root bones).
+    pub offset_col: Option<usize>,
+    /// First shared column of the hinge axis (2 columns).
+    pub axis_col: Option<usize>,
+}
+
+/// Every column of the problem.
+#[derive(Clone, Debug)]
+pub struct Layout {
+    pub bones: Vec<BoneLayout>,
+    /// Per attached marker: its bone, its column in the take, the first
+    /// shared column of its offset.
+    pub marker_bone: Vec<usize>,
+    pub marker_column: Vec<usize>,
+    pub marker_col: Vec<usize>,
+    /// Per-frame block size N and shared size ns.
+    pub n_frame: usize,
+    pub n_shared: usize,
+}
+
+impl Layout {
+    pub fn new(kinds: &[Kind], parents: &[Option<usize>], markers: &[(usize, usize)]) -> Layout {
+        let (mut nf, mut ns) = (0, 0);
+        let mut bones = Vec::with_capacity(kinds.len());
+        for (b, &kind) in kinds.iter().enumerate() {
+            let frame_col = nf;
+            nf += kind.frame_dofs();
+            let offset_col = parents[b].map(|_| {
+                ns += 3;
+                ns - 3
+            });
+            let axis_col = kind.has_axis().then(|| {
+                ns += 2;
+                ns - 2
+            });
+            bones.push(BoneLayout {
+                kind,
+                parent: parents[b],
+                frame_col,
+                offset_col,
+                axis_col,
+            });
+        }
+        let marker_col = markers
+            .iter()
+            .map(|_| {
+                ns += 3;
+                ns - 3
+            })
+            .collect();
+        Layout {
+            bones,
+            marker_bone: markers.iter().map(|m| m.0).collect(),
+            marker_column: markers.iter().map(|m| m.1).collect(),
+            marker_col,
+            n_frame: nf,
+            n_shared: ns,
+        }
+    }
+}
+
+/// Constant parameters.
+#[derive(Clone, Debug)]
+pub struct Shared {
+    pub offsets: Vec<Vector3<f64>>,
+    pub markers: Vec<Vector3<f64>>,
+    /// Hinge axis / hinge2 flexion axis per bone (unused for others).
+    pub axes: Vec<Unit<Vector3<f64>>>,
+    /// Hinge2 second axis per bone (fixed).
+    pub seconds: Vec<Unit<Vector3<f64>>>,
+}
+
+/// Per-frame parameters, `[i * bones + b]`.
+#[derive(Clone, Debug)]
+pub struct Frames {
+    pub bones: usize,
+    pub quats: Vec<UnitQuaternion<f64>>,
+    pub angles: Vec<[f64; 2]>,
+    pub root: Vec<Vector3<f64>>,
+}
+
+#[derive(Clone, Debug)]
+pub struct BodyState {
+    pub frames: Frames,
+    pub shared: Shared,
+}
+
+/// A deterministic orthonormal tangent basis (3×2 as two columns) of a.
+pub fn tangent_basis(a: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let k = a.iamin();
+    let mut e = Vector3::zeros();
+    e[k] = 1.0;
+    let b1 = a.cross(&e).normalize();
+    (b1, a.cross(&b1))
+}
+
+/// Bone b's local rotation at frame i.
+pub fn local_rotation(l: &Layout, x: &BodyState, i: usize, b: usize) -> Matrix3<f64> {
+    let k = i * x.frames.bones + b;
+    match l.bones[b].kind {
+        Kind::Root | Kind::Spherical => *x.frames.quats[k].to_rotation_matrix().matrix(),
+        Kind::Hinge => rot(&x.shared.axes[b], x.frames.angles[k][0]),
+        Kind::Hinge2 => {
+            rot(&x.shared.axes[b], x.frames.angles[k][0])
+                * rot(&x.shared.seconds[b], x.frames.angles[k][1])
+        }
+    }
+}
+
+pub fn rot(a: &Unit<Vector3<f64>>, angle: f64) -> Matrix3<f64> {
+    *nalgebra::Rotation3::from_axis_angle(a, angle).matrix()
+}
+
+/// x ⊞ δ: `df` the per-frame steps (frames × N), `ds` the shared step.
+pub fn apply_step(l: &Layout, x: &BodyState, df: &[f64], ds: &[f64]) -> BodyState {
+    let mut y = x.clone();
+    let nb = l.bones.len();
+    for (i, d) in df.chunks(l.n_frame).enumerate() {
+        for (b, bl) in l.bones.iter().enumerate() {
+            let c = bl.frame_col;
+            let k = i * nb + b;
+            match bl.kind {
+                Kind::Root => {
+                    y.frames.root[i] += Vector3::new(d[c], d[c + 1], d[c + 2]);
+                    let w = Vector3::new(d[c + 3], d[c + 4], d[c + 5]);
+                    y.frames.quats[k] = x.frames.quats[k] * UnitQuaternion::from_scaled_axis(w);
+                }
+                Kind::Spherical => {
+                    let w = Vector3::new(d[c], d[c + 1], d[c + 2]);
+                    y.frames.quats[k] = x.frames.quats[k] * UnitQuaternion::from_scaled_axis(w);
+                }
+                Kind::Hinge => y.frames.angles[k][0] += d[c],
+                Kind::Hinge2 => {
+                    y.frames.angles[k][0] += d[c];
+                    y.frames.angles[k][1] += d[c + 1];
+                }
+            }
+        }
+    }
+    for (b, bl) in l.bones.iter().enumerate() {
+        if let Some(c) = bl.offset_col {
+            y.shared.offsets[b] += Vector3::new(ds[c], ds[c + 1], ds[c + 2]);
+        }
+        if let Some(c) = bl.axis_col {
+            let (b1, b2) = tangent_basis(&x.shared.axes[b]);
+            let w = b1 * ds[c] + b2 * ds[c + 1];
+            y.shared.axes[b] = UnitQuaternion::from_scaled_axis(w) * x.shared.axes[b];
+        }
+    }
+    for (k, &c) in l.marker_col.iter().enumerate() {
+        y.shared.markers[k] += Vector3::new(ds[c], ds[c + 1], ds[c + 2]);
+    }
+    y
+}

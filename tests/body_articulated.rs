@@ -1,0 +1,226 @@
+//! The whole-body kinematic fit (`kinematic::fit_articulated`) on the
+//! synthetic chains (`synth::chain`): joint centres, bone lengths and the
+//! bone-pose error against per-frame Kabsch, rigid and with soft tissue,
+//! noise and gaps; and bad input.
+
+use nalgebra::{Matrix3, Vector3};
+use quadrig::eval::relative::relative_motion_errors;
+use quadrig::kinematic::{
+    fit_articulated, ArticulatedFit, ArticulatedOptions, BodySpec, BoneSpec, Dof, JointModel,
+};
+use quadrig::markers::Positions;
+use quadrig::motion::RigidMotion;
+use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticChain};
+
+/// The chain's body spec: anatomical joint models (universal → spherical).
+fn spec_of(c: &SyntheticChain) -> BodySpec {
+    let bones = c
+        .segments
+        .iter()
+        .enumerate()
+        .map(|(s, name)| {
+            let joint = match c.parents[s] {
+                None => JointModel::Free,
+                Some(_) => {
+                    let j = c.joints.iter().find(|j| &j.child == name).unwrap();
+                    match j.kind {
+                        quadrig::joints::JointKind::Hinge => JointModel::Hinge,
+                        quadrig::joints::JointKind::Universal => JointModel::Spherical,
+                    }
+                }
+            };
+            BoneSpec {
+                name: name.clone(),
+                parent: c.parents[s],
+                joint,
+                markers: c.markers[s]
+                    .iter()
+                    .map(|l| c.labels.iter().position(|x| x == l).unwrap())
+                    .collect(),
+            }
+        })
+        .collect();
+    BodySpec {
+        bones,
+        labels: c.labels.clone(),
+    }
+}
+
+/// Remove `len`-frame gaps from every marker at random starts.
+fn with_gaps(p: &Positions, len: usize, seed: u64) -> Positions {
+    let mut rng = quadrig::synth::SplitMix64::new(seed);
+    let mut out = p.clone();
+    for m in 0..p.markers() {
+        let start = rng.below(p.frames() - len);
+        for f in start..start + len {
+            out.set(f, m, None);
+        }
+    }
+    out
+}
+
+fn kabsch(pos: &Positions) -> RigidMotion {
+    let (nf, np) = (pos.frames(), pos.markers());
+    let r0 = (0..nf)
+        .find(|&f| (0..np).all(|j| pos.get(f, j).is_some()))
+        .unwrap();
+    let mut m = RigidMotion {
+        rotations: vec![Matrix3::identity(); nf],
+        translations: vec![Vector3::zeros(); nf],
+        valid: vec![false; nf],
+    };
+    for f in 0..nf {
+        let pairs: Vec<_> = (0..np)
+            .filter_map(|j| Some((pos.get(r0, j)?, pos.get(f, j)?)))
+            .collect();
+        if pairs.len() < 3 {
+            continue;
+        }
+        let n = pairs.len() as f64;
+        let ca = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
+        let cb = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
+        let mut h = Matrix3::zeros();
+        for (a, b) in &pairs {
+            h += (b - cb) * (a - ca).transpose();
+        }
+        let svd = h.svd(true, true);
+        let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
+        let d = (u * vt).determinant().signum();
+        let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
+        m.rotations[f] = r;
+        m.translations[f] = cb - r * ca;
+        m.valid[f] = true;
+    }
+    m
+}
+
+fn bone_motion(fit: &ArticulatedFit, b: usize) -> RigidMotion {
+    let nf = fit.animation.frames();
+    let poses: Vec<_> = (0..nf).map(|i| fit.animation.world_poses(i)[b]).collect();
+    RigidMotion {
+        rotations: poses
+            .iter()
+            .map(|p| *p.rotation.to_rotation_matrix().matrix())
+            .collect(),
+        translations: poses.iter().map(|p| p.translation.vector).collect(),
+        valid: vec![true; nf],
+    }
+}
+
+struct Scores {
+    centre_mm: f64,
+    length_pct: f64,
+    body_deg: f64,
+    body_mm: f64,
+    kabsch_deg: f64,
+    kabsch_mm: f64,
+}
+
+fn score(c: &SyntheticChain, pos: &Positions, fit: &ArticulatedFit) -> Scores {
+    let nf = pos.frames();
+    let (mut ce, mut n) = (0.0, 0);
+    for j in &c.joints {
+        let b = c.segments.iter().position(|s| *s == j.child).unwrap();
+        let bone = &fit.animation.skeleton.bones[b];
+        for i in 0..nf {
+            let poses = fit.animation.world_poses(i);
+            let d = j.centre_world[i] - poses[b].translation.vector;
+            // A hinge's centre is only defined up to its axis: the distance
+            // to the fitted axis line.
+            ce += match bone.dof {
+                Dof::Hinge { axis } => {
+                    let a = poses[bone.parent.unwrap()].rotation * axis.into_inner();
+                    (d - a * a.dot(&d)).norm()
+                }
+                _ => d.norm(),
+            };
+            n += 1;
+        }
+    }
+    let mut worst: f64 = 0.0;
+    for j in &c.joints {
+        let p = c.segments.iter().position(|s| *s == j.parent).unwrap();
+        if c.parents[p].is_none() {
+            continue;
+        }
+        let b = c.segments.iter().position(|s| *s == j.child).unwrap();
+        let truth = j.centre_parent.norm();
+        let got = fit.animation.skeleton.bones[b].offset.norm();
+        worst = worst.max(100.0 * (got - truth).abs() / truth);
+    }
+    let (mut bd, mut bm, mut kd, mut km) = (0.0, 0.0, 0.0, 0.0);
+    for s in 0..c.segments.len() {
+        let cols: Vec<usize> = c.markers[s]
+            .iter()
+            .map(|l| c.labels.iter().position(|x| x == l).unwrap())
+            .collect();
+        let e = relative_motion_errors(&bone_motion(fit, s), &c.motions[s]).unwrap();
+        let k = relative_motion_errors(&kabsch(&pos.select(&cols)), &c.motions[s]).unwrap();
+        bd += e.mean_rotation_deg;
+        bm += e.mean_translation;
+        kd += k.mean_rotation_deg;
+        km += k.mean_translation;
+    }
+    let ns = c.segments.len() as f64;
+    Scores {
+        centre_mm: ce / n as f64,
+        length_pct: worst,
+        body_deg: bd / ns,
+        body_mm: bm / ns,
+        kabsch_deg: kd / ns,
+        kabsch_mm: km / ns,
+    }
+}
+
+fn run(kind: ChainKind, soft: f64, noise: f64, gaps: bool, seed: u64) -> Scores {
+    let c = synthetic_chain(&ChainOptions {
+        kind,
+        frames: 300,
+        soft_tissue_mm: soft,
+        noise_mm: noise,
+        seed,
+        markers_per_segment: None,
+        ..Default::default()
+    })
+    .unwrap();
+    let pos = if gaps {
+        with_gaps(&c.positions, 30, seed)
+    } else {
+        c.positions.clone()
+    };
+    let spec = spec_of(&c);
+    let fit = fit_articulated(&pos, &spec, &ArticulatedOptions::default(), None).unwrap();
+    let s = score(&c, &pos, &fit);
+    println!(
+        "{} soft {soft} noise {noise} gaps {gaps} seed {seed}: centre {:.3e} mm, length {:.3e} %, body {:.3e}° {:.3e} mm, kabsch {:.3}° {:.3} mm; {} ({} iterations)",
+        kind.as_str(),
+        s.centre_mm,
+        s.length_pct,
+        s.body_deg,
+        s.body_mm,
+        s.kabsch_deg,
+        s.kabsch_mm,
+        fit.summary.message,
+        fit.summary.iterations.len()
+    );
+    s
+}
+
+#[test]
+fn rigid_chains_are_recovered_exactly() {
+    for kind in [ChainKind::Leg, ChainKind::Arm, ChainKind::TwoLegs] {
+        let s = run(kind, 0.0, 0.0, false, 3);
+        assert!(s.centre_mm < 1e-3, "centre {}", s.centre_mm);
+        assert!(s.length_pct < 1e-3, "length {}", s.length_pct);
+        assert!(s.body_deg < 1e-4 && s.body_mm < 1e-3);
+    }
+}
+
+#[test]
+fn soft_tissue_noise_and_gaps_probe() {
+    for seed in [1, 2] {
+        for kind in [ChainKind::Leg, ChainKind::Arm, ChainKind::TwoLegs] {
+            run(kind, 15.0, 1.0, true, seed);
+        }
+    }
+}
