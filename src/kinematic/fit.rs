@@ -106,7 +106,6 @@ pub struct ArticulatedFit {
 
 /// Checks the spec against the take and the joint models.
 fn check_spec(positions: &Positions, spec: &BodySpec) -> Result<()> {
-    spec.validate()?;
     if spec.labels.len() != positions.markers() {
         return Err(Error::invalid(format!(
             "body spec has {} labels, the take has {} marker columns",
@@ -114,6 +113,7 @@ fn check_spec(positions: &Positions, spec: &BodySpec) -> Result<()> {
             positions.markers()
         )));
     }
+    spec.validate()?;
     if positions.frames() < 2 {
         return Err(Error::invalid(format!(
             "a body fit needs at least 2 frames, got {}",

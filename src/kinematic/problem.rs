@@ -472,3 +472,127 @@ impl Problem for BodyProblem<'_> {
         s.sqrt()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::joints::JointOptions;
+    use crate::kinematic::init::{initialise, InitOptions};
+    use crate::kinematic::skeleton::{BodySpec, BoneSpec, JointModel};
+    use crate::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
+    use nalgebra::UnitQuaternion;
+
+    /// The arm chain with its elbow as `elbow` and a perturbed state.
+    fn arm(elbow: JointModel) -> (crate::kinematic::init::Init, Positions) {
+        let c = synthetic_chain(&ChainOptions {
+            kind: ChainKind::Arm,
+            frames: 20,
+            noise_mm: 2.0,
+            ..Default::default()
+        })
+        .unwrap();
+        let joints = [JointModel::Free, JointModel::Spherical, elbow];
+        let bones = (0..3)
+            .map(|s| BoneSpec {
+                name: c.segments[s].clone(),
+                parent: c.parents[s],
+                joint: joints[s],
+                markers: c.markers[s]
+                    .iter()
+                    .map(|l| c.labels.iter().position(|x| x == l).unwrap())
+                    .collect(),
+            })
+            .collect();
+        let spec = BodySpec {
+            bones,
+            labels: c.labels.clone(),
+        };
+        let o = JointOptions::default();
+        let mut init = initialise(
+            &c.positions,
+            &spec,
+            &InitOptions {
+                joints: &o,
+                hip_prior_weight: 0.0,
+                mm_per_unit: 1.0,
+            },
+        )
+        .unwrap();
+        // Move away from the initialisation so that every term matters.
+        let s = &mut init.state;
+        for (k, q) in s.frames.quats.iter_mut().enumerate() {
+            *q *= UnitQuaternion::from_scaled_axis(Vector3::new(0.1, -0.05, 0.07) * (k % 3) as f64);
+        }
+        for a in s.frames.angles.iter_mut() {
+            a[0] += 0.2;
+            a[1] += 0.1;
+        }
+        s.shared.axes[2] = nalgebra::Unit::new_normalize(
+            s.shared.axes[2].into_inner() + Vector3::new(0.1, 0.2, -0.1),
+        );
+        (init, c.positions)
+    }
+
+    fn check_jacobian(elbow: JointModel) {
+        let (init, _) = arm(elbow);
+        let (l, x) = (&init.layout, &init.state);
+        let (i, h) = (3, 1e-6);
+        let p0 = pose(l, x, i);
+        let mut rows = MarkerRows::default();
+        for k in 0..l.marker_bone.len() {
+            let x0 = marker_rows(l, x, &p0, i, k, Some(&mut rows));
+            let nframes = x.frames.root.len();
+            let mut check = |col: usize, shared: bool, v: &Vector3<f64>| {
+                let mut df = vec![0.0; nframes * l.n_frame];
+                let mut ds = vec![0.0; l.n_shared];
+                if shared {
+                    ds[col] = h;
+                } else {
+                    df[i * l.n_frame + col] = h;
+                }
+                let y = apply_step(l, x, &df, &ds);
+                let x1 = marker_rows(l, &y, &pose(l, &y, i), i, k, None);
+                let fd = (x1 - x0) / h;
+                assert!(
+                    (fd - v).norm() < 1e-4 * (1.0 + v.norm()),
+                    "{elbow:?} marker {k} col {col} shared {shared}: {fd} vs {v}"
+                );
+            };
+            for (c, v) in rows.frame.clone() {
+                check(c, false, &v);
+            }
+            for (c, v) in rows.shared.clone() {
+                check(c, true, &v);
+            }
+        }
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        for elbow in [JointModel::Spherical, JointModel::Hinge, JointModel::Hinge2] {
+            check_jacobian(elbow);
+        }
+    }
+
+    #[test]
+    fn step_decreases_the_cost_as_predicted() {
+        let (init, pos) = arm(JointModel::Hinge2);
+        let mut p = BodyProblem {
+            layout: &init.layout,
+            positions: &pos,
+            priors: init.priors.clone(),
+        };
+        let x = init.state.clone();
+        let c0 = p.cost(&x);
+        let step = p.solve_step(&x, 1e-8).unwrap();
+        let (y, _) = p.apply(&x, &step);
+        let c1 = p.cost(&y);
+        // Far from the minimum the Gauss-Newton step is not exact, but the
+        // decrease and its prediction agree to first order.
+        assert!(c1 < c0, "{c1} !< {c0}");
+        let small = p.solve_step(&x, 1e3).unwrap();
+        let (z, _) = p.apply(&x, &small);
+        let ratio = (c0 - p.cost(&z)) / small.predicted_decrease();
+        assert!((ratio - 1.0).abs() < 0.05, "gain ratio {ratio}");
+    }
+}
