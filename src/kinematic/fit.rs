@@ -37,6 +37,9 @@ pub struct ArticulatedOptions {
     pub gradient_tolerance: f64,
     /// Weight of the hip-regression prior per frame (0 turns it off).
     pub hip_prior_weight: f64,
+    /// Weight per frame of the prior keeping a joint centre placed from a
+    /// joint marker (bones with 1–2 markers, no SCoRE) near that marker.
+    pub marker_prior_weight: f64,
     /// Millimetres per capture unit (the regression is in mm).
     pub mm_per_unit: f64,
     /// SCoRE/SARA thresholds for the initial joint centres.
@@ -51,6 +54,7 @@ impl Default for ArticulatedOptions {
             parameter_tolerance: 1e-10,
             gradient_tolerance: 1e-10,
             hip_prior_weight: 0.05,
+            marker_prior_weight: 0.05,
             mm_per_unit: 1.0,
             joints: JointOptions::default(),
         }
@@ -63,11 +67,15 @@ impl ArticulatedOptions {
         if self.max_iterations == 0 {
             return Err(Error::invalid("max_iterations must be at least 1"));
         }
-        if !(self.hip_prior_weight.is_finite() && self.hip_prior_weight >= 0.0) {
-            return Err(Error::invalid(format!(
-                "hip_prior_weight must be a non-negative finite number, got {}",
-                self.hip_prior_weight
-            )));
+        for (name, v) in [
+            ("hip_prior_weight", self.hip_prior_weight),
+            ("marker_prior_weight", self.marker_prior_weight),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::invalid(format!(
+                    "{name} must be a non-negative finite number, got {v}"
+                )));
+            }
         }
         if !(self.mm_per_unit.is_finite() && self.mm_per_unit > 0.0) {
             return Err(Error::invalid(format!(
@@ -168,6 +176,7 @@ pub fn fit_articulated(
         &InitOptions {
             joints: &options.joints,
             hip_prior_weight: options.hip_prior_weight,
+            marker_prior_weight: options.marker_prior_weight,
             mm_per_unit: options.mm_per_unit,
         },
     )?;

@@ -9,7 +9,8 @@
 //!    bone's markers (the marker on the joint: knee, ankle, elbow, wrist).
 //!    A bone with 1–2 markers is then tracked from its joint centre plus
 //!    its markers (plus its children's markers if it has none).
-//! 3. Bone frames: the root's is its track frame (origin at its markers'
+//! 3. Bone frames (a hinge2's second axis: the bone's long axis made
+//!    orthogonal to the flexion axis): the root's is its track frame (origin at its markers'
 //!    centroid), every other bone's is its parent's at the reference frame
 //!    (all local rotations ≈ identity there); hinge axes are the principal
 //!    direction of the local rotation vectors; angles are the twists.
@@ -48,6 +49,7 @@ pub struct Init {
 pub struct InitOptions<'a> {
     pub joints: &'a JointOptions,
     pub hip_prior_weight: f64,
+    pub marker_prior_weight: f64,
     pub mm_per_unit: f64,
 }
 
@@ -363,6 +365,15 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
     }
     let (layout, state) = assemble(spec, &c, &marker_local, reference, nf);
     let mut priors = gauge_rows(&layout, &state, &spec_children(spec));
+    // Centres placed from a joint marker are weakly determined when the
+    // bone has 1–2 markers: a weak prior keeps them near the marker.
+    for b in (1..nb).filter(|&b| c.source[b] == "marker") {
+        priors.push(Prior {
+            terms: vec![(Ref::Offset(b), Matrix3::identity())],
+            target: state.shared.offsets[b],
+            weight: (o.marker_prior_weight * nf as f64).sqrt(),
+        });
+    }
     for (b, h) in c.hip.iter().enumerate() {
         if let Some(h) = h {
             priors.push(Prior {
@@ -446,7 +457,9 @@ fn assemble(
         let a = hinge_axis(&quats, nb, b);
         shared.axes[b] = a;
         let long = long_axis(&layout, &shared, b, &spec_children(spec)[b]);
-        let s = a.cross(&long);
+        // The second axis: the bone's long axis, made orthogonal to the
+        // flexion (axial rotation: knee rotation, forearm pronation).
+        let s = long - a.into_inner() * a.dot(&long);
         shared.seconds[b] = Unit::try_new(s, 1e-9)
             .unwrap_or_else(|| Unit::new_normalize(a.cross(&Vector3::new(a.z, a.x, a.y))));
         for f in 0..nf {

@@ -514,6 +514,7 @@ mod tests {
             &InitOptions {
                 joints: &o,
                 hip_prior_weight: 0.0,
+                marker_prior_weight: 0.0,
                 mm_per_unit: 1.0,
             },
         )

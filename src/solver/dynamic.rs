@@ -40,7 +40,8 @@ where
                 let l = fb.h.cholesky()?.unpack();
                 let y = l.solve_lower_triangular(&fb.w)?;
                 let z = l.solve_lower_triangular(&fb.g)?;
-                s.gemm_tr(1.0, &y, &y, 1.0);
+                // Yᵀ copied so that the product is one (matrixmultiply) GEMM.
+                s.gemm(1.0, &y.transpose(), &y, 1.0);
                 b.gemv_tr(1.0, &y, &z, 1.0);
             }
             Some((s, b))
