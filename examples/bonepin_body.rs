@@ -11,6 +11,7 @@
 //! true pose) and the S2M glenohumeral centre, body fit vs SCoRE on Kabsch.
 //!
 //! `cargo run --release --features eval --example bonepin_body`
+//! (`BONEPIN_TAKE=S2M` for the takes whose name contains S2M)
 
 mod common;
 
@@ -299,6 +300,10 @@ fn run() -> quadrig::Result<()> {
         })
         .collect();
     paths.sort();
+    // `BONEPIN_TAKE=FOROIT` keeps the takes whose name contains it.
+    if let Ok(only) = std::env::var("BONEPIN_TAKE") {
+        paths.retain(|p| p.to_string_lossy().contains(&only));
+    }
     println!("| take | segment | Kabsch | quadratic | body, knee spherical | body, knee hinge | body, knee hinge2 |");
     println!("|---|---|---|---|---|---|---|");
     let mut rows = Vec::new();

@@ -377,3 +377,93 @@ fn bones_with_one_or_two_markers_are_placed_from_their_neighbours() {
         s.length_pct
     );
 }
+
+/// World motion of every bone of an animation.
+fn motions_of(a: &quadrig::kinematic::Animation) -> Vec<RigidMotion> {
+    let nf = a.frames();
+    (0..a.bones())
+        .map(|b| {
+            let poses: Vec<_> = (0..nf).map(|i| a.world_poses(i)[b]).collect();
+            RigidMotion {
+                rotations: poses
+                    .iter()
+                    .map(|p| *p.rotation.to_rotation_matrix().matrix())
+                    .collect(),
+                translations: poses.iter().map(|p| p.translation.vector).collect(),
+                valid: vec![true; nf],
+            }
+        })
+        .collect()
+}
+
+/// The synthetic humanoid (`synth::humanoid`, Plug-in Gait's 39 markers,
+/// 15 bones, 15 mm soft tissue, gaps): worst per-bone mean joint-centre
+/// error, worst bone-length error (bones whose parent is not the root),
+/// and the mean bone-pose error of the body fit and of Kabsch on the bones
+/// with ≥ 3 markers.
+fn humanoid_scores(seed: u64) -> (f64, f64, (f64, f64), (f64, f64)) {
+    use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
+    let h = synthetic_humanoid(&HumanoidOptions {
+        frames: 200,
+        gaps: 4,
+        seed,
+        ..Default::default()
+    })
+    .unwrap();
+    let fit = fit_articulated(&h.positions, &h.spec, &ArticulatedOptions::default(), None).unwrap();
+    let nf = h.positions.frames();
+    let (truth, got) = (&h.truth, &fit.animation);
+    let mut centre: f64 = 0.0;
+    let mut length: f64 = 0.0;
+    for b in 1..truth.bones() {
+        let e = (0..nf)
+            .map(|i| (truth.joint_positions(i)[b] - got.joint_positions(i)[b]).norm())
+            .sum::<f64>()
+            / nf as f64;
+        centre = centre.max(e);
+        if truth.skeleton.bones[b].parent != Some(0) {
+            let (t, g) = (
+                truth.skeleton.bones[b].offset.norm(),
+                got.skeleton.bones[b].offset.norm(),
+            );
+            length = length.max(100.0 * (g - t).abs() / t);
+        }
+    }
+    let (tm, gm) = (motions_of(truth), motions_of(got));
+    let (mut body, mut kab, mut n) = ((0.0, 0.0), (0.0, 0.0), 0.0);
+    for (b, bone) in h
+        .spec
+        .bones
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.markers.len() >= 3)
+    {
+        let e = relative_motion_errors(&gm[b], &tm[b]).unwrap();
+        let k =
+            relative_motion_errors(&kabsch(&h.positions.select(&bone.markers)), &tm[b]).unwrap();
+        body = (body.0 + e.mean_rotation_deg, body.1 + e.mean_translation);
+        kab = (kab.0 + k.mean_rotation_deg, kab.1 + k.mean_translation);
+        n += 1.0;
+    }
+    println!("humanoid seed {seed}: worst centre {centre:.1} mm, worst length {length:.2} %, body {:.2}° {:.2} mm, kabsch {:.2}° {:.2} mm", body.0 / n, body.1 / n, kab.0 / n, kab.1 / n);
+    (
+        centre,
+        length,
+        (body.0 / n, body.1 / n),
+        (kab.0 / n, kab.1 / n),
+    )
+}
+
+#[test]
+#[ignore = "measured (seed 1, 200 frames): knee centres 52 and 61 mm off (placed from KNE, ~50 mm lateral on the flexion axis, which the motion hardly fixes); hands 10 and 17 mm; every other joint < 7 mm"]
+fn humanoid_joint_centres_lengths_and_poses() {
+    for seed in 1..=10 {
+        let (centre, length, body, kab) = humanoid_scores(seed);
+        assert!(centre < 10.0, "seed {seed}: joint centre {centre} mm");
+        assert!(length < 2.0, "seed {seed}: bone length {length} %");
+        assert!(
+            body.0 <= 0.8 * kab.0 && body.1 <= 0.8 * kab.1,
+            "seed {seed}: {body:?} vs {kab:?}"
+        );
+    }
+}

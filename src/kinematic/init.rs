@@ -142,6 +142,8 @@ fn hip_centres(
     let hips = [sum[0] / n as f64, sum[1] / n as f64];
     let mid = (hips[0] + hips[1]) * 0.5;
     let lateral = (hips[1] - hips[0]).normalize();
+    let centroid = root.local.iter().sum::<Vector3<f64>>() / root.local.len() as f64;
+    let down = mid - centroid;
     let taken = &mut [false; 2];
     for (c, bone) in spec.bones.iter().enumerate().skip(1) {
         if bone.parent != Some(0) || bone.markers.is_empty() || bone.joint == JointModel::Hinge {
@@ -149,11 +151,10 @@ fn hip_centres(
         }
         let mean = mean_local(pos, &bone.markers, root);
         let Some(m) = mean else { continue };
-        // Below the hips (farther from the pelvis centre than the hips, on
-        // the side of the hips relative to the ASIS midpoint) and lateral.
+        // Below the hips (past their midpoint, seen from the pelvis
+        // markers' centroid) and on one side.
         let side = if (m - mid).dot(&lateral) > 0.0 { 1 } else { 0 };
-        let down = (hips[side] - mid) - lateral * lateral.dot(&(hips[side] - mid));
-        if (m - mid).dot(&down) > down.norm_squared() && !taken[side] {
+        if (m - mid).dot(&down) > 0.0 && !taken[side] {
             taken[side] = true;
             out[c] = Some(hips[side]);
         }
