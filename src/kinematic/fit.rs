@@ -186,7 +186,7 @@ pub fn fit_articulated(
         priors: init.priors,
     };
     let mut x = init.state;
-    let callback = |_: usize, _: f64| progress.is_none_or(|p| p.iteration());
+    let callback = |_: usize, _: f64| progress.map_or(true, |p| p.iteration());
     let summary = minimize(&mut problem, &mut x, &options.minimizer(), &callback)?;
     let mut warnings = init.warnings;
     if !summary.converged() {

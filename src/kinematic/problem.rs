@@ -543,7 +543,7 @@ mod tests {
         for k in 0..l.marker_bone.len() {
             let x0 = marker_rows(l, x, &p0, i, k, Some(&mut rows));
             let nframes = x.frames.root.len();
-            let mut check = |col: usize, shared: bool, v: &Vector3<f64>| {
+            let check = |col: usize, shared: bool, v: &Vector3<f64>| {
                 let mut df = vec![0.0; nframes * l.n_frame];
                 let mut ds = vec![0.0; l.n_shared];
                 if shared {

@@ -186,9 +186,7 @@ pub fn track_two(
         valid[f] = true;
     }
     fill_invalid(&mut rot, &mut trans, &valid)?;
-    for f in 0..frames {
-        trans[f] = centre[f];
-    }
+    trans.copy_from_slice(centre);
     let local = vec![Vector3::zeros(), d_ref];
     Some(Track {
         rot,
