@@ -13,6 +13,13 @@
 //!
 //! Rigid bones only: the soft-tissue term of the brief (the paper's
 //! quadratic model per frame on bones with ≥ 4 markers) is not built yet.
+//!
+//! Measured (`examples/body_speed`, release, 2 cores shared with other
+//! jobs): CMU 01_01 (15 bones, 41 markers, 2751 frames) 82.7 s, stopped at
+//! the 50-iteration limit (cost 9.0e7 → 1.75e6, bone RMS 2.4–8.4 mm); the
+//! synthetic humanoid at 500 frames 14.6 s (29 ms a frame, also at the
+//! limit). The per-frame Schur update (N ≈ 44 frame dofs × ≈ 167 shared)
+//! dominates. Bone pins: `docs/bonepins.md`.
 
 use crate::error::{Error, Result};
 use crate::joints::JointOptions;
