@@ -39,6 +39,7 @@ class FitError(ValueError):
 @dataclass
 class FitSettings:
     model: str = "quadratic"  # "quadratic" | "weighted" | "rigid"
+    method: str = "segments"  # "segments" | "body" (props.METHOD_ITEMS)
     volume: bool = True
     bound: float = 0.5
     joint_types: str = "auto"  # "auto" | "hinge" | "universal"
@@ -130,14 +131,23 @@ def prepare(context, settings, source=None):
     try:
         seg = segments.find_segments(src, settings.segmentation)
     except segments.SourceError as e:
-        raise FitError(str(e)) from None
+        if settings.method != "body":
+            raise FitError(str(e)) from None
+        # Skeleton: Body finds its bones in the core (a full-body marker
+        # set), also where no per-segment rule finds a segment.
+        seg = segments.Segmentation(method="MARKER_SET", segments=[])
     # Groups under MIN_MARKERS were skipped by the core's policy (a warning).
     if settings.model not in ("quadratic", "weighted", "rigid"):
         raise FitError(f"unknown model {settings.model!r}")
+    if settings.method not in ("segments", "body"):
+        raise FitError(f"unknown skeleton method {settings.method!r}")
     if settings.export_gltf:
         check_export_path(settings.export_gltf)
     mapping = seg.mapping()
     used = [lab for s in seg.segments for lab in s.markers]
+    if settings.method == "body":
+        # The skeleton's bones come from every marker (1-2 marker limbs too).
+        used = list(src.labels)
     index = {lab: p for p, lab in enumerate(src.labels)}
     positions = np.ascontiguousarray(src.positions[:, [index[lab] for lab in used], :])
     if positions.shape[0] == 0:
@@ -153,6 +163,10 @@ def prepare(context, settings, source=None):
         "joint_types": joint_types_arg(settings.joint_types, seg),
         "parents": seg.parents(),
         "root": None,
+        "method": settings.method,
+        # A structure the user made (collections, map) names the bones;
+        # otherwise the core detects the full-body marker set.
+        "body_from_structure": seg.method in ("COLLECTIONS", "ARMATURE", "MAP") and seg.has_tree,
     }
     return FitInput(
         source_name=src.name,
@@ -203,18 +217,21 @@ def _fit(positions, labels, segments, options, progress=None):
     import quadrig
 
     tree = options["parents"]  # {child: parent} or None
-    body = quadrig.fit_body(
-        positions,
-        labels,
-        segments=segments,
-        parents=None if tree is None else [(p, c) for c, p in tree.items()],
-        joint_types=options["joint_types"],
-        model=options["model"],
-        volume=options["volume"],
-        bound=options["bound"],
-        root=options["root"],
-        progress=progress,
-    )
+    if options.get("method") == "body":
+        body = _fit_skeleton(positions, labels, segments, options, progress)
+    else:
+        body = quadrig.fit_body(
+            positions,
+            labels,
+            segments=segments,
+            parents=None if tree is None else [(p, c) for c, p in tree.items()],
+            joint_types=options["joint_types"],
+            model=options["model"],
+            volume=options["volume"],
+            bound=options["bound"],
+            root=options["root"],
+            progress=progress,
+        )
     gltf = {k: options[k] for k in ("name", "rate", "unit_to_metres")}
     rig = body.rig(**gltf)
 
@@ -223,6 +240,28 @@ def _fit(positions, labels, segments, options, progress=None):
         body.export_gltf(path, up_axis="Z", **gltf)
 
     return CoreResult(rig, body.to_dict(), write_gltf, body)
+
+
+def _fit_skeleton(positions, labels, segments, options, progress=None):
+    """``fit_body(method="body")``: one articulated skeleton (the add-on's
+    Skeleton: Body)."""
+    import quadrig
+
+    tree = options["parents"]
+    kw = {}
+    if options["body_from_structure"]:
+        kw = {"segments": segments, "parents": [(p, c) for c, p in tree.items()]}
+    return quadrig.fit_body(
+        positions,
+        labels,
+        model=options["model"],
+        volume=options["volume"],
+        bound=options["bound"],
+        units="m",  # marker empties are in Blender units (metres)
+        progress=progress,
+        method="body",
+        **kw,
+    )
 
 
 def run_core(inp, progress=None):

@@ -191,6 +191,7 @@ class QUADRIG_OT_fit(bpy.types.Operator):
 
     # Overrides of the scene settings for headless use; unset = the scene's.
     model: EnumProperty(name="Model", items=props.MODEL_ITEMS)
+    method: EnumProperty(name="Skeleton", items=props.METHOD_ITEMS)
     volume: BoolProperty(name="Preserve Volume", default=True)
     bound: FloatProperty(name="Bound", default=0.5, min=0.001)  # props.bound: the core's
     joint_types: EnumProperty(name="Joints", items=props.JOINT_ITEMS)
@@ -218,7 +219,15 @@ class QUADRIG_OT_fit(bpy.types.Operator):
     def _settings(self, context):
         p = context.scene.quadrig
         s = fitting.FitSettings()
-        for name in ("model", "volume", "bound", "joint_types", "segmentation", "hull_skin"):
+        for name in (
+            "model",
+            "method",
+            "volume",
+            "bound",
+            "joint_types",
+            "segmentation",
+            "hull_skin",
+        ):
             value = (
                 getattr(self, name) if self.properties.is_property_set(name) else getattr(p, name)
             )

@@ -96,6 +96,7 @@ class QUADRIG_PT_main(bpy.types.Panel):
 
         box = layout.box()
         box.prop(props, "model")
+        box.prop(props, "method")
         row = box.row()
         row.prop(props, "volume")
         row.prop(props, "bound")

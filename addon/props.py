@@ -21,6 +21,15 @@ JOINT_ITEMS = [
     ("hinge", "Hinge", "Every joint turns about one axis"),
     ("universal", "Universal", "Every joint is a ball joint"),
 ]
+METHOD_ITEMS = [
+    ("segments", "Segments", "Every segment on its own, then joints between them (the paper)"),
+    (
+        "body",
+        "Body",
+        "One articulated skeleton over the take, its bones from the full-body marker set "
+        "(Plug-in Gait, CMU, CGM 2) or from the segment structure: a connected armature",
+    ),
+]
 SEGMENTATION_ITEMS = [
     (
         "AUTO",
@@ -84,6 +93,7 @@ class QuadrigSceneProps(bpy.types.PropertyGroup):
     )
     segmentation: EnumProperty(name="Segments", items=SEGMENTATION_ITEMS, default="AUTO")
     model: EnumProperty(name="Model", items=MODEL_ITEMS, default="quadratic")
+    method: EnumProperty(name="Skeleton", items=METHOD_ITEMS, default="segments")
     volume: BoolProperty(
         name="Preserve Volume",
         description="Constrain the deformation to keep each segment's volume",

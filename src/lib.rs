@@ -11,6 +11,7 @@
 
 pub mod bind;
 pub mod body;
+pub mod body_skeleton;
 pub mod capture;
 pub mod error;
 #[cfg(feature = "eval")]

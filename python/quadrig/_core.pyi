@@ -31,6 +31,7 @@ Model: TypeAlias = Literal["rigid", "weighted", "quadratic"]
 LocalFrame: TypeAlias = Literal["principal", "first", "optimal"]
 JointKind: TypeAlias = Literal["universal", "hinge"]
 Units: TypeAlias = Literal["mm", "cm", "m"]
+BodyMethod: TypeAlias = Literal["segments", "body"]
 UpAxis: TypeAlias = Literal["Z", "Y"]
 ChainKind: TypeAlias = Literal["leg", "arm", "legs"]
 PointKind: TypeAlias = Literal[
@@ -270,6 +271,22 @@ class Body:
     def units(self) -> Units | None: ...
     @property
     def frames(self) -> int: ...
+    @property
+    def method(self) -> BodyMethod:
+        """How ``fit_body`` fitted this take."""
+    def animation(self, rate: float = 100.0) -> Animation | None:
+        """The articulated skeleton's motion of a ``method="body"`` fit
+        (None for ``method="segments"``)."""
+    @property
+    def skeleton(self) -> dict[str, Any] | None:
+        """The articulated skeleton of a ``method="body"`` fit as plain data
+        (source, bones, parents, joint_models, bone_lengths, markers,
+        marker_rms, bone_rms, termination, message, iterations,
+        centre_source, dropped, warnings); None for ``method="segments"``."""
+    def write_bvh(
+        self, path: StrPath, rate: float = 100.0, up_axis: UpAxis = "Z", scale: float = 1.0
+    ) -> None:
+        """Write the articulated skeleton as BVH (``method="body"`` only)."""
     def to_dict(self) -> dict[str, Any]:
         """The JSON-serialisable report (what ``quadrig fit`` writes as
         report.json): segments, segment_names, joints, root, tree, edges,
@@ -480,8 +497,14 @@ def fit_body(
     units: Units | None = None,
     regularization: float | None = None,
     progress: FitProgress | None = None,
+    method: BodyMethod = "segments",
+    marker_set: str = "auto",
 ) -> Body:
     """Fit every segment, the skeleton tree and its joints.
+
+    ``method="body"`` also fits one articulated skeleton over the take, its
+    bones from a full-body marker set (``marker_set``) or from ``segments``
+    given as a dict with ``parents``.
 
     ``parents``: (parent, child) pairs — the order of ``Body.tree`` and of
     segment-map files — or a dict {child: parent}; None finds the tree from

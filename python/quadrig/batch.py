@@ -52,6 +52,8 @@ DEFAULTS = {
     "volume": True,
     "bound": 0.5,
     "up_axis": "auto",  # "auto" (Y for .trc, Z for .c3d), "Y", "Z"
+    "method": "segments",  # "segments" or "body" (one articulated skeleton)
+    "bvh": False,  # with method "body": also write rig.bvh
 }
 
 
@@ -190,23 +192,17 @@ def _fit_report(path: pathlib.Path, options: dict):
     markers_only = cap.select_kinds()
     skipped = cap.markers - markers_only.markers
     cap = markers_only
-    seg = _choose_segments(path, cap, options["segments"])
-    body = quadrig.fit_body(
-        cap.positions,
-        cap.labels,
-        segments=dict(seg["segments"]),
-        parents=list(seg["parents"]) or None,  # (parent, child), as the core gives them
-        joint_types=options["joint_types"],
-        model=options["model"],
-        volume=options["volume"],
-        bound=options["bound"],
-        units=cap.units,
-    )
+    if options["method"] == "body":
+        body, seg = _fit_skeleton(cap, options)
+    else:
+        body, seg = _fit_segments(path, cap, options)
     up = options["up_axis"]
     if up == "auto":
         up = quadrig.default_up_axis(str(path))
     report = body.to_dict()
     report["warnings"] = seg["warnings"] + list(report.get("warnings", []))
+    if body.skeleton is not None:
+        report["skeleton"] = _skeleton_report(body.skeleton)
     report["capture"] = {
         "file": str(path),
         "frames": int(cap.positions.shape[0]),
@@ -220,7 +216,65 @@ def _fit_report(path: pathlib.Path, options: dict):
     return body, report, {"name": path.stem, "rate": cap.rate, "up_axis": up}
 
 
-def _write_take(out_dir: pathlib.Path, body, report: dict, gltf: dict) -> None:
+def _fit_segments(path: pathlib.Path, cap, options: dict):
+    """``method="segments"``: the take's segmentation, then every segment."""
+    import quadrig
+
+    seg = _choose_segments(path, cap, options["segments"])
+    body = quadrig.fit_body(
+        cap.positions,
+        cap.labels,
+        segments=dict(seg["segments"]),
+        parents=list(seg["parents"]) or None,  # (parent, child), as the core gives them
+        joint_types=options["joint_types"],
+        model=options["model"],
+        volume=options["volume"],
+        bound=options["bound"],
+        units=cap.units,
+    )
+    return body, seg
+
+
+def _fit_skeleton(cap, options: dict):
+    """``method="body"``: one articulated skeleton, its bones from the
+    full-body marker set the take uses (``quadrig.body_spec``) or from a
+    segment map file with parents."""
+    import quadrig
+    from quadrig import segment_map
+
+    kw = {}
+    if options["segments"] not in ("auto", "prefix"):
+        m = segment_map.load(pathlib.Path(options["segments"]))
+        kw = {"segments": m.segments, "parents": m.parents or None}
+    body = quadrig.fit_body(
+        cap.positions,
+        cap.labels,
+        model=options["model"],
+        volume=options["volume"],
+        bound=options["bound"],
+        units=cap.units,
+        method="body",
+        **kw,
+    )
+    seg = {"warnings": [], "source": body.skeleton["source"]}
+    return body, seg
+
+
+def _skeleton_report(sk: dict) -> dict:
+    """``Body.skeleton`` as JSON: offsets as lists, NaN (a bone without
+    markers) as None."""
+
+    def num(x):
+        return None if x is None or x != x else float(x)
+
+    out = dict(sk)
+    out["markers"] = [[lab, bone, [float(v) for v in off]] for lab, bone, off in sk["markers"]]
+    for k in ("bone_lengths", "marker_rms", "bone_rms"):
+        out[k] = [num(x) for x in sk[k]]
+    return out
+
+
+def _write_take(out_dir: pathlib.Path, body, report: dict, gltf: dict, bvh: bool = False) -> None:
     """``rig.glb`` and ``report.json`` into ``out_dir``, replacing the
     earlier ones together or not at all; the report records the rig's
     sha256, so a resume can tell a rig from another fit."""
@@ -229,6 +283,10 @@ def _write_take(out_dir: pathlib.Path, body, report: dict, gltf: dict) -> None:
     with outputs.Staging(out_dir) as stage:
         body.export_gltf(str(stage.path("rig.glb")), **gltf)
         report["outputs"] = {"rig.glb": _sha256(stage.path("rig.glb"))}
+        if bvh:
+            anim = body.animation(rate=gltf["rate"])
+            outputs.stage_bvh(stage, anim, "rig.bvh", up_axis=gltf["up_axis"])
+            report["outputs"]["rig.bvh"] = _sha256(stage.path("rig.bvh"))
         stage.path("report.json").write_text(json.dumps(report, indent=2, allow_nan=False))
         stage.commit()
 
@@ -275,7 +333,7 @@ def run_take(path, out_dir, options: dict | None = None, force: bool = False) ->
         _remove_stale_staging(out_dir)
         body, report, gltf = _fit_report(path, options)
         report["input"], report["options"] = take_input, record
-        _write_take(out_dir, body, report, gltf)
+        _write_take(out_dir, body, report, gltf, bvh=options["bvh"])
         return {**table.row(path, out_dir, "ok", report), "report": report}
     except Exception as e:
         msg = error_text(e)

@@ -127,6 +127,17 @@ def _summary(report: dict) -> str:
             f"    {j['parent']} -> {j['child']}: {j['kind']}, "
             f"residual {j['residual']:.2f} {report['capture']['units']}{flag}"
         )
+    if sk := report.get("skeleton"):
+        units = report["capture"]["units"]
+        lines.append(
+            f"    skeleton ({sk['source']}): {len(sk['bones'])} bones, "
+            f"{sk['iterations']} it ({sk['termination']})"
+        )
+        for bone, parent, length in zip(
+            sk["bones"], sk["parents"], sk["bone_lengths"], strict=True
+        ):
+            if parent is not None and length is not None:
+                lines.append(f"      {parent} -> {bone}: length {length:.1f} {units}")
     return "\n".join(lines)
 
 
@@ -152,6 +163,8 @@ def _fit_options(args) -> dict:
         "volume": not args.no_volume,
         "bound": args.bound,
         "up_axis": args.up_axis,
+        "method": args.method,
+        "bvh": args.bvh,
     }
 
 
@@ -253,6 +266,8 @@ def _check_fit_options(ap: argparse.ArgumentParser, args) -> None:
         return
     if args.cluster and args.jobs:
         ap.error("argument --jobs: not with --cluster (the cluster's workers run the takes)")
+    if args.bvh and args.method != "body":
+        ap.error("argument --bvh: needs --method body (a per-segment rig is not connected)")
     import quadrig
 
     try:
@@ -306,6 +321,20 @@ def build_parser() -> argparse.ArgumentParser:
         default=defaults["bound"],
         help="bound on the deformation entries around rigid: positive, below 1 with "
         f"the volume constraint (default {defaults['bound']:g})",
+    )
+    fit.add_argument(
+        "--method",
+        default="segments",
+        choices=["segments", "body"],
+        help="'segments': every segment on its own, then joints (the paper; default); "
+        "'body': also one articulated skeleton over the take, its bones from the full-body "
+        "marker set the take uses (Plug-in Gait, CMU, CGM 2) or from a --segments map file "
+        "with parents; the rig is then a connected armature",
+    )
+    fit.add_argument(
+        "--bvh",
+        action="store_true",
+        help="with --method body: also write OUT/rig.bvh (Y up, capture units)",
     )
     fit.add_argument(
         "--up-axis",

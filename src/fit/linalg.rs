@@ -54,10 +54,20 @@ pub fn exp_so3(w: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() + (th.sin() / th) * k + ((1.0 - th.cos()) / th2) * (k * k)
 }
 
+/// The unit quaternion of a rotation matrix, after projecting it onto
+/// SO(3) (`nearest_rotation`), in closed form. Not nalgebra's
+/// `UnitQuaternion::from_matrix`: that one iterates to f64 round-off with
+/// no iteration limit, and on some near-rotations (measured: a whole-body
+/// initialisation from f32-rounded markers) it never stops.
+pub fn quaternion_of(m: &Matrix3<f64>) -> UnitQuaternion<f64> {
+    let r = nalgebra::Rotation3::from_matrix_unchecked(nearest_rotation(m));
+    UnitQuaternion::from_rotation_matrix(&r)
+}
+
 /// Spherical interpolation between two rotations, `a` at u = 0.
 pub fn slerp(a: &Matrix3<f64>, b: &Matrix3<f64>, u: f64) -> Matrix3<f64> {
-    let qa = UnitQuaternion::from_matrix(a);
-    let qb = UnitQuaternion::from_matrix(b);
+    let qa = quaternion_of(a);
+    let qb = quaternion_of(b);
     qa.slerp(&qb, u).to_rotation_matrix().into_inner()
 }
 

@@ -46,7 +46,7 @@ mod frame;
 mod frame_search;
 // Index loops mirror the equations.
 #[allow(clippy::needless_range_loop)]
-mod linalg;
+pub(crate) mod linalg;
 pub mod outliers;
 // Index loops mirror the equations.
 #[allow(clippy::needless_range_loop)]

@@ -32,7 +32,7 @@ use crate::kinematic::skeleton::{
 use crate::markers::Positions;
 use crate::progress::FitProgress;
 use crate::solver::{minimize, MinimizerOptions, Summary};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 
 /// Options of `fit_articulated`; checked by `validate` only.
 #[derive(Clone, Debug)]
@@ -286,7 +286,9 @@ fn animation(l: &Layout, x: &BodyState, spec: &BodySpec, pos: &Positions) -> Res
     let mut rotations = Vec::with_capacity(nf * nb);
     for i in 0..nf {
         for b in 0..nb {
-            rotations.push(UnitQuaternion::from_matrix(&local_rotation(l, x, i, b)));
+            rotations.push(crate::fit::linalg::quaternion_of(&local_rotation(
+                l, x, i, b,
+            )));
         }
     }
     let all: Vec<usize> = l.marker_column.clone();

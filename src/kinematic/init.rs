@@ -443,7 +443,7 @@ fn assemble(
                 None => world[b],
                 Some(p) => world[p].transpose() * world[b],
             };
-            quats.push(UnitQuaternion::from_matrix(&local));
+            quats.push(crate::fit::linalg::quaternion_of(&local));
         }
         root.push(c.tracks[0].apply(f, &c.origin[0]));
     }

@@ -7,13 +7,18 @@ use super::conversion::{extract, positions_from_py, positions_to_py, to_python, 
 use super::fit::{regularization_arg, PySegmentFit};
 use super::progress::PyFitProgress;
 use crate::body::{fit_body_observed, Body as CoreBody, BodyOptions, JointTypes, SegmentSpec};
+use crate::body_skeleton::{fit_body_skeleton, BodyMethod, SkeletonBody};
 use crate::capture::Units;
 use crate::fit::FitOptions;
 use crate::joints::Joint;
+use crate::kinematic::fit::ArticulatedOptions;
 use crate::progress::FitProgress;
 use crate::report::{body_report, JointReport};
 use crate::rig::Rig;
+use crate::rig_build::build_articulated_rig;
 use crate::rig_build::build_rig;
+use crate::segments::skeletons::BodySource;
+use crate::segments::SegmentMap;
 use crate::synth::chain::{synthetic_chain as make_chain, ChainOptions};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use numpy::{PyArray1, PyArrayMethods};
@@ -160,7 +165,12 @@ impl PyBody {
             }
         };
         let inner = &self.inner;
-        Ok(py.detach(|| build_rig(inner, name, rate, u))?)
+        match &self.skeleton {
+            Some(sk) => Ok(py.detach(|| {
+                build_articulated_rig(&sk.fit.animation, &sk.fit.markers, name, rate, u)
+            })?),
+            None => Ok(py.detach(|| build_rig(inner, name, rate, u))?),
+        }
     }
 
     /// The arguments `rig` and `export_gltf` share, converted.
@@ -310,6 +320,8 @@ impl PyJoint {
 pub struct PyBody {
     inner: CoreBody,
     units: Option<Units>,
+    /// The articulated skeleton of a `method="body"` fit.
+    skeleton: Option<Arc<SkeletonBody>>,
 }
 
 #[pymethods]
@@ -382,6 +394,121 @@ impl PyBody {
     #[getter]
     fn frames(&self) -> usize {
         self.inner.frames()
+    }
+
+    /// "segments" or "body": how `fit_body` fitted this take.
+    #[getter]
+    fn method(&self) -> &'static str {
+        match self.skeleton {
+            Some(_) => BodyMethod::Body.as_str(),
+            None => BodyMethod::Segments.as_str(),
+        }
+    }
+
+    /// animation(rate: float = 100.0) -> Animation | None
+    ///
+    /// The articulated skeleton's motion of a `method="body"` fit (None
+    /// for `method="segments"`): per-frame local rotations, root
+    /// translation, constant bone offsets; `rate` in Hz for BVH and glTF.
+    #[pyo3(signature = (rate=Arg::Absent), text_signature = "($self, rate=100.0)")]
+    fn animation(&self, rate: Arg<'_>) -> PyResult<Option<super::animation::PyAnimation>> {
+        let rate: f64 = rate.or("rate", 100.0)?;
+        crate::capture::check_rate(rate)
+            .map_err(|e| PyValueError::new_err(format!("rate: {e}")))?;
+        Ok(self.skeleton.as_ref().map(|sk| {
+            super::animation::PyAnimation::wrap(sk.fit.animation.clone(), rate, self.units)
+        }))
+    }
+
+    /// The articulated skeleton of a `method="body"` fit as plain data
+    /// (None for `method="segments"`): `source` (marker set or map),
+    /// `bones`, `parents`, `joint_models`, `bone_lengths` (capture units,
+    /// None for the root), `markers` (label, bone, offset in the bone's
+    /// frame), `marker_rms` and `bone_rms` (capture units), `termination`,
+    /// `message`, `iterations`, `centre_source`, `dropped` bones and
+    /// `warnings`.
+    #[getter]
+    fn skeleton<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(sk) = &self.skeleton else {
+            return Ok(None);
+        };
+        let bones = &sk.fit.animation.skeleton.bones;
+        let d = PyDict::new(py);
+        d.set_item("source", &sk.resolution.source)?;
+        d.set_item(
+            "bones",
+            bones.iter().map(|b| b.name.clone()).collect::<Vec<_>>(),
+        )?;
+        d.set_item(
+            "parents",
+            bones
+                .iter()
+                .map(|b| b.parent.map(|p| bones[p].name.clone()))
+                .collect::<Vec<_>>(),
+        )?;
+        d.set_item(
+            "joint_models",
+            bones
+                .iter()
+                .map(|b| b.dof.model().as_str())
+                .collect::<Vec<_>>(),
+        )?;
+        d.set_item("bone_lengths", sk.fit.animation.skeleton.segment_lengths())?;
+        let markers = PyList::empty(py);
+        for m in &sk.fit.markers {
+            markers.append((
+                m.label.clone(),
+                bones[m.bone].name.clone(),
+                vec3(py, &m.offset)?,
+            ))?;
+        }
+        d.set_item("markers", markers)?;
+        d.set_item("marker_rms", sk.fit.marker_rms.clone())?;
+        d.set_item("bone_rms", sk.fit.bone_rms.clone())?;
+        d.set_item("termination", sk.fit.summary.termination.as_str())?;
+        d.set_item("message", &sk.fit.summary.message)?;
+        d.set_item("iterations", sk.fit.summary.iterations.len())?;
+        d.set_item("centre_source", sk.fit.centre_source.clone())?;
+        d.set_item("dropped", sk.resolution.dropped.clone())?;
+        d.set_item("warnings", sk.fit.warnings.clone())?;
+        Ok(Some(d))
+    }
+
+    /// write_bvh(path: StrPath, rate: float = 100.0, up_axis: UpAxis = 'Z',
+    ///     scale: float = 1.0) -> None
+    ///
+    /// Write the articulated skeleton of a `method="body"` fit as BVH
+    /// (`Animation.write_bvh`); a `method="segments"` fit has no connected
+    /// skeleton and raises ValueError.
+    #[pyo3(signature = (path, rate=Arg::Absent, up_axis=Arg::Absent, scale=Arg::Absent),
+           text_signature = "($self, path, rate=100.0, up_axis='Z', scale=1.0)")]
+    fn write_bvh(
+        &self,
+        py: Python<'_>,
+        path: &Bound<'_, PyAny>,
+        rate: Arg<'_>,
+        up_axis: Arg<'_>,
+        scale: Arg<'_>,
+    ) -> PyResult<()> {
+        let Some(sk) = &self.skeleton else {
+            return Err(PyValueError::new_err(
+                "write_bvh: this body was fitted with method='segments', whose bones are not \
+                 connected; fit with method='body' for a BVH skeleton",
+            ));
+        };
+        let path: PathBuf = extract(path, "path")?;
+        let d = crate::export::bvh::BvhOptions::default();
+        let rate: f64 = rate.or("rate", 100.0)?;
+        crate::capture::check_rate(rate)
+            .map_err(|e| PyValueError::new_err(format!("rate: {e}")))?;
+        let options = crate::export::bvh::BvhOptions {
+            up_axis: super::export::up_axis_arg(&up_axis)?,
+            scale: scale.or("scale", d.scale)?,
+            rate,
+            ..d
+        };
+        let anim = &sk.fit.animation;
+        Ok(py.detach(|| crate::export::bvh::write(anim, &path, &options))?)
     }
 
     /// Every segment's fit, by name, as `SegmentFit` objects (rotations,
@@ -480,6 +607,12 @@ impl PyBody {
         attenuate: Arg<'py>,
         progress: Arg<'py>,
     ) -> PyResult<super::bind::PyBound> {
+        if self.skeleton.is_some() {
+            return Err(PyValueError::new_err(
+                "bind: binds to the per-segment rig; this body was fitted with method='body', \
+                 whose connected armature bind does not support yet (fit with method='segments')",
+            ));
+        }
         super::bind::bind(
             py,
             &self.inner,
@@ -561,9 +694,18 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
 ///     joint_types: Literal['auto'] | Mapping[str, JointKind] | None = 'auto',
 ///     model: Model = 'quadratic', volume: bool = True, bound: float = 0.5,
 ///     root: str | None = None, units: Units | None = None, regularization: float | None = None,
-///     progress: FitProgress | None = None) -> Body
+///     progress: FitProgress | None = None, method: BodyMethod = 'segments',
+///     marker_set: str = 'auto') -> Body
 ///
 /// Fit every segment, the skeleton tree and its joints.
+///
+/// `method="body"` also fits one articulated skeleton over the whole take
+/// (`quadrig::body_skeleton`): its bones from a full-body marker set
+/// (`marker_set`: "auto" detects it, or a name of `BODY_MARKER_SET_NAMES`)
+/// or from `segments` given as a dict with `parents`; every bone with 3
+/// markers or more is also fitted as a segment. `Body.animation()`,
+/// `Body.skeleton` and `Body.write_bvh` then give the skeleton, and
+/// `Body.rig` / `export_gltf` write it as a connected armature.
 ///
 /// `segments`: "prefix" (label `R_thigh_M01` → segment `R_thigh`) or a
 /// dict segment → marker labels. `parents`: (parent, child) pairs, or a
@@ -580,10 +722,11 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
     signature = (positions, labels, segments=Arg::Absent, parents=Arg::Absent,
                  joint_types=Arg::Absent, model=Arg::Absent, volume=Arg::Absent,
                  bound=Arg::Absent, root=Arg::Absent, units=Arg::Absent,
-                 regularization=Arg::Absent, progress=Arg::Absent),
+                 regularization=Arg::Absent, progress=Arg::Absent, method=Arg::Absent,
+                 marker_set=Arg::Absent),
     text_signature = "(positions, labels, segments='prefix', parents=None, joint_types='auto', \
                       model='quadratic', volume=True, bound=0.5, root=None, units=None, \
-                      regularization=None, progress=None)"
+                      regularization=None, progress=None, method='segments', marker_set='auto')"
 )]
 #[allow(clippy::too_many_arguments)]
 fn fit_body<'py>(
@@ -600,9 +743,18 @@ fn fit_body<'py>(
     units: Arg<'py>,
     regularization: Arg<'py>,
     progress: Arg<'py>,
+    method: Arg<'py>,
+    marker_set: Arg<'py>,
 ) -> PyResult<PyBody> {
     let pos = positions_from_py(positions, "positions")?;
     let labels: Vec<String> = extract(labels, "labels")?;
+    let method: BodyMethod = method.or("method", BodyMethod::default())?;
+    let marker_set: Option<String> = marker_set.optional("marker_set")?;
+    if method == BodyMethod::Segments && marker_set.as_deref().is_some_and(|m| m != "auto") {
+        return Err(PyValueError::new_err(
+            "marker_set: used only with method='body'",
+        ));
+    }
     // None is the default for these two as well as absence.
     let spec = segments
         .optional::<SegmentSpec>("segments")?
@@ -630,6 +782,39 @@ fn fit_body<'py>(
         .as_ref()
         .map_or_else(|| Arc::new(FitProgress::new()), |p| p.get().inner.clone());
     let pairs = parents.map(|p| p.0);
+    if method == BodyMethod::Body {
+        let map = match spec {
+            SegmentSpec::Explicit(groups) => Some(SegmentMap::from_parts(
+                groups,
+                pairs.unwrap_or_default(),
+                "segments",
+            )?),
+            SegmentSpec::Prefix => None,
+        };
+        let set = marker_set.unwrap_or_else(|| "auto".into());
+        let source = match &map {
+            Some(m) if set == "auto" => BodySource::Map(m, "segments"),
+            Some(_) => {
+                return Err(PyValueError::new_err(format!(
+                    "marker_set: give a marker set or segments, not both (got {set:?} and segments)"
+                )))
+            }
+            None if set == "auto" => BodySource::Auto,
+            None => BodySource::Set(&set),
+        };
+        let articulated = ArticulatedOptions {
+            mm_per_unit: units.map_or(1.0, |u| u.to_metres() * 1000.0),
+            ..Default::default()
+        };
+        let sk = py.detach(|| {
+            fit_body_skeleton(&pos, &labels, source, &options, &articulated, &progress)
+        })?;
+        return Ok(PyBody {
+            inner: sk.body.clone(),
+            units,
+            skeleton: Some(Arc::new(sk)),
+        });
+    }
     let body = py.detach(|| {
         fit_body_observed(
             &pos,
@@ -641,7 +826,11 @@ fn fit_body<'py>(
             &progress,
         )
     })?;
-    Ok(PyBody { inner: body, units })
+    Ok(PyBody {
+        inner: body,
+        units,
+        skeleton: None,
+    })
 }
 
 /// synthetic_chain(kind: ChainKind = 'leg', frames: int = 400, soft_tissue_mm: float = 0.0,
