@@ -4,7 +4,8 @@
 //! (`synth::humanoid`, 39 Plug-in Gait markers, 15 bones) at 500 and
 //! 50,000 frames, time per frame.
 //!
-//! `cargo run --release --example body_speed` (`-- --long` adds 50,000 frames)
+//! `cargo run --release --example body_speed` (`-- --long` adds 50,000
+//! frames, `--humanoid` skips CMU, `--trace` prints the humanoid LM rows)
 
 use quadrig::kinematic::{fit_articulated, ArticulatedFit, ArticulatedOptions};
 use quadrig::segments::skeletons::{resolve, BodySource};
@@ -31,6 +32,7 @@ fn describe(fit: &ArticulatedFit) {
         fit.summary.initial_cost,
         fit.summary.final_cost
     );
+    trace(fit);
     println!("  | bone | parent | joint | length | rms | centre from |");
     println!("  |---|---|---|---|---|---|");
     for (b, bone) in sk.bones.iter().enumerate() {
@@ -50,11 +52,32 @@ fn describe(fit: &ArticulatedFit) {
     }
 }
 
+/// The LM's iterations (cost, step norm, damping, accepted) in one line each.
+fn trace(fit: &ArticulatedFit) {
+    for it in &fit.summary.iterations {
+        println!(
+            "    it {:>3} cost {:.6e} step {:.3e} damping {:.1e} {}",
+            it.iteration,
+            it.cost,
+            it.step_norm,
+            it.damping,
+            if it.accepted { "accepted" } else { "rejected" }
+        );
+    }
+}
+
 fn main() {
     common::run_example(run);
 }
 
 fn run() -> quadrig::Result<()> {
+    if !std::env::args().any(|a| a == "--humanoid") {
+        cmu()?;
+    }
+    humanoids()
+}
+
+fn cmu() -> quadrig::Result<()> {
     let path = shared().join("data/c3d/cmu_01_01.c3d");
     let cap = quadrig::io::read(&path)?;
     let present: Vec<bool> = (0..cap.positions.markers())
@@ -75,6 +98,10 @@ fn run() -> quadrig::Result<()> {
         t.elapsed().as_secs_f64()
     );
     describe(&fit);
+    Ok(())
+}
+
+fn humanoids() -> quadrig::Result<()> {
     let long = std::env::args().any(|a| a == "--long");
     let sizes: &[usize] = if long {
         &[500, 2_000, 50_000]
@@ -90,6 +117,9 @@ fn run() -> quadrig::Result<()> {
         let t = Instant::now();
         let fit = fit_articulated(&h.positions, &h.spec, &ArticulatedOptions::default(), None)?;
         let s = t.elapsed().as_secs_f64();
+        if std::env::args().any(|a| a == "--trace") {
+            trace(&fit);
+        }
         println!(
             "humanoid {frames} frames: {s:.2} s, {:.3} ms per frame, {} iterations ({})",
             1e3 * s / frames as f64,

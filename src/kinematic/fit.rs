@@ -20,6 +20,21 @@
 //! synthetic humanoid at 500 frames 14.6 s (29 ms a frame, also at the
 //! limit). The per-frame Schur update (N ≈ 44 frame dofs × ≈ 167 shared)
 //! dominates. Bone pins: `docs/bonepins.md`.
+//!
+//! **Why the humanoid stops at the limit** (measured, `body_speed
+//! --humanoid --trace`, seed default, 500 frames; 3.1 s on an idle
+//! machine): the steps are accepted with gain ratios near 1 but the cost
+//! creeps (4.36e4 at iteration 25, 4.345e4 at 50); with 300 iterations it
+//! drops to 3.91e4 between iterations 75 and 100 and stops by the function
+//! tolerance at 111. Between iterations 70 and 111 the right thigh's local
+//! rotation changes by up to π, the right knee's flexion axis turns from
+//! (0.97, −0.23, 0.01) to (−0.91, 0.37, 0.19) and RTHI's offset moves
+//! 63 mm, while the left leg, trunk and arms move < 0.2 rad: the right leg
+//! starts in the wrong basin (R_thigh RMS 3.2 mm against 1.6 on the left)
+//! and the LM crawls out of it. So the first fix is the right leg's
+//! initial frame/axis, not the damping. Without the marker and hip priors
+//! the cost reaches 3.01e4 after 300 iterations, still creeping: the
+//! marker prior (knee centres held near KNE) costs ≈ 9e3 of the minimum.
 
 use crate::error::{Error, Result};
 use crate::joints::JointOptions;
