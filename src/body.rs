@@ -272,11 +272,7 @@ pub fn fit_body_observed(
         options,
         progress,
     );
-    progress.set_stage(match &out {
-        Ok(_) => Stage::Done,
-        Err(Error::Cancelled) => Stage::Cancelled,
-        Err(_) => Stage::Failed,
-    });
+    progress.finish(&out);
     out
 }
 

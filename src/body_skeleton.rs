@@ -19,7 +19,7 @@ use crate::body::{fit_body_observed, Body, BodyOptions, JointTypes, SegmentSpec}
 use crate::error::{Error, Result};
 use crate::kinematic::fit::{fit_articulated, ArticulatedFit, ArticulatedOptions};
 use crate::markers::Positions;
-use crate::progress::{FitProgress, Stage};
+use crate::progress::FitProgress;
 use crate::segments::skeletons::{resolve, BodyResolution, BodySource};
 use crate::segments::MIN_MARKERS;
 
@@ -69,11 +69,7 @@ pub fn fit_body_skeleton(
     progress: &FitProgress,
 ) -> Result<SkeletonBody> {
     let out = stages(positions, labels, source, options, articulated, progress);
-    progress.set_stage(match &out {
-        Ok(_) => Stage::Done,
-        Err(Error::Cancelled) => Stage::Cancelled,
-        Err(_) => Stage::Failed,
-    });
+    progress.finish(&out);
     out
 }
 

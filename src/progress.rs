@@ -175,6 +175,15 @@ impl FitProgress {
     pub(crate) fn set_stage(&self, stage: Stage) {
         self.stage.store(stage.code(), ORD);
     }
+    /// The last stage of a whole fit from its outcome: done, cancelled or
+    /// failed.
+    pub(crate) fn finish<T>(&self, out: &crate::error::Result<T>) {
+        self.set_stage(match out {
+            Ok(_) => Stage::Done,
+            Err(crate::error::Error::Cancelled) => Stage::Cancelled,
+            Err(_) => Stage::Failed,
+        });
+    }
     pub(crate) fn segment_started(&self, name: &str) {
         self.segments_started.fetch_add(1, ORD);
         if let Ok(mut s) = self.segment.lock() {

@@ -34,7 +34,7 @@ def test_humanoid_gives_a_full_skeleton_near_the_truth(humanoid, body):
     per_joint = err.mean(axis=0)[1:]  # the root's origin is a gauge choice
     # Measured (seed 2, 200 frames): median 7.1 mm; knees 41 / 50 mm, placed
     # from the lateral KNE marker (the known gap of #17).
-    assert np.median(per_joint) < 10.0, dict(zip(sk["bones"][1:], per_joint.round(1)))
+    assert np.median(per_joint) < 10.0, dict(zip(sk["bones"][1:], per_joint.round(1), strict=True))
     lengths = {b: n for b, n in zip(sk["bones"], sk["bone_lengths"], strict=True)}
     truth = dict(zip(humanoid["bones"], humanoid["bone_lengths"], strict=True))
     for arm in ("L_upper_arm", "R_upper_arm", "R_forearm"):
