@@ -1,13 +1,27 @@
 //! Joints of a real file against reference points stored in the file (a gait
 //! model's hip and knee centres), and the automatic tree's topology.
+//!
+//! The whole-body fit (`method="body"`, `crate::body_skeleton`) against the
+//! same points: `cgm24_body_rows` fits the Vicon CGM take's skeleton (CGM 2
+//! lower limb, 7 bones) with default options and compares each bone's joint
+//! centre (its frame origin: hips, knees, ankles) with the CGM 2.4 centres
+//! stored in the file, beside the per-segment path's SCoRE centres
+//! (`compare_joint` on universal joints). CGM 2.4's centres are themselves
+//! estimates (a hip regression, knee and ankle centres placed from the
+//! lateral markers and the knee/ankle widths), not truth.
 
-use super::joint_compare::{axis_vs_points, centre_vs_points, CentreComparison};
+use super::joint_compare::{axis_vs_points, centre_vs_points, summarise, CentreComparison};
 use super::segments::SegmentMap;
 use crate::body::{fit_body, fit_body_with, Body, BodyOptions, JointTypes};
+use crate::body_skeleton::{fit_body_skeleton, SkeletonBody};
 use crate::capture::Capture;
 use crate::error::{Error, Result};
 use crate::fit::{FitOptions, Model};
 use crate::joints::JointKind;
+use crate::kinematic::{Animation, ArticulatedOptions};
+use crate::markers::Positions;
+use crate::progress::FitProgress;
+use crate::segments::skeletons::BodySource;
 
 /// One joint compared with one reference point.
 #[derive(Clone, Debug)]
@@ -178,4 +192,128 @@ pub fn diagnose_edges(body: &Body, expected: &[(String, String)]) -> Vec<String>
             })
         })
         .collect()
+}
+
+/// The CGM 2.4 joint centres stored in the Vicon walk (pyCGM2's
+/// `vicon_pycgm2_cgm24_walking01`): (joint, the bone whose frame origin is
+/// that joint in the CGM 2 skeleton, the file's point).
+pub const CGM24_CENTRES: [(&str, &str, &str); 6] = [
+    ("L hip", "L_thigh", "LHJC_CGM_2.4"),
+    ("R hip", "R_thigh", "RHJC_CGM_2.4"),
+    ("L knee", "L_shank", "LKJC_CGM_2.4"),
+    ("R knee", "R_shank", "RKJC_CGM_2.4"),
+    ("L ankle", "L_foot", "LAJC_CGM_2.4"),
+    ("R ankle", "R_foot", "RAJC_CGM_2.4"),
+];
+
+/// One joint of the whole-body fit against one reference point, with the
+/// per-segment path's SCoRE centre for the same joint.
+#[derive(Clone, Debug)]
+pub struct BodyCentreRow {
+    pub joint: String,
+    pub bone: String,
+    pub reference: String,
+    /// The body fit's joint centre vs the point.
+    pub body: CentreComparison,
+    /// The per-segment (quadratic, universal) SCoRE centre vs the point;
+    /// the error text where that joint could not be estimated.
+    pub score: std::result::Result<CentreComparison, String>,
+}
+
+/// Mean / max distance between the world position of bone `bone`'s joint
+/// centre (its frame origin) and column `col` of `points`, over the frames
+/// the animation marks valid and the point is present.
+pub fn skeleton_centre_vs_points(
+    anim: &Animation,
+    bone: usize,
+    points: &Positions,
+    col: usize,
+) -> CentreComparison {
+    let mut d = Vec::new();
+    for i in 0..anim.frames() {
+        if let (true, Some(p)) = (anim.valid[i], points.get(i, col)) {
+            d.push((anim.joint_positions(i)[bone] - p).norm());
+        }
+    }
+    summarise(&d, &[], false)
+}
+
+/// The Vicon CGM take fitted as `quadrig.fit_body(method="body")` fits it
+/// with default options (its measured markers only, the marker set
+/// detected, millimetres as the solver wants them), and `CGM24_CENTRES`
+/// compared: the body's joint centres and the per-segment path's SCoRE
+/// centres (`map`'s segments and parents, quadratic fits, every joint
+/// universal). `capture` is the whole file (the references are model
+/// outputs, not markers).
+pub fn cgm24_body_rows(
+    capture: &Capture,
+    map: &SegmentMap,
+) -> Result<(SkeletonBody, Vec<BodyCentreRow>)> {
+    let markers = capture.markers_only();
+    let articulated = ArticulatedOptions {
+        mm_per_unit: capture.units.to_metres() * 1000.0,
+        ..ArticulatedOptions::default()
+    };
+    let sk = fit_body_skeleton(
+        &markers.positions,
+        &markers.labels,
+        BodySource::Auto,
+        &BodyOptions::default(),
+        &articulated,
+        &FitProgress::new(),
+    )?;
+    let kinds: Vec<(&str, JointKind)> = CGM24_CENTRES
+        .iter()
+        .map(|(_, bone, _)| (*bone, JointKind::Universal))
+        .collect();
+    let segments = fit_map_body(capture, map, Model::Quadratic, &kinds)?;
+    let anim = &sk.fit.animation;
+    let mut rows = Vec::new();
+    for (joint, bone, label) in CGM24_CENTRES {
+        let b = anim.skeleton.index_of(bone).ok_or_else(|| {
+            Error::invalid(format!(
+                "{}: the body fit has no bone {bone:?} ({joint})",
+                capture.source
+            ))
+        })?;
+        let col = capture
+            .index_of(label)
+            .ok_or_else(|| Error::invalid(format!("{}: no point {label:?}", capture.source)))?;
+        rows.push(BodyCentreRow {
+            joint: joint.to_string(),
+            bone: bone.to_string(),
+            reference: label.to_string(),
+            body: skeleton_centre_vs_points(anim, b, &capture.positions, col),
+            score: compare_joint(&segments, Model::Quadratic, capture, bone, label)
+                .map(|r| r.cmp)
+                .map_err(|e| e.to_string()),
+        });
+    }
+    Ok((sk, rows))
+}
+
+pub fn format_body_centres(rows: &[BodyCentreRow]) -> String {
+    let mut s = format!(
+        "{:<8} {:<8} {:<14} {:>10} {:>10} {:>6} {:>10} {:>10} {:>6}\n",
+        "joint",
+        "bone",
+        "reference",
+        "body mean",
+        "body max",
+        "frames",
+        "SCoRE mean",
+        "SCoRE max",
+        "frames"
+    );
+    for r in rows {
+        let score = match &r.score {
+            Ok(c) => format!("{:>10.2} {:>10.2} {:>6}", c.mean, c.max, c.frames),
+            Err(e) => format!("  ({e})"),
+        };
+        s += &format!(
+            "{:<8} {:<8} {:<14} {:>10.2} {:>10.2} {:>6} {score}\n",
+            r.joint, r.bone, r.reference, r.body.mean, r.body.max, r.body.frames
+        );
+    }
+    s
 }

@@ -139,7 +139,8 @@ pub fn axis_vs_points(
     Some(summarise(&d, &[], false))
 }
 
-fn summarise(d: &[f64], dp: &[f64], perp: bool) -> CentreComparison {
+/// Mean / max of distances `d` (and the mean of `dp` when `perp`).
+pub(crate) fn summarise(d: &[f64], dp: &[f64], perp: bool) -> CentreComparison {
     let n = d.len().max(1) as f64;
     CentreComparison {
         frames: d.len(),
