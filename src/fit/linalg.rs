@@ -4,12 +4,13 @@
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 /// The rotation nearest to `m` in the Frobenius norm (polar factor with the
-/// reflection removed), via SVD.
+/// reflection removed), via SVD: U diag(1, 1, det(U Vᵀ)) Vᵀ. U Vᵀ is
+/// orthogonal, so its determinant is ±1. The one implementation in the
+/// crate (`crate::joints::system` re-exports it).
 pub fn nearest_rotation(m: &Matrix3<f64>) -> Matrix3<f64> {
     let svd = m.svd(true, true);
     let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
     let d = (u * vt).determinant().signum();
-    let d = if d == 0.0 { 1.0 } else { d };
     u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt
 }
 

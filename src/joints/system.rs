@@ -39,13 +39,9 @@ pub struct PairSystem {
     pub rotation_spread: f64,
 }
 
-/// Nearest rotation to a 3×3 matrix (polar factor, det +1).
-pub fn nearest_rotation(m: &Matrix3<f64>) -> Matrix3<f64> {
-    let svd = m.svd(true, true);
-    let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
-    let d = (u * vt).determinant().signum();
-    u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt
-}
+/// The nearest rotation (polar factor, det +1): one implementation, in
+/// `crate::fit::linalg`, re-exported here for the joint code's callers.
+pub use crate::fit::linalg::nearest_rotation;
 
 /// Angle (radians) of a rotation matrix.
 pub fn rotation_angle(r: &Matrix3<f64>) -> f64 {
