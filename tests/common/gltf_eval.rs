@@ -1,6 +1,8 @@
 //! A glTF file evaluated from the file alone (node hierarchy, LINEAR
 //! animation sampling, morph targets incl. sparse accessors, skinning with
-//! every JOINTS_n/WEIGHTS_n set), and the Khronos validator.
+//! every JOINTS_n/WEIGHTS_n set), and the Khronos validator. The one glTF
+//! evaluator of the tests: `tests/gltf_export.rs` (rigs) and `tests/bind.rs`
+//! (bound characters) include it with `#[path]`.
 
 #![allow(dead_code)]
 
