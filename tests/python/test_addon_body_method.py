@@ -1,6 +1,8 @@
 """Fit Rig with Skeleton: Body in real bpy: a full-body marker set becomes one
 connected armature whose evaluated bone heads are the core's joint centres
-at every frame, child heads on their parent's tail."""
+at every frame, child heads on their parent's tail: on the synthetic
+humanoid and on the CMU database's take 01_01 (imported with the add-on,
+its first 300 frames of 2751 to keep the test's time down)."""
 
 import numpy as np
 import quadrig
@@ -39,20 +41,37 @@ def test_fit_rig_body_writes_a_connected_skeleton(scene, qr):
     assert set(names) == {b.name for b in arm.data.bones}
     for n in ("L_shank", "R_shank", "L_forearm", "R_forearm"):
         assert arm.data.bones[n].use_connect, n
+    _check_connected(scene, arm, anim, range(0, FRAMES, 7))
+    # The user's markers are untouched.
+    assert {o.name for o in coll.objects} == markers_before
+
+
+def _check_connected(scene, arm, anim, frames, start=1):
+    """At every frame of ``frames`` (0-based, scene frame ``start + i``): each
+    evaluated pose bone's head is the core's joint centre, a connected
+    bone's head is its parent's tail, and every child's head sits on its
+    parent's joint: at a point fixed in the parent bone's frame (the core's
+    constant bone offset), within 1e-4 of the skeleton's size."""
+    names = list(anim.names)
     joints = anim.joint_positions()
     size = float(np.linalg.norm(joints.max(axis=(0, 1)) - joints.min(axis=(0, 1))))
     tol = 1e-4 * size
     mw = np.array(arm.matrix_world)
-    for i in range(0, FRAMES, 7):
-        scene.frame_set(1 + i)
+    in_parent = {}
+    for i in frames:
+        scene.frame_set(start + i)
         for b, n in enumerate(names):
             pb = arm.pose.bones[n]
             head = mw[:3, :3] @ np.array(pb.head) + mw[:3, 3]
             assert np.linalg.norm(head - joints[i, b]) < tol, (n, i)
             if arm.data.bones[n].use_connect:
-                assert np.linalg.norm(np.array(pb.head) - np.array(pb.parent.tail)) < tol
-    # The user's markers are untouched.
-    assert {o.name for o in coll.objects} == markers_before
+                assert np.linalg.norm(np.array(pb.head) - np.array(pb.parent.tail)) < tol, (n, i)
+            if pb.parent is not None:
+                m = np.array(pb.parent.matrix)  # parent bone frame -> armature space
+                local = m[:3, :3].T @ (np.array(pb.head) - m[:3, 3])
+                first = in_parent.setdefault(n, local)
+                assert np.linalg.norm(local - first) < tol, (n, i, local, first)
+    return names
 
 
 def test_bind_character_refuses_a_body_rig_with_a_message(scene, qr):
@@ -68,3 +87,40 @@ def test_bind_character_refuses_a_body_rig_with_a_message(scene, qr):
         assert "method='body'" in str(e)
     else:
         raise AssertionError("bind accepted a body-method fit")
+
+
+CMU_FRAMES = 300
+
+
+def test_fit_rig_body_on_cmu_01_01_is_one_connected_armature(scene, qr, shared):
+    """The CMU take imported with the add-on (41 markers at 120 Hz) and fitted
+    with Skeleton: Body: the CMU marker set's 15 bones in one connected
+    armature, every limb there, child heads on the parent's joint at every
+    evaluated frame of the fitted range."""
+    import bpy
+
+    path = shared / "data" / "c3d" / "cmu_01_01.c3d"
+    assert bpy.ops.quadrig.import_markers(filepath=str(path), segment_map=False) == {"FINISHED"}
+    coll = scene.quadrig.source
+    markers_before = {o.name for o in coll.all_objects}
+    assert (scene.frame_start, scene.frame_end) == (40, 2790)  # the file's frame numbers
+    start, end = scene.frame_start, scene.frame_start + CMU_FRAMES - 1
+    scene.frame_end = end
+    assert bpy.ops.quadrig.fit(method="body") == {"FINISHED"}
+    (arm,) = _armatures(bpy)
+    body = qr.fitting.body_of(bpy.context, arm)
+    assert body.method == "body"
+    assert body.skeleton["source"] == "marker set CMU"
+    anim = body.animation(rate=scene.render.fps / scene.render.fps_base)
+    assert anim.joint_positions().shape[0] == end - start + 1
+    names = _check_connected(scene, arm, anim, range(end - start + 1), start=start)
+    assert len(names) == 15
+    assert set(names) == {b.name for b in arm.data.bones}
+    roots = [b.name for b in arm.data.bones if b.parent is None]
+    assert roots == ["pelvis"]
+    for side in "LR":
+        for limb in ("thigh", "shank", "foot", "upper_arm", "forearm", "hand"):
+            assert f"{side}_{limb}" in names
+        for n in (f"{side}_shank", f"{side}_forearm"):
+            assert arm.data.bones[n].use_connect, n
+    assert {o.name for o in coll.all_objects} == markers_before
