@@ -11,13 +11,25 @@
 //! SCoRE): hips 19.5 / 34.4 (L) and 39.1 / 40.1 (R); knees 58.2 / 48.8 and
 //! 55.7 / 41.8; ankles 8.5 / 19.5 and 20.1 / 18.6; the worst frame within
 //! 6 mm of each joint's mean. The bounds are those numbers with a margin
-//! (≈ 25 %, rounded up to whole mm), per joint type and not per side, to catch a change
-//! that moves a centre, not to call the body fit right: a knee 56–58 mm from
-//! CGM's centre is where the body fit puts it today (its knee centre along
-//! the flexion axis is weakly determined by a walk), and it is farther than
-//! the per-segment SCoRE knee (42–49 mm). The issue's old 30 mm hip bound
-//! (the joints issue) is met by the left hip only: `#[ignore]`d below with
-//! the numbers.
+//! (≈ 25 %, rounded up to whole mm), per joint type and not per side, to
+//! catch a change that moves a centre, not to call the body fit right.
+//!
+//! **Where the knees are off**: the mean error in CGM 2.4's femur axes
+//! (anterior, left, proximal) is (+9.0, +56.6, −10.1) mm on the left knee
+//! and (−4.8, −54.2, −12.0) on the right: 54–57 mm *lateral* (along the
+//! flexion axis), 13 mm at most across it. A walk turns the knee about one
+//! axis, so nothing in the motion places the centre along that axis; CGM
+//! places it medial of the lateral KNE marker by half the measured knee
+//! width, and the body fit (no knee width, no prior there) leaves it where
+//! its initialisation and the thigh and shank markers put it. Why there, to
+//! the millimetre, is not examined here (`src/kinematic/init.rs`, the SCoRE
+//! initial centre's minimum-norm position along a weak axis, is the place to
+//! look); a knee-width prior along the axis would need the subject's knee
+//! width, which of the shared takes only this one stores (its PROCESSING
+//! parameters have `*KneeWidth`). The per-segment SCoRE knee (42–49 mm) has the same weakness. The
+//! right hip is 29 mm lateral too; the ankles 2–19 mm. The issue's old 30 mm
+//! hip bound (the joints issue) is met by the left hip only: `#[ignore]`d
+//! below with the numbers.
 
 mod common;
 
@@ -102,6 +114,29 @@ fn vicon_cgm_body_centres_stay_near_the_cgm24_centres_measured() {
             r.joint,
             r.body.max,
             r.body.mean
+        );
+    }
+}
+
+/// The body fit's knee error lies along the flexion axis, lateral (module
+/// docs): measured 54–57 mm lateral, under 13 mm anterior or proximal.
+#[test]
+fn vicon_cgm_body_knees_are_off_along_the_flexion_axis_laterally() {
+    for r in fitted().1.iter().filter(|r| r.joint.ends_with("knee")) {
+        let m = r.body_axes.expect("the file's CGM 2.4 femur axes");
+        // CGM's second axis points left: lateral on the left leg.
+        let lateral = if r.joint.starts_with('L') { m.y } else { -m.y };
+        assert!(
+            (40.0..70.0).contains(&lateral),
+            "{}: {lateral:.1} mm lateral",
+            r.joint
+        );
+        assert!(
+            m.x.abs() < 16.0 && m.z.abs() < 16.0,
+            "{}: anterior {:.1}, proximal {:.1} mm",
+            r.joint,
+            m.x,
+            m.z
         );
     }
 }
