@@ -19,35 +19,22 @@ Writes out/<name>.blend, out/<name>.glb, out/<name>_character.glb,
 out/<name>.png and out/<name>.txt (another folder with QUADRIG_DEMO_OUT).
 """
 
-import glob
 import json
 import os
 import pathlib
 import sys
-import tempfile
 import time
+
+import _blender
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def main(argv) -> int:
     t0 = time.monotonic()
-    os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="quadrig-demo-")
-    import bpy
-
-    sys.path.insert(0, str(ROOT / "scripts"))
+    bpy, quadrig = _blender.start("quadrig-demo-")
     import demo_render
 
-    zips = sorted(glob.glob(str(ROOT / "dist" / "quadrig-*.zip")))
-    if not zips:
-        raise SystemExit("dist/quadrig-*.zip not found: run scripts/build-addon first")
-    bpy.ops.wm.read_homefile(use_empty=True)
-    bpy.ops.extensions.package_install_files(
-        filepath=zips[-1], repo="user_default", enable_on_install=True
-    )
-    import quadrig
-
-    print(f"quadrig {quadrig.__version__} installed in Blender {bpy.app.version_string}")
     capture = (
         pathlib.Path(argv[0]) if argv else ROOT / "tests" / "data" / "qtm_walking_hybrid_1_1.c3d"
     )

@@ -17,25 +17,16 @@ Prints the skeleton, the fit and the render times.
 """
 
 import argparse
-import glob
 import os
 import pathlib
 import sys
-import tempfile
 import time
+
+import _blender
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SIZE = (720, 504)
 DEFAULT_FRAMES = 300
-
-
-def shared_dir() -> pathlib.Path:
-    """../shared beside the project (QUADRIG_SHARED overrides)."""
-    env = os.environ.get("QUADRIG_SHARED")
-    for cand in (env, ROOT.parent / "shared", "/work/shared"):
-        if cand and pathlib.Path(cand, "data").is_dir():
-            return pathlib.Path(cand)
-    raise SystemExit("the shared data folder (../shared/data) was not found; set QUADRIG_SHARED")
 
 
 def main(argv) -> int:
@@ -45,23 +36,12 @@ def main(argv) -> int:
     ap.add_argument("--capture", default=None, help="default: <shared>/data/c3d/cmu_01_01.c3d")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
-    os.environ["BLENDER_USER_RESOURCES"] = tempfile.mkdtemp(prefix="quadrig-cmu-")
-    import bpy
-
-    sys.path.insert(0, str(ROOT / "scripts"))
+    bpy, _ = _blender.start("quadrig-cmu-")
     import demo_render
 
-    zips = sorted(glob.glob(str(ROOT / "dist" / "quadrig-*.zip")))
-    if not zips:
-        raise SystemExit("dist/quadrig-*.zip not found: run scripts/build-addon first")
-    bpy.ops.wm.read_homefile(use_empty=True)
-    bpy.ops.extensions.package_install_files(
-        filepath=zips[-1], repo="user_default", enable_on_install=True
-    )
-    import quadrig
-
-    print(f"quadrig {quadrig.__version__} installed in Blender {bpy.app.version_string}")
-    capture = pathlib.Path(args.capture or shared_dir() / "data" / "c3d" / "cmu_01_01.c3d")
+    # The shared data as the tests find it: QUADRIG_SHARED, else ../shared.
+    shared = pathlib.Path(os.environ.get("QUADRIG_SHARED") or ROOT.parent / "shared")
+    capture = pathlib.Path(args.capture or shared / "data" / "c3d" / "cmu_01_01.c3d")
     if bpy.ops.quadrig.import_markers(filepath=str(capture), segment_map=False) != {"FINISHED"}:
         raise SystemExit(f"could not import {capture}")
     scene = bpy.context.scene
