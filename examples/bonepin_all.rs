@@ -9,76 +9,15 @@
 //!
 //! `cargo run --release --features eval --example bonepin_all`
 
-use nalgebra::{Matrix3, Vector3};
+use quadrig::eval::bonepin::{kabsch_motion, load_take, take_paths};
 use quadrig::eval::relative::relative_motion_errors;
-use quadrig::eval::truth::read_truth_poses;
+use quadrig::eval::shared_data_dir;
 use quadrig::fit::{fit_segment, FitOptions, LocalFrame, Model};
-use quadrig::markers::Positions;
-use quadrig::motion::RigidMotion;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
-
-fn shared() -> PathBuf {
-    match std::env::var_os("QUADRIG_SHARED") {
-        Some(p) => PathBuf::from(p),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared"),
-    }
-}
-
-/// Per-frame Kabsch of the visible markers onto the first complete frame.
-fn kabsch_motion(pos: &Positions) -> RigidMotion {
-    let (nf, np) = (pos.frames(), pos.markers());
-    let reference = (0..nf).find(|&f| (0..np).all(|j| pos.get(f, j).is_some()));
-    let mut rotations = vec![Matrix3::identity(); nf];
-    let mut translations = vec![Vector3::zeros(); nf];
-    let mut valid = vec![false; nf];
-    let Some(r0) = reference else {
-        return RigidMotion {
-            rotations,
-            translations,
-            valid,
-        };
-    };
-    for f in 0..nf {
-        let pairs: Vec<(Vector3<f64>, Vector3<f64>)> = (0..np)
-            .filter_map(|j| Some((pos.get(r0, j)?, pos.get(f, j)?)))
-            .collect();
-        if pairs.len() < 3 {
-            continue;
-        }
-        let n = pairs.len() as f64;
-        let ca = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
-        let cb = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
-        let mut h = Matrix3::zeros();
-        for (a, b) in &pairs {
-            h += (b - cb) * (a - ca).transpose();
-        }
-        let svd = h.svd(true, true);
-        let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
-        let d = (u * vt).determinant().signum();
-        let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
-        rotations[f] = r;
-        translations[f] = cb - r * ca;
-        valid[f] = true;
-    }
-    RigidMotion {
-        rotations,
-        translations,
-        valid,
-    }
-}
 
 fn main() -> quadrig::Result<()> {
-    let dir = shared().join("data/groundtruth");
-    let mut takes: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            let s = p.to_string_lossy();
-            s.ends_with(".trc") && !s.ends_with("_truth_landmarks.trc")
-        })
-        .collect();
-    takes.sort();
+    let dir = shared_data_dir().join("groundtruth");
+    let takes = take_paths(&dir, None)?;
     let methods = ["kabsch", "rigid", "weighted", "quadratic", "optimal"];
     println!(
         "{:<28} {:<10} {:>3} {:>5}  {}",
@@ -91,21 +30,13 @@ fn main() -> quadrig::Result<()> {
     // lab -> method -> (sum deg, sum mm, n)
     let mut labs: BTreeMap<String, BTreeMap<&str, (f64, f64, usize)>> = BTreeMap::new();
     for take in &takes {
-        let cap = quadrig::io::read(take)?;
-        let stem = take.file_stem().unwrap().to_string_lossy().to_string();
-        let lab = stem.split('_').nth(1).unwrap_or("?").to_string();
-        let truth = read_truth_poses(&dir.join(format!("{stem}_truth_poses.csv")))?;
-        let mut groups: BTreeMap<String, Vec<usize>> = BTreeMap::new();
-        for (k, l) in cap.labels.iter().enumerate() {
-            if let Some((seg, _)) = l.rsplit_once('_') {
-                groups.entry(seg.to_string()).or_default().push(k);
-            }
-        }
-        for (seg, idx) in groups.iter().filter(|(_, i)| i.len() >= 3) {
-            let Some((_, bone)) = truth.iter().find(|(n, _)| n == seg) else {
+        let t = load_take(take)?;
+        let (stem, lab) = (&t.stem, &t.lab);
+        for (seg, idx) in &t.segments {
+            let Some(bone) = t.truth_of(seg) else {
                 continue;
             };
-            let pos = cap.positions.select(idx);
+            let pos = t.positions.select(idx);
             let mut cells = Vec::new();
             for m in methods {
                 let motion = match m {

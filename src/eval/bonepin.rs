@@ -1,6 +1,17 @@
-//! The bone-pin study (STA open data, sta_OTTAWA_walking): segment fits of
-//! the skin markers scored against the true bone motion, and the knee joint
-//! from skin markers against the knee computed from the true bone poses.
+//! The bone-pin takes (STA open data, Cereatti et al. 2017;
+//! `../shared/data/groundtruth`, MANIFEST.md).
+//!
+//! - **Loading**, one rule for `examples/bonepin_all.rs`,
+//!   `examples/bonepin_body.rs` and the tests: `take_paths` (every take's
+//!   skin-marker TRC, sorted, without the landmark files), `load_take` (the
+//!   capture, the lab from the name `sta_<LAB>_<motion>`, the true poses,
+//!   and the segments: labels `<segment>_<marker>` grouped, kept where a
+//!   segment has ≥ 3 markers and a true pose), `kabsch_motion` (per-frame
+//!   least-squares rigid fit onto the first complete frame) and
+//!   `bone_motion` (a body fit's bone as a `RigidMotion`).
+//! - **The OTTAWA walking study** (`run`, `format`): segment fits of the
+//!   skin markers scored against the true bone motion, and the knee joint
+//!   from skin markers against the knee computed from the true bone poses.
 
 use super::joint_compare::{axis_vs_reference, centre_vs_reference};
 use super::relative::{relative_motion_errors, MotionErrors};
@@ -10,8 +21,137 @@ use crate::capture::Capture;
 use crate::error::{Error, Result};
 use crate::fit::{fit_segment, FitOptions, Model};
 use crate::joints::{estimate_joint, Joint, JointChoice, JointKind, JointOptions};
+use crate::kinematic::ArticulatedFit;
+use crate::markers::Positions;
 use crate::motion::RigidMotion;
-use std::path::Path;
+use nalgebra::{Matrix3, Vector3};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// One bone-pin take (module docs).
+#[derive(Clone, Debug)]
+pub struct Take {
+    /// File stem, e.g. `sta_OTTAWA_walking`.
+    pub stem: String,
+    /// The lab, e.g. `OTTAWA`.
+    pub lab: String,
+    pub positions: Positions,
+    pub labels: Vec<String>,
+    /// Segments with ≥ 3 skin markers and a true pose, by name, with their
+    /// marker columns.
+    pub segments: Vec<(String, Vec<usize>)>,
+    /// True bone motion per segment of the poses file.
+    pub truth: Vec<(String, RigidMotion)>,
+}
+
+impl Take {
+    pub fn truth_of(&self, segment: &str) -> Option<&RigidMotion> {
+        self.truth.iter().find(|(n, _)| n == segment).map(|t| &t.1)
+    }
+}
+
+/// The skin-marker TRC of every take in `dir`, sorted; with `only`, the
+/// takes whose path contains it.
+pub fn take_paths(dir: &Path, only: Option<&str>) -> Result<Vec<PathBuf>> {
+    let rd = std::fs::read_dir(dir).map_err(|source| Error::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let mut paths: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let s = p.to_string_lossy();
+            s.ends_with(".trc") && !s.ends_with("_truth_landmarks.trc")
+        })
+        .filter(|p| only.map_or(true, |o| p.to_string_lossy().contains(o)))
+        .collect();
+    paths.sort();
+    Ok(paths)
+}
+
+/// Read one take (`path` its TRC, the poses file beside it).
+pub fn load_take(path: &Path) -> Result<Take> {
+    let cap = crate::io::read(path)?;
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let lab = stem.split('_').nth(1).unwrap_or("?").to_string();
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let truth = read_truth_poses(&dir.join(format!("{stem}_truth_poses.csv")))?;
+    let mut groups: BTreeMap<String, Vec<usize>> = BTreeMap::new();
+    for (k, l) in cap.labels.iter().enumerate() {
+        if let Some((seg, _)) = l.rsplit_once('_') {
+            groups.entry(seg.to_string()).or_default().push(k);
+        }
+    }
+    let segments = groups
+        .into_iter()
+        .filter(|(s, i)| i.len() >= 3 && truth.iter().any(|(n, _)| n == s))
+        .collect();
+    Ok(Take {
+        stem,
+        lab,
+        positions: cap.positions,
+        labels: cap.labels,
+        segments,
+        truth,
+    })
+}
+
+/// Per-frame Kabsch of the visible markers onto the first complete frame
+/// (frames with fewer than 3 visible markers, or every frame when no frame
+/// is complete, are invalid).
+pub fn kabsch_motion(pos: &Positions) -> RigidMotion {
+    let (nf, np) = (pos.frames(), pos.markers());
+    let mut m = RigidMotion {
+        rotations: vec![Matrix3::identity(); nf],
+        translations: vec![Vector3::zeros(); nf],
+        valid: vec![false; nf],
+    };
+    let Some(r0) = (0..nf).find(|&f| (0..np).all(|j| pos.get(f, j).is_some())) else {
+        return m;
+    };
+    for f in 0..nf {
+        let pairs: Vec<(Vector3<f64>, Vector3<f64>)> = (0..np)
+            .filter_map(|j| Some((pos.get(r0, j)?, pos.get(f, j)?)))
+            .collect();
+        if pairs.len() < 3 {
+            continue;
+        }
+        let n = pairs.len() as f64;
+        let ca = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
+        let cb = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
+        let mut h = Matrix3::zeros();
+        for (a, b) in &pairs {
+            h += (b - cb) * (a - ca).transpose();
+        }
+        let svd = h.svd(true, true);
+        let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
+            continue;
+        };
+        let d = (u * vt).determinant().signum();
+        let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
+        m.rotations[f] = r;
+        m.translations[f] = cb - r * ca;
+        m.valid[f] = true;
+    }
+    m
+}
+
+/// World motion of bone b of a body fit (valid where the animation is).
+pub fn bone_motion(fit: &ArticulatedFit, b: usize) -> RigidMotion {
+    let nf = fit.animation.frames();
+    let poses: Vec<_> = (0..nf).map(|i| fit.animation.world_poses(i)[b]).collect();
+    RigidMotion {
+        rotations: poses
+            .iter()
+            .map(|p| *p.rotation.to_rotation_matrix().matrix())
+            .collect(),
+        translations: poses.iter().map(|p| p.translation.vector).collect(),
+        valid: fit.animation.valid.clone(),
+    }
+}
 
 pub const MODELS: [Model; 3] = [Model::Rigid, Model::Weighted, Model::Quadratic];
 
