@@ -4,9 +4,12 @@
 //! per-frame Kabsch and the per-segment quadratic fit (default options):
 //! the mean relative-motion error against the bone (degrees / mm,
 //! `eval::relative`), per take, per lab and overall. The knee's model
-//! (spherical, hinge, hinge2) is the one parameter: every column is shown,
-//! and a leave-one-lab-out row picks it on 5 labs and scores the 6th. The
-//! shoulder is always spherical. Then joint centres against the true ones
+//! (spherical, hinge, hinge2) is one parameter; the body with quadratic
+//! soft tissue (`ArticulatedOptions::soft_tissue`, knee hinge2) has its
+//! prior weight ρ from the fixed grid `PRIORS`: every column is shown, and
+//! leave-one-lab-out rows pick the knee, ρ, or any body variant on 5 labs
+//! (sum over their segments of the error relative to Kabsch, rotation plus
+//! translation) and score the 6th. The shoulder is always spherical. Then joint centres against the true ones
 //! (the landmarks file): the FOROIT hip (pelvis from virtual markers on its
 //! true pose) and the S2M glenohumeral centre, body fit vs SCoRE on Kabsch.
 //!
@@ -15,118 +18,61 @@
 
 mod common;
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
+use quadrig::eval::bonepin::{bone_motion, kabsch_motion, load_take, take_paths, Take};
 use quadrig::eval::relative::relative_motion_errors;
-use quadrig::eval::truth::read_truth_poses;
-use quadrig::fit::{fit_segment, FitOptions};
+use quadrig::fit::{fit_segment, FitOptions, Regularization};
 use quadrig::joints::{estimate_joint, JointChoice, JointKind, JointOptions};
 use quadrig::kinematic::{
-    fit_articulated, ArticulatedFit, ArticulatedOptions, BodySpec, BoneSpec, JointModel,
+    fit_articulated, ArticulatedOptions, BodySpec, BoneSpec, JointModel, SoftTissueOptions,
 };
 use quadrig::markers::Positions;
 use quadrig::motion::RigidMotion;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 const KNEES: [JointModel; 3] = [JointModel::Spherical, JointModel::Hinge, JointModel::Hinge2];
 
-fn shared() -> PathBuf {
-    match std::env::var_os("QUADRIG_SHARED") {
-        Some(p) => PathBuf::from(p),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared"),
+/// The soft-tissue prior weights ρ tried (fixed grid; the knee is hinge2).
+const PRIORS: [f64; 4] = [0.03, 0.1, 0.3, 1.0];
+
+/// The rigid body fit (knee hinge2) with the LM budget of the soft-tissue
+/// fit (1 + `SoftTissueOptions::rounds` runs of the LM): is a gain the
+/// soft tissue's or only more iterations'?
+const LONG: usize = 2 + KNEES.len();
+
+/// Column of the first soft-tissue variant.
+const SOFT: usize = LONG + 1;
+
+fn long_options() -> ArticulatedOptions {
+    let d = ArticulatedOptions::default();
+    ArticulatedOptions {
+        max_iterations: d.max_iterations * (1 + SoftTissueOptions::default().rounds),
+        ..d
     }
 }
 
-/// Per-frame Kabsch of the visible markers onto the first complete frame
-/// (as `bonepin_all`).
-fn kabsch_motion(pos: &Positions) -> RigidMotion {
-    let (nf, np) = (pos.frames(), pos.markers());
-    let mut m = RigidMotion {
-        rotations: vec![Matrix3::identity(); nf],
-        translations: vec![Vector3::zeros(); nf],
-        valid: vec![false; nf],
-    };
-    let Some(r0) = (0..nf).find(|&f| (0..np).all(|j| pos.get(f, j).is_some())) else {
-        return m;
-    };
-    for f in 0..nf {
-        let pairs: Vec<(Vector3<f64>, Vector3<f64>)> = (0..np)
-            .filter_map(|j| Some((pos.get(r0, j)?, pos.get(f, j)?)))
-            .collect();
-        if pairs.len() < 3 {
-            continue;
-        }
-        let n = pairs.len() as f64;
-        let ca = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
-        let cb = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
-        let mut h = Matrix3::zeros();
-        for (a, b) in &pairs {
-            h += (b - cb) * (a - ca).transpose();
-        }
-        let svd = h.svd(true, true);
-        let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
-        let d = (u * vt).determinant().signum();
-        let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
-        m.rotations[f] = r;
-        m.translations[f] = cb - r * ca;
-        m.valid[f] = true;
-    }
-    m
-}
-
-/// World motion of bone b of a body fit.
-fn bone_motion(fit: &ArticulatedFit, b: usize) -> RigidMotion {
-    let nf = fit.animation.frames();
-    let poses: Vec<_> = (0..nf).map(|i| fit.animation.world_poses(i)[b]).collect();
-    RigidMotion {
-        rotations: poses
-            .iter()
-            .map(|p| *p.rotation.to_rotation_matrix().matrix())
-            .collect(),
-        translations: poses.iter().map(|p| p.translation.vector).collect(),
-        valid: fit.animation.valid.clone(),
+fn soft_options(rho: f64) -> ArticulatedOptions {
+    ArticulatedOptions {
+        soft_tissue: Some(SoftTissueOptions {
+            prior: Regularization::Fixed(rho),
+            ..Default::default()
+        }),
+        ..Default::default()
     }
 }
 
-/// One take: its two segments (parent first) and their marker columns.
-struct Take {
-    stem: String,
-    lab: String,
-    positions: Positions,
-    labels: Vec<String>,
-    segments: Vec<(String, Vec<usize>)>,
-    truth: Vec<(String, RigidMotion)>,
-}
-
-fn load(dir: &Path, path: &Path) -> quadrig::Result<Take> {
-    let cap = quadrig::io::read(path)?;
-    let stem = path.file_stem().unwrap().to_string_lossy().to_string();
-    let lab = stem.split('_').nth(1).unwrap_or("?").to_string();
-    let truth = read_truth_poses(&dir.join(format!("{stem}_truth_poses.csv")))?;
-    let mut groups: BTreeMap<String, Vec<usize>> = BTreeMap::new();
-    for (k, l) in cap.labels.iter().enumerate() {
-        if let Some((seg, _)) = l.rsplit_once('_') {
-            groups.entry(seg.to_string()).or_default().push(k);
-        }
-    }
-    let mut segments: Vec<(String, Vec<usize>)> = groups
-        .into_iter()
-        .filter(|(s, i)| i.len() >= 3 && truth.iter().any(|(n, _)| n == s))
-        .collect();
-    // Parent first: thigh before shank, scapula before humerus.
-    segments.sort_by_key(|(s, _)| !(s.contains("thigh") || s.contains("scapula")));
-    Ok(Take {
-        stem,
-        lab,
-        positions: cap.positions,
-        labels: cap.labels,
-        segments,
-        truth,
-    })
+/// The take's two segments, parent first (thigh before shank, scapula
+/// before humerus).
+fn parent_first(t: &Take) -> Vec<(String, Vec<usize>)> {
+    let mut s = t.segments.clone();
+    s.sort_by_key(|(s, _)| !(s.contains("thigh") || s.contains("scapula")));
+    s
 }
 
 fn spec(t: &Take, knee: JointModel) -> BodySpec {
-    let joint = if t.segments[1].0.contains("humerus") {
+    let seg = parent_first(t);
+    let joint = if seg[1].0.contains("humerus") {
         JointModel::Spherical
     } else {
         knee
@@ -134,16 +80,16 @@ fn spec(t: &Take, knee: JointModel) -> BodySpec {
     BodySpec {
         bones: vec![
             BoneSpec {
-                name: t.segments[0].0.clone(),
+                name: seg[0].0.clone(),
                 parent: None,
                 joint: JointModel::Free,
-                markers: t.segments[0].1.clone(),
+                markers: seg[0].1.clone(),
             },
             BoneSpec {
-                name: t.segments[1].0.clone(),
+                name: seg[1].0.clone(),
                 parent: Some(0),
                 joint,
-                markers: t.segments[1].1.clone(),
+                markers: seg[1].1.clone(),
             },
         ],
         labels: t.labels.clone(),
@@ -153,41 +99,62 @@ fn spec(t: &Take, knee: JointModel) -> BodySpec {
 /// (deg, mm) per segment for one method.
 type Errors = Vec<(f64, f64)>;
 
-fn truth_of<'a>(t: &'a Take, seg: &str) -> &'a RigidMotion {
-    &t.truth.iter().find(|(n, _)| n == seg).unwrap().1
-}
-
 fn score(t: &Take, motions: &[RigidMotion]) -> quadrig::Result<Errors> {
-    t.segments
+    parent_first(t)
         .iter()
         .zip(motions)
         .map(|((s, _), m)| {
-            let e = relative_motion_errors(m, truth_of(t, s))?;
+            let truth = t
+                .truth_of(s)
+                .ok_or_else(|| quadrig::Error::invalid(format!("{}: no truth {s}", t.stem)))?;
+            let e = relative_motion_errors(m, truth)?;
             Ok((e.mean_rotation_deg, e.mean_translation))
         })
         .collect()
 }
 
-/// Columns: kabsch, quadratic, body with each knee model.
+/// Columns: Kabsch, quadratic, body with each knee model, the long rigid
+/// body fit (`LONG`), body (knee hinge2) with soft tissue at each prior
+/// weight of `PRIORS`.
 fn evaluate(t: &Take) -> quadrig::Result<Vec<Errors>> {
-    let kabsch: Vec<RigidMotion> = t
-        .segments
+    let seg = parent_first(t);
+    let kabsch: Vec<RigidMotion> = seg
         .iter()
         .map(|(_, c)| kabsch_motion(&t.positions.select(c)))
         .collect();
-    let quad: Vec<RigidMotion> = t
-        .segments
+    let quad: Vec<RigidMotion> = seg
         .iter()
         .map(|(_, c)| Ok(fit_segment(&t.positions.select(c), &FitOptions::default())?.motion))
         .collect::<quadrig::Result<_>>()?;
     let mut out = vec![score(t, &kabsch)?, score(t, &quad)?];
-    for knee in KNEES {
-        let fit = fit_articulated(
-            &t.positions,
-            &spec(t, knee),
-            &ArticulatedOptions::default(),
-            None,
-        )?;
+    let variants = KNEES
+        .iter()
+        .map(|&k| (k, ArticulatedOptions::default()))
+        .chain(std::iter::once((JointModel::Hinge2, long_options())))
+        .chain(
+            PRIORS
+                .iter()
+                .map(|&r| (JointModel::Hinge2, soft_options(r))),
+        );
+    for (knee, options) in variants {
+        let fit = fit_articulated(&t.positions, &spec(t, knee), &options, None)?;
+        if let Some(s) = &fit.soft_tissue {
+            let c = &s.costs;
+            eprintln!(
+                "  {} knee {} soft: {} bones, {} rounds{}, J {:.4e} -> {:.4e}",
+                t.stem,
+                knee.as_str(),
+                s.bones.len(),
+                s.rounds,
+                if s.rejected {
+                    " (last (b) rejected)"
+                } else {
+                    ""
+                },
+                c.first().copied().unwrap_or(f64::NAN),
+                c.last().copied().unwrap_or(f64::NAN)
+            );
+        }
         out.push(score(t, &[bone_motion(&fit, 0), bone_motion(&fit, 1)])?);
     }
     Ok(out)
@@ -216,9 +183,13 @@ fn relative(rows: &[(String, Vec<Errors>)], col: usize) -> f64 {
     s
 }
 
-/// Leave one lab out: choose the knee model on the other labs, score the
-/// held-out lab's segments with it. Returns per lab (choice, errors).
-fn leave_one_lab_out(rows: &[(String, Vec<Errors>)]) -> Vec<(String, JointModel, Errors)> {
+/// Leave one lab out: choose among `candidates` (columns) on the other
+/// labs, score the held-out lab's segments with it. Returns per lab
+/// (column chosen, errors).
+fn leave_one_lab_out(
+    rows: &[(String, Vec<Errors>)],
+    candidates: &[usize],
+) -> Vec<(String, usize, Errors)> {
     let labs: Vec<String> = rows
         .iter()
         .map(|r| r.0.clone())
@@ -228,21 +199,41 @@ fn leave_one_lab_out(rows: &[(String, Vec<Errors>)]) -> Vec<(String, JointModel,
     labs.iter()
         .map(|lab| {
             let train: Vec<_> = rows.iter().filter(|r| &r.0 != lab).cloned().collect();
-            let best = (0..KNEES.len())
-                .min_by(|&a, &b| relative(&train, 2 + a).total_cmp(&relative(&train, 2 + b)))
+            let best = *candidates
+                .iter()
+                .min_by(|&&a, &&b| relative(&train, a).total_cmp(&relative(&train, b)))
                 .unwrap();
             let held: Errors = rows
                 .iter()
                 .filter(|r| &r.0 == lab)
-                .flat_map(|r| r.1[2 + best].clone())
+                .flat_map(|r| r.1[best].clone())
                 .collect();
-            (lab.clone(), KNEES[best], held)
+            (lab.clone(), best, held)
         })
         .collect()
 }
 
+/// Column names (the header of every table).
+fn column_names() -> Vec<String> {
+    let mut names = vec!["Kabsch".to_string(), "quadratic".to_string()];
+    names.extend(KNEES.iter().map(|k| format!("body, knee {}", k.as_str())));
+    names.push(format!(
+        "body, knee hinge2, {} iterations",
+        long_options().max_iterations
+    ));
+    names.extend(PRIORS.iter().map(|r| format!("body + soft ρ={r}")));
+    names
+}
+
+fn header(first: &[&str]) {
+    let names = column_names();
+    println!("\n| {} | {} |", first.join(" | "), names.join(" | "));
+    println!("|{}", "---|".repeat(first.len() + names.len()));
+}
+
 fn print_tables(rows: &[(String, Vec<Errors>)]) {
-    let ncol = 2 + KNEES.len();
+    let names = column_names();
+    let ncol = names.len();
     let mut labs: BTreeMap<String, Vec<Errors>> = BTreeMap::new();
     for (lab, cols) in rows {
         let entry = labs
@@ -252,8 +243,7 @@ fn print_tables(rows: &[(String, Vec<Errors>)]) {
             entry[c].extend(e.iter().copied());
         }
     }
-    println!("\n| lab (segments) | Kabsch | quadratic | body, knee spherical | body, knee hinge | body, knee hinge2 |");
-    println!("|---|---|---|---|---|---|");
+    header(&["lab (segments)"]);
     let mut all: Vec<Errors> = vec![Vec::new(); ncol];
     for (lab, cols) in &labs {
         let cells: Vec<String> = cols.iter().map(|c| cell(mean(c))).collect();
@@ -264,24 +254,42 @@ fn print_tables(rows: &[(String, Vec<Errors>)]) {
     }
     let cells: Vec<String> = all.iter().map(|c| cell(mean(c))).collect();
     println!("| all ({}) | {} |", all[0].len(), cells.join(" | "));
-    println!("\nleave one lab out (knee model chosen on the other 5 labs):");
-    println!("| held-out lab | knee chosen | Kabsch | body |");
-    println!("|---|---|---|---|");
-    let mut held_all = Vec::new();
-    for (lab, knee, held) in leave_one_lab_out(rows) {
-        let k = mean(&labs[&lab][0]);
+    let knees: Vec<usize> = (2..LONG).collect();
+    let softs: Vec<usize> = (SOFT..ncol).collect();
+    let every: Vec<usize> = (2..ncol).collect();
+    let rigid = leave_one_lab_out(rows, &knees);
+    let soft = leave_one_lab_out(rows, &softs);
+    let any = leave_one_lab_out(rows, &every);
+    println!(
+        "\nleave one lab out (chosen on the other 5 labs: the knee model for the rigid body; \
+         ρ for the body with soft tissue, knee hinge2; any of the {} body variants):",
+        every.len()
+    );
+    println!("| held-out lab | Kabsch | body (knee chosen) | body + soft (ρ chosen) | body (variant chosen) |");
+    println!("|---|---|---|---|---|");
+    let mut held: Vec<Errors> = vec![Vec::new(); 3];
+    for (((lab, r, er), (_, s, es)), (_, a, ea)) in rigid.iter().zip(&soft).zip(&any) {
+        let k = mean(&labs[lab][0]);
         println!(
-            "| {lab} | {} | {} | {} |",
-            knee.as_str(),
+            "| {lab} | {} | {} ({}) | {} ({}) | {} ({}) |",
             cell(k),
-            cell(mean(&held))
+            cell(mean(er)),
+            names[*r].trim_start_matches("body, "),
+            cell(mean(es)),
+            names[*s].trim_start_matches("body + soft "),
+            cell(mean(ea)),
+            names[*a]
         );
-        held_all.extend(held);
+        held[0].extend(er.iter().copied());
+        held[1].extend(es.iter().copied());
+        held[2].extend(ea.iter().copied());
     }
     println!(
-        "| all | | {} | {} |",
+        "| all | {} | {} | {} | {} |",
         cell(mean(&all[0])),
-        cell(mean(&held_all))
+        cell(mean(&held[0])),
+        cell(mean(&held[1])),
+        cell(mean(&held[2]))
     );
 }
 
@@ -290,25 +298,14 @@ fn main() {
 }
 
 fn run() -> quadrig::Result<()> {
-    let dir = shared().join("data/groundtruth");
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .map_err(|e| quadrig::Error::invalid(format!("{}: {e}", dir.display())))?
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            let s = p.to_string_lossy();
-            s.ends_with(".trc") && !s.ends_with("_truth_landmarks.trc")
-        })
-        .collect();
-    paths.sort();
+    let dir = quadrig::eval::shared_data_dir().join("groundtruth");
     // `BONEPIN_TAKE=FOROIT` keeps the takes whose name contains it.
-    if let Ok(only) = std::env::var("BONEPIN_TAKE") {
-        paths.retain(|p| p.to_string_lossy().contains(&only));
-    }
-    println!("| take | segment | Kabsch | quadratic | body, knee spherical | body, knee hinge | body, knee hinge2 |");
-    println!("|---|---|---|---|---|---|---|");
+    let only = std::env::var("BONEPIN_TAKE").ok();
+    let paths = take_paths(&dir, only.as_deref())?;
+    header(&["take", "segment"]);
     let mut rows = Vec::new();
     for p in &paths {
-        let t = load(&dir, p)?;
+        let t = load_take(p)?;
         if t.segments.len() != 2 {
             eprintln!(
                 "{}: {} segments with markers and truth, skipped",
@@ -318,7 +315,7 @@ fn run() -> quadrig::Result<()> {
             continue;
         }
         let cols = evaluate(&t)?;
-        for (s, (name, _)) in t.segments.iter().enumerate() {
+        for (s, (name, _)) in parent_first(&t).iter().enumerate() {
             let cells: Vec<String> = cols.iter().map(|c| cell(c[s])).collect();
             println!(
                 "| {} | {name} | {} |",
@@ -380,8 +377,7 @@ fn joint_centres(dir: &Path, t: &Take) -> quadrig::Result<()> {
         let body: Vec<_> = (0..fit.animation.frames())
             .map(|i| fit.animation.joint_positions(i)[1])
             .collect();
-        let m: Vec<RigidMotion> = t
-            .segments
+        let m: Vec<RigidMotion> = parent_first(t)
             .iter()
             .map(|(_, c)| kabsch_motion(&t.positions.select(c)))
             .collect();
@@ -462,7 +458,7 @@ fn hip_centre(dir: &Path, t: &Take) -> quadrig::Result<()> {
             centre_error(&body, &truth)
         ));
     }
-    let thigh = kabsch_motion(&t.positions.select(&t.segments[0].1));
+    let thigh = kabsch_motion(&t.positions.select(&parent_first(t)[0].1));
     let pel = kabsch_motion(&pos.select(&(np..np + 4).collect::<Vec<_>>()));
     let j = estimate_joint(
         "pelvis",

@@ -165,5 +165,8 @@ fn fit_in_mm(
     for r in fit.marker_rms.iter_mut().chain(fit.bone_rms.iter_mut()) {
         *r *= back;
     }
+    if let Some(soft) = &mut fit.soft_tissue {
+        soft.scale_lengths(back);
+    }
     Ok(fit)
 }

@@ -65,6 +65,9 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 pub use coeffs::bounds as coefficient_bounds;
+/// The bounds and volume projection of the coefficients, also used by the
+/// body fit's soft tissue (`crate::kinematic::soft`).
+pub(crate) use coeffs::project as project_coefficients;
 pub use frame::principal_axes;
 pub use frame_search::axes_angle;
 pub use outliers::{Outlier, OutlierReason};

@@ -11,8 +11,20 @@
 //! `hip_prior_weight` per frame (the prior counts like that fraction of a
 //! marker seen at the regression centre in every frame).
 //!
-//! Rigid bones only: the soft-tissue term of the brief (the paper's
-//! quadratic model per frame on bones with ≥ 4 markers) is not built yet.
+//! **Soft tissue** (`soft_tissue`, off by default): on bones with ≥ 4
+//! markers the paper's quadratic deformation per frame with the prior
+//! toward rigid (`soft`), fitted by block-coordinate descent on one joint
+//! objective J after the rigid fit: per round (a) the per-frame
+//! coefficients given the body, (b) the body LM on the de-deformed targets;
+//! J is recorded after each half-step and a (b) that raises it is not kept,
+//! so J never increases (`SoftTissueFit::costs`). The residuals reported
+//! are those of the deformed model. Measured (18 Dec 2026): on the 26
+//! bone-pin segments (`docs/bonepins.md`, knee hinge2) ρ = 0.03 gives
+//! 4.76° / 9.62 mm against the rigid body's 4.83° / 9.78 (Kabsch 4.90° /
+//! 10.24), but with ρ chosen leave one lab out 4.85° / 9.88; on the
+//! synthetic chains (`tests/body_articulated.rs`) 1.40° / 2.62 mm against
+//! the rigid body's 1.07° / 2.47. Hence off by default. It costs 1 + up to
+//! `rounds` runs of the LM.
 //!
 //! Measured (`examples/body_speed`, release, 2 cores shared with other
 //! jobs): CMU 01_01 (15 bones, 41 markers, 2751 frames) 82.7 s, stopped at
@@ -40,10 +52,12 @@ use crate::error::{Error, Result};
 use crate::joints::JointOptions;
 use crate::kinematic::init::{initialise, InitOptions};
 use crate::kinematic::params::{local_rotation, BodyState, Kind, Layout};
+use crate::kinematic::problem::Prior;
 use crate::kinematic::problem::{marker_rows, pose, BodyProblem};
 use crate::kinematic::skeleton::{
     Animation, BodySpec, Bone, Dof, JointModel, MarkerAttach, Skeleton,
 };
+use crate::kinematic::soft::{SoftTissueFit, SoftTissueOptions};
 use crate::markers::Positions;
 use crate::progress::FitProgress;
 use crate::solver::{minimize, MinimizerOptions, Summary};
@@ -66,6 +80,9 @@ pub struct ArticulatedOptions {
     pub mm_per_unit: f64,
     /// SCoRE/SARA thresholds for the initial joint centres.
     pub joints: JointOptions,
+    /// The quadratic soft-tissue term on bones with enough markers (module
+    /// docs, `kinematic::soft`); None: rigid bones.
+    pub soft_tissue: Option<SoftTissueOptions>,
 }
 
 impl Default for ArticulatedOptions {
@@ -79,6 +96,7 @@ impl Default for ArticulatedOptions {
             marker_prior_weight: 0.05,
             mm_per_unit: 1.0,
             joints: JointOptions::default(),
+            soft_tissue: None,
         }
     }
 }
@@ -104,6 +122,9 @@ impl ArticulatedOptions {
                 "mm_per_unit must be positive, got {}",
                 self.mm_per_unit
             )));
+        }
+        if let Some(s) = &self.soft_tissue {
+            s.validate()?;
         }
         Ok(())
     }
@@ -132,6 +153,9 @@ pub struct ArticulatedFit {
     /// Where each bone's initial joint centre came from: "root", "score",
     /// "regression" or "marker".
     pub centre_source: Vec<String>,
+    /// Per deforming bone, its local marker frame and per-frame quadratic
+    /// coefficients (with `ArticulatedOptions::soft_tissue`).
+    pub soft_tissue: Option<SoftTissueFit>,
 }
 
 /// Checks the spec against the take and the joint models.
@@ -205,16 +229,40 @@ pub fn fit_articulated(
     let mut problem = BodyProblem {
         layout: &init.layout,
         positions,
-        priors: init.priors,
+        priors: init.priors.clone(),
     };
     let mut x = init.state;
     let callback = |_: usize, _: f64| progress.map_or(true, |p| p.iteration());
-    let summary = minimize(&mut problem, &mut x, &options.minimizer(), &callback)?;
+    let mut summary = minimize(&mut problem, &mut x, &options.minimizer(), &callback)?;
+    let mut soft = None;
+    if let Some(o) = &options.soft_tissue {
+        let mut s = SoftTissueFit::new(&init.layout, &x, o, positions.frames());
+        if !s.bones.is_empty() {
+            let bcd = Rounds {
+                layout: &init.layout,
+                positions,
+                priors: &init.priors,
+                options: o,
+            };
+            if let Some(last) = bcd.run(&mut x, &mut s, &options.minimizer(), &callback)? {
+                summary = last;
+            }
+        }
+        soft = Some(s);
+    }
     let mut warnings = init.warnings;
     if !summary.converged() {
         warnings.push(format!("body fit: {}", summary.message));
     }
-    let (marker_rms, bone_rms) = residuals(&init.layout, &x, positions, spec.bones.len());
+    let targets = soft
+        .as_ref()
+        .map(|s| s.targets(&init.layout, &x, positions));
+    let (marker_rms, bone_rms) = residuals(
+        &init.layout,
+        &x,
+        targets.as_ref().unwrap_or(positions),
+        spec.bones.len(),
+    );
     let fit = ArticulatedFit {
         animation: animation(&init.layout, &x, spec, positions)?,
         markers: (0..init.layout.marker_bone.len())
@@ -229,12 +277,77 @@ pub fn fit_articulated(
         summary,
         warnings,
         centre_source: init.centre_source.iter().map(|s| s.to_string()).collect(),
+        soft_tissue: soft,
     };
     if let Some(p) = progress {
         p.segment_done();
         p.set_stage(crate::progress::Stage::Done);
     }
     Ok(fit)
+}
+
+/// The soft-tissue rounds (module docs, `kinematic::soft`).
+struct Rounds<'a> {
+    layout: &'a Layout,
+    positions: &'a Positions,
+    priors: &'a [Prior],
+    options: &'a SoftTissueOptions,
+}
+
+impl Rounds<'_> {
+    /// J at state x with the coefficients of `s`.
+    fn joint_cost(&self, x: &BodyState, s: &SoftTissueFit) -> f64 {
+        let targets = s.targets(self.layout, x, self.positions);
+        let problem = BodyProblem {
+            layout: self.layout,
+            positions: &targets,
+            priors: self.priors.to_vec(),
+        };
+        crate::solver::Problem::cost(&problem, x) + s.prior_cost(self.layout, x, self.positions)
+    }
+
+    /// Rounds of (a) + (b) from the rigid fit x; returns the summary of the
+    /// last body LM whose state was kept.
+    fn run(
+        &self,
+        x: &mut BodyState,
+        s: &mut SoftTissueFit,
+        minimizer: &MinimizerOptions,
+        callback: &dyn Fn(usize, f64) -> bool,
+    ) -> Result<Option<Summary>> {
+        let mut last = None;
+        let mut before = self.joint_cost(x, s);
+        s.costs.push(before);
+        for _ in 0..self.options.rounds {
+            s.fit_deformations(self.layout, x, self.positions);
+            let after_a = self.joint_cost(x, s);
+            s.costs.push(after_a);
+            let targets = s.targets(self.layout, x, self.positions);
+            let mut problem = BodyProblem {
+                layout: self.layout,
+                positions: &targets,
+                priors: self.priors.to_vec(),
+            };
+            let mut y = x.clone();
+            let summary = minimize(&mut problem, &mut y, minimizer, callback)?;
+            let after_b = self.joint_cost(&y, s);
+            s.rounds += 1;
+            if after_b > after_a {
+                s.costs.push(after_a);
+                s.rejected = true;
+                break;
+            }
+            *x = y;
+            s.costs.push(after_b);
+            last = Some(summary);
+            if before - after_b <= self.options.tolerance * before {
+                break;
+            }
+            before = after_b;
+        }
+        s.refresh(x);
+        Ok(last)
+    }
 }
 
 /// RMS residual per marker and per bone.

@@ -11,7 +11,8 @@
 //! The solver: `fit` (entry, options, outputs), `init` (initialisation and
 //! gauge), `track` (per-frame rigid tracks for the initialisation),
 //! `problem` (residuals, Jacobians, Schur step), `params` (layout, state,
-//! step) and `hip_regression` (Harrington 2007).
+//! step), `hip_regression` (Harrington 2007) and `soft` (the quadratic
+//! soft tissue per frame on bones with ≥ 4 markers).
 
 pub mod fit;
 pub mod hip_regression;
@@ -19,7 +20,9 @@ pub mod init;
 pub mod params;
 pub mod problem;
 pub mod skeleton;
+pub mod soft;
 pub mod track;
 
 pub use fit::{fit_articulated, ArticulatedFit, ArticulatedOptions};
 pub use skeleton::{Animation, BodySpec, Bone, BoneSpec, Dof, JointModel, MarkerAttach, Skeleton};
+pub use soft::{SoftBone, SoftTissueFit, SoftTissueOptions};
