@@ -62,7 +62,15 @@
 //! markers a bone, 15 mm soft tissue, 90 % of it quadratic) 1.40° / 2.62
 //! mm against the rigid body fit's 1.07° / 2.47 (Kabsch 1.70° / 3.89);
 //! bone pins `docs/bonepins.md` (better in sample at ρ = 0.03, worse with ρ
-//! chosen leave one lab out). A likely cause (not measured): Γ's upper
+//! chosen leave one lab out). The prior does not rescue it on the chains
+//! (seeds 1–2, no gaps, ρ fixed for every bone): rigid body 0.983° /
+//! 2.264 mm; ρ = 0.03 1.438° / 2.782, 0.3 1.207° / 2.320, 1 1.064° /
+//! 2.243, 3 1.008° / 2.246 (Kabsch 1.497° / 3.516): it approaches the
+//! rigid fit from above in rotation as ρ grows. Synthetic humanoid
+//! (`clusters`: 4-marker plates on thighs and shanks; 7 deforming bones;
+//! seeds 1–2, 200 frames, 4 gaps; bones with ≥ 3 markers): soft 1.860° /
+//! 3.774 mm against the rigid body's 1.891° / 3.727 (Kabsch 1.507° /
+//! 3.386), no (b) rejected. A likely cause (not measured): Γ's upper
 //! triangle and the Ω terms can take up part of a bone's rotation and
 //! translation per frame, which the prior only partly resists.
 
