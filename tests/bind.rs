@@ -508,3 +508,47 @@ fn more_than_four_influences_use_a_second_joint_set() {
         assert!(worst < 1e-6, "frame {i}: {worst} m");
     }
 }
+
+/// max_displacement, computed once inside `bind` (the segment's own peak
+/// for one-segment vertices with exact keys, a frame scan of the keys for
+/// the others), is the largest norm of `displacement` over every frame:
+/// exact and compressed keys, one-segment and blended vertices.
+#[test]
+fn max_displacement_is_the_largest_displacement_over_every_frame() {
+    let (body, rig, _) = chain(ChainKind::TwoLegs);
+    let ns = body.segments.len();
+    let (verts, mut weights, _) = cylinder_mesh(&body);
+    let mut blended = 0;
+    for v in (0..verts.len()).step_by(3) {
+        let row = &mut weights[v * ns..(v + 1) * ns];
+        let s = row.iter().position(|&w| w == 1.0).unwrap();
+        row[s] = 0.6;
+        row[(s + 1 + v % (ns - 1)) % ns] = 0.4;
+        blended += 1;
+    }
+    for options in [exact(), BindOptions::default()] {
+        let b = bind(&body, &rig, &verts, &weights, REST, &options, &|_| true).unwrap();
+        let mut brute = vec![0.0f64; verts.len()];
+        for i in 0..b.frames {
+            for (m, d) in brute.iter_mut().zip(b.displacement(i)) {
+                *m = m.max(d.norm());
+            }
+        }
+        let got = b.max_displacement();
+        assert_eq!(got.len(), verts.len());
+        let top = brute.iter().cloned().fold(0.0, f64::max);
+        assert!(top > 1.0, "the mesh moves: {top}");
+        for (v, (g, w)) in got.iter().zip(&brute).enumerate() {
+            assert!(
+                (g - w).abs() <= 1e-9 * top,
+                "compress {}: vertex {v}: {g} vs {w}",
+                options.compress
+            );
+        }
+        println!(
+            "compress {}: {} vertices ({blended} blended), largest displacement {top:.3}",
+            options.compress,
+            verts.len()
+        );
+    }
+}

@@ -13,16 +13,18 @@
 //! axes by default), r_s the segment's extent radius (largest marker
 //! distance from the centroid, `crate::body::segment_size`) and L_s the
 //! largest model displacement of any marker over the take
-//! (`field::marker_limit`). Inside the box the falloff is 1, at markers
+//! (`field::marker_limit`; the peaks max_i |d_s,i| by `field::SparseField`,
+//! and kept: they are the heat map of one-segment vertices with exact keys,
+//! a_s times the peak). Inside the box the falloff is 1, at markers
 //! the clamp is 1 (their displacement is at most L_s by definition), so
 //! vertices on the markers reproduce the model exactly; no vertex moves
 //! more than the largest L_s of its segments (|Σ_s w_s a_s d_s| ≤
 //! Σ_s w_s L_s). The measured effect is in `crate::bind`'s module doc.
 
-use nalgebra::{DMatrix, Vector3};
+use nalgebra::Vector3;
 use rayon::prelude::*;
 
-use super::field::{field_matrix, frame_max, BLOCK};
+use super::field::{SparseField, BLOCK};
 use crate::body::segment_size;
 use crate::fit::SegmentFit;
 
@@ -65,31 +67,38 @@ impl Extent {
     }
 }
 
-/// a_s for every local point given its falloff (0 skips the frame scan):
-/// the falloff times the clamp min(1, limit / max_i |d_i(x)|).
+/// (a_s, peak) for every local point given its falloff: peak = max_i
+/// |d_i(x)| (`field::SparseField`; 0 where the falloff is 0, which skips the
+/// frame scan) and a_s = falloff · min(1, limit / peak).
 pub fn factors(
-    fit: &SegmentFit,
-    dev: &DMatrix<f64>,
+    field: &SparseField,
     limit: f64,
     points: &[Vector3<f64>],
     falloff: &[f64],
-) -> Vec<f64> {
-    let frames = dev.nrows();
+) -> (Vec<f64>, Vec<f64>) {
     let near: Vec<usize> = (0..points.len()).filter(|&v| falloff[v] > 0.0).collect();
-    let peaks: Vec<f64> = near
-        .par_chunks(BLOCK)
-        .flat_map_iter(|chunk| {
-            let pts: Vec<Vector3<f64>> = chunk.iter().map(|&v| points[v]).collect();
-            let o = field_matrix(fit, &pts, |_, phi| *phi);
-            frame_max(&[(dev, &o)], frames, pts.len())
-        })
-        .collect();
+    let peaks = peaks_at(field, points, &near);
     let mut out = vec![0.0; points.len()];
     for (&v, &m) in near.iter().zip(&peaks) {
         let clamp = if m > limit { limit / m } else { 1.0 };
         out[v] = falloff[v] * clamp;
     }
-    out
+    let mut all = vec![0.0; points.len()];
+    for (&v, &m) in near.iter().zip(&peaks) {
+        all[v] = m;
+    }
+    (out, all)
+}
+
+/// max_i |d_i(x)| at `points[which]`, in parallel blocks.
+pub fn peaks_at(field: &SparseField, points: &[Vector3<f64>], which: &[usize]) -> Vec<f64> {
+    which
+        .par_chunks(BLOCK)
+        .flat_map_iter(|chunk| {
+            let pts: Vec<Vector3<f64>> = chunk.iter().map(|&v| points[v]).collect();
+            field.peaks(&pts)
+        })
+        .collect()
 }
 
 #[cfg(test)]

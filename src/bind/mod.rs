@@ -58,7 +58,10 @@ use crate::error::{Error, Result};
 use crate::fit::COEFFICIENT_NAMES;
 use crate::rig::Rig;
 use attenuate::Extent;
-use field::{deformable, deviations, field_matrix, frame_max, marker_limit, BLOCK};
+use field::{
+    deformable, deviations, field_matrix, marker_limit, max_norms, pad_columns, SparseField, Term,
+    BLOCK,
+};
 
 /// How keys are made.
 #[derive(Clone, Debug)]
@@ -106,6 +109,9 @@ pub struct SegmentBinding {
     pub limit: f64,
     /// a_s per region vertex (1 without the far-field rule).
     pub attenuation: Vec<f64>,
+    /// Per region vertex, a_s · max_i |d_s,i|: the largest displacement of
+    /// the segment's exact field there, attenuated, at weight 1.
+    pub peaks: Vec<f64>,
 }
 
 /// A mesh bound to a fitted body (module docs).
@@ -120,6 +126,9 @@ pub struct Bound {
     pub frames: usize,
     /// The rig's bones (no meshes): rest and pose of every bone.
     pub rig: Rig,
+    /// Per vertex, the largest |displacement| over the take (rest space,
+    /// the keys as made): `max_displacement`, computed by `bind`.
+    pub peak: Vec<f64>,
 }
 
 /// Validate the weights (finite, ≥ 0, rows summing to 1 or all 0) and
@@ -271,10 +280,11 @@ fn segment_keys(
 ) -> SegmentBinding {
     let (name, fit) = &body.segments[s];
     let dev = deviations(fit);
-    let limit = marker_limit(fit, &dev);
+    let sparse = SparseField::new(fit.scale, &dev);
+    let limit = marker_limit(&sparse, fit);
     let nf = dev.nrows();
     let bone = 0;
-    let empty = |attenuation| SegmentBinding {
+    let empty = |attenuation: Vec<f64>| SegmentBinding {
         name: name.clone(),
         bone,
         region: region.to_vec(),
@@ -283,6 +293,7 @@ fn segment_keys(
         values: DMatrix::zeros(nf, 0),
         residual: 0.0,
         limit,
+        peaks: vec![0.0; attenuation.len()],
         attenuation,
     };
     if region.is_empty() || !deformable(fit) {
@@ -293,12 +304,18 @@ fn segment_keys(
         .iter()
         .map(|&v| (inv * Point3::from(basis[v as usize])).coords)
         .collect();
-    let a = if options.attenuate {
+    let (a, peaks) = if options.attenuate {
         let e = Extent::of(fit);
         let fall: Vec<f64> = local.iter().map(|x| e.falloff(x)).collect();
-        attenuate::factors(fit, &dev, limit, &local, &fall)
+        let (a, m) = attenuate::factors(&sparse, limit, &local, &fall);
+        let peaks = a.iter().zip(&m).map(|(a, m)| a * m).collect();
+        (a, peaks)
     } else {
-        vec![1.0; local.len()]
+        let all: Vec<usize> = (0..local.len()).collect();
+        (
+            vec![1.0; local.len()],
+            attenuate::peaks_at(&sparse, &local, &all),
+        )
     };
     let weight = |p: usize| {
         inf[region[p] as usize]
@@ -327,8 +344,77 @@ fn segment_keys(
         values,
         residual,
         attenuation: a,
+        peaks,
         ..empty(Vec::new())
     }
+}
+
+/// Per vertex, the largest |Σ_s displacement| over the take (`Bound::peak`):
+/// for a one-segment vertex with exact keys the segment's own peak
+/// (`SegmentBinding::peaks`, weight 1, rotations keep lengths), for every
+/// other weighted vertex the frame scan of its segments' keys
+/// (`field::max_norms`, blocks of `BLOCK` vertices in parallel).
+fn vertex_peaks(
+    segments: &[SegmentBinding],
+    inf: &[Vec<(usize, f64)>],
+    frames: usize,
+    exact: bool,
+) -> Vec<f64> {
+    let mut peak = vec![0.0; inf.len()];
+    if exact {
+        for seg in segments {
+            for (p, &v) in seg.region.iter().enumerate() {
+                if inf[v as usize].len() == 1 {
+                    peak[v as usize] = seg.peaks[p];
+                }
+            }
+        }
+    }
+    let need: Vec<u32> = (0..inf.len())
+        .filter(|&v| !inf[v].is_empty() && !(exact && inf[v].len() == 1))
+        .map(|v| v as u32)
+        .collect();
+    let values: Vec<DMatrix<f64>> = segments.iter().map(|s| pad_columns(&s.values)).collect();
+    let got: Vec<f64> = need
+        .par_chunks(BLOCK)
+        .flat_map_iter(|chunk| {
+            let mut touched: Vec<usize> = chunk
+                .iter()
+                .flat_map(|&v| inf[v as usize].iter().map(|&(s, _)| s))
+                .collect();
+            touched.sort_unstable();
+            touched.dedup();
+            let mut terms = Vec::new();
+            for s in touched {
+                let seg = &segments[s];
+                let k = seg.key_names.len();
+                if k == 0 {
+                    continue;
+                }
+                let pos: Vec<Option<usize>> = chunk
+                    .iter()
+                    .map(|v| seg.region.binary_search(v).ok())
+                    .collect();
+                let a = &values[s];
+                let b = DMatrix::from_fn(a.ncols(), 3 * chunk.len(), |q, col| {
+                    match (q < k, pos[col / 3]) {
+                        (true, Some(p)) => seg.offsets[(q, 3 * p + col % 3)],
+                        _ => 0.0,
+                    }
+                });
+                terms.push(Term {
+                    component: None,
+                    a,
+                    b,
+                });
+            }
+            max_norms(&terms, frames, chunk.len())
+        })
+        .collect();
+    for (&v, m) in need.iter().zip(got) {
+        peak[v as usize] = m;
+    }
+    peak
 }
 
 /// Bind a mesh (module docs). `vertices`: world coordinates at
@@ -343,6 +429,23 @@ pub fn bind(
     rest_frame: usize,
     options: &BindOptions,
     progress: &dyn Fn(f64) -> bool,
+) -> Result<Bound> {
+    bind_with(
+        body, rig, vertices, weights, rest_frame, options, progress, true,
+    )
+}
+
+/// `bind`, with the per-vertex peaks (`Bound::peak`) only when `peaks`.
+#[allow(clippy::too_many_arguments)]
+fn bind_with(
+    body: &Body,
+    rig: &Rig,
+    vertices: &[Vector3<f64>],
+    weights: &[f64],
+    rest_frame: usize,
+    options: &BindOptions,
+    progress: &dyn Fn(f64) -> bool,
+    peaks: bool,
 ) -> Result<Bound> {
     if !(options.energy > 0.0 && options.energy <= 1.0) {
         return Err(Error::invalid(format!(
@@ -394,9 +497,15 @@ pub fn bind(
             return Err(Error::Cancelled);
         }
     }
+    let peak = if peaks {
+        vertex_peaks(&segments, &inf, nf, !options.compress)
+    } else {
+        Vec::new()
+    };
     Ok(Bound {
         segments,
         basis,
+        peak,
         influences: inf,
         rest_frame,
         frames: nf,
@@ -513,39 +622,10 @@ impl Bound {
             })
             .collect()
     }
-    /// Largest |displacement| of every vertex over the take (rest space).
+    /// Largest |displacement| of every vertex over the take (rest space),
+    /// as computed by `bind` (`peak`; empty for `deformation_at`'s own binds).
     pub fn max_displacement(&self) -> Vec<f64> {
-        let nv = self.vertices();
-        let starts: Vec<usize> = (0..nv).step_by(BLOCK).collect();
-        starts
-            .par_iter()
-            .flat_map_iter(|&v0| {
-                let v1 = (v0 + BLOCK).min(nv);
-                let mut owned = Vec::new();
-                for seg in &self.segments {
-                    if seg.key_names.is_empty() {
-                        continue;
-                    }
-                    let lo = seg.region.partition_point(|&v| (v as usize) < v0);
-                    let hi = seg.region.partition_point(|&v| (v as usize) < v1);
-                    if lo == hi {
-                        continue;
-                    }
-                    let mut o = DMatrix::zeros(seg.key_names.len(), 3 * (v1 - v0));
-                    for p in lo..hi {
-                        let col = 3 * (seg.region[p] as usize - v0);
-                        for c in 0..3 {
-                            o.column_mut(col + c)
-                                .copy_from(&seg.offsets.column(3 * p + c));
-                        }
-                    }
-                    owned.push((&seg.values, o));
-                }
-                let terms: Vec<(&DMatrix<f64>, &DMatrix<f64>)> =
-                    owned.iter().map(|(v, o)| (*v, o)).collect();
-                frame_max(&terms, self.frames, v1 - v0)
-            })
-            .collect()
+        self.peak.clone()
     }
 }
 
@@ -574,14 +654,23 @@ pub fn deformation_at(
         energy: 1.0,
         attenuate,
     };
-    let b =
-        bind(body, rig, points, weights, rest_frame, &options, &|_| true).map_err(|e| match e {
-            Error::InvalidInput(m) => Error::InvalidInput(
-                m.replacen("vertices:", "points:", 1)
-                    .replacen("weights:", "segment_weights:", 1),
-            ),
-            other => other,
-        })?;
+    let b = bind_with(
+        body,
+        rig,
+        points,
+        weights,
+        rest_frame,
+        &options,
+        &|_| true,
+        false,
+    )
+    .map_err(|e| match e {
+        Error::InvalidInput(m) => Error::InvalidInput(
+            m.replacen("vertices:", "points:", 1)
+                .replacen("weights:", "segment_weights:", 1),
+        ),
+        other => other,
+    })?;
     Ok(frames
         .iter()
         .flat_map(|&f| b.world_displacement(f))
