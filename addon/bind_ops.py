@@ -158,6 +158,8 @@ def bind(op, context, obj, arm, settings, export_path="", undo=False):
             files.discard()
     for w in inp.warnings:
         op.report({"WARNING"}, w)
+    for n in inp.notes:
+        op.report({"INFO"}, n)
     if path:
         op.report({"INFO"}, f"glTF written to {path} (the core's writer)")
     if undo:

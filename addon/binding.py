@@ -16,7 +16,18 @@ that binding again replaces exactly these and nothing of the user's:
   has them (the user's: read, never changed), else Blender's automatic
   weights (bone heat), with envelope weights for the vertices bone heat
   leaves unweighted (it fails on non-manifold meshes); the groups written
-  are listed in the bind record, so a re-bind removes exactly them;
+  are listed in the bind record, so a re-bind removes exactly them. Bone
+  heat solves a heat equation over the whole surface per bone and its time
+  grows faster than the vertex count (measured headless on CMU 01_01's
+  stand-ins, 18 Dec 2026: 0.9 s at 7,838 vertices, 14.1 s at 51,224), so a
+  mesh of more than ``HEAT_VERTEX_LIMIT`` vertices gets bone heat on a copy
+  decimated to about ``HEAT_DECIMATED`` vertices (Blender's Decimate,
+  collapse), and each vertex of the mesh takes the weights interpolated at
+  the nearest point of the copy's surface (Blender's Data Transfer, vertex
+  groups, nearest face interpolated): the same heat-diffusion weights,
+  sampled coarser (weight source ``HEAT_DECIMATED_SOURCE``). Heat weights
+  vary smoothly over the surface, so the coarser sampling changes them
+  little (measured in ``tests/python/test_addon_bind.py``);
 - the heat map: ``bound.max_displacement()`` as a float attribute
   ``DISPLACEMENT_ATTR`` and a colour attribute ``HEAT_ATTR``, shown by the
   material ``HEAT_MATERIAL`` (and by Workbench's Attribute colour);
@@ -50,6 +61,14 @@ HEAT_MATERIAL = "QuadRig soft tissue"
 ACTION_TAG = "quadrig_bind"
 
 
+# Bone heat on the mesh itself up to this many vertices; above, on a copy
+# decimated to about HEAT_DECIMATED vertices (module doc).
+HEAT_VERTEX_LIMIT = 12_000
+HEAT_DECIMATED = 6_000
+HEAT_SOURCE = "bone heat"
+HEAT_DECIMATED_SOURCE = "bone heat (decimated copy)"
+
+
 class BindError(ValueError):
     """A reason the bind cannot run, meant for the user."""
 
@@ -71,9 +90,11 @@ class BindInput:
     weights: np.ndarray  # (V, S) per segment of body.segment_names()
     rest_index: int  # rest frame as an index into the fit's frames
     source_local: np.ndarray  # (V, 3) the mesh coordinates bound (object space)
-    weight_source: str  # "vertex groups" | "bone heat" | "bone heat + envelope" | "envelope"
+    # "vertex groups" | HEAT_SOURCE | HEAT_DECIMATED_SOURCE (either + " + envelope") | "envelope"
+    weight_source: str
     new_groups: dict = field(default_factory=dict)  # {bone: (V,) weights} to write
     warnings: list = field(default_factory=list)
+    notes: list = field(default_factory=list)  # what was done, for the user (info)
 
 
 # -- reading ---------------------------------------------------------------------
@@ -202,13 +223,9 @@ def _remove_armature(copy):
     bpy.data.armatures.remove(data)
 
 
-def _auto_weights(context, obj, arm, kind, matrix=None):
-    """Blender's automatic weights on a throw-away copy of ``obj`` at its
-    source coordinates (``parent_set`` type ``ARMATURE_AUTO`` or
-    ``ARMATURE_ENVELOPE``, which parents and adds groups: the copy takes
-    that, the user's object not), against ``_posed_armature(arm)`` at the
-    current frame. Returns (V, B) weights per bone of ``arm``."""
-    bones = [b.name for b in arm.data.bones]
+def _bare_copy(context, obj, matrix=None):
+    """A throw-away copy of ``obj`` at its source coordinates, with no
+    parent, modifiers, vertex groups or shape keys, linked to the scene."""
     copy = obj.copy()
     copy.data = obj.data.copy()
     copy.parent = None
@@ -221,24 +238,104 @@ def _auto_weights(context, obj, arm, kind, matrix=None):
     copy.data.vertices.foreach_set("co", co)
     copy.data.update()
     context.scene.collection.objects.link(copy)
-    posed = None
+    return copy
+
+
+def _remove_mesh_object(obj):
+    data = obj.data
+    bpy.data.objects.remove(obj)
+    bpy.data.meshes.remove(data)
+
+
+def _decimated_copy(context, obj, target):
+    """A new object: ``obj``'s mesh through Blender's Decimate (collapse) to
+    about ``target`` vertices, at ``obj``'s place; the caller removes it."""
+    mod = obj.modifiers.new("quadrig_decimate", "DECIMATE")
+    mod.decimate_type = "COLLAPSE"
+    mod.ratio = min(1.0, target / max(1, len(obj.data.vertices)))
+    try:
+        deps = context.evaluated_depsgraph_get()
+        me = bpy.data.meshes.new_from_object(obj.evaluated_get(deps))
+    finally:
+        obj.modifiers.remove(mod)
+    low = bpy.data.objects.new(obj.name + "_decimated", me)
+    low.matrix_world = obj.matrix_world
+    context.scene.collection.objects.link(low)
+    return low
+
+
+def _transfer_weights(context, source, target):
+    """Every vertex group of ``source`` onto ``target`` (created by name):
+    Blender's Data Transfer, each target vertex taking the weights
+    interpolated at the nearest point of the source's faces."""
+    with context.temp_override(
+        active_object=source,
+        object=source,
+        selected_objects=[source, target],
+        selected_editable_objects=[source, target],
+    ):
+        bpy.ops.object.data_transfer(
+            data_type="VGROUP_WEIGHTS",
+            use_create=True,
+            vert_mapping="POLYINTERP_NEAREST",
+            layers_select_src="ALL",
+            layers_select_dst="NAME",
+            use_object_transform=True,
+            mix_mode="REPLACE",
+            mix_factor=1.0,
+        )
+
+
+def _auto_weights(context, obj, arm, kind, matrix=None, decimate_to=None):
+    """Blender's automatic weights on a throw-away copy of ``obj`` at its
+    source coordinates (``parent_set`` type ``ARMATURE_AUTO`` or
+    ``ARMATURE_ENVELOPE``, which parents and adds groups: the copy takes
+    that, the user's object not), against ``_posed_armature(arm)`` at the
+    current frame; with ``decimate_to``, on a decimated copy of that copy,
+    the weights transferred back (module doc). Returns (V, B) weights per
+    bone of ``arm``."""
+    bones = [b.name for b in arm.data.bones]
+    copy = _bare_copy(context, obj, matrix)
+    posed = low = None
     try:
         posed = _posed_armature(context, arm)
+        if decimate_to is not None:
+            low = _decimated_copy(context, copy, decimate_to)
+        target = copy if low is None else low
         with context.temp_override(
             active_object=posed,
             object=posed,
-            selected_objects=[copy, posed],
-            selected_editable_objects=[copy, posed],
+            selected_objects=[target, posed],
+            selected_editable_objects=[target, posed],
         ):
             bpy.ops.object.parent_set(type=kind)
+        if low is not None:
+            low.parent = None  # Data Transfer compares world positions
+            low.matrix_world = copy.matrix_world
+            _transfer_weights(context, low, copy)
         w = read_group_weights(copy, bones)
     finally:
-        data = copy.data
-        bpy.data.objects.remove(copy)
-        bpy.data.meshes.remove(data)
+        _remove_mesh_object(copy)
+        if low is not None:
+            _remove_mesh_object(low)
         if posed is not None:
             _remove_armature(posed)
     return w
+
+
+def _heat_weights(context, obj, arm, matrix=None):
+    """(weights (V, B), source, notes): bone heat on the mesh, or on a
+    decimated copy above ``HEAT_VERTEX_LIMIT`` vertices (module doc)."""
+    n = len(obj.data.vertices)
+    if n <= HEAT_VERTEX_LIMIT:
+        return _auto_weights(context, obj, arm, "ARMATURE_AUTO", matrix), HEAT_SOURCE, []
+    w = _auto_weights(context, obj, arm, "ARMATURE_AUTO", matrix, decimate_to=HEAT_DECIMATED)
+    note = (
+        f"'{obj.name}' has {n} vertices (over {HEAT_VERTEX_LIMIT}): bone heat on a copy "
+        f"decimated to about {HEAT_DECIMATED} vertices, the weights interpolated back from "
+        "its nearest faces"
+    )
+    return w, HEAT_DECIMATED_SOURCE, [note]
 
 
 def non_manifold_edges(me):
@@ -259,8 +356,8 @@ def _our_groups(obj):
 
 
 def skin_weights(context, obj, arm, segment_names, matrix=None):
-    """(weights (V, S), source, {bone: weights} to write, warnings): see the
-    module doc for the rule."""
+    """(weights (V, S), source, {bone: weights} to write, warnings, notes):
+    see the module doc for the rule."""
     bones = [b.name for b in arm.data.bones]
     warnings = []
     ours = _our_groups(obj)
@@ -276,23 +373,23 @@ def skin_weights(context, obj, arm, segment_names, matrix=None):
                 f"'{arm.name}' and are not used: {shown}"
             )
         w = read_group_weights(obj, segment_names)
-        return w, "vertex groups", {}, warnings
+        return w, "vertex groups", {}, warnings, []
     if ours and set(ours) <= set(bones):
         # A re-bind: the automatic weights of the earlier bind again (the
         # same numbers, no re-solve); they are rewritten as ours.
         w_all = read_group_weights(obj, sorted(ours))
         groups = {g: w_all[:, j] for j, g in enumerate(sorted(ours))}
         rec = bind_record(obj) or {}
-        return read_group_weights(obj, segment_names), rec.get("weights", "bone heat"), groups, []
+        source = rec.get("weights", HEAT_SOURCE)
+        return read_group_weights(obj, segment_names), source, groups, [], []
     if unmatched:
         shown = ", ".join(unmatched[:8]) + (" ..." if len(unmatched) > 8 else "")
         warnings.append(
             f"none of the {len(unmatched)} vertex group(s) of '{obj.name}' is named after a "
             f"bone of '{arm.name}' ({shown}): automatic weights instead"
         )
-    heat = _auto_weights(context, obj, arm, "ARMATURE_AUTO", matrix)
+    heat, source, notes = _heat_weights(context, obj, arm, matrix)
     empty = heat.sum(axis=1) <= 0.0
-    source = "bone heat"
     if empty.any():
         env = _auto_weights(context, obj, arm, "ARMATURE_ENVELOPE", matrix)
         nm = non_manifold_edges(obj.data)
@@ -304,7 +401,7 @@ def skin_weights(context, obj, arm, segment_names, matrix=None):
             )
         else:
             heat[empty] = env[empty]
-            source = "bone heat + envelope"
+            source = f"{source} + envelope"
             warnings.append(
                 f"bone heat left {int(empty.sum())} of {n} vertices of '{obj.name}' unweighted "
                 f"({why}): envelope weights for those"
@@ -326,7 +423,7 @@ def skin_weights(context, obj, arm, segment_names, matrix=None):
     groups = {b: heat[:, j] for j, b in enumerate(bones) if b in segs and heat[:, j].any()}
     col = {b: j for j, b in enumerate(bones)}
     w = np.stack([heat[:, col[s]] if s in col else np.zeros(n) for s in segment_names], axis=1)
-    return w, source, groups, warnings
+    return w, source, groups, warnings, notes
 
 
 def unweighted_segments(w, segment_names):
@@ -368,7 +465,7 @@ def prepare(context, obj, arm, body, settings, matrix=None):
     old = scene.frame_current
     scene.frame_set(int(settings.rest_frame))  # the pose the mesh stands over
     try:
-        w, source, groups, warnings = skin_weights(context, obj, arm, segs, matrix)
+        w, source, groups, warnings, notes = skin_weights(context, obj, arm, segs, matrix)
     finally:
         scene.frame_set(old)
     other = [g.name for g in obj.vertex_groups if g.name in arm.data.bones and g.name not in segs]
@@ -384,7 +481,9 @@ def prepare(context, obj, arm, body, settings, matrix=None):
             "tissue is not carried onto it"
         )
     vertices = _transform(np.linalg.inv(np.asarray(arm.matrix_world)), world)
-    return BindInput(vertices, armature_weights(w), rest_index, local, source, groups, warnings)
+    return BindInput(
+        vertices, armature_weights(w), rest_index, local, source, groups, warnings, notes
+    )
 
 
 def armature_weights(w):
@@ -607,11 +706,18 @@ def _write_heat(obj, bound):
 
 
 def _write_groups(obj, groups):
+    """Vertex groups {name: (V,) weights}: one ``VertexGroup.add`` call per
+    distinct weight (vertices a single bone holds fully share 1.0)."""
     for name, w in groups.items():
         g = obj.vertex_groups.get(name) or obj.vertex_groups.new(name=name)
         nz = np.flatnonzero(w > 0.0)
-        for v in nz.tolist():
-            g.add([v], float(w[v]), "REPLACE")
+        if not len(nz):
+            continue
+        values, which = np.unique(w[nz], return_inverse=True)
+        order = np.argsort(which, kind="stable")
+        cuts = np.flatnonzero(np.diff(which[order])) + 1
+        for value, idx in zip(values.tolist(), np.split(nz[order], cuts), strict=True):
+            g.add(idx.tolist(), value, "REPLACE")
 
 
 def _write_keys(obj, local_basis, offsets_local, values, keys, frames):

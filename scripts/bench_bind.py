@@ -6,6 +6,8 @@ around its markers (2x their length, 1.5x their radius, so part of it is in
 the far field), every fifth vertex blended 70/30 with the parent segment.
 Prints the wall time of `Body.bind` (compressed and exact keys) and of
 `Bound.max_displacement`, best of --repeat runs, with the thread count.
+Since 18 Dec 2026 `bind` computes the per-vertex maxima itself (the heat
+map), so `max_displacement` only copies them out.
 
     .venv/bin/python scripts/bench_bind.py [--vertices 50000] [--repeat 3]
 """

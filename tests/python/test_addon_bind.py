@@ -547,6 +547,54 @@ def test_vertex_groups_matching_no_bone_are_reported_and_kept(scene, qr, leg, ca
     assert json.loads(obj2["quadrig_bind"])["weights"] == "vertex groups"
 
 
+def _normalised(w):
+    t = w.sum(axis=1, keepdims=True)
+    return np.divide(w, t, out=np.zeros_like(w), where=t > 0)
+
+
+def test_a_large_mesh_gets_bone_heat_on_a_decimated_copy(scene, qr, leg, monkeypatch, capfd):
+    """Above ``HEAT_VERTEX_LIMIT`` vertices, bone heat runs on a copy
+    decimated to about ``HEAT_DECIMATED`` vertices and every vertex takes
+    the weights interpolated from the copy's nearest face: the stand-in of
+    the leg (limits lowered so that it counts as large) gets weights close
+    to bone heat on the mesh itself, every vertex weighted, and the report
+    says what was done. Measured (Blender 5.0.1, 18 Dec 2026): 5,770 ->
+    1,154 vertices, the dominant segment the same on 99.6 % of vertices,
+    the share of weight that moved 0.0048 on average, 0.082 at most (CMU
+    01_01's 50,510-vertex stand-in at 6,000: 99.0 %, 0.012, 0.108;
+    ``scripts/bench_bind_blender.py --compare-heat``)."""
+    import bpy
+
+    arm, body = _fit_leg(bpy, qr, scene, leg)
+    scene.frame_set(scene.frame_start + 10)
+    obj = qr.standin.build_standin(bpy.context, arm, name="large")
+    n = len(obj.data.vertices)
+    segs = list(body.segment_names)
+    bones = [b.name for b in arm.data.bones]
+    cols = [bones.index(s) for s in segs]
+    full = _normalised(qr.binding._auto_weights(bpy.context, obj, arm, "ARMATURE_AUTO")[:, cols])
+    assert (full.sum(axis=1) > 0).all()
+    monkeypatch.setattr(qr.binding, "HEAT_VERTEX_LIMIT", n - 1)
+    monkeypatch.setattr(qr.binding, "HEAT_DECIMATED", n // 5)
+    capfd.readouterr()
+    assert bpy.ops.quadrig.bind_character(mesh=obj.name) == {"FINISHED"}
+    out = capfd.readouterr().out
+    assert f"'large' has {n} vertices (over {n - 1})" in out
+    assert f"decimated to about {n // 5} vertices" in out
+    rec = json.loads(obj["quadrig_bind"])
+    assert rec["weights"] == "bone heat (decimated copy)"
+    got = _normalised(qr.binding.read_group_weights(obj, segs))
+    assert (got.sum(axis=1) > 0).all()  # every vertex follows a bone
+    diff = np.abs(got - full).sum(axis=1) / 2  # share of the weight that moved
+    same = (got.argmax(axis=1) == full.argmax(axis=1)).mean()
+    print(
+        f"decimated bone heat, {n} -> {n // 5} vertices: dominant segment the same on "
+        f"{100 * same:.1f} % of vertices, weight moved mean {diff.mean():.4f}, "
+        f"95th percentile {np.percentile(diff, 95):.4f}, max {diff.max():.4f}"
+    )
+    assert same > 0.98 and diff.mean() < 0.02 and diff.max() < 0.25
+
+
 def test_undo_after_bind_restores_the_mesh_exactly(scene, qr, leg):
     import bpy
 
@@ -613,7 +661,11 @@ def test_real_take_bound_saved_reopened_exported_reimported(qr, scene, shared, t
     at_rest = world_vertices(bpy, obj)
     assert bpy.ops.quadrig.bind_character() == {"FINISHED"}
     rec = json.loads(obj["quadrig_bind"])
-    assert rec["weights"] == "bone heat" and rec["rest_frame"] == rest
+    # Bone heat on the mesh, or above the limit on a decimated copy (CMU's
+    # stand-in: 15,160 vertices): the rest of the test holds for both.
+    large = len(obj.data.vertices) > qr.binding.HEAT_VERTEX_LIMIT
+    want = qr.binding.HEAT_DECIMATED_SOURCE if large else qr.binding.HEAT_SOURCE
+    assert rec["weights"] == want and rec["rest_frame"] == rest
     assert len(rec["keys"]) == sum(int(v) for v in rec["components"].values()) > 0
     assert all(0.0 <= r <= 0.01 + 1e-9 for r in rec["residual"].values())
     frames = sorted({start, rest, end, *np.linspace(start, end, 6).round().astype(int)})
