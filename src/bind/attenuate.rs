@@ -13,18 +13,17 @@
 //! axes by default), r_s the segment's extent radius (largest marker
 //! distance from the centroid, `crate::body::segment_size`) and L_s the
 //! largest model displacement of any marker over the take
-//! (`field::marker_limit`; the peaks max_i |d_s,i| by `field::SparseField`,
-//! and kept: they are the heat map of one-segment vertices with exact keys,
-//! a_s times the peak). Inside the box the falloff is 1, at markers
+//! (`field::marker_limit`; the peaks max_i |d_s,i| are kept: a_s times the
+//! peak is the heat map of a one-segment vertex with exact keys). Inside the box the falloff is 1, at markers
 //! the clamp is 1 (their displacement is at most L_s by definition), so
 //! vertices on the markers reproduce the model exactly; no vertex moves
 //! more than the largest L_s of its segments (|Σ_s w_s a_s d_s| ≤
 //! Σ_s w_s L_s). The measured effect is in `crate::bind`'s module doc.
 
-use nalgebra::Vector3;
+use nalgebra::{DMatrix, Vector3};
 use rayon::prelude::*;
 
-use super::field::{SparseField, BLOCK};
+use super::field::{field_matrix, frame_max, BLOCK};
 use crate::body::segment_size;
 use crate::fit::SegmentFit;
 
@@ -68,35 +67,41 @@ impl Extent {
 }
 
 /// (a_s, peak) for every local point given its falloff: peak = max_i
-/// |d_i(x)| (`field::SparseField`; 0 where the falloff is 0, which skips the
-/// frame scan) and a_s = falloff · min(1, limit / peak).
+/// |d_i(x)| (0 where the falloff is 0, which skips the frame scan) and
+/// a_s = falloff · min(1, limit / peak).
 pub fn factors(
-    field: &SparseField,
+    fit: &SegmentFit,
+    dev: &DMatrix<f64>,
     limit: f64,
     points: &[Vector3<f64>],
     falloff: &[f64],
 ) -> (Vec<f64>, Vec<f64>) {
     let near: Vec<usize> = (0..points.len()).filter(|&v| falloff[v] > 0.0).collect();
-    let peaks = peaks_at(field, points, &near);
+    let peaks = peaks_at(fit, dev, points, &near);
     let mut out = vec![0.0; points.len()];
+    let mut all = vec![0.0; points.len()];
     for (&v, &m) in near.iter().zip(&peaks) {
         let clamp = if m > limit { limit / m } else { 1.0 };
         out[v] = falloff[v] * clamp;
-    }
-    let mut all = vec![0.0; points.len()];
-    for (&v, &m) in near.iter().zip(&peaks) {
         all[v] = m;
     }
     (out, all)
 }
 
-/// max_i |d_i(x)| at `points[which]`, in parallel blocks.
-pub fn peaks_at(field: &SparseField, points: &[Vector3<f64>], which: &[usize]) -> Vec<f64> {
+/// max_i |d_i(x)| at `points[which]` (local frame), in parallel blocks.
+pub fn peaks_at(
+    fit: &SegmentFit,
+    dev: &DMatrix<f64>,
+    points: &[Vector3<f64>],
+    which: &[usize],
+) -> Vec<f64> {
+    let frames = dev.nrows();
     which
         .par_chunks(BLOCK)
         .flat_map_iter(|chunk| {
             let pts: Vec<Vector3<f64>> = chunk.iter().map(|&v| points[v]).collect();
-            field.peaks(&pts)
+            let o = field_matrix(fit, &pts, |_, phi| *phi);
+            frame_max(&[(dev, &o)], frames, pts.len())
         })
         .collect()
 }

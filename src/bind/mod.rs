@@ -44,7 +44,19 @@
 //! average of 10; 2.4 s on one thread.
 //!
 //! Cost: the clamp needs max_i |d_s,i(v)| over every frame, evaluated as
-//! blocked matrix products (`field::frame_max`) in parallel.
+//! blocked matrix products (`field::frame_max`) in parallel. The heat map
+//! (`Bound::peak`, `Bound::max_displacement`: each vertex's largest
+//! displacement over the take, the keys as made) is computed once, inside
+//! `bind`: a one-segment vertex with exact keys takes a_s times its clamp
+//! peak (weight 1, rotations keep lengths: no second scan); every other
+//! weighted vertex (blended, or compressed keys) one frame scan of its
+//! segments' keys, which have few columns (44 for 11 segments on CMU
+//! 01_01) against the 18 per segment of the clamp scan. Splitting the clamp
+//! scan by displacement component (each φ_k has one non-zero component:
+//! 18 multiply-adds per frame and point instead of 54) was tried on 18 Dec
+//! 2026 and was 2.3× slower (20,000 vertices on CMU 01_01, one thread: exact
+//! bind 1.88 s against 0.81 s): with inner dimensions of 5–7 nalgebra's
+//! blocked product is bound by its per-tile overhead, not the multiply-adds.
 
 pub mod attenuate;
 pub mod compress;
@@ -58,10 +70,7 @@ use crate::error::{Error, Result};
 use crate::fit::COEFFICIENT_NAMES;
 use crate::rig::Rig;
 use attenuate::Extent;
-use field::{
-    deformable, deviations, field_matrix, marker_limit, max_norms, pad_columns, SparseField, Term,
-    BLOCK,
-};
+use field::{deformable, deviations, field_matrix, frame_max, marker_limit, BLOCK};
 
 /// How keys are made.
 #[derive(Clone, Debug)]
@@ -280,8 +289,7 @@ fn segment_keys(
 ) -> SegmentBinding {
     let (name, fit) = &body.segments[s];
     let dev = deviations(fit);
-    let sparse = SparseField::new(fit.scale, &dev);
-    let limit = marker_limit(&sparse, fit);
+    let limit = marker_limit(fit, &dev);
     let nf = dev.nrows();
     let bone = 0;
     let empty = |attenuation: Vec<f64>| SegmentBinding {
@@ -307,14 +315,14 @@ fn segment_keys(
     let (a, peaks) = if options.attenuate {
         let e = Extent::of(fit);
         let fall: Vec<f64> = local.iter().map(|x| e.falloff(x)).collect();
-        let (a, m) = attenuate::factors(&sparse, limit, &local, &fall);
+        let (a, m) = attenuate::factors(fit, &dev, limit, &local, &fall);
         let peaks = a.iter().zip(&m).map(|(a, m)| a * m).collect();
         (a, peaks)
     } else {
         let all: Vec<usize> = (0..local.len()).collect();
         (
             vec![1.0; local.len()],
-            attenuate::peaks_at(&sparse, &local, &all),
+            attenuate::peaks_at(fit, &dev, &local, &all),
         )
     };
     let weight = |p: usize| {
@@ -353,7 +361,7 @@ fn segment_keys(
 /// for a one-segment vertex with exact keys the segment's own peak
 /// (`SegmentBinding::peaks`, weight 1, rotations keep lengths), for every
 /// other weighted vertex the frame scan of its segments' keys
-/// (`field::max_norms`, blocks of `BLOCK` vertices in parallel).
+/// (`field::frame_max`, blocks of `BLOCK` vertices in parallel).
 fn vertex_peaks(
     segments: &[SegmentBinding],
     inf: &[Vec<(usize, f64)>],
@@ -371,10 +379,13 @@ fn vertex_peaks(
         }
     }
     let need: Vec<u32> = (0..inf.len())
-        .filter(|&v| !inf[v].is_empty() && !(exact && inf[v].len() == 1))
+        .filter(|&v| match inf[v].len() {
+            0 => false,
+            1 => !exact,
+            _ => true,
+        })
         .map(|v| v as u32)
         .collect();
-    let values: Vec<DMatrix<f64>> = segments.iter().map(|s| pad_columns(&s.values)).collect();
     let got: Vec<f64> = need
         .par_chunks(BLOCK)
         .flat_map_iter(|chunk| {
@@ -384,7 +395,7 @@ fn vertex_peaks(
                 .collect();
             touched.sort_unstable();
             touched.dedup();
-            let mut terms = Vec::new();
+            let mut owned = Vec::new();
             for s in touched {
                 let seg = &segments[s];
                 let k = seg.key_names.len();
@@ -395,20 +406,15 @@ fn vertex_peaks(
                     .iter()
                     .map(|v| seg.region.binary_search(v).ok())
                     .collect();
-                let a = &values[s];
-                let b = DMatrix::from_fn(a.ncols(), 3 * chunk.len(), |q, col| {
-                    match (q < k, pos[col / 3]) {
-                        (true, Some(p)) => seg.offsets[(q, 3 * p + col % 3)],
-                        _ => 0.0,
-                    }
+                let o = DMatrix::from_fn(k, 3 * chunk.len(), |q, col| match pos[col / 3] {
+                    Some(p) => seg.offsets[(q, 3 * p + col % 3)],
+                    None => 0.0,
                 });
-                terms.push(Term {
-                    component: None,
-                    a,
-                    b,
-                });
+                owned.push((&seg.values, o));
             }
-            max_norms(&terms, frames, chunk.len())
+            let terms: Vec<(&DMatrix<f64>, &DMatrix<f64>)> =
+                owned.iter().map(|(v, o)| (*v, o)).collect();
+            frame_max(&terms, frames, chunk.len())
         })
         .collect();
     for (&v, m) in need.iter().zip(got) {
