@@ -18,6 +18,10 @@ modifier off), so the cost of shape keys, armature and the rest of the
 scene can be told apart.
 
     .venv/bin/python scripts/bench_bind_blender.py [--voxels 14 35] [--playback 240] [--zip Z]
+
+The add-on imports the first `quadrig` on sys.path: with the venv's own
+install (`pip install dist/wheel/...`) that one, whatever the zip holds;
+to measure another build, put its unpacked wheel first with PYTHONPATH.
 """
 
 from __future__ import annotations
@@ -226,6 +230,11 @@ def main():
         f"{len(body.segment_names)} segments, Fit Rig {t_fit:.1f} s; "
         f"threads {os.environ.get('RAYON_NUM_THREADS', os.cpu_count())}"
     )
+    import quadrig
+
+    # bpy runs in this interpreter: a quadrig on sys.path (the venv's, or
+    # PYTHONPATH) is the one the add-on imports, not the extension's wheel.
+    print(f"core module: {quadrig.__file__}")
     start, end = scene.frame_start, scene.frame_end
     rest = (start + end) // 2
     n_play = min(args.playback, end - start + 1)
