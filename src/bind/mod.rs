@@ -41,7 +41,12 @@
 //! Speed (`scripts/bench_bind.py`): a 50,000-vertex mesh on the CMU 01_01
 //! body (2,751 frames, 11 segments) binds in 1.9–2.5 s (compressed, 44
 //! keys) and 1.6–2.5 s (exact, 198 keys) on 2 cores shared with a load
-//! average of 10; 2.4 s on one thread.
+//! average of 10; 2.4 s on one thread (16 Dec 2026, without the heat map,
+//! then a second call). With the heat map inside (18 Dec 2026, 20,000
+//! vertices, one thread, back to back): compressed 0.84–0.91 s against
+//! 0.37–0.47 s for `bind` plus 0.45–0.47 s for the separate
+//! `max_displacement` before (the same scan, moved), exact 0.54–0.71 s
+//! against 0.40–0.44 s plus a scan of its own before.
 //!
 //! Cost: the clamp needs max_i |d_s,i(v)| over every frame, evaluated as
 //! blocked matrix products (`field::frame_max`) in parallel. The heat map
