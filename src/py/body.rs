@@ -11,13 +11,14 @@ use crate::body_skeleton::{fit_body_skeleton, BodyMethod, SkeletonBody};
 use crate::capture::Units;
 use crate::fit::FitOptions;
 use crate::joints::Joint;
+use crate::kinematic::fit::ArticulatedFit;
 use crate::kinematic::fit::ArticulatedOptions;
 use crate::progress::FitProgress;
 use crate::report::{body_report, JointReport};
 use crate::rig::Rig;
 use crate::rig_build::build_articulated_rig;
 use crate::rig_build::build_rig;
-use crate::segments::skeletons::BodySource;
+use crate::segments::skeletons::{BodyResolution, BodySource};
 use crate::segments::SegmentMap;
 use crate::synth::chain::{synthetic_chain as make_chain, ChainOptions};
 use nalgebra::{Isometry3, Matrix3, Vector3};
@@ -321,7 +322,15 @@ pub struct PyBody {
     inner: CoreBody,
     units: Option<Units>,
     /// The articulated skeleton of a `method="body"` fit.
-    skeleton: Option<Arc<SkeletonBody>>,
+    skeleton: Option<Arc<Skeleton>>,
+}
+
+/// The articulated part of a `method="body"` fit: its `SkeletonBody`
+/// without the per-segment `Body`, which `PyBody::inner` holds (one copy,
+/// not two).
+struct Skeleton {
+    fit: ArticulatedFit,
+    resolution: BodyResolution,
 }
 
 #[pymethods]
@@ -809,10 +818,15 @@ fn fit_body<'py>(
         let sk = py.detach(|| {
             fit_body_skeleton(&pos, &labels, source, &options, &articulated, &progress)
         })?;
+        let SkeletonBody {
+            body,
+            fit,
+            resolution,
+        } = sk;
         return Ok(PyBody {
-            inner: sk.body.clone(),
+            inner: body,
             units,
-            skeleton: Some(Arc::new(sk)),
+            skeleton: Some(Arc::new(Skeleton { fit, resolution })),
         });
     }
     let body = py.detach(|| {
