@@ -8,7 +8,12 @@
 //!   `max_iterations = 1` and `2`; their difference is one iteration,
 //! - the whole default quadratic fit with `frame = principal` and `optimal`
 //!   (the local-frame search's cost, issue 14),
-//! - the C3D reader on the CMU take (2,751 frames, 41 markers).
+//! - the C3D reader on the CMU take (2,751 frames, 41 markers),
+//! - the whole-body articulated fit (`kinematic::fit_articulated`, issue
+//!   17) on the synthetic humanoid (15 bones, 39 markers, 500 frames) with
+//!   `max_iterations = 1` and `3`: their difference is two LM iterations
+//!   (sparse Schur step, back-substitution, trial cost); the 1-iteration
+//!   time is mostly the initialisation.
 //!
 //! Data: the paper's cube (156 points, d = 0.3, noise-free), 500 frames.
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -113,5 +118,31 @@ fn reader(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, fit_stages, local_frame, reader);
+/// The whole-body fit (issue 17): humanoid, 500 frames, 1 and 3 iterations.
+fn body_fit(c: &mut Criterion) {
+    use quadrig::kinematic::{fit_articulated, ArticulatedOptions};
+    use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
+    let h = synthetic_humanoid(&HumanoidOptions {
+        frames: 500,
+        gaps: 10,
+        ..Default::default()
+    })
+    .expect("humanoid");
+    let mut g = c.benchmark_group("body_humanoid_500");
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(5));
+    for iterations in [1, 3] {
+        let o = ArticulatedOptions {
+            max_iterations: iterations,
+            ..Default::default()
+        };
+        g.bench_function(format!("{iterations}_iterations"), |b| {
+            b.iter(|| fit_articulated(black_box(&h.positions), &h.spec, &o, None).expect("fit"))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, fit_stages, local_frame, reader, body_fit);
 criterion_main!(benches);

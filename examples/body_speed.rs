@@ -4,8 +4,10 @@
 //! (`synth::humanoid`, 39 Plug-in Gait markers, 15 bones) at 500 and
 //! 50,000 frames, time per frame.
 //!
-//! `cargo run --release --example body_speed` (`-- --long` adds 50,000
-//! frames, `--humanoid` skips CMU, `--trace` prints the humanoid LM rows)
+//! `cargo run --release --example body_speed` (`-- --long` adds 10,000
+//! and 50,000 frames, `--sizes 500,2000` picks the humanoid sizes,
+//! `--humanoid` skips CMU, `--cmu` skips the humanoid, `--trace` prints
+//! the LM rows, `--iterations N` sets the iteration limit)
 
 use quadrig::kinematic::{fit_articulated, ArticulatedFit, ArticulatedOptions};
 use quadrig::segments::skeletons::{resolve, BodySource};
@@ -71,10 +73,33 @@ fn main() {
 }
 
 fn run() -> quadrig::Result<()> {
-    if !std::env::args().any(|a| a == "--humanoid") {
+    if !flag("--humanoid") {
         cmu()?;
     }
+    if flag("--cmu") {
+        return Ok(());
+    }
     humanoids()
+}
+
+fn flag(name: &str) -> bool {
+    std::env::args().any(|a| a == name)
+}
+
+/// The value after `name` on the command line.
+fn value(name: &str) -> Option<String> {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1).cloned())
+}
+
+fn options() -> ArticulatedOptions {
+    let mut o = ArticulatedOptions::default();
+    if let Some(n) = value("--iterations") {
+        o.max_iterations = n.parse().expect("--iterations N");
+    }
+    o
 }
 
 fn cmu() -> quadrig::Result<()> {
@@ -86,7 +111,7 @@ fn cmu() -> quadrig::Result<()> {
     let body = resolve(&cap.labels, Some(&present), BodySource::Auto)?;
     let options = ArticulatedOptions {
         mm_per_unit: cap.units.to_metres() * 1000.0,
-        ..Default::default()
+        ..options()
     };
     let t = Instant::now();
     let fit = fit_articulated(&cap.positions, &body.spec, &options, None)?;
@@ -102,29 +127,36 @@ fn cmu() -> quadrig::Result<()> {
 }
 
 fn humanoids() -> quadrig::Result<()> {
-    let long = std::env::args().any(|a| a == "--long");
-    let sizes: &[usize] = if long {
-        &[500, 2_000, 50_000]
-    } else {
-        &[500, 2_000]
+    let sizes: Vec<usize> = match value("--sizes") {
+        Some(s) => s
+            .split(',')
+            .map(|v| v.parse().expect("--sizes 500,2000"))
+            .collect(),
+        None if flag("--long") => vec![500, 2_000, 10_000, 50_000],
+        None => vec![500, 2_000],
     };
-    for &frames in sizes {
+    for frames in sizes {
         let h = synthetic_humanoid(&HumanoidOptions {
             frames,
             gaps: frames / 50,
             ..Default::default()
         })?;
         let t = Instant::now();
-        let fit = fit_articulated(&h.positions, &h.spec, &ArticulatedOptions::default(), None)?;
+        let fit = fit_articulated(&h.positions, &h.spec, &options(), None)?;
         let s = t.elapsed().as_secs_f64();
-        if std::env::args().any(|a| a == "--trace") {
+        if flag("--trace") {
             trace(&fit);
         }
+        let it = fit.summary.iterations.len();
         println!(
-            "humanoid {frames} frames: {s:.2} s, {:.3} ms per frame, {} iterations ({})",
+            "humanoid {frames} frames: {s:.2} s, {:.3} ms per frame, {:.4} ms per frame-iteration, {it} iterations ({} accepted, {}), cost {:.4e} -> {:.4e} ({:.4e} per frame)",
             1e3 * s / frames as f64,
-            fit.summary.iterations.len(),
-            fit.summary.termination.as_str()
+            1e3 * s / (frames * it.max(1)) as f64,
+            fit.summary.accepted_steps(),
+            fit.summary.termination.as_str(),
+            fit.summary.initial_cost,
+            fit.summary.final_cost,
+            fit.summary.final_cost / frames as f64
         );
     }
     Ok(())

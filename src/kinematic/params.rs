@@ -9,6 +9,11 @@
 //! centre in the parent's frame), every marker's offset in its bone's
 //! frame (3), and each hinge's axis (2: a ← exp(B δ) a, B a tangent basis
 //! of a). A hinge2's second axis stays where the initialisation put it.
+//!
+//! Column order of the shared block: every bone's offset and axis first
+//! (columns 0..n_joint, "joint columns"), then the marker offsets grouped
+//! by bone, so that a bone's markers are one contiguous range (the sparse
+//! Schur elimination of `problem` writes them as one block).
 
 use nalgebra::{Matrix3, Unit, UnitQuaternion, Vector3};
 
@@ -60,6 +65,9 @@ pub struct Layout {
     /// Per-frame block size N and shared size ns.
     pub n_frame: usize,
     pub n_shared: usize,
+    /// Shared columns of the bone offsets and hinge axes: 0..n_joint (the
+    /// marker offsets follow).
+    pub n_joint: usize,
 }
 
 impl Layout {
@@ -85,13 +93,19 @@ impl Layout {
                 axis_col,
             });
         }
-        let marker_col = markers
-            .iter()
-            .map(|_| {
-                ns += 3;
-                ns - 3
-            })
-            .collect();
+        // Marker columns grouped by bone (bone order, then marker order):
+        // a bone's marker offsets are one contiguous range of the shared
+        // block, which the sparse elimination (`problem`) relies on.
+        let n_joint = ns;
+        let mut marker_col = vec![0; markers.len()];
+        for b in 0..kinds.len() {
+            for (k, m) in markers.iter().enumerate() {
+                if m.0 == b {
+                    marker_col[k] = ns;
+                    ns += 3;
+                }
+            }
+        }
         Layout {
             bones,
             marker_bone: markers.iter().map(|m| m.0).collect(),
@@ -99,6 +113,7 @@ impl Layout {
             marker_col,
             n_frame: nf,
             n_shared: ns,
+            n_joint,
         }
     }
 }

@@ -9,6 +9,13 @@
 //! δ_i = −H_i⁻¹(g_i + W_i δs). Frames are split into `schur::GROUPS`
 //! contiguous groups, eliminated in parallel (rayon) and summed in group
 //! order, so the result does not depend on the thread count.
+//!
+//! `eliminate` forms Y_i densely (N×ns, one GEMM for Y_iᵀY_i). Problems
+//! whose couplings are block-sparse (the body: a marker touches only its
+//! own offset and its bone chain's dofs) do the same sums from the pieces
+//! here, `solve_lower_on_rows` (L⁻¹ on a row set closed under the
+//! elimination tree) and `symmetrize_from_upper`, writing only the
+//! non-zero blocks (`crate::kinematic::problem`).
 
 use crate::solver::schur::FrameGroups;
 use nalgebra::{DMatrix, DVector};
@@ -76,6 +83,33 @@ pub fn back_substitute(
     wds: &DVector<f64>,
 ) -> Option<DVector<f64>> {
     Some(-h.cholesky()?.solve(&(g + wds)))
+}
+
+/// Forward substitution L y = w restricted to the rows `rows` (increasing)
+/// of a lower-triangular L (its strict upper part is not read): `y` holds
+/// w on those rows on entry (rows.len() × m, compact) and L⁻¹w there on
+/// exit. Exact when w and L⁻¹w vanish off `rows`, i.e. when for every
+/// r ∈ `rows` each non-zero L_qr (q > r) has q ∈ `rows` (a row set closed
+/// under L's elimination tree: a bone's chain in a leaves-first order).
+pub fn solve_lower_on_rows(l: &DMatrix<f64>, rows: &[usize], y: &mut DMatrix<f64>) {
+    for col in 0..y.ncols() {
+        for (a, &r) in rows.iter().enumerate() {
+            let mut s = y[(a, col)];
+            for (b, &q) in rows[..a].iter().enumerate() {
+                s -= l[(r, q)] * y[(b, col)];
+            }
+            y[(a, col)] = s / l[(r, r)];
+        }
+    }
+}
+
+/// Copy the strict upper triangle of a square matrix onto its lower one.
+pub fn symmetrize_from_upper(m: &mut DMatrix<f64>) {
+    for c in 0..m.ncols() {
+        for r in c + 1..m.nrows() {
+            m[(r, c)] = m[(c, r)];
+        }
+    }
 }
 
 #[cfg(test)]
