@@ -136,6 +136,9 @@ fn humanoids() -> quadrig::Result<()> {
         None => vec![500, 2_000],
     };
     for frames in sizes {
+        if flag("--check-init") {
+            check_init(frames)?;
+        }
         let h = synthetic_humanoid(&HumanoidOptions {
             frames,
             gaps: frames / 50,
@@ -159,5 +162,67 @@ fn humanoids() -> quadrig::Result<()> {
             fit.summary.final_cost / frames as f64
         );
     }
+    Ok(())
+}
+
+/// Where the initial state of the humanoid at `frames` is not finite
+/// (bones, frames), and its initial cost.
+fn check_init(frames: usize) -> quadrig::Result<()> {
+    use quadrig::joints::JointOptions;
+    use quadrig::kinematic::init::{initialise, InitOptions};
+    let h = synthetic_humanoid(&HumanoidOptions {
+        frames,
+        gaps: frames / 50,
+        ..Default::default()
+    })?;
+    let o = ArticulatedOptions::default();
+    let joints = JointOptions::default();
+    let init = initialise(
+        &h.positions,
+        &h.spec,
+        &InitOptions {
+            joints: &joints,
+            hip_prior_weight: o.hip_prior_weight,
+            marker_prior_weight: o.marker_prior_weight,
+            mm_per_unit: 1.0,
+        },
+    )?;
+    let s = &init.state;
+    let nb = s.frames.bones;
+    let bad_q: Vec<(usize, usize)> = (0..s.frames.quats.len())
+        .filter(|&k| !s.frames.quats[k].coords.iter().all(|v| v.is_finite()))
+        .map(|k| (k / nb, k % nb))
+        .collect();
+    let bad_a: Vec<(usize, usize)> = (0..s.frames.angles.len())
+        .filter(|&k| !s.frames.angles[k].iter().all(|v| v.is_finite()))
+        .map(|k| (k / nb, k % nb))
+        .collect();
+    let bad_root: Vec<usize> = (0..s.frames.root.len())
+        .filter(|&f| !s.frames.root[f].iter().all(|v| v.is_finite()))
+        .collect();
+    let bad_off: Vec<usize> = (0..nb)
+        .filter(|&b| !s.shared.offsets[b].iter().all(|v| v.is_finite()))
+        .collect();
+    let bad_m: Vec<usize> = (0..s.shared.markers.len())
+        .filter(|&k| !s.shared.markers[k].iter().all(|v| v.is_finite()))
+        .collect();
+    let bad_ax: Vec<usize> = (0..nb)
+        .filter(|&b| !s.shared.axes[b].iter().all(|v| v.is_finite()))
+        .collect();
+    let names =
+        |v: &[usize]| -> Vec<String> { v.iter().map(|&b| h.spec.bones[b].name.clone()).collect() };
+    println!(
+        "init {frames} frames: non-finite quats {} (first {:?}), angles {} (first {:?}), roots {} (first {:?}), offsets {:?}, markers {:?}, axes {:?}; sources {:?}",
+        bad_q.len(),
+        bad_q.first().map(|&(f, b)| (f, h.spec.bones[b].name.clone())),
+        bad_a.len(),
+        bad_a.first().map(|&(f, b)| (f, h.spec.bones[b].name.clone())),
+        bad_root.len(),
+        bad_root.first(),
+        names(&bad_off),
+        bad_m,
+        names(&bad_ax),
+        init.centre_source
+    );
     Ok(())
 }

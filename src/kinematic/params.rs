@@ -12,8 +12,9 @@
 //!
 //! Column order of the shared block: every bone's offset and axis first
 //! (columns 0..n_joint, "joint columns"), then the marker offsets grouped
-//! by bone, so that a bone's markers are one contiguous range (the sparse
-//! Schur elimination of `problem` writes them as one block).
+//! by bone with the bones in depth-first preorder, so that every
+//! subtree's markers are one contiguous range (the sparse Schur
+//! elimination of `problem` writes them as blocks).
 
 use nalgebra::{Matrix3, Unit, UnitQuaternion, Vector3};
 
@@ -93,12 +94,13 @@ impl Layout {
                 axis_col,
             });
         }
-        // Marker columns grouped by bone (bone order, then marker order):
-        // a bone's marker offsets are one contiguous range of the shared
-        // block, which the sparse elimination (`problem`) relies on.
+        // Marker columns grouped by bone, bones in depth-first preorder
+        // (then marker order): every subtree's markers are one contiguous
+        // range of the shared block, which the sparse elimination
+        // (`problem`) relies on.
         let n_joint = ns;
         let mut marker_col = vec![0; markers.len()];
-        for b in 0..kinds.len() {
+        for b in preorder(parents) {
             for (k, m) in markers.iter().enumerate() {
                 if m.0 == b {
                     marker_col[k] = ns;
@@ -116,6 +118,21 @@ impl Layout {
             n_joint,
         }
     }
+}
+
+/// The bones in depth-first preorder from the roots (children in index
+/// order): every subtree is a contiguous run.
+pub fn preorder(parents: &[Option<usize>]) -> Vec<usize> {
+    let mut out = Vec::with_capacity(parents.len());
+    let mut stack: Vec<usize> = (0..parents.len())
+        .rev()
+        .filter(|&b| parents[b].is_none())
+        .collect();
+    while let Some(b) = stack.pop() {
+        out.push(b);
+        stack.extend((0..parents.len()).rev().filter(|&c| parents[c] == Some(b)));
+    }
+    out
 }
 
 /// Constant parameters.

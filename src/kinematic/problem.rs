@@ -24,18 +24,19 @@
 //! only on chain(b), b's dofs and its ancestors', and its own offset m_k
 //! touches no other marker. With the frame dofs ordered leaves first
 //! (bones in reverse tree order), H_i's pattern (dofs of c and c' coupled
-//! only if one is an ancestor of the other) factors without fill and L⁻¹
-//! keeps a vector on chain(b) on chain(b). So, with Y = L⁻¹W, z = L⁻¹g:
-//! the joint columns (offsets, axes; n_j ≈ 44 on CMU) are formed densely
-//! (Y_J, N×n_j); a bone's marker columns only on its chain rows
-//! (Y_b, d_b×3m_b, `dynamic::solve_lower_on_rows`); and
-//! Σ YᵀY is summed block by block: Y_JᵀY_J, Y_J[chain b]ᵀY_b, and
-//! Y_bᵀY_c on the rows of chain(lca(b, c)), which is the common suffix of
-//! both chains. The same sums as the dense Y_iᵀY_i (N×ns, ns ≈ 167 on
-//! CMU), without the products of zeros: per CMU frame ≈ 2.5e5 multiply-adds
-//! instead of ≈ 1.4e6. One pass over the markers builds H_i, g_i, W_i and
-//! the data part of H_ss, g_s; the buffers are allocated once per frame
-//! group (`Work`).
+//! only if one is an ancestor of the other) factors without fill, and L⁻¹
+//! keeps a vector on chain(b) on chain(b). So with Y = L⁻¹W, z = L⁻¹g:
+//! the joint columns (offsets, axes; n_j ≈ 44 on CMU) are solved densely,
+//! each marker column only on its bone's chain rows
+//! (`dynamic::solve_lower_on_rows`), and a row of bone c's dofs is
+//! non-zero only on the joint columns and the marker columns of c's
+//! subtree, which are contiguous (markers in depth-first bone order,
+//! `Layout`). Σ YᵀY is then summed as Y_JᵀY_J plus, per bone c,
+//! Y[c, J]ᵀ Y[c, sub c] and Y[c, sub c]ᵀ Y[c, sub c] (GEMMs on views, upper
+//! triangle), the same sums as the dense Y_iᵀY_i (N×ns, ns ≈ 167 on CMU)
+//! without the products of zeros. One pass over the markers builds H_i,
+//! g_i, W_i and the data part of H_ss, g_s; the buffers are allocated once
+//! per frame group (`Work`).
 
 use crate::kinematic::params::{
     apply_step, local_rotation, rot, tangent_basis, BodyState, Kind, Layout,
@@ -393,10 +394,11 @@ impl BodyProblem<'_> {
     }
 
     /// Frame i's share of the reduced system, block-sparse (module docs,
-    /// "Sparse elimination"): H_i (leaves-first order), g_i, the joint
-    /// columns of W_i densely and each bone's marker columns on its chain
-    /// rows only, then Σ Y_iᵀY_i and Σ Y_iᵀz_i on the blocks they touch
-    /// (upper triangle), and the data part of H_ss, g_s.
+    /// "Sparse elimination"): H_i (leaves-first order, lower triangle),
+    /// g_i and W_i, L⁻¹ applied to W_i's joint columns densely and to each
+    /// marker column on its bone's chain rows only, then Σ Y_iᵀY_i (upper
+    /// triangle) and Σ Y_iᵀz_i from the row blocks of each bone; with the
+    /// data part of H_ss and g_s (upper triangle).
     fn eliminate_frame(
         &self,
         x: &BodyState,
@@ -408,77 +410,179 @@ impl BodyProblem<'_> {
     ) -> Option<()> {
         let l = self.layout;
         let nj = l.n_joint;
-        ws.clear();
         let pose = pose(l, x, i);
-        for k in 0..l.marker_bone.len() {
-            let Some(y) = self.positions.get(i, l.marker_column[k]) else {
-                continue;
-            };
-            let r = marker_rows(l, x, &pose, i, k, Some(&mut ws.rows)) - y;
-            let b = l.marker_bone[k];
-            let t = 3 * sp.slot_of_marker[k];
-            let rows = &ws.rows;
-            let (own, joint) = rows.shared.split_at(3);
-            let yb = &mut ws.yb[b];
-            for (ca, va) in &rows.frame {
-                let pa = sp.perm[*ca];
-                ws.g[pa] += va.dot(&r);
-                for (cb, vb) in &rows.frame {
-                    ws.h[(pa, sp.perm[*cb])] += va.dot(vb);
-                }
-                let s = sp.slot[b][*ca];
-                for (a, (_, us)) in own.iter().enumerate() {
-                    yb[(s, t + a)] += va.dot(us);
-                }
-                for (cs, us) in joint {
-                    ws.yj[(pa, *cs)] += va.dot(us);
-                }
-            }
-            for (sa, ua) in &rows.shared {
-                acc.gs[*sa] += ua.dot(&r);
-                for (sb, ub) in &rows.shared {
-                    acc.hss[(*sa, *sb)] += ua.dot(ub);
-                }
-            }
-        }
+        self.accumulate(x, i, &pose, sp, ws, None, Some(acc));
         acc.gmax = acc.gmax.max(ws.g.amax());
         damp_in_place(&mut ws.h, damping);
         let h = std::mem::replace(&mut ws.h, DMatrix::zeros(0, 0));
         ws.h = Cholesky::new(h)?.unpack_dirty();
         let lf = &ws.h;
-        lf.solve_lower_triangular_mut(&mut ws.yj);
         lf.solve_lower_triangular_mut(&mut ws.g);
+        lf.solve_lower_triangular_mut(&mut ws.y.columns_mut(0, nj));
+        for &b in &sp.with_markers {
+            let first = sp.first[b];
+            for col in first..first + 3 * sp.count[b] {
+                solve_lower_on_rows(lf, &sp.chain[b], ws.y.column_mut(col).as_mut_slice());
+            }
+        }
+        ws.y.transpose_to(&mut ws.yt);
+        let (y, yt) = (&ws.y, &ws.yt);
         acc.yty
             .view_mut((0, 0), (nj, nj))
-            .gemm_tr(1.0, &ws.yj, &ws.yj, 1.0);
-        acc.ytz.rows_mut(0, nj).gemv_tr(1.0, &ws.yj, &ws.g, 1.0);
+            .gemm(1.0, &yt.rows(0, nj), &y.columns(0, nj), 1.0);
+        for &(r0, nr, m0, nm) in &sp.blocks {
+            let ym = y.view((r0, m0), (nr, nm));
+            acc.yty
+                .view_mut((0, m0), (nj, nm))
+                .gemm(1.0, &yt.view((0, r0), (nj, nr)), &ym, 1.0);
+            acc.yty
+                .view_mut((m0, m0), (nm, nm))
+                .gemm(1.0, &yt.view((m0, r0), (nm, nr)), &ym, 1.0);
+        }
+        acc.ytz.gemv(1.0, yt, &ws.g, 1.0);
+        Some(())
+    }
+
+    /// One pass over frame i's visible markers, bone by bone: each bone's
+    /// markers share their frame columns (its chain) and joint columns, so
+    /// their rows are stacked (J_f 3m_b×F_b, J_J 3m_b×S_b) and the products
+    /// formed once per bone and scattered: H_i (leaves-first, lower
+    /// triangle) and g_i into `ws`; with `sums`, W_i into `ws.y` and the
+    /// data part of H_ss (upper triangle) and g_s; with `ds`, g_i is that
+    /// of the residual r + J_s δs (the back-substitution's g_i + W_i δs).
+    #[allow(clippy::too_many_arguments)]
+    fn accumulate(
+        &self,
+        x: &BodyState,
+        i: usize,
+        pose: &Pose,
+        sp: &Sparsity,
+        ws: &mut Work,
+        ds: Option<&DVector<f64>>,
+        mut sums: Option<&mut Sums>,
+    ) {
+        let l = self.layout;
+        ws.h.fill(0.0);
+        ws.g.fill(0.0);
+        if sums.is_some() {
+            ws.y.fill(0.0);
+        }
         for &b in &sp.with_markers {
-            let ch = &sp.chain[b];
-            solve_lower_on_rows(lf, ch, &mut ws.yb[b]);
-            let (gb, zb) = (&mut ws.gather[b], &mut ws.zb[b]);
-            for (a, &r) in ch.iter().enumerate() {
-                zb[a] = ws.g[r];
-                for j in 0..nj {
-                    gb[(a, j)] = ws.yj[(r, j)];
+            let bb = &mut ws.bones[b];
+            bb.jf.fill(0.0);
+            bb.jj.fill(0.0);
+            bb.r.fill(0.0);
+            let mut any = false;
+            for (t, &k) in sp.markers[b].iter().enumerate() {
+                bb.visible[t] = false;
+                let Some(y) = self.positions.get(i, l.marker_column[k]) else {
+                    continue;
+                };
+                let mut r = marker_rows(l, x, pose, i, k, Some(&mut ws.rows)) - y;
+                let rows = &ws.rows;
+                if let Some(ds) = ds {
+                    r += rows
+                        .shared
+                        .iter()
+                        .map(|(c, u)| u * ds[*c])
+                        .sum::<Vector3<f64>>();
+                }
+                bb.visible[t] = true;
+                any = true;
+                for a in 0..3 {
+                    bb.r[3 * t + a] = r[a];
+                }
+                for (j, (c, v)) in rows.frame.iter().enumerate() {
+                    bb.fcols[j] = *c;
+                    for a in 0..3 {
+                        bb.jf[(3 * t + a, j)] = v[a];
+                    }
+                }
+                for (j, (c, u)) in rows.shared[3..].iter().enumerate() {
+                    bb.jcols[j] = *c;
+                    for a in 0..3 {
+                        bb.jj[(3 * t + a, j)] = u[a];
+                    }
+                }
+            }
+            if !any {
+                continue;
+            }
+            // Dot products of contiguous columns (3m_b long): at these sizes
+            // cheaper than a packed GEMM.
+            bb.hc.gemm_tr(1.0, &bb.jf, &bb.jf, 0.0);
+            bb.gf.gemv_tr(1.0, &bb.jf, &bb.r, 0.0);
+            for (a, &ca) in bb.fcols.iter().enumerate() {
+                let pa = sp.perm[ca];
+                ws.g[pa] += bb.gf[a];
+                for (c, &cb) in bb.fcols.iter().enumerate() {
+                    let pb = sp.perm[cb];
+                    if pb <= pa {
+                        ws.h[(pa, pb)] += bb.hc[(a, c)];
+                    }
+                }
+            }
+            let Some(acc) = sums.as_deref_mut() else {
+                continue;
+            };
+            let rb = &pose.r[b];
+            bb.wj.gemm_tr(1.0, &bb.jf, &bb.jj, 0.0);
+            bb.hj.gemm_tr(1.0, &bb.jj, &bb.jj, 0.0);
+            bb.gj.gemv_tr(1.0, &bb.jj, &bb.r, 0.0);
+            for (a, &ca) in bb.fcols.iter().enumerate() {
+                let pa = sp.perm[ca];
+                for (j, &cs) in bb.jcols.iter().enumerate() {
+                    ws.y[(pa, cs)] += bb.wj[(a, j)];
+                }
+            }
+            for (j, &cj) in bb.jcols.iter().enumerate() {
+                acc.gs[cj] += bb.gj[j];
+                for (q, &cq) in bb.jcols.iter().enumerate() {
+                    if cj <= cq {
+                        acc.hss[(cj, cq)] += bb.hj[(j, q)];
+                    }
+                }
+            }
+            let rtr = rb.transpose() * rb;
+            for (t, &k) in sp.markers[b].iter().enumerate() {
+                if !bb.visible[t] {
+                    continue;
+                }
+                let mc = l.marker_col[k];
+                let rt = Vector3::new(bb.r[3 * t], bb.r[3 * t + 1], bb.r[3 * t + 2]);
+                let go = rb.transpose() * rt;
+                for a in 0..3 {
+                    acc.gs[mc + a] += go[a];
+                    for c in a..3 {
+                        acc.hss[(mc + a, mc + c)] += rtr[(a, c)];
+                    }
+                }
+                // Own-offset columns: W = J_fᵀ R_b, H_ss(joint, own) = J_Jᵀ R_b.
+                for (j, &ca) in bb.fcols.iter().enumerate() {
+                    let v = Vector3::new(
+                        bb.jf[(3 * t, j)],
+                        bb.jf[(3 * t + 1, j)],
+                        bb.jf[(3 * t + 2, j)],
+                    );
+                    let w = rb.transpose() * v;
+                    let pa = sp.perm[ca];
+                    for a in 0..3 {
+                        ws.y[(pa, mc + a)] += w[a];
+                    }
+                }
+                for (j, &cj) in bb.jcols.iter().enumerate() {
+                    let u = Vector3::new(
+                        bb.jj[(3 * t, j)],
+                        bb.jj[(3 * t + 1, j)],
+                        bb.jj[(3 * t + 2, j)],
+                    );
+                    let w = rb.transpose() * u;
+                    for a in 0..3 {
+                        acc.hss[(cj, mc + a)] += w[a];
+                    }
                 }
             }
         }
-        for &b in &sp.with_markers {
-            let (yb, c0, w) = (&ws.yb[b], sp.first[b], ws.yb[b].ncols());
-            acc.yty
-                .view_mut((0, c0), (nj, w))
-                .gemm_tr(1.0, &ws.gather[b], yb, 1.0);
-            acc.ytz.rows_mut(c0, w).gemv_tr(1.0, yb, &ws.zb[b], 1.0);
-            for &c in sp.with_markers.iter().filter(|&&c| c >= b) {
-                let yc = &ws.yb[c];
-                let d = sp.common[b][c];
-                let (ub, uc) = (yb.rows(yb.nrows() - d, d), yc.rows(yc.nrows() - d, d));
-                acc.yty
-                    .view_mut((c0, sp.first[c]), (w, yc.ncols()))
-                    .gemm_tr(1.0, &ub, &uc, 1.0);
-            }
-        }
-        Some(())
     }
 
     /// The priors' rows added to H_ss and g_s.
@@ -510,11 +614,12 @@ impl BodyProblem<'_> {
             .groups
             .par_iter()
             .map(|range| {
-                let mut ws = Work::new(l, sp);
+                let mut ws = Work::new(l, &sp);
                 let mut out = Vec::with_capacity(range.len() * l.n_frame);
                 let (mut rj, mut jj) = (0.0, 0.0);
                 for i in range.clone() {
-                    let (a, b) = self.frame_step_sparse(x, i, damping, sp, &ds, &mut ws, &mut out)?;
+                    let (a, b) =
+                        self.frame_step_sparse(x, i, damping, sp, &ds, &mut ws, &mut out)?;
                     rj += a;
                     jj += b;
                 }
@@ -551,25 +656,8 @@ impl BodyProblem<'_> {
         out: &mut Vec<f64>,
     ) -> Option<(f64, f64)> {
         let l = self.layout;
-        ws.h.fill(0.0);
-        ws.g.fill(0.0);
         let pose = pose(l, x, i);
-        for k in 0..l.marker_bone.len() {
-            let Some(y) = self.positions.get(i, l.marker_column[k]) else {
-                continue;
-            };
-            let r = marker_rows(l, x, &pose, i, k, Some(&mut ws.rows)) - y;
-            let rows = &ws.rows;
-            let js: Vector3<f64> = rows.shared.iter().map(|(c, u)| u * ds[*c]).sum();
-            let rhs = r + js;
-            for (ca, va) in &rows.frame {
-                let pa = sp.perm[*ca];
-                ws.g[pa] += va.dot(&rhs);
-                for (cb, vb) in &rows.frame {
-                    ws.h[(pa, sp.perm[*cb])] += va.dot(vb);
-                }
-            }
-        }
+        self.accumulate(x, i, &pose, sp, ws, Some(ds), None);
         damp_in_place(&mut ws.h, damping);
         let h = std::mem::replace(&mut ws.h, DMatrix::zeros(0, 0));
         let chol = Cholesky::new(h)?;
@@ -677,20 +765,21 @@ struct Sparsity {
     /// tree order, so every bone's ancestors come after it).
     perm: Vec<usize>,
     /// Per bone: the leaves-first rows of its chain (its own dofs and its
-    /// ancestors'), increasing; an ancestor's chain is a suffix of it.
+    /// ancestors'), increasing.
     chain: Vec<Vec<usize>>,
-    /// Per bone: frame column → its index in `chain[b]` (MAX off the chain).
-    slot: Vec<Vec<usize>>,
-    /// Per marker: its index among its bone's markers.
-    slot_of_marker: Vec<usize>,
-    /// Bones with markers, and each one's first marker column (its markers'
-    /// columns are contiguous, `Layout`).
+    /// Bones with markers, each one's first marker column and marker
+    /// count (its markers' columns are contiguous, `Layout`).
     with_markers: Vec<usize>,
     first: Vec<usize>,
-    /// [b][c]: length of the chain of b and c's lowest common ancestor.
-    common: Vec<Vec<usize>>,
-    /// Markers per bone.
     count: Vec<usize>,
+    /// Per bone: its markers (k, in column order) and the number of joint
+    /// columns (offsets, axes) of its chain.
+    markers: Vec<Vec<usize>>,
+    joint_count: Vec<usize>,
+    /// Per bone with markers in its subtree: (first leaves-first row of its
+    /// dofs, its dof count, first marker column of its subtree, their
+    /// count): the rows of Y_i whose marker columns are non-zero there.
+    blocks: Vec<(usize, usize, usize, usize)>,
 }
 
 impl Sparsity {
@@ -711,64 +800,80 @@ impl Sparsity {
             }
             out
         };
-        let mut chain = Vec::with_capacity(nb);
-        let mut slot = Vec::with_capacity(nb);
-        for b in 0..nb {
-            let mut rows: Vec<usize> = ancestors(b)
-                .into_iter()
-                .flat_map(|c| {
-                    let bl = &l.bones[c];
-                    (0..bl.kind.frame_dofs()).map(move |a| bl.frame_col + a)
-                })
-                .map(|col| perm[col])
-                .collect();
-            rows.sort_unstable();
-            let mut s = vec![usize::MAX; l.n_frame];
-            for (col, &p) in perm.iter().enumerate() {
-                if let Ok(a) = rows.binary_search(&p) {
-                    s[col] = a;
-                }
-            }
-            chain.push(rows);
-            slot.push(s);
-        }
+        let pm = &perm;
+        let chain = (0..nb)
+            .map(|b| {
+                let mut rows: Vec<usize> = ancestors(b)
+                    .into_iter()
+                    .flat_map(|c| {
+                        let bl = &l.bones[c];
+                        (0..bl.kind.frame_dofs()).map(move |a| pm[bl.frame_col + a])
+                    })
+                    .collect();
+                rows.sort_unstable();
+                rows
+            })
+            .collect();
         let mut count = vec![0; nb];
         let mut first = vec![usize::MAX; nb];
-        let mut slot_of_marker = vec![0; l.marker_bone.len()];
+        let mut slot = vec![0; l.marker_bone.len()];
         for (k, &b) in l.marker_bone.iter().enumerate() {
-            slot_of_marker[k] = count[b];
+            slot[k] = count[b];
             first[b] = first[b].min(l.marker_col[k]);
             count[b] += 1;
+        }
+        // Each subtree's marker columns: contiguous by construction (Layout).
+        let mut blocks = Vec::new();
+        for (c, bl) in l.bones.iter().enumerate() {
+            let cols: Vec<usize> = (0..l.marker_bone.len())
+                .filter(|&k| ancestors(l.marker_bone[k]).contains(&c))
+                .map(|k| l.marker_col[k])
+                .collect();
+            let (Some(&lo), Some(&hi)) = (cols.iter().min(), cols.iter().max()) else {
+                continue;
+            };
+            assert_eq!(
+                hi + 3 - lo,
+                3 * cols.len(),
+                "subtree marker columns contiguous (Layout)"
+            );
+            let dofs = bl.kind.frame_dofs();
+            blocks.push((perm[bl.frame_col], dofs, lo, 3 * cols.len()));
         }
         for (k, &b) in l.marker_bone.iter().enumerate() {
             assert_eq!(
                 l.marker_col[k],
-                first[b] + 3 * slot_of_marker[k],
+                first[b] + 3 * slot[k],
                 "marker columns grouped by bone (Layout)"
             );
         }
-        let with_markers = (0..nb).filter(|&b| count[b] > 0).collect();
-        let common = (0..nb)
+        let mut markers = vec![Vec::new(); nb];
+        for (k, &b) in l.marker_bone.iter().enumerate() {
+            markers[b].push(k);
+        }
+        for m in &mut markers {
+            m.sort_by_key(|&k| l.marker_col[k]);
+        }
+        let joint_count = (0..nb)
             .map(|b| {
-                let ab = ancestors(b);
-                (0..nb)
-                    .map(|c| {
-                        let ac = ancestors(c);
-                        let lca = *ab.iter().find(|a| ac.contains(a)).expect("one root");
-                        chain[lca].len()
+                ancestors(b)
+                    .iter()
+                    .map(|&c| {
+                        let bl = &l.bones[c];
+                        2 * bl.axis_col.is_some() as usize + 3 * bl.offset_col.is_some() as usize
                     })
-                    .collect()
+                    .sum()
             })
             .collect();
         Sparsity {
             perm,
             chain,
-            slot,
-            slot_of_marker,
-            with_markers,
+            with_markers: (0..nb).filter(|&b| count[b] > 0).collect(),
             first,
-            common,
             count,
+            markers,
+            joint_count,
+            blocks,
         }
     }
 }
@@ -779,40 +884,59 @@ struct Work {
     h: DMatrix<f64>,
     /// g_i (leaves-first), then z_i = L⁻¹g_i.
     g: DVector<f64>,
-    /// W_i's joint columns (N×n_joint), then Y_i's.
-    yj: DMatrix<f64>,
-    /// Per bone: W_i's marker columns on its chain rows, then Y_i's.
-    yb: Vec<DMatrix<f64>>,
-    /// Per bone: Y_i's joint columns and z_i on its chain rows.
-    gather: Vec<DMatrix<f64>>,
-    zb: Vec<DVector<f64>>,
+    /// W_i (N×ns, leaves-first rows), then Y_i = L⁻¹W_i; and Y_iᵀ.
+    y: DMatrix<f64>,
+    yt: DMatrix<f64>,
     rows: MarkerRows,
+    /// Per bone: its markers' stacked rows and their products.
+    bones: Vec<BoneWork>,
+}
+
+/// One bone's stacked marker rows (3 per marker, zero when not seen) on
+/// its F frame columns and S joint columns, and their products.
+struct BoneWork {
+    fcols: Vec<usize>,
+    jcols: Vec<usize>,
+    visible: Vec<bool>,
+    r: DVector<f64>,
+    jf: DMatrix<f64>,
+    jj: DMatrix<f64>,
+    /// J_fᵀJ_f (F×F), J_fᵀJ_J (F×S), J_JᵀJ_J (S×S), J_fᵀr, J_Jᵀr.
+    hc: DMatrix<f64>,
+    wj: DMatrix<f64>,
+    hj: DMatrix<f64>,
+    gf: DVector<f64>,
+    gj: DVector<f64>,
 }
 
 impl Work {
     fn new(l: &Layout, sp: &Sparsity) -> Work {
         let n = l.n_frame;
-        let d = |b: usize| sp.chain[b].len();
-        let nb = l.bones.len();
+        let bones = (0..l.bones.len())
+            .map(|b| {
+                let (m, f, s) = (3 * sp.count[b], sp.chain[b].len(), sp.joint_count[b]);
+                BoneWork {
+                    fcols: vec![0; f],
+                    jcols: vec![0; s],
+                    visible: vec![false; sp.count[b]],
+                    r: DVector::zeros(m),
+                    jf: DMatrix::zeros(m, f),
+                    jj: DMatrix::zeros(m, s),
+                    hc: DMatrix::zeros(f, f),
+                    wj: DMatrix::zeros(f, s),
+                    hj: DMatrix::zeros(s, s),
+                    gf: DVector::zeros(f),
+                    gj: DVector::zeros(s),
+                }
+            })
+            .collect();
         Work {
             h: DMatrix::zeros(n, n),
             g: DVector::zeros(n),
-            yj: DMatrix::zeros(n, l.n_joint),
-            yb: (0..nb)
-                .map(|b| DMatrix::zeros(d(b), 3 * sp.count[b]))
-                .collect(),
-            gather: (0..nb).map(|b| DMatrix::zeros(d(b), l.n_joint)).collect(),
-            zb: (0..nb).map(|b| DVector::zeros(d(b))).collect(),
+            y: DMatrix::zeros(n, l.n_shared),
+            yt: DMatrix::zeros(l.n_shared, n),
             rows: MarkerRows::default(),
-        }
-    }
-
-    fn clear(&mut self) {
-        self.h.fill(0.0);
-        self.g.fill(0.0);
-        self.yj.fill(0.0);
-        for y in &mut self.yb {
-            y.fill(0.0);
+            bones,
         }
     }
 }
@@ -887,6 +1011,7 @@ impl Problem for BodyProblem<'_> {
             acc.add(&p?);
         }
         symmetrize_from_upper(&mut acc.yty);
+        symmetrize_from_upper(&mut acc.hss);
         self.add_priors(x, &mut acc.hss, &mut acc.gs);
         let ds = solve_reduced(&damped(acc.hss, damping), &acc.gs, &acc.yty, &acc.ytz)?;
         let gradient = acc.gmax.max(acc.gs.amax());
@@ -1041,7 +1166,8 @@ mod tests {
         )
         .unwrap();
         for (k, q) in init.state.frames.quats.iter_mut().enumerate() {
-            *q *= UnitQuaternion::from_scaled_axis(Vector3::new(0.03, -0.02, 0.05) * (k % 3) as f64);
+            *q *=
+                UnitQuaternion::from_scaled_axis(Vector3::new(0.03, -0.02, 0.05) * (k % 3) as f64);
         }
         (init, h.positions)
     }
@@ -1093,7 +1219,10 @@ mod tests {
 
     fn max_diff(a: &[f64], b: &[f64]) -> f64 {
         assert_eq!(a.len(), b.len());
-        a.iter().zip(b).map(|(u, v)| (u - v).abs()).fold(0.0, f64::max)
+        a.iter()
+            .zip(b)
+            .map(|(u, v)| (u - v).abs())
+            .fold(0.0, f64::max)
     }
 
     #[test]
@@ -1121,13 +1250,19 @@ mod tests {
                     max_diff(&sparse.df, &dense.df),
                     max_diff(sparse.ds.as_slice(), dense.ds.as_slice()),
                 );
-                assert!(ef < tol && es < tol, "case {c} λ {damping}: frames {ef:.3e}, shared {es:.3e}, scale {scale:.3e}");
+                assert!(
+                    ef < tol && es < tol,
+                    "case {c} λ {damping}: frames {ef:.3e}, shared {es:.3e}, scale {scale:.3e}"
+                );
                 let rel = (sparse.predicted - dense.predicted).abs() / dense.predicted.abs();
                 assert!(rel < 1e-9, "case {c} λ {damping}: predicted {rel:.3e}");
                 assert!((sparse.gradient - dense.gradient).abs() <= 1e-12 * dense.gradient);
                 let kkt = dense_kkt(&p, x, damping);
                 let e = max_diff(&all, kkt.as_slice());
-                assert!(e < 1e-7 * scale, "case {c} λ {damping}: against the dense KKT {e:.3e} (scale {scale:.3e})");
+                assert!(
+                    e < 1e-7 * scale,
+                    "case {c} λ {damping}: against the dense KKT {e:.3e} (scale {scale:.3e})"
+                );
             }
         }
     }

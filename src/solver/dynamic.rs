@@ -86,20 +86,19 @@ pub fn back_substitute(
 }
 
 /// Forward substitution L y = w restricted to the rows `rows` (increasing)
-/// of a lower-triangular L (its strict upper part is not read): `y` holds
-/// w on those rows on entry (rows.len() × m, compact) and L⁻¹w there on
-/// exit. Exact when w and L⁻¹w vanish off `rows`, i.e. when for every
-/// r ∈ `rows` each non-zero L_qr (q > r) has q ∈ `rows` (a row set closed
-/// under L's elimination tree: a bone's chain in a leaves-first order).
-pub fn solve_lower_on_rows(l: &DMatrix<f64>, rows: &[usize], y: &mut DMatrix<f64>) {
-    for col in 0..y.ncols() {
-        for (a, &r) in rows.iter().enumerate() {
-            let mut s = y[(a, col)];
-            for (b, &q) in rows[..a].iter().enumerate() {
-                s -= l[(r, q)] * y[(b, col)];
-            }
-            y[(a, col)] = s / l[(r, r)];
+/// of a lower-triangular L (its strict upper part is not read), in place
+/// on the full-length column `y`: on exit y holds L⁻¹w on those rows, the
+/// other rows are not touched. Exact when w and L⁻¹w vanish off `rows`,
+/// i.e. when for every r ∈ `rows` each non-zero L_qr (q > r) has
+/// q ∈ `rows` (a row set closed under L's elimination tree: a bone's
+/// chain in a leaves-first order).
+pub fn solve_lower_on_rows(l: &DMatrix<f64>, rows: &[usize], y: &mut [f64]) {
+    for (a, &r) in rows.iter().enumerate() {
+        let mut s = y[r];
+        for &q in &rows[..a] {
+            s -= l[(r, q)] * y[q];
         }
+        y[r] = s / l[(r, r)];
     }
 }
 
