@@ -7,7 +7,8 @@
 //! `cargo run --release --example body_speed` (`-- --long` adds 10,000
 //! and 50,000 frames, `--sizes 500,2000` picks the humanoid sizes,
 //! `--humanoid` skips CMU, `--cmu` skips the humanoid, `--trace` prints
-//! the LM rows, `--iterations N` sets the iteration limit)
+//! the LM rows, `--iterations N` sets the iteration limit, `--seed N` the
+//! humanoid's seed, `--check-init` reports a non-finite initial state)
 
 use quadrig::kinematic::{fit_articulated, ArticulatedFit, ArticulatedOptions};
 use quadrig::segments::skeletons::{resolve, BodySource};
@@ -94,6 +95,11 @@ fn value(name: &str) -> Option<String> {
         .and_then(|i| args.get(i + 1).cloned())
 }
 
+/// `--seed N` for the humanoid (default: the generator's).
+fn seed() -> u64 {
+    value("--seed").map_or(HumanoidOptions::default().seed, |v| v.parse().expect("--seed N"))
+}
+
 fn options() -> ArticulatedOptions {
     let mut o = ArticulatedOptions::default();
     if let Some(n) = value("--iterations") {
@@ -142,6 +148,7 @@ fn humanoids() -> quadrig::Result<()> {
         let h = synthetic_humanoid(&HumanoidOptions {
             frames,
             gaps: frames / 50,
+            seed: seed(),
             ..Default::default()
         })?;
         let t = Instant::now();
@@ -173,6 +180,7 @@ fn check_init(frames: usize) -> quadrig::Result<()> {
     let h = synthetic_humanoid(&HumanoidOptions {
         frames,
         gaps: frames / 50,
+        seed: seed(),
         ..Default::default()
     })?;
     let o = ArticulatedOptions::default();
