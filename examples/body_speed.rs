@@ -97,7 +97,9 @@ fn value(name: &str) -> Option<String> {
 
 /// `--seed N` for the humanoid (default: the generator's).
 fn seed() -> u64 {
-    value("--seed").map_or(HumanoidOptions::default().seed, |v| v.parse().expect("--seed N"))
+    value("--seed").map_or(HumanoidOptions::default().seed, |v| {
+        v.parse().expect("--seed N")
+    })
 }
 
 fn options() -> ArticulatedOptions {

@@ -37,6 +37,37 @@
 //! without the products of zeros. One pass over the markers builds H_i,
 //! g_i, W_i and the data part of H_ss, g_s; the buffers are allocated once
 //! per frame group (`Work`).
+//!
+//! **Measured** (18 Dec 2026, `examples/body_speed`, release, the 2-core
+//! machine shared with 5 other jobs, load average 6–10, so CPU time is
+//! reported: `/usr/bin/time` user seconds; per iteration = the difference
+//! between `--iterations 3` and `--iterations 1` (50,000: 2 and 1), which
+//! removes the initialisation). CPU per frame and iteration, before (dense
+//! `dynamic::eliminate`, bea5af5) → after: humanoid 500 frames 0.24 →
+//! 0.19 ms, 10,000 frames 0.23 → 0.20 ms, 50,000 frames 0.24 → 0.18 ms
+//! (flat in the frame count, both); CMU 01_01 whole fit (50 iterations,
+//! the limit; identical iterations and result) 37.4 → 28.7 s CPU (wall
+//! 107.7 → 72.5 s under that load; 16.2 s wall on an idle machine before).
+//! So ≈ 1.3×, far from the 5 s bar of issue #17. Where the time goes
+//! (callgrind, humanoid 500, per frame and iteration, ≈ 2.0e6
+//! instructions after against 2.65e6 before): the two passes over the
+//! markers that build H_i, W_i (elimination and back-substitution,
+//! ≈ 0.8e6), the block products (≈ 0.5e6 in matrixmultiply and the
+//! gemv fallback for row blocks of ≤ 5 dofs), two Cholesky factorisations
+//! of H_i (≈ 0.16e6) and the dense L⁻¹ on the joint columns. The products
+//! of zeros were not the main cost; what remains is overhead per small
+//! block. Not done: keeping L_i between the two passes (memory frames ×
+//! N²), a tree-structured (supernodal) factorisation instead of the dense
+//! Cholesky of H_i.
+//!
+//! **Convergence** (same date): the humanoid at 2000 frames (default seed,
+//! 40 gaps) ends with `damping_exploded` after 13 iterations because its
+//! initial cost is NaN, not because of the damping: the initialisation
+//! gives R_hand a non-finite rotation in every frame and RFIN's offset
+//! (marker 38) a NaN (`body_speed --check-init`), so every trial is
+//! refused and λ doubles 13 times past 1e20. Seeds 2 and 3 at 2000 frames
+//! start finite. At 10,000 frames the first 3 steps are refused (λ 1e-4 →
+//! 6.4e-3), then the cost falls 1.27e8 → 5.84e5 in 9 accepted steps.
 
 use crate::kinematic::params::{
     apply_step, local_rotation, rot, tangent_basis, BodyState, Kind, Layout,
@@ -614,7 +645,7 @@ impl BodyProblem<'_> {
             .groups
             .par_iter()
             .map(|range| {
-                let mut ws = Work::new(l, &sp);
+                let mut ws = Work::new(l, sp);
                 let mut out = Vec::with_capacity(range.len() * l.n_frame);
                 let (mut rj, mut jj) = (0.0, 0.0);
                 for i in range.clone() {
