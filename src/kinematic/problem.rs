@@ -18,15 +18,67 @@
 //! eliminated by Schur onto the shared block; the per-frame blocks are
 //! built again (not stored) for the back-substitution, so memory does not
 //! grow with the frames × shared size.
+//!
+//! **Sparse elimination** (`solve_step`; the dense `dynamic::eliminate`
+//! is kept as the tests' reference). A marker on bone b has frame rows
+//! only on chain(b), b's dofs and its ancestors', and its own offset m_k
+//! touches no other marker. With the frame dofs ordered leaves first
+//! (bones in reverse tree order), H_i's pattern (dofs of c and c' coupled
+//! only if one is an ancestor of the other) factors without fill, and L⁻¹
+//! keeps a vector on chain(b) on chain(b). So with Y = L⁻¹W, z = L⁻¹g:
+//! the joint columns (offsets, axes; n_j ≈ 44 on CMU) are solved densely,
+//! each marker column only on its bone's chain rows
+//! (`dynamic::solve_lower_on_rows`), and a row of bone c's dofs is
+//! non-zero only on the joint columns and the marker columns of c's
+//! subtree, which are contiguous (markers in depth-first bone order,
+//! `Layout`). Σ YᵀY is then summed as Y_JᵀY_J plus, per bone c,
+//! Y[c, J]ᵀ Y[c, sub c] and Y[c, sub c]ᵀ Y[c, sub c] (GEMMs on views, upper
+//! triangle), the same sums as the dense Y_iᵀY_i (N×ns, ns ≈ 167 on CMU)
+//! without the products of zeros. One pass over the markers builds H_i,
+//! g_i, W_i and the data part of H_ss, g_s; the buffers are allocated once
+//! per frame group (`Work`).
+//!
+//! **Measured** (18 Dec 2026, `examples/body_speed`, release, the 2-core
+//! machine shared with 5 other jobs, load average 6–10, so CPU time is
+//! reported: `/usr/bin/time` user seconds; per iteration = the difference
+//! between `--iterations 3` and `--iterations 1` (50,000: 2 and 1), which
+//! removes the initialisation). CPU per frame and iteration, before (dense
+//! `dynamic::eliminate`, bea5af5) → after: humanoid 500 frames 0.24 →
+//! 0.19 ms, 10,000 frames 0.23 → 0.20 ms, 50,000 frames 0.24 → 0.18 ms
+//! (flat in the frame count, both); CMU 01_01 whole fit (50 iterations,
+//! the limit; identical iterations and result) 37.4 → 28.7 s CPU (wall
+//! 107.7 → 72.5 s under that load; 16.2 s wall on an idle machine before).
+//! So ≈ 1.3×, far from the 5 s bar of issue #17. Where the time goes
+//! (callgrind, humanoid 500, per frame and iteration, ≈ 2.0e6
+//! instructions after against 2.65e6 before): the two passes over the
+//! markers that build H_i, W_i (elimination and back-substitution,
+//! ≈ 0.8e6), the block products (≈ 0.5e6 in matrixmultiply and the
+//! gemv fallback for row blocks of ≤ 5 dofs), two Cholesky factorisations
+//! of H_i (≈ 0.16e6) and the dense L⁻¹ on the joint columns. The products
+//! of zeros were not the main cost; what remains is overhead per small
+//! block. Not done: keeping L_i between the two passes (memory frames ×
+//! N²), a tree-structured (supernodal) factorisation instead of the dense
+//! Cholesky of H_i.
+//!
+//! **Convergence** (same date): the humanoid at 2000 frames (default seed,
+//! 40 gaps) ends with `damping_exploded` after 13 iterations because its
+//! initial cost is NaN, not because of the damping: the initialisation
+//! gives R_hand a non-finite rotation in every frame and RFIN's offset
+//! (marker 38) a NaN (`body_speed --check-init`), so every trial is
+//! refused and λ doubles 13 times past 1e20. Seeds 2 and 3 at 2000 frames
+//! start finite. At 10,000 frames the first 3 steps are refused (λ 1e-4 →
+//! 6.4e-3), then the cost falls 1.27e8 → 5.84e5 in 9 accepted steps.
 
 use crate::kinematic::params::{
     apply_step, local_rotation, rot, tangent_basis, BodyState, Kind, Layout,
 };
 use crate::markers::Positions;
-use crate::solver::dynamic::{back_substitute, eliminate, solve_reduced, FrameBlock};
+#[cfg(test)]
+use crate::solver::dynamic::{back_substitute, eliminate, FrameBlock};
+use crate::solver::dynamic::{solve_lower_on_rows, solve_reduced, symmetrize_from_upper};
 use crate::solver::schur::FrameGroups;
 use crate::solver::{DampedStep, Problem};
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{Cholesky, DMatrix, DVector, Matrix3, Vector3};
 use rayon::prelude::*;
 
 /// Smallest Marquardt scale of a diagonal entry.
@@ -77,6 +129,8 @@ pub struct MarkerRows {
 }
 
 /// World position of marker k and (when `rows` is given) its Jacobian.
+/// `rows.shared` starts with the marker's own three offset columns (the
+/// sparse elimination reads them there), then its chain's joint columns.
 pub fn marker_rows(
     l: &Layout,
     x: &BodyState,
@@ -223,7 +277,8 @@ impl DampedStep for BodyStep {
     }
 }
 
-/// Per-frame normal-equation pieces of one frame.
+/// Per-frame normal-equation pieces of one frame (the dense reference).
+#[cfg(test)]
 struct FrameNormal {
     h: DMatrix<f64>,
     g: DVector<f64>,
@@ -231,6 +286,7 @@ struct FrameNormal {
 
 impl BodyProblem<'_> {
     /// Visit every visible marker of frame i with its residual and rows.
+    #[cfg(test)]
     fn visit_frame(&self, x: &BodyState, i: usize, mut f: impl FnMut(&Vector3<f64>, &MarkerRows)) {
         let l = self.layout;
         let pose = pose(l, x, i);
@@ -257,6 +313,7 @@ impl BodyProblem<'_> {
     }
 
     /// Undamped H_i and g_i; with `w` also W_i (N×ns).
+    #[cfg(test)]
     fn frame_normal(
         &self,
         x: &BodyState,
@@ -283,6 +340,7 @@ impl BodyProblem<'_> {
     }
 
     /// H_ss, g_s (data and priors) and the max norm of the frame gradients.
+    #[cfg(test)]
     fn shared_normal(&self, x: &BodyState) -> (DMatrix<f64>, DVector<f64>, f64) {
         let ns = self.layout.n_shared;
         let groups = FrameGroups::new(self.positions.frames());
@@ -333,6 +391,7 @@ impl BodyProblem<'_> {
     }
 
     /// Back-substitution of frame i; returns δ_i, rᵀJδ and |Jδ|² of its rows.
+    #[cfg(test)]
     fn frame_step(
         &self,
         x: &BodyState,
@@ -365,46 +424,302 @@ impl BodyProblem<'_> {
         Some((di, rj, jj))
     }
 
-    fn prior_predicted(&self, x: &BodyState, ds: &DVector<f64>) -> (f64, f64) {
-        let (mut rj, mut jj) = (0.0, 0.0);
+    /// Frame i's share of the reduced system, block-sparse (module docs,
+    /// "Sparse elimination"): H_i (leaves-first order, lower triangle),
+    /// g_i and W_i, L⁻¹ applied to W_i's joint columns densely and to each
+    /// marker column on its bone's chain rows only, then Σ Y_iᵀY_i (upper
+    /// triangle) and Σ Y_iᵀz_i from the row blocks of each bone; with the
+    /// data part of H_ss and g_s (upper triangle).
+    fn eliminate_frame(
+        &self,
+        x: &BodyState,
+        i: usize,
+        damping: f64,
+        sp: &Sparsity,
+        ws: &mut Work,
+        acc: &mut Sums,
+    ) -> Option<()> {
+        let l = self.layout;
+        let nj = l.n_joint;
+        let pose = pose(l, x, i);
+        self.accumulate(x, i, &pose, sp, ws, None, Some(acc));
+        acc.gmax = acc.gmax.max(ws.g.amax());
+        damp_in_place(&mut ws.h, damping);
+        let h = std::mem::replace(&mut ws.h, DMatrix::zeros(0, 0));
+        ws.h = Cholesky::new(h)?.unpack_dirty();
+        let lf = &ws.h;
+        lf.solve_lower_triangular_mut(&mut ws.g);
+        lf.solve_lower_triangular_mut(&mut ws.y.columns_mut(0, nj));
+        for &b in &sp.with_markers {
+            let first = sp.first[b];
+            for col in first..first + 3 * sp.count[b] {
+                solve_lower_on_rows(lf, &sp.chain[b], ws.y.column_mut(col).as_mut_slice());
+            }
+        }
+        ws.y.transpose_to(&mut ws.yt);
+        let (y, yt) = (&ws.y, &ws.yt);
+        acc.yty
+            .view_mut((0, 0), (nj, nj))
+            .gemm(1.0, &yt.rows(0, nj), &y.columns(0, nj), 1.0);
+        for &(r0, nr, m0, nm) in &sp.blocks {
+            let ym = y.view((r0, m0), (nr, nm));
+            acc.yty
+                .view_mut((0, m0), (nj, nm))
+                .gemm(1.0, &yt.view((0, r0), (nj, nr)), &ym, 1.0);
+            acc.yty
+                .view_mut((m0, m0), (nm, nm))
+                .gemm(1.0, &yt.view((m0, r0), (nm, nr)), &ym, 1.0);
+        }
+        acc.ytz.gemv(1.0, yt, &ws.g, 1.0);
+        Some(())
+    }
+
+    /// One pass over frame i's visible markers, bone by bone: each bone's
+    /// markers share their frame columns (its chain) and joint columns, so
+    /// their rows are stacked (J_f 3m_b×F_b, J_J 3m_b×S_b) and the products
+    /// formed once per bone and scattered: H_i (leaves-first, lower
+    /// triangle) and g_i into `ws`; with `sums`, W_i into `ws.y` and the
+    /// data part of H_ss (upper triangle) and g_s; with `ds`, g_i is that
+    /// of the residual r + J_s δs (the back-substitution's g_i + W_i δs).
+    #[allow(clippy::too_many_arguments)]
+    fn accumulate(
+        &self,
+        x: &BodyState,
+        i: usize,
+        pose: &Pose,
+        sp: &Sparsity,
+        ws: &mut Work,
+        ds: Option<&DVector<f64>>,
+        mut sums: Option<&mut Sums>,
+    ) {
+        let l = self.layout;
+        ws.h.fill(0.0);
+        ws.g.fill(0.0);
+        if sums.is_some() {
+            ws.y.fill(0.0);
+        }
+        for &b in &sp.with_markers {
+            let bb = &mut ws.bones[b];
+            bb.jf.fill(0.0);
+            bb.jj.fill(0.0);
+            bb.r.fill(0.0);
+            let mut any = false;
+            for (t, &k) in sp.markers[b].iter().enumerate() {
+                bb.visible[t] = false;
+                let Some(y) = self.positions.get(i, l.marker_column[k]) else {
+                    continue;
+                };
+                let mut r = marker_rows(l, x, pose, i, k, Some(&mut ws.rows)) - y;
+                let rows = &ws.rows;
+                if let Some(ds) = ds {
+                    r += rows
+                        .shared
+                        .iter()
+                        .map(|(c, u)| u * ds[*c])
+                        .sum::<Vector3<f64>>();
+                }
+                bb.visible[t] = true;
+                any = true;
+                for a in 0..3 {
+                    bb.r[3 * t + a] = r[a];
+                }
+                for (j, (c, v)) in rows.frame.iter().enumerate() {
+                    bb.fcols[j] = *c;
+                    for a in 0..3 {
+                        bb.jf[(3 * t + a, j)] = v[a];
+                    }
+                }
+                for (j, (c, u)) in rows.shared[3..].iter().enumerate() {
+                    bb.jcols[j] = *c;
+                    for a in 0..3 {
+                        bb.jj[(3 * t + a, j)] = u[a];
+                    }
+                }
+            }
+            if !any {
+                continue;
+            }
+            // Dot products of contiguous columns (3m_b long): at these sizes
+            // cheaper than a packed GEMM.
+            bb.hc.gemm_tr(1.0, &bb.jf, &bb.jf, 0.0);
+            bb.gf.gemv_tr(1.0, &bb.jf, &bb.r, 0.0);
+            for (a, &ca) in bb.fcols.iter().enumerate() {
+                let pa = sp.perm[ca];
+                ws.g[pa] += bb.gf[a];
+                for (c, &cb) in bb.fcols.iter().enumerate() {
+                    let pb = sp.perm[cb];
+                    if pb <= pa {
+                        ws.h[(pa, pb)] += bb.hc[(a, c)];
+                    }
+                }
+            }
+            let Some(acc) = sums.as_deref_mut() else {
+                continue;
+            };
+            let rb = &pose.r[b];
+            bb.wj.gemm_tr(1.0, &bb.jf, &bb.jj, 0.0);
+            bb.hj.gemm_tr(1.0, &bb.jj, &bb.jj, 0.0);
+            bb.gj.gemv_tr(1.0, &bb.jj, &bb.r, 0.0);
+            for (a, &ca) in bb.fcols.iter().enumerate() {
+                let pa = sp.perm[ca];
+                for (j, &cs) in bb.jcols.iter().enumerate() {
+                    ws.y[(pa, cs)] += bb.wj[(a, j)];
+                }
+            }
+            for (j, &cj) in bb.jcols.iter().enumerate() {
+                acc.gs[cj] += bb.gj[j];
+                for (q, &cq) in bb.jcols.iter().enumerate() {
+                    if cj <= cq {
+                        acc.hss[(cj, cq)] += bb.hj[(j, q)];
+                    }
+                }
+            }
+            let rtr = rb.transpose() * rb;
+            for (t, &k) in sp.markers[b].iter().enumerate() {
+                if !bb.visible[t] {
+                    continue;
+                }
+                let mc = l.marker_col[k];
+                let rt = Vector3::new(bb.r[3 * t], bb.r[3 * t + 1], bb.r[3 * t + 2]);
+                let go = rb.transpose() * rt;
+                for a in 0..3 {
+                    acc.gs[mc + a] += go[a];
+                    for c in a..3 {
+                        acc.hss[(mc + a, mc + c)] += rtr[(a, c)];
+                    }
+                }
+                // Own-offset columns: W = J_fᵀ R_b, H_ss(joint, own) = J_Jᵀ R_b.
+                for (j, &ca) in bb.fcols.iter().enumerate() {
+                    let v = Vector3::new(
+                        bb.jf[(3 * t, j)],
+                        bb.jf[(3 * t + 1, j)],
+                        bb.jf[(3 * t + 2, j)],
+                    );
+                    let w = rb.transpose() * v;
+                    let pa = sp.perm[ca];
+                    for a in 0..3 {
+                        ws.y[(pa, mc + a)] += w[a];
+                    }
+                }
+                for (j, &cj) in bb.jcols.iter().enumerate() {
+                    let u = Vector3::new(
+                        bb.jj[(3 * t, j)],
+                        bb.jj[(3 * t + 1, j)],
+                        bb.jj[(3 * t + 2, j)],
+                    );
+                    let w = rb.transpose() * u;
+                    for a in 0..3 {
+                        acc.hss[(cj, mc + a)] += w[a];
+                    }
+                }
+            }
+        }
+    }
+
+    /// The priors' rows added to H_ss and g_s.
+    fn add_priors(&self, x: &BodyState, hs: &mut DMatrix<f64>, gs: &mut DVector<f64>) {
         for p in &self.priors {
             let r = p.residual(x);
-            let jd: Vector3<f64> = p.columns(self.layout).iter().map(|(c, v)| v * ds[*c]).sum();
+            let cols = p.columns(self.layout);
+            for (ca, va) in &cols {
+                gs[*ca] += va.dot(&r);
+                for (cb, vb) in &cols {
+                    hs[(*ca, *cb)] += va.dot(vb);
+                }
+            }
+        }
+    }
+
+    /// δ_i = −H_i⁻¹(g_i + W_i δs) for every frame and the predicted decrease.
+    fn back_substitution(
+        &self,
+        x: &BodyState,
+        damping: f64,
+        sp: &Sparsity,
+        ds: DVector<f64>,
+        gradient: f64,
+    ) -> Option<BodyStep> {
+        let (l, nf) = (self.layout, self.positions.frames());
+        let groups = FrameGroups::new(nf);
+        let parts: Vec<Option<(Vec<f64>, f64, f64)>> = groups
+            .groups
+            .par_iter()
+            .map(|range| {
+                let mut ws = Work::new(l, sp);
+                let mut out = Vec::with_capacity(range.len() * l.n_frame);
+                let (mut rj, mut jj) = (0.0, 0.0);
+                for i in range.clone() {
+                    let (a, b) =
+                        self.frame_step_sparse(x, i, damping, sp, &ds, &mut ws, &mut out)?;
+                    rj += a;
+                    jj += b;
+                }
+                Some((out, rj, jj))
+            })
+            .collect();
+        let (mut df, mut rj, mut jj) = (Vec::with_capacity(nf * l.n_frame), 0.0, 0.0);
+        for p in parts {
+            let (d, a, b) = p?;
+            df.extend(d);
+            rj += a;
+            jj += b;
+        }
+        let (pa, pb) = self.prior_predicted(x, &ds);
+        Some(BodyStep {
+            df,
+            ds,
+            predicted: -(rj + pa) - 0.5 * (jj + pb),
+            gradient,
+        })
+    }
+
+    /// Frame i's δ_i appended to `out` (frame column order); returns rᵀJδ
+    /// and |Jδ|² of its rows.
+    #[allow(clippy::too_many_arguments)]
+    fn frame_step_sparse(
+        &self,
+        x: &BodyState,
+        i: usize,
+        damping: f64,
+        sp: &Sparsity,
+        ds: &DVector<f64>,
+        ws: &mut Work,
+        out: &mut Vec<f64>,
+    ) -> Option<(f64, f64)> {
+        let l = self.layout;
+        let pose = pose(l, x, i);
+        self.accumulate(x, i, &pose, sp, ws, Some(ds), None);
+        damp_in_place(&mut ws.h, damping);
+        let h = std::mem::replace(&mut ws.h, DMatrix::zeros(0, 0));
+        let chol = Cholesky::new(h)?;
+        chol.solve_mut(&mut ws.g);
+        ws.h = chol.unpack_dirty();
+        let start = out.len();
+        out.extend(sp.perm.iter().map(|&p| -ws.g[p]));
+        let di = &out[start..];
+        let (mut rj, mut jj) = (0.0, 0.0);
+        for k in 0..l.marker_bone.len() {
+            let Some(y) = self.positions.get(i, l.marker_column[k]) else {
+                continue;
+            };
+            let r = marker_rows(l, x, &pose, i, k, Some(&mut ws.rows)) - y;
+            let rows = &ws.rows;
+            let mut jd: Vector3<f64> = rows.shared.iter().map(|(c, u)| u * ds[*c]).sum();
+            jd += rows
+                .frame
+                .iter()
+                .map(|(c, v)| v * di[*c])
+                .sum::<Vector3<f64>>();
             rj += r.dot(&jd);
             jj += jd.norm_squared();
         }
-        (rj, jj)
-    }
-}
-
-/// H + λ·max(diag(H), ε) on the diagonal.
-fn damped(mut h: DMatrix<f64>, damping: f64) -> DMatrix<f64> {
-    for a in 0..h.nrows() {
-        h[(a, a)] += damping * h[(a, a)].max(DIAG_FLOOR) + 1e-12;
-    }
-    h
-}
-
-impl Problem for BodyProblem<'_> {
-    type State = BodyState;
-    type Step = BodyStep;
-
-    fn cost(&self, x: &BodyState) -> f64 {
-        let groups = FrameGroups::new(self.positions.frames());
-        let parts: Vec<f64> = groups
-            .groups
-            .par_iter()
-            .map(|r| r.clone().map(|i| self.frame_cost(x, i)).sum())
-            .collect();
-        let priors: f64 = self
-            .priors
-            .iter()
-            .map(|p| 0.5 * p.residual(x).norm_squared())
-            .sum();
-        parts.iter().sum::<f64>() + priors
+        Some((rj, jj))
     }
 
-    fn solve_step(&mut self, x: &BodyState, damping: f64) -> Option<BodyStep> {
+    /// The step by the dense elimination (`dynamic::eliminate`, Y_i formed
+    /// N×ns): the reference the sparse `solve_step` is tested against.
+    #[cfg(test)]
+    fn solve_step_dense(&self, x: &BodyState, damping: f64) -> Option<BodyStep> {
         let (l, nf) = (self.layout, self.positions.frames());
         let (hss, gs, gframe) = self.shared_normal(x);
         let (yty, ytz) = eliminate(nf, l.n_shared, |i| {
@@ -448,6 +763,290 @@ impl Problem for BodyProblem<'_> {
             predicted: -(rj + pa) - 0.5 * (jj + pb),
             gradient,
         })
+    }
+
+    fn prior_predicted(&self, x: &BodyState, ds: &DVector<f64>) -> (f64, f64) {
+        let (mut rj, mut jj) = (0.0, 0.0);
+        for p in &self.priors {
+            let r = p.residual(x);
+            let jd: Vector3<f64> = p.columns(self.layout).iter().map(|(c, v)| v * ds[*c]).sum();
+            rj += r.dot(&jd);
+            jj += jd.norm_squared();
+        }
+        (rj, jj)
+    }
+}
+
+/// H + λ·max(diag(H), ε) on the diagonal.
+fn damped(mut h: DMatrix<f64>, damping: f64) -> DMatrix<f64> {
+    damp_in_place(&mut h, damping);
+    h
+}
+
+fn damp_in_place(h: &mut DMatrix<f64>, damping: f64) {
+    for a in 0..h.nrows() {
+        h[(a, a)] += damping * h[(a, a)].max(DIAG_FLOOR) + 1e-12;
+    }
+}
+
+/// Where the per-frame blocks are non-zero (module docs, "Sparse
+/// elimination"), from the layout; built once per step.
+struct Sparsity {
+    /// Frame column → its row in the leaves-first order (bones in reverse
+    /// tree order, so every bone's ancestors come after it).
+    perm: Vec<usize>,
+    /// Per bone: the leaves-first rows of its chain (its own dofs and its
+    /// ancestors'), increasing.
+    chain: Vec<Vec<usize>>,
+    /// Bones with markers, each one's first marker column and marker
+    /// count (its markers' columns are contiguous, `Layout`).
+    with_markers: Vec<usize>,
+    first: Vec<usize>,
+    count: Vec<usize>,
+    /// Per bone: its markers (k, in column order) and the number of joint
+    /// columns (offsets, axes) of its chain.
+    markers: Vec<Vec<usize>>,
+    joint_count: Vec<usize>,
+    /// Per bone with markers in its subtree: (first leaves-first row of its
+    /// dofs, its dof count, first marker column of its subtree, their
+    /// count): the rows of Y_i whose marker columns are non-zero there.
+    blocks: Vec<(usize, usize, usize, usize)>,
+}
+
+impl Sparsity {
+    fn new(l: &Layout) -> Sparsity {
+        let nb = l.bones.len();
+        let mut perm = vec![0; l.n_frame];
+        let mut next = 0;
+        for bl in l.bones.iter().rev() {
+            for a in 0..bl.kind.frame_dofs() {
+                perm[bl.frame_col + a] = next;
+                next += 1;
+            }
+        }
+        let ancestors = |b: usize| {
+            let mut out = vec![b];
+            while let Some(p) = l.bones[*out.last().expect("non-empty")].parent {
+                out.push(p);
+            }
+            out
+        };
+        let pm = &perm;
+        let chain = (0..nb)
+            .map(|b| {
+                let mut rows: Vec<usize> = ancestors(b)
+                    .into_iter()
+                    .flat_map(|c| {
+                        let bl = &l.bones[c];
+                        (0..bl.kind.frame_dofs()).map(move |a| pm[bl.frame_col + a])
+                    })
+                    .collect();
+                rows.sort_unstable();
+                rows
+            })
+            .collect();
+        let mut count = vec![0; nb];
+        let mut first = vec![usize::MAX; nb];
+        let mut slot = vec![0; l.marker_bone.len()];
+        for (k, &b) in l.marker_bone.iter().enumerate() {
+            slot[k] = count[b];
+            first[b] = first[b].min(l.marker_col[k]);
+            count[b] += 1;
+        }
+        // Each subtree's marker columns: contiguous by construction (Layout).
+        let mut blocks = Vec::new();
+        for (c, bl) in l.bones.iter().enumerate() {
+            let cols: Vec<usize> = (0..l.marker_bone.len())
+                .filter(|&k| ancestors(l.marker_bone[k]).contains(&c))
+                .map(|k| l.marker_col[k])
+                .collect();
+            let (Some(&lo), Some(&hi)) = (cols.iter().min(), cols.iter().max()) else {
+                continue;
+            };
+            assert_eq!(
+                hi + 3 - lo,
+                3 * cols.len(),
+                "subtree marker columns contiguous (Layout)"
+            );
+            let dofs = bl.kind.frame_dofs();
+            blocks.push((perm[bl.frame_col], dofs, lo, 3 * cols.len()));
+        }
+        for (k, &b) in l.marker_bone.iter().enumerate() {
+            assert_eq!(
+                l.marker_col[k],
+                first[b] + 3 * slot[k],
+                "marker columns grouped by bone (Layout)"
+            );
+        }
+        let mut markers = vec![Vec::new(); nb];
+        for (k, &b) in l.marker_bone.iter().enumerate() {
+            markers[b].push(k);
+        }
+        for m in &mut markers {
+            m.sort_by_key(|&k| l.marker_col[k]);
+        }
+        let joint_count = (0..nb)
+            .map(|b| {
+                ancestors(b)
+                    .iter()
+                    .map(|&c| {
+                        let bl = &l.bones[c];
+                        2 * bl.axis_col.is_some() as usize + 3 * bl.offset_col.is_some() as usize
+                    })
+                    .sum()
+            })
+            .collect();
+        Sparsity {
+            perm,
+            chain,
+            with_markers: (0..nb).filter(|&b| count[b] > 0).collect(),
+            first,
+            count,
+            markers,
+            joint_count,
+            blocks,
+        }
+    }
+}
+
+/// One frame group's buffers, allocated once per group and step.
+struct Work {
+    /// H_i (leaves-first), then its Cholesky factor.
+    h: DMatrix<f64>,
+    /// g_i (leaves-first), then z_i = L⁻¹g_i.
+    g: DVector<f64>,
+    /// W_i (N×ns, leaves-first rows), then Y_i = L⁻¹W_i; and Y_iᵀ.
+    y: DMatrix<f64>,
+    yt: DMatrix<f64>,
+    rows: MarkerRows,
+    /// Per bone: its markers' stacked rows and their products.
+    bones: Vec<BoneWork>,
+}
+
+/// One bone's stacked marker rows (3 per marker, zero when not seen) on
+/// its F frame columns and S joint columns, and their products.
+struct BoneWork {
+    fcols: Vec<usize>,
+    jcols: Vec<usize>,
+    visible: Vec<bool>,
+    r: DVector<f64>,
+    jf: DMatrix<f64>,
+    jj: DMatrix<f64>,
+    /// J_fᵀJ_f (F×F), J_fᵀJ_J (F×S), J_JᵀJ_J (S×S), J_fᵀr, J_Jᵀr.
+    hc: DMatrix<f64>,
+    wj: DMatrix<f64>,
+    hj: DMatrix<f64>,
+    gf: DVector<f64>,
+    gj: DVector<f64>,
+}
+
+impl Work {
+    fn new(l: &Layout, sp: &Sparsity) -> Work {
+        let n = l.n_frame;
+        let bones = (0..l.bones.len())
+            .map(|b| {
+                let (m, f, s) = (3 * sp.count[b], sp.chain[b].len(), sp.joint_count[b]);
+                BoneWork {
+                    fcols: vec![0; f],
+                    jcols: vec![0; s],
+                    visible: vec![false; sp.count[b]],
+                    r: DVector::zeros(m),
+                    jf: DMatrix::zeros(m, f),
+                    jj: DMatrix::zeros(m, s),
+                    hc: DMatrix::zeros(f, f),
+                    wj: DMatrix::zeros(f, s),
+                    hj: DMatrix::zeros(s, s),
+                    gf: DVector::zeros(f),
+                    gj: DVector::zeros(s),
+                }
+            })
+            .collect();
+        Work {
+            h: DMatrix::zeros(n, n),
+            g: DVector::zeros(n),
+            y: DMatrix::zeros(n, l.n_shared),
+            yt: DMatrix::zeros(l.n_shared, n),
+            rows: MarkerRows::default(),
+            bones,
+        }
+    }
+}
+
+/// Σ Y_iᵀY_i (upper triangle until summed), Σ Y_iᵀz_i, the data part of
+/// H_ss and g_s, and the max norm of the frame gradients.
+struct Sums {
+    yty: DMatrix<f64>,
+    ytz: DVector<f64>,
+    hss: DMatrix<f64>,
+    gs: DVector<f64>,
+    gmax: f64,
+}
+
+impl Sums {
+    fn new(ns: usize) -> Sums {
+        Sums {
+            yty: DMatrix::zeros(ns, ns),
+            ytz: DVector::zeros(ns),
+            hss: DMatrix::zeros(ns, ns),
+            gs: DVector::zeros(ns),
+            gmax: 0.0,
+        }
+    }
+
+    fn add(&mut self, o: &Sums) {
+        self.yty += &o.yty;
+        self.ytz += &o.ytz;
+        self.hss += &o.hss;
+        self.gs += &o.gs;
+        self.gmax = self.gmax.max(o.gmax);
+    }
+}
+
+impl Problem for BodyProblem<'_> {
+    type State = BodyState;
+    type Step = BodyStep;
+
+    fn cost(&self, x: &BodyState) -> f64 {
+        let groups = FrameGroups::new(self.positions.frames());
+        let parts: Vec<f64> = groups
+            .groups
+            .par_iter()
+            .map(|r| r.clone().map(|i| self.frame_cost(x, i)).sum())
+            .collect();
+        let priors: f64 = self
+            .priors
+            .iter()
+            .map(|p| 0.5 * p.residual(x).norm_squared())
+            .sum();
+        parts.iter().sum::<f64>() + priors
+    }
+
+    fn solve_step(&mut self, x: &BodyState, damping: f64) -> Option<BodyStep> {
+        let (l, nf) = (self.layout, self.positions.frames());
+        let sp = Sparsity::new(l);
+        let groups = FrameGroups::new(nf);
+        let parts: Vec<Option<Sums>> = groups
+            .groups
+            .par_iter()
+            .map(|range| {
+                let mut ws = Work::new(l, &sp);
+                let mut acc = Sums::new(l.n_shared);
+                for i in range.clone() {
+                    self.eliminate_frame(x, i, damping, &sp, &mut ws, &mut acc)?;
+                }
+                Some(acc)
+            })
+            .collect();
+        let mut acc = Sums::new(l.n_shared);
+        for p in parts {
+            acc.add(&p?);
+        }
+        symmetrize_from_upper(&mut acc.yty);
+        symmetrize_from_upper(&mut acc.hss);
+        self.add_priors(x, &mut acc.hss, &mut acc.gs);
+        let ds = solve_reduced(&damped(acc.hss, damping), &acc.gs, &acc.yty, &acc.ytz)?;
+        let gradient = acc.gmax.max(acc.gs.amax());
+        self.back_substitution(x, damping, &sp, ds, gradient)
     }
 
     fn apply(&self, x: &BodyState, step: &BodyStep) -> (BodyState, f64) {
@@ -572,6 +1171,130 @@ mod tests {
     fn jacobian_matches_finite_differences() {
         for elbow in [JointModel::Spherical, JointModel::Hinge, JointModel::Hinge2] {
             check_jacobian(elbow);
+        }
+    }
+
+    /// The synthetic humanoid (15 bones, a branched tree, gaps) at its
+    /// initialisation, perturbed like `arm`.
+    fn humanoid(frames: usize) -> (crate::kinematic::init::Init, Positions) {
+        use crate::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
+        let h = synthetic_humanoid(&HumanoidOptions {
+            frames,
+            gaps: 3,
+            ..Default::default()
+        })
+        .unwrap();
+        let o = JointOptions::default();
+        let mut init = initialise(
+            &h.positions,
+            &h.spec,
+            &InitOptions {
+                joints: &o,
+                hip_prior_weight: 0.05,
+                marker_prior_weight: 0.05,
+                mm_per_unit: 1.0,
+            },
+        )
+        .unwrap();
+        for (k, q) in init.state.frames.quats.iter_mut().enumerate() {
+            *q *=
+                UnitQuaternion::from_scaled_axis(Vector3::new(0.03, -0.02, 0.05) * (k % 3) as f64);
+        }
+        (init, h.positions)
+    }
+
+    /// The full damped normal equations (every frame's columns, then the
+    /// shared ones), built from the rows and solved densely.
+    fn dense_kkt(p: &BodyProblem, x: &BodyState, damping: f64) -> DVector<f64> {
+        let l = p.layout;
+        let nf = p.positions.frames();
+        let total = nf * l.n_frame + l.n_shared;
+        let mut h = DMatrix::<f64>::zeros(total, total);
+        let mut g = DVector::<f64>::zeros(total);
+        let mut add = |cols: &[(usize, Vector3<f64>)], r: &Vector3<f64>| {
+            for (a, va) in cols {
+                g[*a] += va.dot(r);
+                for (b, vb) in cols {
+                    h[(*a, *b)] += va.dot(vb);
+                }
+            }
+        };
+        let mut rows = MarkerRows::default();
+        for i in 0..nf {
+            let ps = pose(l, x, i);
+            for k in 0..l.marker_bone.len() {
+                let Some(y) = p.positions.get(i, l.marker_column[k]) else {
+                    continue;
+                };
+                let r = marker_rows(l, x, &ps, i, k, Some(&mut rows)) - y;
+                let cols: Vec<(usize, Vector3<f64>)> = rows
+                    .frame
+                    .iter()
+                    .map(|(c, v)| (i * l.n_frame + c, *v))
+                    .chain(rows.shared.iter().map(|(c, v)| (nf * l.n_frame + c, *v)))
+                    .collect();
+                add(&cols, &r);
+            }
+        }
+        for pr in &p.priors {
+            let cols: Vec<(usize, Vector3<f64>)> = pr
+                .columns(l)
+                .into_iter()
+                .map(|(c, v)| (nf * l.n_frame + c, v))
+                .collect();
+            add(&cols, &pr.residual(x));
+        }
+        let h = damped(h, damping);
+        -h.cholesky().expect("positive definite").solve(&g)
+    }
+
+    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .map(|(u, v)| (u - v).abs())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn sparse_step_equals_the_dense_elimination_and_a_dense_solve() {
+        let cases = [
+            arm(JointModel::Hinge2),
+            arm(JointModel::Spherical),
+            humanoid(12),
+        ];
+        for (c, (init, pos)) in cases.iter().enumerate() {
+            let mut p = BodyProblem {
+                layout: &init.layout,
+                positions: pos,
+                priors: init.priors.clone(),
+            };
+            let x = &init.state;
+            for damping in [1e-6, 1e-2, 10.0] {
+                let dense = p.solve_step_dense(x, damping).unwrap();
+                let sparse = p.solve_step(x, damping).unwrap();
+                let all: Vec<f64> = dense.df.iter().chain(dense.ds.iter()).copied().collect();
+                let scale = all.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+                let tol = 1e-9 * scale.max(1e-12);
+                assert!(scale > 0.0, "case {c}: a zero step tests nothing");
+                let (ef, es) = (
+                    max_diff(&sparse.df, &dense.df),
+                    max_diff(sparse.ds.as_slice(), dense.ds.as_slice()),
+                );
+                assert!(
+                    ef < tol && es < tol,
+                    "case {c} λ {damping}: frames {ef:.3e}, shared {es:.3e}, scale {scale:.3e}"
+                );
+                let rel = (sparse.predicted - dense.predicted).abs() / dense.predicted.abs();
+                assert!(rel < 1e-9, "case {c} λ {damping}: predicted {rel:.3e}");
+                assert!((sparse.gradient - dense.gradient).abs() <= 1e-12 * dense.gradient);
+                let kkt = dense_kkt(&p, x, damping);
+                let e = max_diff(&all, kkt.as_slice());
+                assert!(
+                    e < 1e-7 * scale,
+                    "case {c} λ {damping}: against the dense KKT {e:.3e} (scale {scale:.3e})"
+                );
+            }
         }
     }
 
