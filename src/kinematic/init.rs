@@ -27,6 +27,7 @@
 use crate::error::{Error, Result};
 use crate::joints::{estimate_joint, JointChoice, JointKind, JointOptions};
 use crate::kinematic::hip_regression::{find_pelvis_markers, harrington};
+use crate::kinematic::joint_width::{centre_from_joint_markers, JointSite};
 use crate::kinematic::params::{BodyState, Frames, Kind, Layout, Shared};
 use crate::kinematic::problem::{Prior, Ref};
 use crate::kinematic::skeleton::{BodySpec, JointModel};
@@ -215,6 +216,7 @@ fn place_bone(
     own: Option<Track>,
     reference: usize,
     o: &InitOptions,
+    fixed: Option<Vector3<f64>>,
     warnings: &mut Vec<String>,
 ) -> Result<(Track, Vec<Vector3<f64>>)> {
     let bone = &spec.bones[b];
@@ -259,9 +261,10 @@ fn place_bone(
         )));
     }
     let ptrack = &c.tracks[p];
-    let (cp, src) = match c.hip[b] {
-        Some(h) => (h, "regression"),
-        None => (
+    let (cp, src) = match (c.hip[b], fixed) {
+        (Some(h), _) => (h, "regression"),
+        (None, Some(f)) => (f, "marker"),
+        (None, None) => (
             nearest_parent_point(pos, ptrack, &c.origin[p], &cols),
             "marker",
         ),
@@ -327,20 +330,18 @@ fn hinge_axis(quats: &[UnitQuaternion<f64>], nb: usize, b: usize) -> Unit<Vector
     Unit::new_normalize(if a.norm() > 0.5 { a } else { Vector3::x() })
 }
 
-/// Initial state, layout, gauge rows and hip priors (module docs).
-pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<Init> {
-    let (nb, nf) = (spec.bones.len(), pos.frames());
-    let reference = reference_frame(pos, spec);
+/// Tracks, centres and markers in track coordinates of one placement
+/// pass; `fixed` overrides the centres placed from a joint marker.
+fn place_all(
+    pos: &Positions,
+    spec: &BodySpec,
+    own: &[Option<Track>],
+    reference: usize,
+    o: &InitOptions,
+    fixed: &[Option<Vector3<f64>>],
+) -> Result<(Centres, Vec<Vec<Vector3<f64>>>, Vec<String>)> {
+    let nb = spec.bones.len();
     let mut warnings = Vec::new();
-    let own: Vec<Option<Track>> = spec
-        .bones
-        .iter()
-        .map(|b| {
-            (b.markers.len() >= 3)
-                .then(|| track_points(&column_points(pos, &b.markers), nf, reference))
-                .flatten()
-        })
-        .collect();
     let Some(root) = own[0].clone() else {
         return Err(Error::invalid(format!(
             "body root '{}' needs at least 3 markers visible together in some frame",
@@ -359,12 +360,117 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
     c.kinds[0] = Kind::Root;
     let mut marker_local = vec![root.local.clone()];
     c.origin[0] = root.local.iter().sum::<Vector3<f64>>() / root.local.len() as f64;
-    for (b, t) in own.into_iter().enumerate().skip(1) {
-        let (track, local) = place_bone(pos, spec, b, &mut c, t, reference, o, &mut warnings)?;
+    for (b, t) in own.iter().enumerate().skip(1) {
+        let (track, local) = place_bone(
+            pos,
+            spec,
+            b,
+            &mut c,
+            t.clone(),
+            reference,
+            o,
+            fixed[b],
+            &mut warnings,
+        )?;
         c.tracks.push(track);
         marker_local.push(local);
     }
-    let (layout, state) = assemble(spec, &c, &marker_local, reference, nf);
+    Ok((c, marker_local, warnings))
+}
+
+/// Centres from joint markers (`joint_width`) for the bones placed from a
+/// marker in pass one, in the parent's track coordinates.
+fn joint_marker_centres(
+    pos: &Positions,
+    spec: &BodySpec,
+    c: &Centres,
+    marker_local: &[Vec<Vector3<f64>>],
+    state: &BodyState,
+    cm: &[Matrix3<f64>],
+    o: &InitOptions,
+) -> Vec<Option<Vector3<f64>>> {
+    let nb = spec.bones.len();
+    let axis = |b: usize| -> Option<Vector3<f64>> {
+        c.kinds[b]
+            .has_axis()
+            .then(|| state.shared.axes[b].into_inner())
+    };
+    (0..nb)
+        .map(|b| {
+            if b == 0 || c.source[b] != "marker" {
+                return None;
+            }
+            let p = spec.bones[b].parent?;
+            let cols = if spec.bones[b].markers.is_empty() {
+                descendant_markers(spec, b)
+            } else {
+                spec.bones[b].markers.clone()
+            };
+            let target = mean_local(pos, &cols, &c.tracks[p])?;
+            let markers = &marker_local[p];
+            let nearest = (0..markers.len()).min_by(|&i, &j| {
+                (markers[i] - target)
+                    .norm()
+                    .total_cmp(&(markers[j] - target).norm())
+            })?;
+            // The parent's origin nearer than any of its markers: no joint
+            // marker (the nearest-point rule keeps it).
+            if (c.origin[p] - target).norm() < (markers[nearest] - target).norm() {
+                return None;
+            }
+            // Axes in the parent's track coordinates: a bone's frame is
+            // its parent's at the reference frame (`assemble`), so both
+            // hinge axes are expressed with cm of the parent.
+            let to_track = |a: Vector3<f64>| cm[p].transpose() * a;
+            let pt = &c.tracks[p];
+            let step = (pos.frames() / 200).max(1);
+            let (mut mid, mut n) = (Vector3::zeros(), 0usize);
+            for f in (0..pos.frames()).step_by(step).filter(|&f| pt.valid[f]) {
+                mid += pt.to_local(f, &c.tracks[0].apply(f, &c.origin[0]));
+                n += 1;
+            }
+            if n == 0 {
+                return None;
+            }
+            let site = JointSite {
+                markers,
+                columns: &spec.bones[p].markers,
+                nearest,
+                origin: c.origin[p],
+                child_axis: axis(b).map(to_track),
+                parent_axis: axis(p).map(to_track),
+                midline: mid / n as f64,
+                mm_per_unit: o.mm_per_unit,
+            };
+            centre_from_joint_markers(spec, &site)
+        })
+        .collect()
+}
+
+/// Initial state, layout, gauge rows and hip priors (module docs).
+pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<Init> {
+    let (nb, nf) = (spec.bones.len(), pos.frames());
+    let reference = reference_frame(pos, spec);
+    let own: Vec<Option<Track>> = spec
+        .bones
+        .iter()
+        .map(|b| {
+            (b.markers.len() >= 3)
+                .then(|| track_points(&column_points(pos, &b.markers), nf, reference))
+                .flatten()
+        })
+        .collect();
+    let (mut c, mut marker_local, mut warnings) =
+        place_all(pos, spec, &own, reference, o, &vec![None; nb])?;
+    let (mut layout, mut state, cm) = assemble(spec, &c, &marker_local, reference, nf);
+    // Pass two: the centres placed from a joint marker by the joint-width
+    // rules (they need pass one's hinge axes), and every track that hangs
+    // on them again.
+    let fixed = joint_marker_centres(pos, spec, &c, &marker_local, &state, &cm, o);
+    if fixed.iter().any(|f| f.is_some()) {
+        (c, marker_local, warnings) = place_all(pos, spec, &own, reference, o, &fixed)?;
+        (layout, state, _) = assemble(spec, &c, &marker_local, reference, nf);
+    }
     let mut priors = gauge_rows(&layout, &state, &spec_children(spec));
     // Centres placed from a joint marker are weakly determined when the
     // bone has 1–2 markers: a weak prior keeps them near the marker.
@@ -410,7 +516,7 @@ fn assemble(
     marker_local: &[Vec<Vector3<f64>>],
     reference: usize,
     nf: usize,
-) -> (Layout, BodyState) {
+) -> (Layout, BodyState, Vec<Matrix3<f64>>) {
     let nb = spec.bones.len();
     let parents: Vec<Option<usize>> = spec.bones.iter().map(|b| b.parent).collect();
     let mut cm = vec![Matrix3::identity(); nb];
@@ -480,7 +586,7 @@ fn assemble(
         angles,
         root,
     };
-    (layout, BodyState { frames, shared })
+    (layout, BodyState { frames, shared }, cm)
 }
 
 /// A hinge's centre is free along its axis (the cost does not change when

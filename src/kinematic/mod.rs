@@ -11,11 +11,13 @@
 //! The solver: `fit` (entry, options, outputs), `init` (initialisation and
 //! gauge), `track` (per-frame rigid tracks for the initialisation),
 //! `problem` (residuals, Jacobians, Schur step), `params` (layout, state,
-//! step) and `hip_regression` (Harrington 2007).
+//! step), `hip_regression` (Harrington 2007) and `joint_width` (centres
+//! from joint markers: Plug-in Gait's rules with anthropometric widths).
 
 pub mod fit;
 pub mod hip_regression;
 pub mod init;
+pub mod joint_width;
 pub mod params;
 pub mod problem;
 pub mod skeleton;

@@ -155,6 +155,31 @@ pub fn fill_invalid(
     Some(())
 }
 
+/// The smallest rotation taking the direction of `a` onto that of `b`,
+/// by atan2 (finite for any finite input: identity for a zero vector,
+/// a half turn about a perpendicular for opposite directions). nalgebra's
+/// `rotation_between` gave NaN rotations here on the synthetic humanoid
+/// (seeds 6, 7 and 10 of `examples/humanoid_fit`: every frame of a hand
+/// NaN, the fit ending with a NaN cost, 18 Dec 2026).
+pub fn swing_between(a: &Vector3<f64>, b: &Vector3<f64>) -> Rotation3<f64> {
+    let (Some(u), Some(v)) = (a.try_normalize(1e-300), b.try_normalize(1e-300)) else {
+        return Rotation3::identity();
+    };
+    let axis = u.cross(&v);
+    let (s, c) = (axis.norm(), u.dot(&v));
+    if s > 1e-12 {
+        return Rotation3::from_axis_angle(&nalgebra::Unit::new_unchecked(axis / s), s.atan2(c));
+    }
+    if c > 0.0 {
+        return Rotation3::identity();
+    }
+    let k = u.iamin();
+    let mut e = Vector3::zeros();
+    e[k] = 1.0;
+    let perp = nalgebra::Unit::new_normalize(u.cross(&e));
+    Rotation3::from_axis_angle(&perp, std::f64::consts::PI)
+}
+
 /// Track of a joint centre and one more point: the parent's rotation times
 /// the smallest rotation taking the reference direction (carried by the
 /// parent) onto the measured one. Local frame: the centre at the origin.
@@ -180,8 +205,7 @@ pub fn track_two(
     for f in 0..frames {
         let Some(p) = point[f] else { continue };
         let carried = parent_rot[f] * d_par;
-        let swing = Rotation3::rotation_between(&carried, &(p - centre[f]))
-            .unwrap_or_else(Rotation3::identity);
+        let swing = swing_between(&carried, &(p - centre[f]));
         rot[f] = swing.matrix() * parent_rot[f] * parent_rot[fr].transpose();
         valid[f] = true;
     }

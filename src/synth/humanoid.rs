@@ -22,8 +22,15 @@
 //! (KNE → thigh, ANK → shank, ELB → upper arm, WRA/WRB → forearm) except
 //! SHO → upper arm (the acromion keeps its distance to the humeral head;
 //! the humerus is its nearest bone here, there being no scapula): the same
-//! choice as `crate::segments::skeletons`. Every marker is moved by up to
-//! 4 mm per coordinate per seed (placement). `clusters`: thigh and shank
+//! choice as `crate::segments::skeletons`. **Joint widths** vary per
+//! seed: the joint markers' offset across their joint (KNE, ANK, ELB from
+//! the centre along the flexion axis, nominal 50, 40 and 38 mm; the wrist
+//! bar's WRA–WRB half-width, nominal 28 mm) is scaled by a factor drawn
+//! per seed and joint in [0.85, 1.15] (`WIDTH_SPREAD`, both sides alike,
+//! from a stream of its own so the seed's other draws are unchanged), so a
+//! width rule (`crate::kinematic::joint_width`) is never exactly the
+//! truth. Every marker is moved by up to 4 mm per coordinate per seed
+//! (placement). `clusters`: thigh and shank
 //! carry a plate of 4 markers (`LTH1..4`, `LTB1..4`, as in OpenSim's
 //! walking2 take) instead of THI and TIB, so they hold 5 markers.
 //!
@@ -423,9 +430,33 @@ fn skeleton(scale: f64) -> Skeleton {
     Skeleton { bones }
 }
 
+/// Nominal joint widths are scaled per seed by a factor in
+/// [1 − `WIDTH_SPREAD`, 1 + `WIDTH_SPREAD`] (knee, ankle, elbow, wrist).
+pub const WIDTH_SPREAD: f64 = 0.15;
+
+/// The subject's joint-width factors (knee, ankle, elbow, wrist), from a
+/// stream of their own (the seed's other draws are unchanged by them).
+fn joint_widths(seed: u64) -> [f64; 4] {
+    let mut rng = SplitMix64::new(seed ^ 0x5749_4454_4853_0001);
+    [0; 4].map(|_| rng.uniform(1.0 - WIDTH_SPREAD, 1.0 + WIDTH_SPREAD))
+}
+
+/// A joint marker's offset with its joint's width factor: the component
+/// across the joint (x for KNE, ANK, ELB on the flexion axis; z for the
+/// wrist bar WRA/WRB) scaled.
+fn widened(label: &str, p: [f64; 3], widths: &[f64; 4]) -> [f64; 3] {
+    match label {
+        "{x}KNE" => [p[0] * widths[0], p[1], p[2]],
+        "{x}ANK" => [p[0] * widths[1], p[1], p[2]],
+        "{x}ELB" => [p[0] * widths[2], p[1], p[2]],
+        "{x}WRA" | "{x}WRB" => [p[0], p[1], p[2] * widths[3]],
+        _ => p,
+    }
+}
+
 /// (label, bone, rest offset) of every marker the options ask for, before
-/// the placement jitter.
-fn marker_table(clusters: bool, scale: f64) -> Vec<(String, usize, V)> {
+/// the placement jitter; joint markers at the subject's joint widths.
+fn marker_table(clusters: bool, scale: f64, widths: &[f64; 4]) -> Vec<(String, usize, V)> {
     let mut out = Vec::new();
     for &(label, bone, p, when) in MARKERS {
         let wanted = match when {
@@ -443,6 +474,7 @@ fn marker_table(clusters: bool, scale: f64) -> Vec<(String, usize, V)> {
         };
         for &(x, side) in sides {
             let b = bone_index(&bone.replace("{x}", x));
+            let p = widened(label, p, widths);
             out.push((label.replace("{x}", x), b, sided(p, side) * scale));
         }
     }
@@ -646,7 +678,7 @@ pub fn synthetic_humanoid(o: &HumanoidOptions) -> Result<SyntheticHumanoid> {
     o.validate()?;
     let mut rng = SplitMix64::new(o.seed);
     let scale = rng.uniform(0.92, 1.08);
-    let table = marker_table(o.clusters, scale);
+    let table = marker_table(o.clusters, scale, &joint_widths(o.seed));
     check_size("synthetic humanoid", o.frames, table.len())?;
     let attach: Vec<MarkerAttach> = table
         .into_iter()
@@ -760,7 +792,9 @@ mod tests {
     }
 
     /// Joint markers are on their joint: at the joint's level within the
-    /// 4 mm placement jitter, and within 60 mm (skin) of the centre.
+    /// 4 mm placement jitter, and within 70 mm (skin, the widest joint at
+    /// the largest size and width factors: 50 · 1.08 · 1.15 + 4) of the
+    /// centre.
     #[test]
     fn joint_markers_sit_on_their_joints() {
         let h = take(HumanoidOptions {
@@ -787,9 +821,41 @@ mod tests {
                     (m.offset.y - centre.y).abs() <= 4.0 + 1e-9,
                     "{side}{marker}"
                 );
-                assert!((m.offset - centre).norm() < 60.0, "{side}{marker}");
+                assert!((m.offset - centre).norm() < 70.0, "{side}{marker}");
             }
         }
+    }
+
+    /// Joint widths differ between seeds, stay within the spread, and leave
+    /// the seed's other draws alone (the same truth for the same seed).
+    #[test]
+    fn joint_widths_vary_per_seed_within_the_spread() {
+        let (a, b) = (joint_widths(1), joint_widths(2));
+        assert_ne!(a, b);
+        for s in 1..=50 {
+            for w in joint_widths(s) {
+                assert!(
+                    (1.0 - WIDTH_SPREAD..=1.0 + WIDTH_SPREAD).contains(&w),
+                    "{w}"
+                );
+            }
+        }
+        let h = take(HumanoidOptions {
+            frames: 20,
+            ..Default::default()
+        });
+        let sk = &h.truth.skeleton;
+        let width = |m: &str, child: &str| {
+            let a = h.attach.iter().find(|a| a.label == m).unwrap();
+            let c = sk.bones[sk.index_of(child).unwrap()].offset;
+            (a.offset.x - c.x).abs()
+        };
+        // KNE's lateral offset is the nominal 50 mm times size and width,
+        // within the 4 mm jitter.
+        let scale = sk.bones[sk.index_of("L_shank").unwrap()].offset.norm() / 430.0;
+        let w = joint_widths(1);
+        assert!((width("LKNE", "L_shank") - 50.0 * scale * w[0]).abs() <= 4.0 + 1e-9);
+        assert!((width("RANK", "R_foot") - 40.0 * scale * w[1]).abs() <= 4.0 + 1e-9);
     }
 
     #[test]

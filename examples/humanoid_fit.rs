@@ -1,0 +1,224 @@
+//! Accuracy of the whole-body fit (`kinematic::fit_articulated`) on the
+//! synthetic humanoid (`synth::humanoid`: 39 Plug-in Gait markers, 15
+//! bones, 15 mm soft tissue, 4 gaps), seeds 1–10 at 200 frames as
+//! `tests/body_articulated.rs::humanoid_scores`: per seed the worst joint
+//! centre error, the worst bone length error (bones whose parent is not the
+//! root), the mean bone-pose error of the fit and of per-frame Kabsch on
+//! the bones with ≥ 3 markers, the LM iterations, termination and cost;
+//! then per joint the centre error (mean over frames) of every seed, and
+//! per bone its marker RMS.
+//!
+//! `cargo run --release --features eval --example humanoid_fit`
+//! (`-- --seeds 1 3` for seeds 1..=3, `--frames N`, `--iterations N`)
+
+use nalgebra::{Matrix3, Vector3};
+use quadrig::eval::relative::relative_motion_errors;
+use quadrig::kinematic::{fit_articulated, Animation, ArticulatedOptions};
+use quadrig::markers::Positions;
+use quadrig::motion::RigidMotion;
+use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
+use std::time::Instant;
+
+mod common;
+
+fn arg(name: &str, k: usize) -> Option<usize> {
+    let args: Vec<String> = std::env::args().collect();
+    let i = args.iter().position(|a| a == name)?;
+    args.get(i + 1 + k)?.parse().ok()
+}
+
+fn kabsch(pos: &Positions) -> RigidMotion {
+    let (nf, np) = (pos.frames(), pos.markers());
+    let r0 = (0..nf)
+        .find(|&f| (0..np).all(|j| pos.get(f, j).is_some()))
+        .unwrap_or(0);
+    let mut m = RigidMotion {
+        rotations: vec![Matrix3::identity(); nf],
+        translations: vec![Vector3::zeros(); nf],
+        valid: vec![false; nf],
+    };
+    for f in 0..nf {
+        let pairs: Vec<_> = (0..np)
+            .filter_map(|j| Some((pos.get(r0, j)?, pos.get(f, j)?)))
+            .collect();
+        if pairs.len() < 3 {
+            continue;
+        }
+        let n = pairs.len() as f64;
+        let ca = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
+        let cb = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
+        let mut h = Matrix3::zeros();
+        for (a, b) in &pairs {
+            h += (b - cb) * (a - ca).transpose();
+        }
+        let svd = h.svd(true, true);
+        let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
+        let d = (u * vt).determinant().signum();
+        let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
+        m.rotations[f] = r;
+        m.translations[f] = cb - r * ca;
+        m.valid[f] = true;
+    }
+    m
+}
+
+fn motions_of(a: &Animation) -> Vec<RigidMotion> {
+    let nf = a.frames();
+    (0..a.bones())
+        .map(|b| {
+            let poses: Vec<_> = (0..nf).map(|i| a.world_poses(i)[b]).collect();
+            RigidMotion {
+                rotations: poses
+                    .iter()
+                    .map(|p| *p.rotation.to_rotation_matrix().matrix())
+                    .collect(),
+                translations: poses.iter().map(|p| p.translation.vector).collect(),
+                valid: vec![true; nf],
+            }
+        })
+        .collect()
+}
+
+fn main() {
+    common::run_example(run);
+}
+
+fn run() -> quadrig::Result<()> {
+    let (first, last) = (
+        arg("--seeds", 0).unwrap_or(1) as u64,
+        arg("--seeds", 1).unwrap_or(10) as u64,
+    );
+    let frames = arg("--frames", 0).unwrap_or(200);
+    let options = ArticulatedOptions {
+        max_iterations: arg("--iterations", 0).unwrap_or(50),
+        ..Default::default()
+    };
+    let mut per_joint: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut per_bone_rms: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut rows = Vec::new();
+    println!("| seed | worst centre mm (joint) | mean centre mm | worst length % (bone) | body deg / mm | kabsch deg / mm | iterations | termination | cost | s |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for seed in first..=last {
+        let h = synthetic_humanoid(&HumanoidOptions {
+            frames,
+            gaps: 4,
+            seed,
+            ..Default::default()
+        })?;
+        let t = Instant::now();
+        let fit = fit_articulated(&h.positions, &h.spec, &options, None)?;
+        let secs = t.elapsed().as_secs_f64();
+        let (truth, got) = (&h.truth, &fit.animation);
+        let nb = truth.bones();
+        if per_joint.is_empty() {
+            per_joint = (1..nb)
+                .map(|b| (truth.skeleton.bones[b].name.clone(), Vec::new()))
+                .collect();
+            per_bone_rms = (0..nb)
+                .map(|b| (truth.skeleton.bones[b].name.clone(), Vec::new()))
+                .collect();
+        }
+        let (mut worst, mut worst_at, mut sum) = (0.0f64, 0, 0.0);
+        let (mut length, mut length_at) = (0.0f64, 0);
+        for b in 1..nb {
+            let e = (0..frames)
+                .map(|i| (truth.joint_positions(i)[b] - got.joint_positions(i)[b]).norm())
+                .sum::<f64>()
+                / frames as f64;
+            per_joint[b - 1].1.push(e);
+            sum += e;
+            if e > worst {
+                (worst, worst_at) = (e, b);
+            }
+            if truth.skeleton.bones[b].parent != Some(0) {
+                let (t, g) = (
+                    truth.skeleton.bones[b].offset.norm(),
+                    got.skeleton.bones[b].offset.norm(),
+                );
+                let pct = 100.0 * (g - t).abs() / t;
+                if pct > length {
+                    (length, length_at) = (pct, b);
+                }
+            }
+        }
+        for (b, r) in fit.bone_rms.iter().enumerate() {
+            per_bone_rms[b].1.push(*r);
+        }
+        let (tm, gm) = (motions_of(truth), motions_of(got));
+        let (mut body, mut kab, mut n) = ((0.0, 0.0), (0.0, 0.0), 0.0);
+        for (b, bone) in h
+            .spec
+            .bones
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.markers.len() >= 3)
+        {
+            let e = relative_motion_errors(&gm[b], &tm[b])?;
+            let k = relative_motion_errors(&kabsch(&h.positions.select(&bone.markers)), &tm[b])?;
+            body = (body.0 + e.mean_rotation_deg, body.1 + e.mean_translation);
+            kab = (kab.0 + k.mean_rotation_deg, kab.1 + k.mean_translation);
+            n += 1.0;
+        }
+        let name = |b: usize| truth.skeleton.bones[b].name.clone();
+        let row = (
+            worst,
+            sum / (nb - 1) as f64,
+            length,
+            (body.0 / n, body.1 / n),
+            (kab.0 / n, kab.1 / n),
+            fit.summary.iterations.len(),
+        );
+        println!(
+            "| {seed} | {:.1} ({}) | {:.1} | {:.2} ({}) | {:.2} / {:.2} | {:.2} / {:.2} | {} | {} | {:.4e} | {secs:.1} |",
+            row.0,
+            name(worst_at),
+            row.1,
+            row.2,
+            name(length_at),
+            row.3 .0,
+            row.3 .1,
+            row.4 .0,
+            row.4 .1,
+            row.5,
+            fit.summary.termination.as_str(),
+            fit.summary.final_cost
+        );
+        rows.push(row);
+    }
+    let n = rows.len() as f64;
+    let mean = |f: &dyn Fn(&(f64, f64, f64, (f64, f64), (f64, f64), usize)) -> f64| {
+        rows.iter().map(f).sum::<f64>() / n
+    };
+    println!(
+        "\nmean over seeds: worst centre {:.1} mm (largest {:.1}), mean centre {:.1} mm, worst length {:.2} % (largest {:.2}), body {:.2}° / {:.2} mm, kabsch {:.2}° / {:.2} mm (ratio {:.2} / {:.2}), iterations {:.1}",
+        mean(&|r| r.0),
+        rows.iter().map(|r| r.0).fold(0.0, f64::max),
+        mean(&|r| r.1),
+        mean(&|r| r.2),
+        rows.iter().map(|r| r.2).fold(0.0, f64::max),
+        mean(&|r| r.3 .0),
+        mean(&|r| r.3 .1),
+        mean(&|r| r.4 .0),
+        mean(&|r| r.4 .1),
+        mean(&|r| r.3 .0) / mean(&|r| r.4 .0),
+        mean(&|r| r.3 .1) / mean(&|r| r.4 .1),
+        mean(&|r| r.5 as f64)
+    );
+    println!("\n| joint (child bone) | centre error mm per seed | mean |");
+    println!("|---|---|---|");
+    for (name, e) in &per_joint {
+        let list: Vec<String> = e.iter().map(|x| format!("{x:.1}")).collect();
+        println!(
+            "| {name} | {} | {:.1} |",
+            list.join(" "),
+            e.iter().sum::<f64>() / e.len() as f64
+        );
+    }
+    println!("\n| bone | marker RMS mm per seed |");
+    println!("|---|---|");
+    for (name, e) in &per_bone_rms {
+        let list: Vec<String> = e.iter().map(|x| format!("{x:.2}")).collect();
+        println!("| {name} | {} |", list.join(" "));
+    }
+    Ok(())
+}

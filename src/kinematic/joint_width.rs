@@ -1,0 +1,271 @@
+//! Joint centres placed from joint markers (issue #17): where the motion
+//! does not determine a joint centre (a bone with 1–2 markers, no SCoRE),
+//! the initialisation (`init`) places it from the markers that sit on the
+//! joint, by the conventional gait model's rules, and the fit holds it
+//! there by the weak marker prior (`ArticulatedOptions::marker_prior_weight`).
+//!
+//! **Joint markers** by label (Plug-in Gait and its CMU variant, CGM 2;
+//! side letter L/R first, a subject prefix `name:` ignored): knee KNE
+//! (lateral epicondyle) and KNM (medial), ankle ANK (lateral malleolus)
+//! and MED (medial), elbow ELB (lateral epicondyle), wrist WRA and WRB
+//! (the wrist bar's radial and ulnar ends). The joint marker of a bone is
+//! its parent's marker nearest to the bone's markers (`init`).
+//!
+//! **Rules.**
+//! - Both ends present (KNE + KNM, ANK + MED, WRA + WRB): the centre is
+//!   their midpoint (Plug-in Gait's wrist centre; the medial-marker
+//!   variants of the knee and ankle).
+//! - One lateral marker (KNE, ANK, ELB): Plug-in Gait puts the centre
+//!   medially of it by (joint width + marker diameter)/2 along the joint's
+//!   flexion axis (Plug-in Gait Reference Guide, Vicon 2016: the "chord"
+//!   construction with the subject's measured knee, ankle and elbow
+//!   widths). There are no subject measurements here, so the width is an
+//!   anthropometric proportion of the parent's segment length L (the
+//!   distance from the parent's proximal centre to the joint marker):
+//!   adult bony breadths of about 0.055 H (knee, femoral bicondylar),
+//!   0.041 H (ankle, bimalleolar) and 0.040 H (elbow, humeral
+//!   biepicondylar) for a stature H (typical survey means, ≈ 97, 72 and
+//!   70 mm at H = 1.75 m; the subject-to-subject spread is ±10–15 %, so
+//!   the result is a prior, not a measurement) over the segment
+//!   proportions of Winter (2009, *Biomechanics and Motor Control of Human
+//!   Movement*, Fig. 4.1, after Drillis & Contini 1966): thigh 0.245 H,
+//!   shank 0.246 H, upper arm 0.186 H. Hence width = `WIDTH_OF_LENGTH` ×
+//!   L: knee 0.224, ankle 0.167, elbow 0.215; marker diameter 14 mm
+//!   (Plug-in Gait's default). The flexion axis is the child's hinge axis
+//!   (knee, elbow) or the parent's (ankle: the shank's knee axis, the
+//!   malleoli being near parallel to it); "medially" is the sign along it
+//!   toward the root's origin (the body's midline) across the parent's
+//!   long axis (the component of marker → root along the parent's origin →
+//!   marker removed: that component is the larger, and with an axis a few
+//!   tens of degrees off it gave the wrong side, measured on seeds 1 and 8
+//!   of the humanoid, the right knee 105 mm off). No axis: no offset.
+//!
+//! Measured on the synthetic humanoid (`examples/humanoid_fit`, 18 Dec
+//! 2026): see `init`'s docs.
+
+use crate::kinematic::skeleton::BodySpec;
+use nalgebra::Vector3;
+
+/// Plug-in Gait's default marker diameter (mm).
+pub const MARKER_DIAMETER_MM: f64 = 14.0;
+
+/// The joint a joint marker sits on, and on which side of it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JointMarker {
+    KneeLateral,
+    KneeMedial,
+    AnkleLateral,
+    AnkleMedial,
+    ElbowLateral,
+    WristRadial,
+    WristUlnar,
+}
+
+impl JointMarker {
+    /// The marker on the joint's other side, if the set has one.
+    pub fn partner(self) -> Option<JointMarker> {
+        use JointMarker::*;
+        match self {
+            KneeLateral => Some(KneeMedial),
+            KneeMedial => Some(KneeLateral),
+            AnkleLateral => Some(AnkleMedial),
+            AnkleMedial => Some(AnkleLateral),
+            WristRadial => Some(WristUlnar),
+            WristUlnar => Some(WristRadial),
+            ElbowLateral => None,
+        }
+    }
+    /// Joint width over the parent's segment length (module docs), for a
+    /// lateral marker alone.
+    pub fn width_of_length(self) -> Option<f64> {
+        match self {
+            JointMarker::KneeLateral => Some(WIDTH_OF_LENGTH[0]),
+            JointMarker::AnkleLateral => Some(WIDTH_OF_LENGTH[1]),
+            JointMarker::ElbowLateral => Some(WIDTH_OF_LENGTH[2]),
+            _ => None,
+        }
+    }
+    /// Whether the flexion axis is the parent's hinge axis (the ankle,
+    /// below the knee) rather than the child's.
+    pub fn axis_from_parent(self) -> bool {
+        matches!(self, JointMarker::AnkleLateral | JointMarker::AnkleMedial)
+    }
+}
+
+/// Knee, ankle and elbow width as a fraction of the thigh, shank and upper
+/// arm length (module docs: 0.055/0.245, 0.041/0.246, 0.040/0.186).
+pub const WIDTH_OF_LENGTH: [f64; 3] = [0.055 / 0.245, 0.041 / 0.246, 0.040 / 0.186];
+
+/// The joint marker a label names (module docs), None for any other.
+pub fn joint_marker(label: &str) -> Option<JointMarker> {
+    let base = label.rsplit(':').next().unwrap_or(label);
+    let upper = base.to_ascii_uppercase();
+    let rest = upper
+        .strip_prefix('L')
+        .or_else(|| upper.strip_prefix('R'))?;
+    Some(match rest {
+        "KNE" => JointMarker::KneeLateral,
+        "KNM" => JointMarker::KneeMedial,
+        "ANK" => JointMarker::AnkleLateral,
+        "MED" => JointMarker::AnkleMedial,
+        "ELB" => JointMarker::ElbowLateral,
+        "WRA" => JointMarker::WristRadial,
+        "WRB" => JointMarker::WristUlnar,
+        _ => return None,
+    })
+}
+
+/// What the rule needs of one joint, in the parent's track coordinates.
+pub struct JointSite<'a> {
+    /// The parent's markers (positions, take columns).
+    pub markers: &'a [Vector3<f64>],
+    pub columns: &'a [usize],
+    /// Index (into `markers`) of the joint marker found for the bone.
+    pub nearest: usize,
+    /// The parent's proximal joint centre (its origin).
+    pub origin: Vector3<f64>,
+    /// The flexion axes: the child's and the parent's hinge axes.
+    pub child_axis: Option<Vector3<f64>>,
+    pub parent_axis: Option<Vector3<f64>>,
+    /// A point on the body's midline (the root's origin), mean over frames.
+    pub midline: Vector3<f64>,
+    pub mm_per_unit: f64,
+}
+
+/// The joint centre by the rules of the module docs, None when the nearest
+/// parent marker is not a joint marker or no rule applies.
+pub fn centre_from_joint_markers(spec: &BodySpec, s: &JointSite) -> Option<Vector3<f64>> {
+    let m = s.markers[s.nearest];
+    let kind = joint_marker(&spec.labels[s.columns[s.nearest]])?;
+    if let Some(partner) = kind.partner() {
+        let other = (0..s.markers.len())
+            .find(|&j| j != s.nearest && joint_marker(&spec.labels[s.columns[j]]) == Some(partner));
+        if let Some(j) = other {
+            return Some((m + s.markers[j]) * 0.5);
+        }
+    }
+    let ratio = kind.width_of_length()?;
+    let axis = if kind.axis_from_parent() {
+        s.parent_axis
+    } else {
+        s.child_axis
+    }?
+    .try_normalize(1e-12)?;
+    let length_mm = (m - s.origin).norm() * s.mm_per_unit;
+    let half = 0.5 * (ratio * length_mm + MARKER_DIAMETER_MM) / s.mm_per_unit;
+    // Toward the midline across the parent's long axis (origin → marker):
+    // the midline point is mostly along that axis (the pelvis above the
+    // knee), so a tilted axis would otherwise take its sign from it.
+    let long = (m - s.origin)
+        .try_normalize(1e-12)
+        .unwrap_or_else(Vector3::zeros);
+    let to_mid = s.midline - m;
+    let across = to_mid - long * long.dot(&to_mid);
+    let medial = if across.dot(&axis) >= 0.0 {
+        axis
+    } else {
+        -axis
+    };
+    Some(m + medial * half)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematic::{BoneSpec, JointModel};
+
+    #[test]
+    fn labels_are_recognised_with_side_and_prefix() {
+        assert_eq!(joint_marker("LKNE"), Some(JointMarker::KneeLateral));
+        assert_eq!(joint_marker("subj:rwrb"), Some(JointMarker::WristUlnar));
+        assert_eq!(joint_marker("RMED"), Some(JointMarker::AnkleMedial));
+        assert_eq!(joint_marker("KNE"), None, "no side");
+        assert_eq!(joint_marker("LTHI"), None);
+    }
+
+    fn spec(labels: &[&str]) -> BodySpec {
+        BodySpec {
+            bones: vec![BoneSpec {
+                name: "thigh".into(),
+                parent: None,
+                joint: JointModel::Free,
+                markers: (0..labels.len()).collect(),
+            }],
+            labels: labels.iter().map(|s| s.to_string()).collect(),
+        }
+    }
+
+    #[test]
+    fn lateral_marker_moves_medially_by_half_the_width() {
+        // Thigh 400 mm along −y, KNE 50 mm lateral (+x), midline at x < 0.
+        let markers = [
+            Vector3::new(30.0, -200.0, 0.0),
+            Vector3::new(50.0, -400.0, 0.0),
+        ];
+        let sp = spec(&["LTHI", "LKNE"]);
+        let site = JointSite {
+            markers: &markers,
+            columns: &[0, 1],
+            nearest: 1,
+            origin: Vector3::zeros(),
+            child_axis: Some(Vector3::new(-1.0, 0.0, 0.0)),
+            parent_axis: None,
+            midline: Vector3::new(-100.0, 50.0, 0.0),
+            mm_per_unit: 1.0,
+        };
+        let c = centre_from_joint_markers(&sp, &site).unwrap();
+        let half = 0.5 * (WIDTH_OF_LENGTH[0] * (markers[1].norm()) + MARKER_DIAMETER_MM);
+        assert!(
+            (c - (markers[1] - Vector3::x() * half)).norm() < 1e-9,
+            "{c}"
+        );
+        // The same in metres.
+        let m2: Vec<_> = markers.iter().map(|v| v / 1000.0).collect();
+        let c2 = centre_from_joint_markers(
+            &sp,
+            &JointSite {
+                markers: &m2,
+                midline: site.midline / 1000.0,
+                mm_per_unit: 1000.0,
+                ..site
+            },
+        )
+        .unwrap();
+        assert!((c2 * 1000.0 - c).norm() < 1e-9);
+        // A thigh marker is not a joint marker.
+        assert!(centre_from_joint_markers(&sp, &JointSite { nearest: 0, ..site }).is_none());
+        // No axis, no rule.
+        assert!(centre_from_joint_markers(
+            &sp,
+            &JointSite {
+                child_axis: None,
+                ..site
+            }
+        )
+        .is_none());
+    }
+
+    #[test]
+    fn both_ends_give_the_midpoint() {
+        let markers = [
+            Vector3::new(10.0, -250.0, 28.0),
+            Vector3::new(-5.0, -255.0, -28.0),
+        ];
+        let sp = spec(&["RWRA", "RWRB"]);
+        let c = centre_from_joint_markers(
+            &sp,
+            &JointSite {
+                markers: &markers,
+                columns: &[0, 1],
+                nearest: 1,
+                origin: Vector3::zeros(),
+                child_axis: None,
+                parent_axis: None,
+                midline: Vector3::zeros(),
+                mm_per_unit: 1.0,
+            },
+        )
+        .unwrap();
+        assert!((c - Vector3::new(2.5, -252.5, 0.0)).norm() < 1e-9);
+    }
+}
