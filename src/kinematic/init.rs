@@ -9,6 +9,21 @@
 //!    bone's markers (the marker on the joint: knee, ankle, elbow, wrist).
 //!    A bone with 1–2 markers is then tracked from its joint centre plus
 //!    its markers (plus its children's markers if it has none).
+//!    **Pass two**: a centre placed from a joint marker is placed again by
+//!    the joint-width rules (`joint_width`: Plug-in Gait's medial offset
+//!    along the flexion axis, which needs pass one's hinge axes; the
+//!    midpoint of WRA/WRB), and every bone is placed again from those
+//!    centres (their tracks hang on them: the shank's KNE–TIB–ANK is near
+//!    collinear, the knee centre–TIB–ANK is not). The marker prior then
+//!    holds the centre near the rule's point.
+//!
+//!    Measured (`examples/humanoid_fit`, seeds 1–10, 200 frames, 18 Dec
+//!    2026), before → after: knee centres 19–62 → 3–29 mm (mean 46 → 16),
+//!    mean over the 14 joints 14.7 → 9.7 mm, the right knee's initial
+//!    axis on seeds 1 and 8 33° / 41° → 13° / 24° off (the wrong basin of
+//!    `fit`'s docs), fits at the 50-iteration limit 4 → 3 of 10 (all
+//!    converge by the function tolerance within 111 iterations), and no
+//!    NaN fit (seed 6 ended NaN before: `track::swing_between`).
 //! 3. Bone frames (a hinge2's second axis: the bone's long axis made
 //!    orthogonal to the flexion axis): the root's is its track frame (origin at its markers'
 //!    centroid), every other bone's is its parent's at the reference frame

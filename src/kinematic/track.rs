@@ -219,3 +219,33 @@ pub fn track_two(
         local,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn swing_is_finite_and_takes_a_onto_b() {
+        let cases = [
+            (Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.0, 2.0, 0.0)),
+            (
+                Vector3::new(1.0, 2.0, 3.0),
+                Vector3::new(1.0, 2.0, 3.0) * 5.0,
+            ),
+            (Vector3::new(1.0, 2.0, 3.0), Vector3::new(-1.0, -2.0, -3.0)),
+            (
+                Vector3::new(0.3, -0.2, 0.9),
+                Vector3::new(0.3, -0.2, 0.9) + Vector3::new(1e-13, 0.0, 0.0),
+            ),
+        ];
+        for (a, b) in cases {
+            let r = swing_between(&a, &b);
+            assert!(r.matrix().iter().all(|v| v.is_finite()));
+            assert!((r * a.normalize() - b.normalize()).norm() < 1e-9, "{a} {b}");
+        }
+        assert_eq!(
+            swing_between(&Vector3::zeros(), &Vector3::x()),
+            Rotation3::identity()
+        );
+    }
+}
