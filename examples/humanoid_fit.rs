@@ -79,6 +79,10 @@ fn motions_of(a: &Animation) -> Vec<RigidMotion> {
         .collect()
 }
 
+/// Per seed: worst centre, mean centre, worst length, body and Kabsch
+/// pose errors, LM iterations.
+type Row = (f64, f64, f64, (f64, f64), (f64, f64), usize);
+
 fn main() {
     common::run_example(run);
 }
@@ -160,7 +164,7 @@ fn run() -> quadrig::Result<()> {
             n += 1.0;
         }
         let name = |b: usize| truth.skeleton.bones[b].name.clone();
-        let row = (
+        let row: Row = (
             worst,
             sum / (nb - 1) as f64,
             length,
@@ -186,9 +190,7 @@ fn run() -> quadrig::Result<()> {
         rows.push(row);
     }
     let n = rows.len() as f64;
-    let mean = |f: &dyn Fn(&(f64, f64, f64, (f64, f64), (f64, f64), usize)) -> f64| {
-        rows.iter().map(f).sum::<f64>() / n
-    };
+    let mean = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).sum::<f64>() / n;
     println!(
         "\nmean over seeds: worst centre {:.1} mm (largest {:.1}), mean centre {:.1} mm, worst length {:.2} % (largest {:.2}), body {:.2}° / {:.2} mm, kabsch {:.2}° / {:.2} mm (ratio {:.2} / {:.2}), iterations {:.1}",
         mean(&|r| r.0),

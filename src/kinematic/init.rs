@@ -345,6 +345,10 @@ fn hinge_axis(quats: &[UnitQuaternion<f64>], nb: usize, b: usize) -> Unit<Vector
     Unit::new_normalize(if a.norm() > 0.5 { a } else { Vector3::x() })
 }
 
+/// One placement pass: centres and tracks, every bone's markers in its
+/// track coordinates, warnings.
+type Placed = (Centres, Vec<Vec<Vector3<f64>>>, Vec<String>);
+
 /// Tracks, centres and markers in track coordinates of one placement
 /// pass; `fixed` overrides the centres placed from a joint marker.
 fn place_all(
@@ -354,7 +358,7 @@ fn place_all(
     reference: usize,
     o: &InitOptions,
     fixed: &[Option<Vector3<f64>>],
-) -> Result<(Centres, Vec<Vec<Vector3<f64>>>, Vec<String>)> {
+) -> Result<Placed> {
     let nb = spec.bones.len();
     let mut warnings = Vec::new();
     let Some(root) = own[0].clone() else {
