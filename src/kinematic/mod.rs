@@ -11,12 +11,15 @@
 //! The solver: `fit` (entry, options, outputs), `init` (initialisation and
 //! gauge), `track` (per-frame rigid tracks for the initialisation),
 //! `problem` (residuals, Jacobians, Schur step), `params` (layout, state,
-//! step), `hip_regression` (Harrington 2007) and `soft` (the quadratic
-//! soft tissue per frame on bones with ≥ 4 markers).
+//! step), `hip_regression` (Harrington 2007), `joint_width` (centres
+//! from joint markers: Plug-in Gait's rules with anthropometric widths)
+//! and `soft` (the quadratic soft tissue per frame on bones with ≥ 4
+//! markers).
 
 pub mod fit;
 pub mod hip_regression;
 pub mod init;
+pub mod joint_width;
 pub mod params;
 pub mod problem;
 pub mod skeleton;
