@@ -8,28 +8,27 @@
 //! from a pelvis regression, the knee and ankle centres are placed from the
 //! lateral KNE/ANK markers and the measured knee and ankle widths. So these
 //! bounds are what was measured (18 Dec 2026, mean distance in mm; body /
-//! SCoRE): hips 19.5 / 34.4 (L) and 39.1 / 40.1 (R); knees 58.2 / 48.8 and
-//! 55.7 / 41.8; ankles 8.5 / 19.5 and 20.1 / 18.6; the worst frame within
+//! SCoRE): hips 21.9 / 34.4 (L) and 40.1 / 40.1 (R); knees 29.9 / 48.8 and
+//! 32.8 / 41.8; ankles 18.5 / 19.5 and 11.2 / 18.6; the worst frame within
 //! 6 mm of each joint's mean. The bounds are those numbers with a margin
 //! (≈ 25 %, rounded up to whole mm), per joint type and not per side, to
 //! catch a change that moves a centre, not to call the body fit right.
 //!
-//! **Where the knees are off**: the mean error in CGM 2.4's femur axes
-//! (anterior, left, proximal) is (+9.0, +56.6, −10.1) mm on the left knee
-//! and (−4.8, −54.2, −12.0) on the right: 54–57 mm *lateral* (along the
-//! flexion axis), 13 mm at most across it. A walk turns the knee about one
-//! axis, so nothing in the motion places the centre along that axis; CGM
-//! places it medial of the lateral KNE marker by half the measured knee
-//! width, and the body fit (no knee width, no prior there) leaves it where
-//! its initialisation and the thigh and shank markers put it. Why there, to
-//! the millimetre, is not examined here (`src/kinematic/init.rs`, the SCoRE
-//! initial centre's minimum-norm position along a weak axis, is the place to
-//! look); a knee-width prior along the axis would need the subject's knee
-//! width, which of the shared takes only this one stores (its PROCESSING
-//! parameters have `*KneeWidth`). The per-segment SCoRE knee (42–49 mm) has the same weakness. The
-//! right hip is 29 mm lateral too; the ankles 2–19 mm. The issue's old 30 mm
-//! hip bound (the joints issue) is met by the left hip only: `#[ignore]`d
-//! below with the numbers.
+//! **Where the knees are off**: a walk turns the knee about one axis, so
+//! nothing in the motion places its centre along that axis (SARA gives the
+//! minimum-norm point). Before the knee rule of `kinematic::joint_width`
+//! (`JointMarker::slides_score_centre`) the body fit's knees were 59.9 and
+//! 54.8 mm from CGM 2.4's, 53–58 mm of it lateral along the flexion axis;
+//! slid medially of KNE by half an anthropometric knee width (no subject
+//! measurement: CGM uses the measured one, which of the shared takes only
+//! this one stores in its PROCESSING parameters), the mean error in CGM
+//! 2.4's femur axes (anterior, left, proximal) is (+6.2, +27.8, −8.6) mm on
+//! the left knee and (−7.1, −30.4, −9.8) on the right: still mostly lateral,
+//! about half of it. The slide moved the ankles too (left 8.0 → 18.5, right
+//! 20.6 → 11.2 mm) and the hips by ≤ 2.3 mm. The per-segment SCoRE knee
+//! (42–49 mm) has the old weakness. The right hip is 29 mm lateral. The
+//! issue's old 30 mm bound (the joints issue) is met by the left hip, the
+//! left knee and both ankles only: `#[ignore]`d below with the numbers.
 
 mod common;
 
@@ -88,9 +87,9 @@ fn vicon_cgm_body_fit_has_hips_knees_and_ankles_over_the_whole_take() {
 /// margin (module docs).
 fn bound(joint: &str) -> f64 {
     match joint.split_once(' ').map(|(_, j)| j) {
-        Some("hip") => 50.0,
-        Some("knee") => 73.0,
-        Some("ankle") => 26.0,
+        Some("hip") => 51.0,
+        Some("knee") => 41.0,
+        Some("ankle") => 24.0,
         _ => panic!("joint {joint}"),
     }
 }
@@ -119,7 +118,8 @@ fn vicon_cgm_body_centres_stay_near_the_cgm24_centres_measured() {
 }
 
 /// The body fit's knee error lies along the flexion axis, lateral (module
-/// docs): measured 54–57 mm lateral, under 13 mm anterior or proximal.
+/// docs): measured 28–30 mm lateral (53–58 before the knee rule), under
+/// 10 mm anterior or proximal.
 #[test]
 fn vicon_cgm_body_knees_are_off_along_the_flexion_axis_laterally() {
     for r in fitted().1.iter().filter(|r| r.joint.ends_with("knee")) {
@@ -127,7 +127,7 @@ fn vicon_cgm_body_knees_are_off_along_the_flexion_axis_laterally() {
         // CGM's second axis points left: lateral on the left leg.
         let lateral = if r.joint.starts_with('L') { m.y } else { -m.y };
         assert!(
-            (40.0..70.0).contains(&lateral),
+            (15.0..45.0).contains(&lateral),
             "{}: {lateral:.1} mm lateral",
             r.joint
         );
@@ -142,9 +142,9 @@ fn vicon_cgm_body_knees_are_off_along_the_flexion_axis_laterally() {
 }
 
 #[test]
-#[ignore = "measured 18 Dec 2026: body-fit hip centres 19.5 (L) and 39.1 mm (R) from \
-            CGM 2.4's, knees 58.2 and 55.7 mm; the joints issue's 30 mm bound holds for \
-            the left hip and both ankles (8.5, 20.1 mm) only"]
+#[ignore = "measured 18 Dec 2026: body-fit hip centres 21.9 (L) and 40.1 mm (R) from \
+            CGM 2.4's, knees 29.9 and 32.8 mm, ankles 18.5 and 11.2 mm; the joints issue's \
+            30 mm bound fails on the right hip and the right knee"]
 fn vicon_cgm_body_centres_within_30_mm_of_cgm24() {
     for r in &fitted().1 {
         assert!(

@@ -26,27 +26,23 @@
 //! the rigid body's 1.07° / 2.47. Hence off by default. It costs 1 + up to
 //! `rounds` runs of the LM.
 //!
-//! Measured (`examples/body_speed`, release, 2 cores shared with other
-//! jobs): CMU 01_01 (15 bones, 41 markers, 2751 frames) 82.7 s, stopped at
-//! the 50-iteration limit (cost 9.0e7 → 1.75e6, bone RMS 2.4–8.4 mm); the
-//! synthetic humanoid at 500 frames 14.6 s (29 ms a frame, also at the
-//! limit). The per-frame Schur update (N ≈ 44 frame dofs × ≈ 167 shared)
-//! dominates. Bone pins: `docs/bonepins.md`.
+//! Measured (18 Dec 2026, `examples/body_speed --cmu`, release, 2 cores,
+//! load ≈ 2): CMU 01_01 (15 bones, 41 markers, 2751 frames) 13.9 s wall,
+//! 24.7 s CPU, stopped at the 50-iteration limit (cost 8.78e7 → 1.77e6,
+//! still falling ≈ 0.1 % an iteration; bone RMS 1.9–8.5 mm). The step is
+//! block-sparse (`problem`): 0.18–0.20 ms CPU per frame and iteration on
+//! the humanoid, flat from 500 to 50,000 frames. Bone pins:
+//! `docs/bonepins.md`.
 //!
-//! **Why the humanoid stops at the limit** (measured, `body_speed
-//! --humanoid --trace`, seed default, 500 frames; 3.1 s on an idle
-//! machine): the steps are accepted with gain ratios near 1 but the cost
-//! creeps (4.36e4 at iteration 25, 4.345e4 at 50); with 300 iterations it
-//! drops to 3.91e4 between iterations 75 and 100 and stops by the function
-//! tolerance at 111. Between iterations 70 and 111 the right thigh's local
-//! rotation changes by up to π, the right knee's flexion axis turns from
-//! (0.97, −0.23, 0.01) to (−0.91, 0.37, 0.19) and RTHI's offset moves
-//! 63 mm, while the left leg, trunk and arms move < 0.2 rad: the right leg
-//! starts in the wrong basin (R_thigh RMS 3.2 mm against 1.6 on the left)
-//! and the LM crawls out of it. So the first fix is the right leg's
-//! initial frame/axis, not the damping. Without the marker and hip priors
-//! the cost reaches 3.01e4 after 300 iterations, still creeping: the
-//! marker prior (knee centres held near KNE) costs ≈ 9e3 of the minimum.
+//! **Humanoid** (`examples/humanoid_fit`, seeds 1–10, 200 frames): with
+//! the joint-marker rule of `joint_width` the mean joint-centre error over
+//! the 14 joints is 9.7 mm (14.7 before it), knees 3–29 mm (19–62), bone
+//! pose 2.04° / 2.41 mm against Kabsch's 2.14° / 3.84 (translation 37 %
+//! below, rotation 5 %); 3 of 10 seeds stop at the iteration limit, and
+//! with 150 iterations every seed stops by the function tolerance within
+//! 111 with the same scores. The earlier diagnosis (right leg starting in
+//! the wrong basin, its knee axis 33–41° off on seeds 1 and 8) is now
+//! 13–24° off after the second placement pass of `init`.
 
 use crate::error::{Error, Result};
 use crate::joints::JointOptions;

@@ -15,7 +15,11 @@
 //!    midpoint of WRA/WRB), and every bone is placed again from those
 //!    centres (their tracks hang on them: the shank's KNE–TIB–ANK is near
 //!    collinear, the knee centre–TIB–ANK is not). The marker prior then
-//!    holds the centre near the rule's point.
+//!    holds the centre near the rule's point. A knee centre from SCoRE/SARA
+//!    (hinge or hinge2, the thigh carrying KNE/KNM) keeps SARA's position
+//!    across the flexion axis and takes the rule's along it, held there by
+//!    the same weak prior along the axis only
+//!    (`joint_width::JointMarker::slides_score_centre`).
 //!
 //!    Measured (`examples/humanoid_fit`, seeds 1–10, 200 frames, 18 Dec
 //!    2026), before → after: knee centres 19–62 → 3–29 mm (mean 46 → 16),
@@ -42,7 +46,7 @@
 use crate::error::{Error, Result};
 use crate::joints::{estimate_joint, JointChoice, JointKind, JointOptions};
 use crate::kinematic::hip_regression::{find_pelvis_markers, harrington};
-use crate::kinematic::joint_width::{centre_from_joint_markers, JointSite};
+use crate::kinematic::joint_width::{centre_from_joint_markers, joint_marker, JointSite};
 use crate::kinematic::params::{BodyState, Frames, Kind, Layout, Shared};
 use crate::kinematic::problem::{Prior, Ref};
 use crate::kinematic::skeleton::{BodySpec, JointModel};
@@ -220,6 +224,17 @@ fn choice(model: JointModel) -> JointChoice {
     }
 }
 
+/// The parent-side point `cp` in the child's track coordinates, mean over
+/// the frames the child's track is valid.
+fn mean_in_child(ptrack: &Track, t: &Track, cp: &Vector3<f64>, nf: usize) -> Vector3<f64> {
+    let (s, n) = (0..nf)
+        .filter(|&f| t.valid[f])
+        .fold((Vector3::zeros(), 0usize), |(s, n), f| {
+            (s + t.to_local(f, &ptrack.apply(f, cp)), n + 1)
+        });
+    s / n.max(1) as f64
+}
+
 /// Joint centre of non-root bone b (parent already placed) and its track;
 /// returns the track and the bone's markers in track coordinates.
 #[allow(clippy::too_many_arguments)] // the initialisation's shared context
@@ -254,6 +269,13 @@ fn place_bone(
                 c.origin[b] = j.centre_child;
                 c.source[b] = "score";
                 warnings.extend(j.warnings);
+                // Pass two: SCoRE's centre slid along the flexion axis to
+                // the joint-marker rule (`joint_marker_centres`); the child
+                // side is the same world point in the child's track.
+                if let Some(f) = fixed {
+                    c.parent_side[b] = f;
+                    c.origin[b] = mean_in_child(&c.tracks[p], t, &f, pos.frames());
+                }
                 let local = t.local.clone();
                 return Ok((own.expect("checked"), local));
             }
@@ -289,12 +311,7 @@ fn place_bone(
     let nf = pos.frames();
     let centre: Vec<Vector3<f64>> = (0..nf).map(|f| ptrack.apply(f, &cp)).collect();
     if let Some(t) = own {
-        let (s, n) = (0..nf)
-            .filter(|&f| t.valid[f])
-            .fold((Vector3::zeros(), 0usize), |(s, n), f| {
-                (s + t.to_local(f, &centre[f]), n + 1)
-            });
-        c.origin[b] = s / n.max(1) as f64;
+        c.origin[b] = mean_in_child(ptrack, &t, &cp, nf);
         let local = t.local.clone();
         return Ok((t, local));
     }
@@ -416,7 +433,11 @@ fn joint_marker_centres(
     };
     (0..nb)
         .map(|b| {
-            if b == 0 || c.source[b] != "marker" {
+            // SCoRE fixes a hinge's centre across its axis but hardly
+            // along it (a pure hinge not at all): there the rule gives
+            // the axial position only.
+            let slide = c.source[b] == "score" && c.kinds[b].has_axis();
+            if b == 0 || !(c.source[b] == "marker" || slide) {
                 return None;
             }
             let p = spec.bones[b].parent?;
@@ -461,7 +482,17 @@ fn joint_marker_centres(
                 midline: mid / n as f64,
                 mm_per_unit: o.mm_per_unit,
             };
-            centre_from_joint_markers(spec, &site)
+            let rule = centre_from_joint_markers(spec, &site)?;
+            if !slide {
+                return Some(rule);
+            }
+            let kind = joint_marker(&spec.labels[spec.bones[p].markers[nearest]])?;
+            if !kind.slides_score_centre() {
+                return None;
+            }
+            let a = site.child_axis?.try_normalize(1e-12)?;
+            let cp = c.parent_side[b];
+            Some(cp + a * a.dot(&(rule - cp)))
         })
         .collect()
 }
@@ -497,6 +528,16 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
         priors.push(Prior {
             terms: vec![(Ref::Offset(b), Matrix3::identity())],
             target: state.shared.offsets[b],
+            weight: (o.marker_prior_weight * nf as f64).sqrt(),
+        });
+    }
+    // A SCoRE hinge centre slid to the rule: the same weak prior, along the
+    // flexion axis only (across it the motion fixes the centre).
+    for b in (1..nb).filter(|&b| c.source[b] == "score" && fixed[b].is_some()) {
+        let a = state.shared.axes[b].into_inner();
+        priors.push(Prior {
+            terms: vec![(Ref::Offset(b), a * a.transpose())],
+            target: a * a.dot(&state.shared.offsets[b]),
             weight: (o.marker_prior_weight * nf as f64).sqrt(),
         });
     }

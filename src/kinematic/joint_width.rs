@@ -85,6 +85,21 @@ impl JointMarker {
             _ => None,
         }
     }
+    /// Whether a knee centre from SCoRE/SARA takes its position along the
+    /// flexion axis from this marker's rule (`init`, pass two). SARA's
+    /// axial position is only its minimum-norm point, and a knee's
+    /// secondary rotations are too small for the hinge2 fit to fix it: on
+    /// the Vicon CGM walk the fitted knees sat 59.9 / 54.8 mm from CGM
+    /// 2.4's, 53–58 mm of it lateral along the axis; slid, 29.9 / 32.8 mm
+    /// (`tests/body_cgm.rs`, 18 Dec 2026). Not the elbow: on the synthetic
+    /// humanoid's range of motion the forearm's pronation fixes it, and
+    /// sliding the elbows too raised their mean error from 7.8 / 6.3 to
+    /// 10.7 / 9.4 mm (L / R; `examples/humanoid_fit`, seeds 1–10 without
+    /// seed 5 for the left, whose fit stops at the iteration limit on a
+    /// path that changes with rounding).
+    pub fn slides_score_centre(self) -> bool {
+        matches!(self, JointMarker::KneeLateral | JointMarker::KneeMedial)
+    }
     /// Whether the flexion axis is the parent's hinge axis (the ankle,
     /// below the knee) rather than the child's.
     pub fn axis_from_parent(self) -> bool {
