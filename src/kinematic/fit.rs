@@ -34,15 +34,17 @@
 //! the humanoid, flat from 500 to 50,000 frames. Bone pins:
 //! `docs/bonepins.md`.
 //!
-//! **Humanoid** (`examples/humanoid_fit`, seeds 1–10, 200 frames): with
-//! the joint-marker rule of `joint_width` the mean joint-centre error over
-//! the 14 joints is 9.7 mm (14.7 before it), knees 3–29 mm (19–62), bone
-//! pose 2.04° / 2.41 mm against Kabsch's 2.14° / 3.84 (translation 37 %
-//! below, rotation 5 %); 3 of 10 seeds stop at the iteration limit, and
-//! with 150 iterations every seed stops by the function tolerance within
-//! 111 with the same scores. The earlier diagnosis (right leg starting in
-//! the wrong basin, its knee axis 33–41° off on seeds 1 and 8) is now
-//! 13–24° off after the second placement pass of `init`.
+//! **Humanoid** (`examples/humanoid_fit`, seeds 1–10, 200 frames, main
+//! 18 Dec 2026): with the joint-marker rule of `joint_width` the mean
+//! joint-centre error over the 14 joints is 10.2 mm (14.7 before the rule),
+//! knees 2.8–29.4 mm (19–62), bone pose 2.19° / 2.49 mm against Kabsch's
+//! 2.14° / 3.84 (translation 35 % below, rotation 2 % above); 3 of 10
+//! seeds stop at the iteration limit. Seed 5 is one of them and its path
+//! depends on rounding: on the branch that built the rule (before the
+//! sparse Schur step, which equals the dense one to 1e-9) its left forearm
+//! came out 7.7 mm off and the mean 9.7 mm; on main 46.8 and 10.2. The
+//! earlier diagnosis (right leg starting in the wrong basin, its knee axis
+//! 33–41° off on seeds 1 and 8) is 13–24° off after `init`'s second pass.
 
 use crate::error::{Error, Result};
 use crate::joints::JointOptions;
