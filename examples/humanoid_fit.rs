@@ -11,11 +11,9 @@
 //! `cargo run --release --features eval --example humanoid_fit`
 //! (`-- --seeds 1 3` for seeds 1..=3, `--frames N`, `--iterations N`)
 
-use nalgebra::{Matrix3, Vector3};
+use quadrig::eval::bonepin::{animation_motions, kabsch_motion};
 use quadrig::eval::relative::relative_motion_errors;
-use quadrig::kinematic::{fit_articulated, Animation, ArticulatedOptions};
-use quadrig::markers::Positions;
-use quadrig::motion::RigidMotion;
+use quadrig::kinematic::{fit_articulated, ArticulatedOptions};
 use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
 use std::time::Instant;
 
@@ -25,58 +23,6 @@ fn arg(name: &str, k: usize) -> Option<usize> {
     let args: Vec<String> = std::env::args().collect();
     let i = args.iter().position(|a| a == name)?;
     args.get(i + 1 + k)?.parse().ok()
-}
-
-fn kabsch(pos: &Positions) -> RigidMotion {
-    let (nf, np) = (pos.frames(), pos.markers());
-    let r0 = (0..nf)
-        .find(|&f| (0..np).all(|j| pos.get(f, j).is_some()))
-        .unwrap_or(0);
-    let mut m = RigidMotion {
-        rotations: vec![Matrix3::identity(); nf],
-        translations: vec![Vector3::zeros(); nf],
-        valid: vec![false; nf],
-    };
-    for f in 0..nf {
-        let pairs: Vec<_> = (0..np)
-            .filter_map(|j| Some((pos.get(r0, j)?, pos.get(f, j)?)))
-            .collect();
-        if pairs.len() < 3 {
-            continue;
-        }
-        let n = pairs.len() as f64;
-        let ca = pairs.iter().map(|p| p.0).sum::<Vector3<f64>>() / n;
-        let cb = pairs.iter().map(|p| p.1).sum::<Vector3<f64>>() / n;
-        let mut h = Matrix3::zeros();
-        for (a, b) in &pairs {
-            h += (b - cb) * (a - ca).transpose();
-        }
-        let svd = h.svd(true, true);
-        let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
-        let d = (u * vt).determinant().signum();
-        let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
-        m.rotations[f] = r;
-        m.translations[f] = cb - r * ca;
-        m.valid[f] = true;
-    }
-    m
-}
-
-fn motions_of(a: &Animation) -> Vec<RigidMotion> {
-    let nf = a.frames();
-    (0..a.bones())
-        .map(|b| {
-            let poses: Vec<_> = (0..nf).map(|i| a.world_poses(i)[b]).collect();
-            RigidMotion {
-                rotations: poses
-                    .iter()
-                    .map(|p| *p.rotation.to_rotation_matrix().matrix())
-                    .collect(),
-                translations: poses.iter().map(|p| p.translation.vector).collect(),
-                valid: vec![true; nf],
-            }
-        })
-        .collect()
 }
 
 /// Per seed: worst centre, mean centre, worst length, body and Kabsch
@@ -148,7 +94,7 @@ fn run() -> quadrig::Result<()> {
         for (b, r) in fit.bone_rms.iter().enumerate() {
             per_bone_rms[b].1.push(*r);
         }
-        let (tm, gm) = (motions_of(truth), motions_of(got));
+        let (tm, gm) = (animation_motions(truth), animation_motions(got));
         let (mut body, mut kab, mut n) = ((0.0, 0.0), (0.0, 0.0), 0.0);
         for (b, bone) in h
             .spec
@@ -158,7 +104,8 @@ fn run() -> quadrig::Result<()> {
             .filter(|(_, s)| s.markers.len() >= 3)
         {
             let e = relative_motion_errors(&gm[b], &tm[b])?;
-            let k = relative_motion_errors(&kabsch(&h.positions.select(&bone.markers)), &tm[b])?;
+            let k =
+                relative_motion_errors(&kabsch_motion(&h.positions.select(&bone.markers)), &tm[b])?;
             body = (body.0 + e.mean_rotation_deg, body.1 + e.mean_translation);
             kab = (kab.0 + k.mean_rotation_deg, kab.1 + k.mean_translation);
             n += 1.0;

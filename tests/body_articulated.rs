@@ -3,14 +3,13 @@
 //! bone-pose error against per-frame Kabsch, rigid and with soft tissue,
 //! noise and gaps; and bad input.
 
-use quadrig::eval::bonepin::{bone_motion, kabsch_motion as kabsch};
+use quadrig::eval::bonepin::{animation_motions, bone_motion, kabsch_motion as kabsch};
 use quadrig::eval::relative::relative_motion_errors;
 use quadrig::kinematic::{
     fit_articulated, ArticulatedFit, ArticulatedOptions, BodySpec, BoneSpec, Dof, JointModel,
     SoftTissueFit, SoftTissueOptions,
 };
 use quadrig::markers::Positions;
-use quadrig::motion::RigidMotion;
 use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticChain};
 
 /// The chain's body spec: anatomical joint models (universal → spherical).
@@ -436,24 +435,6 @@ fn bones_with_one_or_two_markers_are_placed_from_their_neighbours() {
     );
 }
 
-/// World motion of every bone of an animation.
-fn motions_of(a: &quadrig::kinematic::Animation) -> Vec<RigidMotion> {
-    let nf = a.frames();
-    (0..a.bones())
-        .map(|b| {
-            let poses: Vec<_> = (0..nf).map(|i| a.world_poses(i)[b]).collect();
-            RigidMotion {
-                rotations: poses
-                    .iter()
-                    .map(|p| *p.rotation.to_rotation_matrix().matrix())
-                    .collect(),
-                translations: poses.iter().map(|p| p.translation.vector).collect(),
-                valid: vec![true; nf],
-            }
-        })
-        .collect()
-}
-
 /// Scores of the body fit on one synthetic humanoid.
 struct HumanoidScores {
     /// Per joint (child bone 1..): mean joint-centre error over frames.
@@ -510,7 +491,7 @@ fn humanoid_scores(seed: u64) -> HumanoidScores {
             length = length.max(100.0 * (g - t).abs() / t);
         }
     }
-    let (tm, gm) = (motions_of(truth), motions_of(got));
+    let (tm, gm) = (animation_motions(truth), animation_motions(got));
     let (mut body, mut kab, mut n) = ((0.0, 0.0), (0.0, 0.0), 0.0);
     for (b, bone) in h
         .spec

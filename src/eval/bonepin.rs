@@ -21,7 +21,7 @@ use crate::capture::Capture;
 use crate::error::{Error, Result};
 use crate::fit::{fit_segment, FitOptions, Model};
 use crate::joints::{estimate_joint, Joint, JointChoice, JointKind, JointOptions};
-use crate::kinematic::ArticulatedFit;
+use crate::kinematic::{Animation, ArticulatedFit};
 use crate::markers::Positions;
 use crate::motion::RigidMotion;
 use nalgebra::{Matrix3, Vector3};
@@ -139,18 +139,25 @@ pub fn kabsch_motion(pos: &Positions) -> RigidMotion {
     m
 }
 
+/// World motion of every bone of an animation (valid where it is).
+pub fn animation_motions(a: &Animation) -> Vec<RigidMotion> {
+    let nf = a.frames();
+    let poses: Vec<Vec<_>> = (0..nf).map(|i| a.world_poses(i)).collect();
+    (0..a.bones())
+        .map(|b| RigidMotion {
+            rotations: poses
+                .iter()
+                .map(|p| *p[b].rotation.to_rotation_matrix().matrix())
+                .collect(),
+            translations: poses.iter().map(|p| p[b].translation.vector).collect(),
+            valid: a.valid.clone(),
+        })
+        .collect()
+}
+
 /// World motion of bone b of a body fit (valid where the animation is).
 pub fn bone_motion(fit: &ArticulatedFit, b: usize) -> RigidMotion {
-    let nf = fit.animation.frames();
-    let poses: Vec<_> = (0..nf).map(|i| fit.animation.world_poses(i)[b]).collect();
-    RigidMotion {
-        rotations: poses
-            .iter()
-            .map(|p| *p.rotation.to_rotation_matrix().matrix())
-            .collect(),
-        translations: poses.iter().map(|p| p.translation.vector).collect(),
-        valid: fit.animation.valid.clone(),
-    }
+    animation_motions(&fit.animation).swap_remove(b)
 }
 
 pub const MODELS: [Model; 3] = [Model::Rigid, Model::Weighted, Model::Quadratic];

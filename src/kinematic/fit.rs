@@ -40,9 +40,10 @@
 //! knees 2.8–29.4 mm (19–62), bone pose 2.19° / 2.49 mm against Kabsch's
 //! 2.14° / 3.84 (translation 35 % below, rotation 2 % above); 3 of 10
 //! seeds stop at the iteration limit. Seed 5 is one of them and its path
-//! depends on rounding: on the branch that built the rule (before the
-//! sparse Schur step, which equals the dense one to 1e-9) its left forearm
-//! came out 7.7 mm off and the mean 9.7 mm; on main 46.8 and 10.2. The
+//! depends on rounding: on the branch that built the rule, before it was
+//! merged with the sparse Schur step (equal to the dense one to 1e-9, not
+//! to the bit) and the soft-tissue loop, its left forearm came out 7.7 mm
+//! off and the mean 9.7 mm; on main 46.8 and 10.2 (cause not isolated). The
 //! earlier diagnosis (right leg starting in the wrong basin, its knee axis
 //! 33–41° off on seeds 1 and 8) is 13–24° off after `init`'s second pass.
 

@@ -32,8 +32,9 @@ def test_humanoid_gives_a_full_skeleton_near_the_truth(humanoid, body):
     idx = [humanoid["bones"].index(n) for n in sk["bones"]]
     err = np.linalg.norm(anim.joint_positions() - humanoid["joint_positions"][:, idx], axis=2)
     per_joint = err.mean(axis=0)[1:]  # the root's origin is a gauge choice
-    # Measured (seed 2, 200 frames): median 7.1 mm; knees 41 / 50 mm, placed
-    # from the lateral KNE marker (the known gap of #17).
+    # Measured (seed 2, 200 frames, 18 Dec 2026): median 9.1 mm; knees 17.8 /
+    # 17.9 mm (Plug-in Gait's medial offset from KNE; 41 / 50 before it),
+    # feet up to 19.1 mm: #17's < 10 mm per joint is not met.
     assert np.median(per_joint) < 10.0, dict(zip(sk["bones"][1:], per_joint.round(1), strict=True))
     lengths = {b: n for b, n in zip(sk["bones"], sk["bone_lengths"], strict=True)}
     truth = dict(zip(humanoid["bones"], humanoid["bone_lengths"], strict=True))
