@@ -11,8 +11,7 @@
 //! `cargo run --release --features eval --example humanoid_fit`
 //! (`-- --seeds 1 3` for seeds 1..=3, `--frames N`, `--iterations N`)
 
-use quadrig::eval::bonepin::{animation_motions, kabsch_motion};
-use quadrig::eval::relative::relative_motion_errors;
+use quadrig::eval::bonepin::pose_errors_beside_kabsch;
 use quadrig::kinematic::{fit_articulated, ArticulatedOptions};
 use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
 use std::time::Instant;
@@ -94,29 +93,14 @@ fn run() -> quadrig::Result<()> {
         for (b, r) in fit.bone_rms.iter().enumerate() {
             per_bone_rms[b].1.push(*r);
         }
-        let (tm, gm) = (animation_motions(truth), animation_motions(got));
-        let (mut body, mut kab, mut n) = ((0.0, 0.0), (0.0, 0.0), 0.0);
-        for (b, bone) in h
-            .spec
-            .bones
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| s.markers.len() >= 3)
-        {
-            let e = relative_motion_errors(&gm[b], &tm[b])?;
-            let k =
-                relative_motion_errors(&kabsch_motion(&h.positions.select(&bone.markers)), &tm[b])?;
-            body = (body.0 + e.mean_rotation_deg, body.1 + e.mean_translation);
-            kab = (kab.0 + k.mean_rotation_deg, kab.1 + k.mean_translation);
-            n += 1.0;
-        }
+        let (body, kab) = pose_errors_beside_kabsch(truth, got, &h.positions, &h.spec)?;
         let name = |b: usize| truth.skeleton.bones[b].name.clone();
         let row: Row = (
             worst,
             sum / (nb - 1) as f64,
             length,
-            (body.0 / n, body.1 / n),
-            (kab.0 / n, kab.1 / n),
+            body,
+            kab,
             fit.summary.iterations.len(),
         );
         println!(

@@ -3,7 +3,7 @@
 //! bone-pose error against per-frame Kabsch, rigid and with soft tissue,
 //! noise and gaps; and bad input.
 
-use quadrig::eval::bonepin::{animation_motions, bone_motion, kabsch_motion as kabsch};
+use quadrig::eval::bonepin::{bone_motion, kabsch_motion as kabsch, pose_errors_beside_kabsch};
 use quadrig::eval::relative::relative_motion_errors;
 use quadrig::kinematic::{
     fit_articulated, ArticulatedFit, ArticulatedOptions, BodySpec, BoneSpec, Dof, JointModel,
@@ -491,27 +491,12 @@ fn humanoid_scores(seed: u64) -> HumanoidScores {
             length = length.max(100.0 * (g - t).abs() / t);
         }
     }
-    let (tm, gm) = (animation_motions(truth), animation_motions(got));
-    let (mut body, mut kab, mut n) = ((0.0, 0.0), (0.0, 0.0), 0.0);
-    for (b, bone) in h
-        .spec
-        .bones
-        .iter()
-        .enumerate()
-        .filter(|(_, s)| s.markers.len() >= 3)
-    {
-        let e = relative_motion_errors(&gm[b], &tm[b]).unwrap();
-        let k =
-            relative_motion_errors(&kabsch(&h.positions.select(&bone.markers)), &tm[b]).unwrap();
-        body = (body.0 + e.mean_rotation_deg, body.1 + e.mean_translation);
-        kab = (kab.0 + k.mean_rotation_deg, kab.1 + k.mean_translation);
-        n += 1.0;
-    }
+    let (body, kab) = pose_errors_beside_kabsch(truth, got, &h.positions, &h.spec).unwrap();
     let s = HumanoidScores {
         centres,
         length_pct: length,
-        body: (body.0 / n, body.1 / n),
-        kabsch: (kab.0 / n, kab.1 / n),
+        body,
+        kabsch: kab,
         cost: fit.summary.final_cost,
     };
     println!(

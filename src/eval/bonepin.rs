@@ -19,9 +19,10 @@ use super::segments::SegmentMap;
 use super::truth::read_truth_poses;
 use crate::capture::Capture;
 use crate::error::{Error, Result};
+use crate::fit::linalg::nearest_rotation;
 use crate::fit::{fit_segment, FitOptions, Model};
 use crate::joints::{estimate_joint, Joint, JointChoice, JointKind, JointOptions};
-use crate::kinematic::{Animation, ArticulatedFit};
+use crate::kinematic::{Animation, ArticulatedFit, BodySpec};
 use crate::markers::Positions;
 use crate::motion::RigidMotion;
 use nalgebra::{Matrix3, Vector3};
@@ -126,12 +127,7 @@ pub fn kabsch_motion(pos: &Positions) -> RigidMotion {
         for (a, b) in &pairs {
             h += (b - cb) * (a - ca).transpose();
         }
-        let svd = h.svd(true, true);
-        let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
-            continue;
-        };
-        let d = (u * vt).determinant().signum();
-        let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
+        let r = nearest_rotation(&h);
         m.rotations[f] = r;
         m.translations[f] = cb - r * ca;
         m.valid[f] = true;
@@ -153,6 +149,32 @@ pub fn animation_motions(a: &Animation) -> Vec<RigidMotion> {
             valid: a.valid.clone(),
         })
         .collect()
+}
+
+/// Mean relative-motion error (degrees, mm) of the bones with ≥ 3 markers
+/// against `truth`: of the fitted animation `got`, and of per-frame Kabsch
+/// on the same markers (the synthetic humanoid's score).
+pub fn pose_errors_beside_kabsch(
+    truth: &Animation,
+    got: &Animation,
+    positions: &Positions,
+    spec: &BodySpec,
+) -> Result<((f64, f64), (f64, f64))> {
+    let (tm, gm) = (animation_motions(truth), animation_motions(got));
+    let (mut body, mut kab, mut n) = ((0.0, 0.0), (0.0, 0.0), 0.0);
+    for (b, bone) in spec
+        .bones
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.markers.len() >= 3)
+    {
+        let e = relative_motion_errors(&gm[b], &tm[b])?;
+        let k = relative_motion_errors(&kabsch_motion(&positions.select(&bone.markers)), &tm[b])?;
+        body = (body.0 + e.mean_rotation_deg, body.1 + e.mean_translation);
+        kab = (kab.0 + k.mean_rotation_deg, kab.1 + k.mean_translation);
+        n += 1.0;
+    }
+    Ok(((body.0 / n, body.1 / n), (kab.0 / n, kab.1 / n)))
 }
 
 /// World motion of bone b of a body fit (valid where the animation is).

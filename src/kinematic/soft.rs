@@ -75,6 +75,7 @@
 //! translation per frame, which the prior only partly resists.
 
 use crate::error::{Error, Result};
+use crate::fit::linalg::nearest_rotation;
 use crate::fit::{
     basis, deformation_matrix, principal_axes, project_coefficients, Regularization,
     COEFFICIENT_POSITIONS, GAMMA_33, RIGID_COEFFICIENTS,
@@ -193,15 +194,7 @@ impl SoftBone {
         for (v, r) in m.iter().zip(&self.reference) {
             h += (v - c) * r.transpose();
         }
-        let svd = h.svd(true, true);
-        let q = match (svd.u, svd.v_t) {
-            (Some(u), Some(vt)) => {
-                let d = (u * vt).determinant().signum();
-                u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt
-            }
-            _ => Matrix3::identity(),
-        };
-        (c, q * self.axes0, sc)
+        (c, nearest_rotation(&h) * self.axes0, sc)
     }
 }
 
