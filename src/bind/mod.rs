@@ -184,7 +184,9 @@ fn influences(weights: &[f64], nv: usize, ns: usize) -> Result<Vec<Vec<(usize, f
     Ok(out)
 }
 
-/// Per segment: (rig bone, T_s = rest · offset).
+/// Per segment: (rig bone, T_s = rest · offset). A segment without a mesh
+/// (a body rig's bone with no markers, `rig_build::body_soft`: rigid, no
+/// keys) is carried by the bone of its name, T_s its rest frame.
 fn segment_frames(body: &Body, rig: &Rig) -> Result<Vec<(usize, Isometry3<f64>)>> {
     if rig.frames != body.frames() {
         return Err(Error::invalid(format!(
@@ -195,12 +197,14 @@ fn segment_frames(body: &Body, rig: &Rig) -> Result<Vec<(usize, Isometry3<f64>)>
     }
     body.segments
         .iter()
-        .map(|(name, _)| {
-            let mesh =
-                rig.meshes.iter().find(|m| &m.name == name).ok_or_else(|| {
-                    Error::invalid(format!("rig has no mesh for segment {name:?}"))
-                })?;
-            Ok((mesh.bone, rig.bones[mesh.bone].rest * mesh.offset))
+        .map(|(name, fit)| {
+            if let Some(mesh) = rig.meshes.iter().find(|m| &m.name == name) {
+                return Ok((mesh.bone, rig.bones[mesh.bone].rest * mesh.offset));
+            }
+            match rig.bones.iter().position(|b| &b.name == name) {
+                Some(b) if fit.rest_shape.is_empty() => Ok((b, rig.bones[b].rest)),
+                _ => Err(Error::invalid(format!("rig has no mesh for segment {name:?}"))),
+            }
         })
         .collect()
 }

@@ -17,7 +17,9 @@
 //! objective J after the rigid fit: per round (a) the per-frame
 //! coefficients given the body, (b) the body LM on the de-deformed targets;
 //! J is recorded after each half-step and a (b) that raises it is not kept,
-//! so J never increases (`SoftTissueFit::costs`). The residuals reported
+//! so J never increases (`SoftTissueFit::costs`); `rounds` 0 runs one (a)
+//! and leaves the rigid fit as it is (the shape keys of a body rig,
+//! `SoftTissueOptions::shape_keys`). The residuals reported
 //! are those of the deformed model. Measured (18 Dec 2026): on the 26
 //! bone-pin segments (`docs/bonepins.md`, knee hinge2) ρ = 0.03 gives
 //! 4.76° / 9.62 mm against the rigid body's 4.83° / 9.78 (Kabsch 4.90° /
@@ -243,7 +245,9 @@ pub fn fit_articulated(
                 priors: &init.priors,
                 options: o,
             };
-            if let Some(last) = bcd.run(&mut x, &mut s, &options.minimizer(), &callback)? {
+            if o.rounds == 0 {
+                bcd.half_step(&x, &mut s);
+            } else if let Some(last) = bcd.run(&mut x, &mut s, &options.minimizer(), &callback)? {
                 summary = last;
             }
         }
@@ -303,6 +307,14 @@ impl Rounds<'_> {
             priors: self.priors.to_vec(),
         };
         crate::solver::Problem::cost(&problem, x) + s.prior_cost(self.layout, x, self.positions)
+    }
+
+    /// One (a) on the rigid fit x, which stays (`rounds` 0: a body rig's
+    /// shape keys); J before and after it in `costs`.
+    fn half_step(&self, x: &BodyState, s: &mut SoftTissueFit) {
+        s.costs.push(self.joint_cost(x, s));
+        s.fit_deformations(self.layout, x, self.positions);
+        s.costs.push(self.joint_cost(x, s));
     }
 
     /// Rounds of (a) + (b) from the rigid fit x; returns the summary of the

@@ -97,7 +97,8 @@ pub struct SoftTissueOptions {
     /// Bones with fewer attached markers stay rigid (4: 12 measurements a
     /// frame for 17 coefficients is already held only by the prior).
     pub min_markers: usize,
-    /// Most rounds of (a) + (b).
+    /// Most rounds of (a) + (b); 0: one (a) on the rigid body fit, which
+    /// is left as it is (the shape keys of a body rig, `shape_keys`).
     pub rounds: usize,
     /// Stop when a round lowers J by less than this fraction.
     pub tolerance: f64,
@@ -116,6 +117,20 @@ impl Default for SoftTissueOptions {
 }
 
 impl SoftTissueOptions {
+    /// The soft tissue of a body rig's shape keys for the per-segment
+    /// options `fit` (`fit_body(method="body")`: the same `model`, `bound`
+    /// and `regularization` as its segments): with the quadratic model one
+    /// half-step (a) on the rigid body fit (`rounds` 0), else none. The
+    /// volume constraint is always on here (`fit_deformations`).
+    pub fn shape_keys(fit: &crate::fit::FitOptions) -> Option<SoftTissueOptions> {
+        (fit.model == crate::fit::Model::Quadratic).then(|| SoftTissueOptions {
+            prior: fit.regularization,
+            bound: fit.bound,
+            rounds: 0,
+            ..SoftTissueOptions::default()
+        })
+    }
+
     pub fn validate(&self) -> Result<()> {
         if let Regularization::Fixed(v) = self.prior {
             if !(v.is_finite() && v >= 0.0) {
@@ -135,9 +150,6 @@ impl SoftTissueOptions {
                 "soft_tissue min_markers must be at least 4, got {}",
                 self.min_markers
             )));
-        }
-        if self.rounds == 0 {
-            return Err(Error::invalid("soft_tissue rounds must be at least 1"));
         }
         if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
             return Err(Error::invalid(format!(
@@ -352,6 +364,11 @@ impl SoftTissueFit {
         total
     }
 
+    /// Half-width of the coefficient bounds around rigid.
+    pub fn bound(&self) -> f64 {
+        self.bound
+    }
+
     /// Scale every length by `s` (the coefficients are unit-free).
     pub fn scale_lengths(&mut self, s: f64) {
         for sb in &mut self.bones {
@@ -539,7 +556,7 @@ mod tests {
                 ..Default::default()
             },
             SoftTissueOptions {
-                rounds: 0,
+                tolerance: -1.0,
                 ..Default::default()
             },
         ];

@@ -29,8 +29,8 @@
 //!
 //! Meshes (optional): one per bone with markers, its vertices the markers'
 //! offsets in the skeleton bone frame (mesh offset `B_b⁻¹`), faces their
-//! convex hull, no shape keys (the rigid body: deformation keys are the
-//! solver's to add).
+//! convex hull, no shape keys (the rigid body; a body fit's soft tissue
+//! adds them: `body_soft::build_body_rig`).
 
 use crate::error::{Error, Result};
 use crate::kinematic::{Animation, Bone, Dof, MarkerAttach};

@@ -25,9 +25,11 @@
 //! are divided by Γ33: 17 keys. Faces: convex hull of the rest shape.
 
 pub mod articulated;
+pub mod body_soft;
 mod hull;
 
 pub use articulated::build_articulated_rig;
+pub use body_soft::build_body_rig;
 pub use hull::convex_hull;
 
 use crate::body::{segment_size, Body};
