@@ -87,7 +87,7 @@ class BindInput:
     """What the core call needs, read from the scene (plain data)."""
 
     vertices: np.ndarray  # (V, 3) rig (capture) space, at the rest frame
-    weights: np.ndarray  # (V, S) per segment of body.segment_names()
+    weights: np.ndarray  # (V, S) per column of body.bind_names
     rest_index: int  # rest frame as an index into the fit's frames
     source_local: np.ndarray  # (V, 3) the mesh coordinates bound (object space)
     # "vertex groups" | HEAT_SOURCE | HEAT_DECIMATED_SOURCE (either + " + envelope") | "envelope"
@@ -457,7 +457,7 @@ def prepare(context, obj, arm, body, settings, matrix=None):
     matrix = obj.matrix_world if matrix is None else matrix
     local = source_coordinates(obj)
     world = _transform(matrix, local)
-    segs = list(body.segment_names)
+    segs = list(body.bind_names)
     missing = [s for s in segs if s not in arm.data.bones]
     if missing:
         raise BindError(f"rig '{arm.name}' has no bone for segment(s) {', '.join(missing)}")

@@ -1,7 +1,10 @@
 //! Bind Character core (#15): a cylinder mesh on the synthetic leg whose
 //! vertices include the markers' rest positions follows the core's marker
 //! reconstruction at every frame (exact keys); compressed keys stay within
-//! their residual; no vertex exceeds the far-field bound.
+//! their residual; no vertex exceeds the far-field bound. Each on the
+//! per-segment rig and on the whole-body rig (`fit_body(method="body")`:
+//! the bones as segments, `rig_build::body_soft`), whose reconstruction is
+//! the rigid body plus its soft tissue.
 
 use nalgebra::Vector3;
 use quadrig::bind::{bind, deformation_at, BindOptions, Bound};
@@ -11,14 +14,17 @@ use quadrig::rig_build::build_rig;
 use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
 use quadrig::Error;
 
+#[path = "common/body_chain.rs"]
+mod body_chain;
+
 const REST: usize = 37;
 
 fn leg() -> (Body, Rig, f64) {
     chain(ChainKind::Leg)
 }
 
-fn chain(kind: ChainKind) -> (Body, Rig, f64) {
-    let c = synthetic_chain(&ChainOptions {
+fn synthetic(kind: ChainKind) -> quadrig::synth::chain::SyntheticChain {
+    synthetic_chain(&ChainOptions {
         kind,
         frames: 200,
         soft_tissue_mm: 15.0,
@@ -26,7 +32,33 @@ fn chain(kind: ChainKind) -> (Body, Rig, f64) {
         seed: 4,
         ..Default::default()
     })
-    .unwrap();
+    .unwrap()
+}
+
+/// The leg fitted as one skeleton: its bones as segments and the body rig
+/// with its soft-tissue keys.
+fn body_leg() -> (Body, Rig, f64, quadrig::kinematic::ArticulatedFit) {
+    let c = synthetic(ChainKind::Leg);
+    let sk = body_chain::fit_chain(&c, true);
+    let rig = quadrig::rig_build::build_body_rig(&sk.fit, "leg", 100.0, 0.001).unwrap();
+    let size = body_chain::capture_size(&c.positions);
+    (
+        quadrig::rig_build::body_soft::bone_body(&sk.fit),
+        rig,
+        size,
+        sk.fit,
+    )
+}
+
+/// The leg on both rigs: (name, body, rig, capture size).
+fn both_legs() -> Vec<(&'static str, Body, Rig, f64)> {
+    let (b, r, s) = leg();
+    let (bb, br, bs, _) = body_leg();
+    vec![("segments", b, r, s), ("body", bb, br, bs)]
+}
+
+fn chain(kind: ChainKind) -> (Body, Rig, f64) {
+    let c = synthetic(kind);
     let body = fit_body_with(
         &c.positions,
         &c.labels,
@@ -112,7 +144,31 @@ fn exact() -> BindOptions {
 
 #[test]
 fn marker_vertices_follow_the_reconstruction_at_every_frame() {
-    let (body, rig, size) = leg();
+    for (method, body, rig, size) in both_legs() {
+        marker_vertices_follow(method, &body, &rig, size);
+    }
+    // The body rig's reconstruction is the body model's (rigid body plus
+    // soft tissue, from `kinematic::soft` directly), not only the adapter's.
+    let (body, rig, size, fit) = body_leg();
+    let (verts, weights, first) = cylinder_mesh(&body);
+    let b = bind(&body, &rig, &verts, &weights, REST, &exact(), &|_| true).unwrap();
+    let mut worst: f64 = 0.0;
+    for i in 0..body.frames() {
+        let got = b.evaluate(i);
+        let want = quadrig::rig_build::body_soft::reconstruction(&fit, i);
+        for (s, labels) in body.markers.iter().enumerate() {
+            for (j, l) in labels.iter().enumerate() {
+                let k = fit.markers.iter().position(|m| &m.label == l).unwrap();
+                worst = worst.max((got[first[s] + j] - want[k]).norm() / size);
+            }
+        }
+    }
+    println!("body rig: marker vertices vs the body model: {worst:.3e} of the capture size");
+    assert!(worst < 1e-4, "{worst}");
+}
+
+fn marker_vertices_follow(method: &str, body: &Body, rig: &Rig, size: f64) {
+    let (body, rig) = (body.clone(), rig.clone());
     let (verts, weights, first) = cylinder_mesh(&body);
     let b = bind(&body, &rig, &verts, &weights, REST, &exact(), &|_| true).unwrap();
     assert_eq!(b.key_count(), 18 * body.segments.len());
@@ -126,7 +182,9 @@ fn marker_vertices_follow_the_reconstruction_at_every_frame() {
             }
         }
     }
-    println!("marker vertices vs reconstruction: {worst:.3e} of the capture size {size:.0} mm");
+    println!(
+        "{method}: marker vertices vs reconstruction: {worst:.3e} of the capture size {size:.0} mm"
+    );
     assert!(worst < 1e-4, "{worst}");
     // The model really deforms: the markers move off their rigid positions.
     let rigid_gap = body.segments.iter().enumerate().map(|(s, (_, fit))| {
@@ -189,7 +247,14 @@ fn left_out(exact: &Bound, comp: &Bound) -> Vec<f64> {
 
 #[test]
 fn compressed_keys_stay_within_their_residual() {
-    let (body, rig, _) = leg();
+    for (method, body, rig, _) in both_legs() {
+        println!("{method}:");
+        compressed_within_residual(&body, &rig);
+    }
+}
+
+fn compressed_within_residual(body: &Body, rig: &Rig) {
+    let (body, rig) = (body.clone(), rig.clone());
     let (verts, weights, _) = cylinder_mesh(&body);
     let ex = bind(&body, &rig, &verts, &weights, REST, &exact(), &|_| true).unwrap();
     for energy in [0.9, 0.99, 0.999] {
@@ -225,7 +290,14 @@ fn compressed_keys_stay_within_their_residual() {
 
 #[test]
 fn no_vertex_exceeds_the_far_field_bound() {
-    let (body, rig, _) = leg();
+    for (method, body, rig, _) in both_legs() {
+        print!("{method}: ");
+        far_field_bound(&body, &rig);
+    }
+}
+
+fn far_field_bound(body: &Body, rig: &Rig) {
+    let (body, rig) = (body.clone(), rig.clone());
     let (verts, weights, _) = cylinder_mesh(&body);
     let ns = body.segments.len();
     let bound_of = |b: &Bound, v: usize| {
@@ -277,7 +349,13 @@ fn no_vertex_exceeds_the_far_field_bound() {
 
 #[test]
 fn deformation_at_markers_is_the_model_displacement() {
-    let (body, rig, size) = leg();
+    for (_, body, rig, size) in both_legs() {
+        deformation_at_markers(&body, &rig, size);
+    }
+}
+
+fn deformation_at_markers(body: &Body, rig: &Rig, size: f64) {
+    let (body, rig) = (body.clone(), rig.clone());
     let ns = body.segments.len();
     let (_, fit) = &body.segments[1];
     let pts: Vec<Vector3<f64>> = fit
@@ -366,9 +444,16 @@ mod gltf_eval;
 
 #[test]
 fn gltf_is_valid_and_reproduces_evaluate() {
+    let (body, rig, _, _) = body_leg();
+    gltf_valid_and_reproduces("body", &body, &rig);
+    let (body, rig, _) = leg();
+    gltf_valid_and_reproduces("segments", &body, &rig);
+}
+
+fn gltf_valid_and_reproduces(method: &str, body: &Body, rig: &Rig) {
     use quadrig::export::gltf::{GltfOptions, UpAxis};
     use quadrig::export::gltf_bound::{write_bound, BoundGltfOptions};
-    let (body, rig, _) = leg();
+    let (body, rig) = (body.clone(), rig.clone());
     let (verts, mut weights, _) = cylinder_mesh(&body);
     let ns = body.segments.len();
     // Blended vertices, and a few vertices no segment deforms.
@@ -408,7 +493,7 @@ fn gltf_is_valid_and_reproduces_evaluate() {
         )
         .unwrap();
         for (up, ext) in [(UpAxis::Z, "glb"), (UpAxis::Y, "gltf")] {
-            let path = dir.join(format!("bound_{compress}_{up:?}.{ext}"));
+            let path = dir.join(format!("bound_{method}_{compress}_{up:?}.{ext}"));
             let opts = BoundGltfOptions {
                 gltf: GltfOptions { up_axis: up },
                 faces: faces.clone(),
@@ -437,7 +522,7 @@ fn gltf_is_valid_and_reproduces_evaluate() {
                 }
             }
             println!(
-                "glTF {compress} {up:?}: {} keys, worst {:.2e} m of {scale:.2} m, infos {}",
+                "{method} glTF {compress} {up:?}: {} keys, worst {:.2e} m of {scale:.2} m, infos {}",
                 b.key_count(),
                 worst,
                 issues["numInfos"]

@@ -252,11 +252,22 @@ class Body:
 
     @property
     def segment_names(self) -> list[str]: ...
+    @property
+    def bind_names(self) -> list[str]:
+        """The columns of ``bind``'s weights and ``deformation_at``'s
+        segment_weights: ``segment_names`` (``method="segments"``) or the
+        skeleton's bones (``method="body"``)."""
     def segment(self, name: str) -> dict[str, Any]:
         """One segment's fit as a dict of numpy arrays (with ``name`` and
         ``markers``); KeyError for an unknown name."""
     @property
     def segments(self) -> dict[str, SegmentFit]: ...
+    @property
+    def bind_segments(self) -> dict[str, SegmentFit]:
+        """The segment fits ``bind`` binds to, by ``bind_names``:
+        ``segments``, or for ``method="body"`` each bone's (its local marker
+        frame's rigid motion, rest shape and soft-tissue coefficients; its
+        ``reconstruction`` is the body model's)."""
     @property
     def joints(self) -> list[Joint]:
         """One per tree edge, parents first."""
@@ -282,7 +293,8 @@ class Body:
         """The articulated skeleton of a ``method="body"`` fit as plain data
         (source, bones, parents, joint_models, bone_lengths, markers,
         marker_rms, bone_rms, termination, message, iterations,
-        centre_source, dropped, warnings); None for ``method="segments"``."""
+        centre_source, dropped, warnings, soft_bones, soft_costs); None for
+        ``method="segments"``."""
     def write_bvh(
         self, path: StrPath, rate: float = 100.0, up_axis: UpAxis = "Z", scale: float = 1.0
     ) -> None:
@@ -318,7 +330,8 @@ class Body:
     ) -> Bound:
         """Bind a character mesh: ``vertices`` (V, 3) world coordinates at
         ``rest_frame``, ``weights`` (V, S) segment weights (columns in
-        ``segment_names`` order, rows summing to 1 or all 0). Compressed
+        ``bind_names`` order, rows summing to 1 or all 0; a ``method="body"``
+        fit binds to its bones). Compressed
         keys keep ``energy`` of each segment's displacement; ``attenuate``
         applies the far-field rule. ``progress(fraction)`` after each
         segment; returning False raises ``Cancelled``."""
@@ -343,7 +356,7 @@ class Bound:
 
     @property
     def segments(self) -> list[str]:
-        """Segment of each column of the weights (``Body.segment_names``)."""
+        """Segment of each column of the weights (``Body.bind_names``)."""
     @property
     def keys(self) -> list[str]:
         """Shape-key names: ``"<segment>:<coefficient>"`` (exact keys, Γ33
@@ -504,7 +517,9 @@ def fit_body(
 
     ``method="body"`` also fits one articulated skeleton over the take, its
     bones from a full-body marker set (``marker_set``) or from ``segments``
-    given as a dict with ``parents``.
+    given as a dict with ``parents``; with the quadratic model its bones
+    with 4 markers or more get the soft tissue of the rig's shape keys
+    (``bound`` and ``regularization`` as for the segments).
 
     ``parents``: (parent, child) pairs — the order of ``Body.tree`` and of
     segment-map files — or a dict {child: parent}; None finds the tree from

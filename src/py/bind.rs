@@ -13,7 +13,7 @@ use crate::capture::Units;
 use crate::export::gltf::GltfOptions;
 use crate::export::gltf_bound::{write_bound, BoundGltfOptions};
 use crate::rig::Rig;
-use crate::rig_build::{build_rig, reference_frame};
+use crate::rig_build::reference_frame;
 use nalgebra::Vector3;
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::exceptions::{PyTypeError, PyValueError};
@@ -34,11 +34,6 @@ fn vecs<'py>(py: Python<'py>, v: &[Vector3<f64>]) -> PyResult<Bound<'py, PyAny>>
     array(py, flat, vec![v.len(), 3])
 }
 
-/// The rig whose bones a binding uses (rate and units do not change them).
-fn bones_rig(py: Python<'_>, body: &Body) -> PyResult<Rig> {
-    Ok(py.detach(|| build_rig(body, "quadrig", 100.0, 1.0))?)
-}
-
 /// (V,3) points and (V,S) weights, checked against each other.
 fn mesh_args(
     body: &Body,
@@ -53,7 +48,7 @@ fn mesh_args(
     if nw != nv || sw != ns {
         return Err(PyValueError::new_err(format!(
             "{weights_name}: expected shape ({nv}, {ns}) (one row per vertex of {points_name}, \
-             one column per segment of body.segment_names), got ({nw}, {sw})"
+             one column per segment of body.bind_names), got ({nw}, {sw})"
         )));
     }
     let pts = p
@@ -87,6 +82,7 @@ fn progress_callable(arg: &Arg<'_>) -> PyResult<Option<Py<PyAny>>> {
 pub fn bind<'py>(
     py: Python<'py>,
     body: &Body,
+    rig: Rig,
     units: Option<Units>,
     vertices: &Bound<'py, PyAny>,
     weights: &Bound<'py, PyAny>,
@@ -105,7 +101,6 @@ pub fn bind<'py>(
         attenuate: attenuate.or("attenuate", d.attenuate)?,
     };
     let callback = progress_callable(&progress)?;
-    let rig = bones_rig(py, body)?;
     let raised: Mutex<Option<PyErr>> = Mutex::new(None);
     let report = |f: f64| -> bool {
         let Some(cb) = &callback else { return true };
@@ -128,6 +123,7 @@ pub fn bind<'py>(
 pub fn deformation_at<'py>(
     py: Python<'py>,
     body: &Body,
+    rig: Rig,
     points: &Bound<'py, PyAny>,
     segment_weights: &Bound<'py, PyAny>,
     frames: Arg<'py>,
@@ -154,7 +150,6 @@ pub fn deformation_at<'py>(
         .optional::<usize>("rest_frame")?
         .unwrap_or_else(|| reference_frame(body));
     let attenuate: bool = attenuate.or("attenuate", true)?;
-    let rig = bones_rig(py, body)?;
     let np = pts.len();
     let d = py.detach(|| core_deformation(body, &rig, &pts, &w, rest, &frames, attenuate))?;
     let flat = d.iter().flat_map(|x| [x.x, x.y, x.z]).collect();

@@ -16,8 +16,11 @@ use crate::kinematic::fit::ArticulatedOptions;
 use crate::progress::FitProgress;
 use crate::report::{body_report, JointReport};
 use crate::rig::Rig;
-use crate::rig_build::build_articulated_rig;
+use crate::kinematic::SoftTissueOptions;
+use crate::rig_build::body_soft::bone_body;
+use crate::rig_build::build_body_rig;
 use crate::rig_build::build_rig;
+use std::borrow::Cow;
 use crate::segments::skeletons::{BodyResolution, BodySource};
 use crate::segments::SegmentMap;
 use crate::synth::chain::{synthetic_chain as make_chain, ChainOptions};
@@ -167,10 +170,24 @@ impl PyBody {
         };
         let inner = &self.inner;
         match &self.skeleton {
-            Some(sk) => Ok(py.detach(|| {
-                build_articulated_rig(&sk.fit.animation, &sk.fit.markers, name, rate, u)
-            })?),
+            Some(sk) => Ok(py.detach(|| build_body_rig(&sk.fit, name, rate, u))?),
             None => Ok(py.detach(|| build_rig(inner, name, rate, u))?),
+        }
+    }
+
+    /// What `bind` and `deformation_at` bind to: the segments and the rig
+    /// whose bones carry them (rate and units do not change the bones). A
+    /// `method="body"` fit binds to its bones (`rig_build::body_soft`).
+    fn bind_target(&self, py: Python<'_>) -> PyResult<(Cow<'_, CoreBody>, Rig)> {
+        match &self.skeleton {
+            Some(sk) => py.detach(|| {
+                let rig = build_body_rig(&sk.fit, "quadrig", 100.0, 1.0)?;
+                Ok((Cow::Owned(bone_body(&sk.fit)), rig))
+            }),
+            None => {
+                let rig = py.detach(|| build_rig(&self.inner, "quadrig", 100.0, 1.0))?;
+                Ok((Cow::Borrowed(&self.inner), rig))
+            }
         }
     }
 
@@ -341,6 +358,25 @@ impl PyBody {
         self.inner.segments.iter().map(|s| s.0.clone()).collect()
     }
 
+    /// The columns of `bind`'s weights and `deformation_at`'s
+    /// segment_weights: `segment_names` for `method="segments"`, the
+    /// skeleton's bones (`skeleton["bones"]`, the rig's bones) for
+    /// `method="body"`.
+    #[getter]
+    fn bind_names(&self) -> Vec<String> {
+        match &self.skeleton {
+            Some(sk) => sk
+                .fit
+                .animation
+                .skeleton
+                .bones
+                .iter()
+                .map(|b| b.name.clone())
+                .collect(),
+            None => self.segment_names(),
+        }
+    }
+
     /// segment(name: str) -> dict[str, Any]
     ///
     /// One segment's fit as a dict of numpy arrays: `name`, `markers` (its
@@ -433,9 +469,11 @@ impl PyBody {
     /// (None for `method="segments"`): `source` (marker set or map),
     /// `bones`, `parents`, `joint_models`, `bone_lengths` (capture units,
     /// None for the root), `markers` (label, bone, offset in the bone's
-    /// frame), `marker_rms` and `bone_rms` (capture units), `termination`,
-    /// `message`, `iterations`, `centre_source`, `dropped` bones and
-    /// `warnings`.
+    /// frame), `marker_rms` and `bone_rms` (capture units; of the model
+    /// with its soft tissue), `termination`, `message`, `iterations`,
+    /// `centre_source`, `dropped` bones, `warnings`, and the soft tissue of
+    /// the rig's shape keys: `soft_bones` (the bones that deform) and
+    /// `soft_costs` (the joint cost J before and after it).
     #[getter]
     fn skeleton<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         let Some(sk) = &self.skeleton else {
@@ -480,6 +518,18 @@ impl PyBody {
         d.set_item("centre_source", sk.fit.centre_source.clone())?;
         d.set_item("dropped", sk.resolution.dropped.clone())?;
         d.set_item("warnings", sk.fit.warnings.clone())?;
+        // The soft tissue of the rig's shape keys (`kinematic::soft`).
+        let soft = sk.fit.soft_tissue.as_ref();
+        d.set_item(
+            "soft_bones",
+            soft.map_or_else(Vec::new, |s| {
+                s.bones.iter().map(|b| bones[b.bone].name.clone()).collect()
+            }),
+        )?;
+        d.set_item(
+            "soft_costs",
+            soft.map_or_else(Vec::new, |s| s.costs.clone()),
+        )?;
         Ok(Some(d))
     }
 
@@ -527,6 +577,24 @@ impl PyBody {
         let d = PyDict::new(py);
         for (name, fit) in &self.inner.segments {
             d.set_item(name, PySegmentFit::wrap(fit.clone()))?;
+        }
+        Ok(d)
+    }
+
+    /// The segment fits `bind` binds to, by `bind_names`: `segments` for
+    /// `method="segments"`; for `method="body"` each bone's
+    /// (`rig_build::body_soft`: the rigid motion of its local marker frame,
+    /// its markers' rest shape there and the soft tissue's coefficients,
+    /// so `reconstruction` is the body model's, rigid body plus soft
+    /// tissue; rigid, in the bone's frame, for a bone without soft tissue).
+    #[getter]
+    fn bind_segments<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let Some(sk) = &self.skeleton else {
+            return self.segments(py);
+        };
+        let d = PyDict::new(py);
+        for (name, fit) in crate::rig_build::body_soft::bone_fits(&sk.fit) {
+            d.set_item(name, PySegmentFit::wrap(fit))?;
         }
         Ok(d)
     }
@@ -592,10 +660,11 @@ impl PyBody {
     /// Bind a character mesh to this body (`quadrig::bind`). `vertices`:
     /// (V, 3) world coordinates (capture units and axes) of the mesh placed
     /// over the rig at frame `rest_frame`; `weights`: (V, S) per-vertex
-    /// segment weights, columns in `segment_names` order, rows summing to
-    /// 1 (or all 0: not deformed). `compress`: per segment the principal
-    /// components keeping `energy` of the displacement, else the 18 exact
-    /// keys. `attenuate`: the far-field rule. `progress(fraction)` is
+    /// segment weights, columns in `bind_names` order (a `method="body"`
+    /// fit binds to its bones: those with soft tissue carry keys, the
+    /// others move rigidly), rows summing to 1 (or all 0: not deformed).
+    /// `compress`: per segment the principal components keeping `energy`
+    /// of the displacement, else the 18 exact keys. `attenuate`: the far-field rule. `progress(fraction)` is
     /// called after each segment; returning False raises
     /// `quadrig.Cancelled`. The GIL is released while binding.
     #[pyo3(
@@ -616,15 +685,11 @@ impl PyBody {
         attenuate: Arg<'py>,
         progress: Arg<'py>,
     ) -> PyResult<super::bind::PyBound> {
-        if self.skeleton.is_some() {
-            return Err(PyValueError::new_err(
-                "bind: binds to the per-segment rig; this body was fitted with method='body', \
-                 whose connected armature bind does not support yet (fit with method='segments')",
-            ));
-        }
+        let (body, rig) = self.bind_target(py)?;
         super::bind::bind(
             py,
-            &self.inner,
+            &body,
+            rig,
             self.units,
             vertices,
             weights,
@@ -659,9 +724,11 @@ impl PyBody {
         rest_frame: Arg<'py>,
         attenuate: Arg<'py>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        let (body, rig) = self.bind_target(py)?;
         super::bind::deformation_at(
             py,
-            &self.inner,
+            &body,
+            rig,
             points,
             segment_weights,
             frames,
@@ -813,6 +880,7 @@ fn fit_body<'py>(
         };
         let articulated = ArticulatedOptions {
             mm_per_unit: units.map_or(1.0, |u| u.to_metres() * 1000.0),
+            soft_tissue: SoftTissueOptions::shape_keys(&options.fit),
             ..Default::default()
         };
         let sk = py.detach(|| {

@@ -69,7 +69,7 @@ def _state(obj):
 
 class _FakeBody:
     def __init__(self, names, frames):
-        self.segment_names = names
+        self.segment_names = self.bind_names = names
         self.frames = frames
 
 
@@ -324,12 +324,27 @@ def leg():
     return c
 
 
-def _fit_leg(bpy, qr, scene, leg):
+def _fit_leg(bpy, qr, scene, leg, method="segments"):
+    """Fit Rig on the leg: by prefix (``segments``), or Skeleton: Body with
+    the tree given by nested child collections pelvis > thigh > shank."""
     coll = qr.importer.create_marker_empties(
         bpy.context, "leg", leg["labels"], leg["positions_m"], leg["rate"], 1
     )
     scene.quadrig.source = coll
-    assert bpy.ops.quadrig.fit(model="quadratic", segmentation="PREFIX") == {"FINISHED"}
+    if method == "body":
+        made = {}
+        for seg, parent in zip(leg["segments"], leg["parents"], strict=True):
+            c = bpy.data.collections.new(seg)
+            (coll if parent is None else made[parent]).children.link(c)
+            made[seg] = c
+        for o in list(coll.objects):
+            seg = next(s for s, labs in leg["markers"].items() if o.name in labs)
+            made[seg].objects.link(o)
+            coll.objects.unlink(o)
+        fit = bpy.ops.quadrig.fit(model="quadratic", segmentation="COLLECTIONS", method="body")
+    else:
+        fit = bpy.ops.quadrig.fit(model="quadratic", segmentation="PREFIX")
+    assert fit == {"FINISHED"}
     arm = bpy.data.objects[scene.quadrig.last_rig]
     return arm, qr.fitting.body_of(bpy.context, arm)
 
@@ -341,7 +356,7 @@ def _cylinder_with_markers(bpy, body, rest, rings=6, sides=10):
     segment's motion at ``rest`` (M_r s_j), every vertex in a one-hot group
     of its segment. Returns (object, {segment: (cylinder idx, marker idx)})."""
     verts, faces, groups, parts = [], [], {}, {}
-    for seg, fit in body.segments.items():
+    for seg, fit in body.bind_segments.items():
         m = fit.rotations[rest] @ fit.rest_shape.T
         pts = (m.T + fit.translations[rest]) * 1.0
         c = pts.mean(axis=0)
@@ -384,14 +399,28 @@ def _evaluated(bpy, scene, obj, frames):
     return np.array(out)
 
 
-def test_synthetic_leg_markers_follow_the_core(scene, qr, leg):
+@pytest.mark.parametrize("method", ["segments", "body"])
+def test_synthetic_leg_markers_follow_the_core(scene, qr, leg, method):
     """Exact keys: the marker vertices of the evaluated Blender mesh are the
     core's reconstruction of the markers at every frame (1e-4 of the capture
     size); compressed keys: Blender's mesh within the stated residual
-    energy; attenuated: no vertex moves more than its segment's limit."""
+    energy; attenuated: no vertex moves more than its segment's limit. On
+    the per-segment rig and on Skeleton: Body's connected armature, whose
+    reconstruction is the rigid body plus its soft tissue (the bones'
+    ``bind_segments``), and whose marker meshes carry keyed shape keys."""
     import bpy
 
-    arm, body = _fit_leg(bpy, qr, scene, leg)
+    arm, body = _fit_leg(bpy, qr, scene, leg, method)
+    assert body.method == method
+    if method == "body":
+        for name in ("thigh", "shank"):
+            assert arm.data.bones[name].use_connect, name
+        for m in body.rig()["meshes"]:
+            mesh = bpy.data.objects[m["name"]]
+            names = [kb.name for kb in mesh.data.shape_keys.key_blocks[1:]]
+            assert names == list(m["key_names"]) and len(names) == 17, m["name"]
+            fcurves = mesh.data.shape_keys.animation_data.action
+            assert fcurves is not None, m["name"]
     start, n = scene.frame_start, body.frames
     rest = 20
     obj, parts = _cylinder_with_markers(bpy, body, rest)
@@ -403,9 +432,9 @@ def test_synthetic_leg_markers_follow_the_core(scene, qr, leg):
     assert bpy.ops.quadrig.bind_character(mesh=obj.name, compress=False) == {"FINISHED"}
     rec = json.loads(obj["quadrig_bind"])
     assert rec["weights"] == "vertex groups" and rec["rest_frame"] == start + rest
-    assert len(rec["keys"]) == 18 * len(body.segment_names)
+    assert len(rec["keys"]) == 18 * len(body.bind_names)
     exact = _evaluated(bpy, scene, obj, frames)
-    for seg, fit in body.segments.items():
+    for seg, fit in body.bind_segments.items():
         _, mk = parts[seg]
         err = np.abs(exact[:, mk] - fit.reconstruction).max()
         assert err < 1e-4 * size, (seg, err, size)
@@ -418,7 +447,7 @@ def test_synthetic_leg_markers_follow_the_core(scene, qr, leg):
     moved = np.linalg.norm(exact - rigid, axis=2)  # F x V, rotations keep lengths
     # Far field: the limit per segment is the core's (the bind record keeps
     # it); the far cylinder vertices of Blender's mesh stay within it.
-    for seg in body.segment_names:
+    for seg in body.bind_names:
         limit = rec["limit"][seg]
         cyl, mk = parts[seg]
         assert limit > 0.0
@@ -429,9 +458,11 @@ def test_synthetic_leg_markers_follow_the_core(scene, qr, leg):
     scene.frame_set(start + rest)
     assert bpy.ops.quadrig.bind_character(mesh=obj.name, compress=True, energy=0.99) == {"FINISHED"}
     rec = json.loads(obj["quadrig_bind"])
-    assert len(rec["keys"]) < 18 * len(body.segment_names)
+    assert len(rec["keys"]) < 18 * len(body.bind_names)
+    # Binding twice replaced the exact keys: only the compressed ones are left.
+    assert [kb.name for kb in obj.data.shape_keys.key_blocks[1:]] == rec["keys"]
     comp = _evaluated(bpy, scene, obj, frames)
-    for seg in body.segment_names:
+    for seg in body.bind_names:
         cyl, mk = parts[seg]
         idx = cyl + mk
         left = ((comp[:, idx] - exact[:, idx]) ** 2).sum()
@@ -622,11 +653,13 @@ QTM = DATA / "qtm_walking_hybrid_1_1.c3d"
 
 
 def _take(shared, name):
-    """(capture file, frames to fit: None for all): the demo's capture, and
-    CMU 01_01 cut to its first 150 frames (1.25 s) to keep the test short."""
+    """(capture file, frames to fit: None for all, Fit Rig's skeleton
+    method): the demo's capture, and CMU 01_01 cut to its first 150 frames
+    (1.25 s) to keep the test short, per segment and as one skeleton."""
     if name == "qtm":
-        return QTM, None
-    return shared / "data" / "c3d" / "cmu_01_01.c3d", 150
+        return QTM, None, "segments"
+    cmu = shared / "data" / "c3d" / "cmu_01_01.c3d"
+    return cmu, 150, "body" if name == "cmu-body" else "segments"
 
 
 def _capture_size(qr, scene):
@@ -635,7 +668,7 @@ def _capture_size(qr, scene):
     return float(np.linalg.norm(np.nanmax(p, axis=(0, 1)) - np.nanmin(p, axis=(0, 1))))
 
 
-@pytest.mark.parametrize("take", ["qtm", "cmu"])
+@pytest.mark.parametrize("take", ["qtm", "cmu", "cmu-body"])
 def test_real_take_bound_saved_reopened_exported_reimported(qr, scene, shared, take, tmp_path):
     """The stand-in character on a real take: Blender's evaluated mesh is the
     core's model of it (``Bound.evaluate``) at every checked frame; it
@@ -644,11 +677,11 @@ def test_real_take_bound_saved_reopened_exported_reimported(qr, scene, shared, t
     evaluated vertices (1e-4 of the capture size throughout)."""
     import bpy
 
-    path, n_frames = _take(shared, take)
+    path, n_frames, method = _take(shared, take)
     assert bpy.ops.quadrig.import_markers(filepath=str(path)) == {"FINISHED"}
     if n_frames:
         scene.frame_end = scene.frame_start + n_frames - 1
-    assert bpy.ops.quadrig.fit() == {"FINISHED"}
+    assert bpy.ops.quadrig.fit(method=method) == {"FINISHED"}
     arm = bpy.data.objects[scene.quadrig.last_rig]
     start, end = scene.frame_start, scene.frame_end
     rate = scene.render.fps / scene.render.fps_base

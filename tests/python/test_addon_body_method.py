@@ -4,8 +4,11 @@ at every frame, child heads on their parent's tail: on the synthetic
 humanoid and on the CMU database's take 01_01 (imported with the add-on,
 its first 300 frames of 2751 to keep the test's time down)."""
 
+import json
+
 import numpy as np
 import quadrig
+from helpers import world_vertices
 
 FRAMES = 120
 
@@ -74,19 +77,39 @@ def _check_connected(scene, arm, anim, frames, start=1):
     return names
 
 
-def test_bind_character_refuses_a_body_rig_with_a_message(scene, qr):
+def test_bind_character_binds_a_body_rig(scene, qr):
+    """Skeleton: Body's meshes carry keyed shape keys (the bones with 4
+    markers or more), and Bind Character binds a stand-in to the connected
+    armature: its vertex groups are the bones, its keys the bones' soft
+    tissue, and Blender's evaluated mesh is the core's ``Bound.evaluate``."""
     import bpy
 
     _humanoid_scene(qr, scene)
     assert bpy.ops.quadrig.fit(method="body") == {"FINISHED"}
     (arm,) = _armatures(bpy)
     body = qr.fitting.body_of(bpy.context, arm)
-    try:
-        body.bind(np.zeros((1, 3)), np.zeros((1, len(body.segment_names))), 0)
-    except ValueError as e:
-        assert "method='body'" in str(e)
-    else:
-        raise AssertionError("bind accepted a body-method fit")
+    soft = body.skeleton["soft_bones"]
+    assert soft
+    for name in soft:
+        keys = bpy.data.objects[name].data.shape_keys
+        assert keys is not None and len(keys.key_blocks) == 18, name
+        assert keys.animation_data.action is not None, name
+    rest = scene.frame_start + 30
+    scene.frame_set(rest)
+    assert bpy.ops.quadrig.make_standin() == {"FINISHED"}
+    obj = scene.quadrig.bind_mesh
+    assert bpy.ops.quadrig.bind_character() == {"FINISHED"}
+    rec = json.loads(obj["quadrig_bind"])
+    assert set(rec["limit"]) == set(body.bind_names)
+    assert {k.split(":")[0][3:] for k in rec["keys"]} <= set(soft)
+    settings = qr.binding.BindSettings(rest_frame=rest)
+    inp = qr.binding.prepare(bpy.context, obj, arm, body, settings)
+    bound = qr.binding.run_core(body, inp, settings)
+    size = float(np.linalg.norm(np.ptp(bound.evaluate(0), axis=0)))
+    for f in (0, 30, 77, FRAMES - 1):
+        scene.frame_set(scene.frame_start + f)
+        got = world_vertices(bpy, obj)
+        assert np.abs(got - bound.evaluate(f)).max() < 1e-4 * size, f
 
 
 CMU_FRAMES = 300

@@ -60,6 +60,40 @@ def test_rig_is_the_connected_skeleton(body):
         assert np.abs(poses[:, :3, 3] - joints[:, b]).max() < 1e-9, bone["name"]
 
 
+def test_body_rig_carries_the_soft_tissue_keys_and_binds(humanoid, body):
+    """The bones with 4 markers or more deform (one half-step of the soft
+    tissue on the rigid fit: J falls); their rig meshes carry its 17 keys a
+    mesh; bind works on the bones (``bind_names``) and a vertex on a
+    marker's rest position follows the body model's reconstruction."""
+    sk = body.skeleton
+    assert body.bind_names == sk["bones"]
+    count = {b: 0 for b in sk["bones"]}
+    for _, bone, _ in sk["markers"]:
+        count[bone] += 1
+    assert sorted(sk["soft_bones"]) == sorted(b for b, n in count.items() if n >= 4)
+    assert len(sk["soft_costs"]) == 2 and sk["soft_costs"][1] < sk["soft_costs"][0]
+    rig = body.rig(unit_to_metres=0.001)
+    for m in rig["meshes"]:
+        assert len(m["key_names"]) == (17 if m["name"] in sk["soft_bones"] else 0), m["name"]
+    segs = body.bind_segments
+    assert list(segs) == body.bind_names
+    bone = sk["soft_bones"][0]
+    fit, j = segs[bone], body.bind_names.index(bone)
+    rest = 10
+    pts = fit.rest_shape @ fit.rotations[rest].T + fit.translations[rest]
+    w = np.zeros((len(pts), len(body.bind_names)))
+    w[:, j] = 1.0
+    bound = body.bind(pts, w, rest, compress=False)
+    assert dict(bound.bone_of)[bone] == bone
+    got = np.array([bound.evaluate(i) for i in range(FRAMES)])
+    assert np.abs(got - fit.reconstruction).max() < 1e-9 * 1000.0
+    moved = np.linalg.norm(fit.reconstruction - (fit.rest_shape @ np.transpose(
+        fit.rotations, (0, 2, 1)) + fit.translations[:, None]), axis=2).max()
+    assert moved > 1.0  # mm: the soft tissue moves the markers off the rigid body
+    d = body.deformation_at(pts, w, [0, rest, FRAMES - 1], rest_frame=rest)
+    assert d.shape == (3, len(pts), 3)
+
+
 def test_bvh_and_gltf_are_written(body, tmp_path):
     path = tmp_path / "h.bvh"
     body.write_bvh(path, rate=100.0)
@@ -90,8 +124,10 @@ def test_bad_arguments_are_named(humanoid, body):
         quadrig.fit_body(pos, labels, method="skeleton")
     with pytest.raises(ValueError):
         quadrig.fit_body(pos, labels, method="body", marker_set="no such set")
-    with pytest.raises(ValueError, match="bind"):
+    with pytest.raises(ValueError, match="body.bind_names"):
         body.bind(np.zeros((3, 3)), np.zeros((3, len(body.segment_names))), 0)
+    with pytest.raises(ValueError, match="weights: every row is 0"):
+        body.bind(np.zeros((3, 3)), np.zeros((3, len(body.bind_names))), 0)
     with pytest.raises(ValueError, match="rate"):
         body.animation(rate=0.0)
 
