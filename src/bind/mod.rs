@@ -38,6 +38,17 @@
 //! they may pass L_s by their residual: 1.011 L_s at energy 0.99 and 0.9,
 //! 1.003 L_s at 0.999 on the same mesh (`tests/python/test_bind.py` setup).
 //!
+//! **Body rigs** (`fit_body(method="body")`): the same code binds to the
+//! whole-body fit with its bones as the segments (`rig_build::body_soft`:
+//! a deforming bone is a `SegmentFit` in its local marker frame whose
+//! model is the rigid body plus the bone's soft tissue; the others are
+//! rigid, and a bone with no markers, having no mesh, is carried by its
+//! rig bone). Measured on the same leg fitted that way (`tests/bind.rs`,
+//! 19 Dec 2026): marker vertices follow the body model within 7.7e-16 of
+//! the capture size; L = 0.79 / 3.47 / 4.76 mm, unattenuated 3.84 L_s,
+//! attenuated 1.000 L_s; energy 0.99 keeps 7 / 4 / 2 keys (residual
+//! 9.0e-3 / 9.2e-3 / 4.5e-3).
+//!
 //! Speed (`scripts/bench_bind.py`): a 50,000-vertex mesh on the CMU 01_01
 //! body (2,751 frames, 11 segments) binds in 1.9–2.5 s (compressed, 44
 //! keys) and 1.6–2.5 s (exact, 198 keys) on 2 cores shared with a load
