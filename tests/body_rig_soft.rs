@@ -110,10 +110,7 @@ fn body_rig_keys_reproduce_the_body_model() {
         reconstruction(&sk.fit, i)
     });
     let rigid_rms = rms(&rigid.fit, &c.positions, &c.labels, |i| {
-        rigid
-            .fit
-            .animation
-            .marker_positions(i, &rigid.fit.markers)
+        rigid.fit.animation.marker_positions(i, &rigid.fit.markers)
     });
     println!(
         "body rig keys vs reconstruction: {worst:.2e} of the capture size {size:.0} mm; \

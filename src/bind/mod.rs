@@ -214,7 +214,9 @@ fn segment_frames(body: &Body, rig: &Rig) -> Result<Vec<(usize, Isometry3<f64>)>
             }
             match rig.bones.iter().position(|b| &b.name == name) {
                 Some(b) if fit.rest_shape.is_empty() => Ok((b, rig.bones[b].rest)),
-                _ => Err(Error::invalid(format!("rig has no mesh for segment {name:?}"))),
+                _ => Err(Error::invalid(format!(
+                    "rig has no mesh for segment {name:?}"
+                ))),
             }
         })
         .collect()

@@ -13,14 +13,13 @@ use crate::fit::FitOptions;
 use crate::joints::Joint;
 use crate::kinematic::fit::ArticulatedFit;
 use crate::kinematic::fit::ArticulatedOptions;
+use crate::kinematic::SoftTissueOptions;
 use crate::progress::FitProgress;
 use crate::report::{body_report, JointReport};
 use crate::rig::Rig;
-use crate::kinematic::SoftTissueOptions;
 use crate::rig_build::body_soft::bone_body;
 use crate::rig_build::build_body_rig;
 use crate::rig_build::build_rig;
-use std::borrow::Cow;
 use crate::segments::skeletons::{BodyResolution, BodySource};
 use crate::segments::SegmentMap;
 use crate::synth::chain::{synthetic_chain as make_chain, ChainOptions};
@@ -29,6 +28,7 @@ use numpy::{PyArray1, PyArrayMethods};
 use pyo3::exceptions::{PyKeyError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
+use std::borrow::Cow;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -687,16 +687,7 @@ impl PyBody {
     ) -> PyResult<super::bind::PyBound> {
         let (body, rig) = self.bind_target(py)?;
         super::bind::bind(
-            py,
-            &body,
-            rig,
-            self.units,
-            vertices,
-            weights,
-            rest_frame,
-            compress,
-            energy,
-            attenuate,
+            py, &body, rig, self.units, vertices, weights, rest_frame, compress, energy, attenuate,
             progress,
         )
     }

@@ -176,7 +176,12 @@ pub fn reconstruction(fit: &ArticulatedFit, i: usize) -> Vec<Vector3<f64>> {
 
 /// The connected rig of a body fit (`build_articulated_rig`) with the soft
 /// tissue's shape keys on its deforming bones' meshes (module docs).
-pub fn build_body_rig(fit: &ArticulatedFit, name: &str, rate: f64, unit_to_metres: f64) -> Result<Rig> {
+pub fn build_body_rig(
+    fit: &ArticulatedFit,
+    name: &str,
+    rate: f64,
+    unit_to_metres: f64,
+) -> Result<Rig> {
     let mut rig = build_articulated_rig(&fit.animation, &fit.markers, name, rate, unit_to_metres)?;
     if fit.soft_tissue.is_none() {
         return Ok(rig);

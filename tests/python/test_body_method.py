@@ -87,8 +87,11 @@ def test_body_rig_carries_the_soft_tissue_keys_and_binds(humanoid, body):
     assert dict(bound.bone_of)[bone] == bone
     got = np.array([bound.evaluate(i) for i in range(FRAMES)])
     assert np.abs(got - fit.reconstruction).max() < 1e-9 * 1000.0
-    moved = np.linalg.norm(fit.reconstruction - (fit.rest_shape @ np.transpose(
-        fit.rotations, (0, 2, 1)) + fit.translations[:, None]), axis=2).max()
+    moved = np.linalg.norm(
+        fit.reconstruction
+        - (fit.rest_shape @ np.transpose(fit.rotations, (0, 2, 1)) + fit.translations[:, None]),
+        axis=2,
+    ).max()
     assert moved > 1.0  # mm: the soft tissue moves the markers off the rigid body
     d = body.deformation_at(pts, w, [0, rest, FRAMES - 1], rest_frame=rest)
     assert d.shape == (3, len(pts), 3)
