@@ -55,6 +55,15 @@
 //! The deformation blocks are not in the body's Schur system: that joint
 //! formulation (issue #17) is the better end state.
 //!
+//! **Shape keys** (`rounds` 0, `SoftTissueOptions::shape_keys`, on for
+//! `fit_body(method="body")` with the quadratic model): one (a) on the
+//! rigid body fit, which stays as it was; the body rig's meshes carry the
+//! coefficients as keys (`rig_build::body_soft`). Measured 19 Dec 2026:
+//! synthetic leg (`tests/body_rig_soft.rs`) J 3829 → 1912, markers 0.83 mm
+//! RMS from the observed against the rigid body's 1.35; CMU 01_01
+//! (`examples/body_soft`: pelvis, thorax, head) 7.08 → 4.14 mm on those
+//! bones, 0.26 s.
+//!
 //! **Measured** (18 Dec 2026): J falls in every round and no (b) was
 //! rejected on the synthetic chains (seeds 1–2) and on all 13 bone-pin
 //! takes at every ρ of 0.03–1 (e.g. OTTAWA walking, ρ = 0.03: J 2046 →
