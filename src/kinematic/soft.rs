@@ -573,5 +573,21 @@ mod tests {
             assert!(o.validate().is_err(), "{o:?}");
         }
         assert!(SoftTissueOptions::default().validate().is_ok());
+        // The body rig's shape keys: one half-step with the segments' bound
+        // and prior, only for the quadratic model.
+        let fit = crate::fit::FitOptions {
+            bound: 0.3,
+            regularization: Regularization::Fixed(0.2),
+            ..Default::default()
+        };
+        let keys = SoftTissueOptions::shape_keys(&fit).unwrap();
+        assert_eq!((keys.rounds, keys.bound), (0, 0.3));
+        assert_eq!(keys.prior, Regularization::Fixed(0.2));
+        assert!(keys.validate().is_ok());
+        let rigid = crate::fit::FitOptions {
+            model: crate::fit::Model::Rigid,
+            ..Default::default()
+        };
+        assert!(SoftTissueOptions::shape_keys(&rigid).is_none());
     }
 }
