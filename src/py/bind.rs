@@ -120,6 +120,7 @@ pub fn bind<'py>(
 }
 
 /// `Body.deformation_at` (see the method's docs in `body.rs`).
+#[allow(clippy::too_many_arguments)]
 pub fn deformation_at<'py>(
     py: Python<'py>,
     body: &Body,

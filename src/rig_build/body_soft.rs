@@ -10,7 +10,7 @@
 //! axes E, a rotation, scale σ: `kinematic::soft`) are in it. The rig bone
 //! frame is T_b(i)·B_b (`articulated`, B_b a constant rotation). The soft
 //! model puts marker k at x_k(i) = p_b + R_b (c + σ E A_i s̃(Eᵀ(m_k − c)/σ))
-//! (`kinematic::soft`, A_i = [Γ Ω Λ](i)), which is the segment model
+//! (`kinematic::soft`, A_i = \[Γ Ω Λ\] at frame i), which is the segment model
 //! x = R_i σ A_i s̃(s/σ) + t_i (paper eq. 19, `crate::fit`) with
 //!
 //! ```text
