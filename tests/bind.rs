@@ -637,3 +637,41 @@ fn max_displacement_is_the_largest_displacement_over_every_frame() {
         );
     }
 }
+
+/// A body rig's bone with no markers has no mesh: it binds rigidly to its
+/// rig bone (`bind::segment_frames`). Here the leg's pelvis made so (its
+/// rest shape emptied, rigid, its mesh removed): vertices weighted to it
+/// follow the bone's skinning transform exactly; the others keep their keys.
+#[test]
+fn a_bone_without_markers_binds_rigidly() {
+    let (mut body, mut rig, size, _) = body_leg();
+    let (verts, weights, first) = cylinder_mesh(&body);
+    assert_eq!(body.segments[0].0, "pelvis");
+    let pelvis = &mut body.segments[0].1;
+    pelvis.rest_shape.clear();
+    pelvis.model = quadrig::fit::Model::Rigid;
+    pelvis.coefficients = vec![quadrig::fit::RIGID_COEFFICIENTS; pelvis.coefficients.len()];
+    rig.meshes.retain(|m| m.name != "pelvis");
+    let b = bind(&body, &rig, &verts, &weights, REST, &exact(), &|_| true).unwrap();
+    assert!(b.segments[0].key_names.is_empty());
+    assert_eq!(b.segments[1].key_names.len(), 18);
+    let bone = &rig.bones[b.segments[0].bone];
+    assert_eq!(bone.name, "pelvis");
+    let ns = body.segments.len();
+    let on_pelvis: Vec<usize> = (0..verts.len())
+        .filter(|&v| weights[v * ns] == 1.0)
+        .collect();
+    assert!(on_pelvis.len() > 100 && on_pelvis.iter().all(|&v| v < first[1]));
+    for i in [0, REST, 150] {
+        let got = b.evaluate(i);
+        let move_by = bone.pose[i] * bone.pose[REST].inverse();
+        for &v in &on_pelvis {
+            let want = (move_by * nalgebra::Point3::from(verts[v])).coords;
+            assert!((got[v] - want).norm() < 1e-9 * size, "frame {i} vertex {v}");
+        }
+    }
+    // Without the rig bone of its name the segment is an error naming it.
+    rig.bones[0].name = "hip".into();
+    let e = bind(&body, &rig, &verts, &weights, REST, &exact(), &|_| true).unwrap_err();
+    assert!(e.to_string().contains("\"pelvis\""), "{e}");
+}
