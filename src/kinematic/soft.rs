@@ -55,6 +55,15 @@
 //! The deformation blocks are not in the body's Schur system: that joint
 //! formulation (issue #17) is the better end state.
 //!
+//! **Shape keys** (`rounds` 0, `SoftTissueOptions::shape_keys`, on for
+//! `fit_body(method="body")` with the quadratic model): one (a) on the
+//! rigid body fit, which stays as it was; the body rig's meshes carry the
+//! coefficients as keys (`rig_build::body_soft`). Measured 19 Dec 2026:
+//! synthetic leg (`tests/body_rig_soft.rs`) J 3829 → 1912, markers 0.83 mm
+//! RMS from the observed against the rigid body's 1.35; CMU 01_01
+//! (`examples/body_soft`: pelvis, thorax, head) 7.08 → 4.14 mm on those
+//! bones, 0.26 s.
+//!
 //! **Measured** (18 Dec 2026): J falls in every round and no (b) was
 //! rejected on the synthetic chains (seeds 1–2) and on all 13 bone-pin
 //! takes at every ρ of 0.03–1 (e.g. OTTAWA walking, ρ = 0.03: J 2046 →
@@ -97,7 +106,8 @@ pub struct SoftTissueOptions {
     /// Bones with fewer attached markers stay rigid (4: 12 measurements a
     /// frame for 17 coefficients is already held only by the prior).
     pub min_markers: usize,
-    /// Most rounds of (a) + (b).
+    /// Most rounds of (a) + (b); 0: one (a) on the rigid body fit, which
+    /// is left as it is (the shape keys of a body rig, `shape_keys`).
     pub rounds: usize,
     /// Stop when a round lowers J by less than this fraction.
     pub tolerance: f64,
@@ -116,6 +126,20 @@ impl Default for SoftTissueOptions {
 }
 
 impl SoftTissueOptions {
+    /// The soft tissue of a body rig's shape keys for the per-segment
+    /// options `fit` (`fit_body(method="body")`: the same `model`, `bound`
+    /// and `regularization` as its segments): with the quadratic model one
+    /// half-step (a) on the rigid body fit (`rounds` 0), else none. The
+    /// volume constraint is always on here (`fit_deformations`).
+    pub fn shape_keys(fit: &crate::fit::FitOptions) -> Option<SoftTissueOptions> {
+        (fit.model == crate::fit::Model::Quadratic).then(|| SoftTissueOptions {
+            prior: fit.regularization,
+            bound: fit.bound,
+            rounds: 0,
+            ..SoftTissueOptions::default()
+        })
+    }
+
     pub fn validate(&self) -> Result<()> {
         if let Regularization::Fixed(v) = self.prior {
             if !(v.is_finite() && v >= 0.0) {
@@ -135,9 +159,6 @@ impl SoftTissueOptions {
                 "soft_tissue min_markers must be at least 4, got {}",
                 self.min_markers
             )));
-        }
-        if self.rounds == 0 {
-            return Err(Error::invalid("soft_tissue rounds must be at least 1"));
         }
         if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
             return Err(Error::invalid(format!(
@@ -352,6 +373,11 @@ impl SoftTissueFit {
         total
     }
 
+    /// Half-width of the coefficient bounds around rigid.
+    pub fn bound(&self) -> f64 {
+        self.bound
+    }
+
     /// Scale every length by `s` (the coefficients are unit-free).
     pub fn scale_lengths(&mut self, s: f64) {
         for sb in &mut self.bones {
@@ -539,7 +565,7 @@ mod tests {
                 ..Default::default()
             },
             SoftTissueOptions {
-                rounds: 0,
+                tolerance: -1.0,
                 ..Default::default()
             },
         ];
@@ -547,5 +573,21 @@ mod tests {
             assert!(o.validate().is_err(), "{o:?}");
         }
         assert!(SoftTissueOptions::default().validate().is_ok());
+        // The body rig's shape keys: one half-step with the segments' bound
+        // and prior, only for the quadratic model.
+        let fit = crate::fit::FitOptions {
+            bound: 0.3,
+            regularization: Regularization::Fixed(0.2),
+            ..Default::default()
+        };
+        let keys = SoftTissueOptions::shape_keys(&fit).unwrap();
+        assert_eq!((keys.rounds, keys.bound), (0, 0.3));
+        assert_eq!(keys.prior, Regularization::Fixed(0.2));
+        assert!(keys.validate().is_ok());
+        let rigid = crate::fit::FitOptions {
+            model: crate::fit::Model::Rigid,
+            ..Default::default()
+        };
+        assert!(SoftTissueOptions::shape_keys(&rigid).is_none());
     }
 }
