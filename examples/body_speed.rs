@@ -8,7 +8,8 @@
 //! and 50,000 frames, `--sizes 500,2000` picks the humanoid sizes,
 //! `--humanoid` skips CMU, `--cmu` skips the humanoid, `--trace` prints
 //! the LM rows, `--iterations N` sets the iteration limit, `--seed N` the
-//! humanoid's seed, `--check-init` reports a non-finite initial state)
+//! humanoid's seed, `--check-init` reports a non-finite initial state, `--no-coarse` fits
+//! every frame from the start, without `kinematic::coarse`)
 
 use quadrig::kinematic::{fit_articulated, ArticulatedFit, ArticulatedOptions};
 use quadrig::segments::skeletons::{resolve, BodySource};
@@ -27,6 +28,16 @@ fn shared() -> PathBuf {
 
 fn describe(fit: &ArticulatedFit) {
     let sk = &fit.animation.skeleton;
+    if let Some(c) = &fit.coarse {
+        println!(
+            "  coarse subsample: LM iterations {} (accepted {}), cost {:.4e} -> {:.4e}, {}",
+            c.iterations.len(),
+            c.accepted_steps(),
+            c.initial_cost,
+            c.final_cost,
+            c.termination.as_str()
+        );
+    }
     println!("  {} bones; {}", sk.bones.len(), fit.summary.message);
     println!(
         "  LM iterations {} (accepted {}), cost {:.4e} -> {:.4e}",
@@ -103,7 +114,10 @@ fn seed() -> u64 {
 }
 
 fn options() -> ArticulatedOptions {
-    let mut o = ArticulatedOptions::default();
+    let mut o = ArticulatedOptions {
+        coarse_to_fine: !flag("--no-coarse"),
+        ..Default::default()
+    };
     if let Some(n) = value("--iterations") {
         o.max_iterations = n.parse().expect("--iterations N");
     }

@@ -26,6 +26,10 @@
 //! the rigid body's 1.07° / 2.47. Hence off by default. It costs 1 + up to
 //! `rounds` runs of the LM.
 //!
+//! **Coarse to fine** (`coarse_to_fine`, on by default; takes of ≥ 600
+//! frames): the LM first fits every k-th frame (`coarse`), then the full
+//! take from there; `max_iterations` bounds the work of both.
+//!
 //! Measured (18 Dec 2026, `examples/body_speed --cmu`, release, 2 cores,
 //! load ≈ 2): CMU 01_01 (15 bones, 41 markers, 2751 frames) 13.9 s wall,
 //! 24.7 s CPU, stopped at the 50-iteration limit (cost 8.78e7 → 1.77e6,
@@ -33,6 +37,33 @@
 //! block-sparse (`problem`): 0.18–0.20 ms CPU per frame and iteration on
 //! the humanoid, flat from 500 to 50,000 frames. Bone pins:
 //! `docs/bonepins.md`.
+//!
+//! Why it stops at the limit (19 Dec 2026, per-block step norms of the LM
+//! rows): the tail is not over-damped (λ 2e-5–2e-4 of the Marquardt
+//! scale, gain ratio ≈ 0.6 by the λ updates: near Gauss–Newton steps) but slides along
+//! near-null directions: in iterations 20–50 the forearms' marker offsets
+//! move 14–20 mm an iteration as a rigid rotation of the forearm's marker
+//! cloud (about the hinge2's second axis, then about axes 60° from it),
+//! compensated by every frame's θ1, θ2 and the hand's rotation (one
+//! marker, FIN). That is the second axis turning relative to the markers
+//! (the gauge row fixes only the component along it), poorly determined by
+//! a walk. Fixing all three components (an experiment, not kept) removes
+//! that slide but leaves others: cost 1.793e6 at 50 iterations, worse.
+//! Run to 400 iterations from the initialisation the fit reaches 1.7350e6
+//! (still 1e-7 an iteration above the 1e-8 function tolerance), with the
+//! bone table of the coarse-to-fine fit below; today's 50-iteration table
+//! is a point on the way (its L_forearm 4.09 mm is not the minimum's 5.09).
+//!
+//! With the coarse start (19 Dec 2026, `body_speed --cmu`, before/after
+//! back to back, load 6–7): the subsample (306 frames, k = 9) takes its
+//! 50 iterations (worth 6 full ones), the full LM the remaining 44: cost
+//! 1.7691e6 → 1.7355e6 (the 400-iteration minimum within 0.03 %; the full
+//! LM passes 1.7691e6 at its 11th iteration, ≈ 17 full iterations' work
+//! in all against 50), wall 47.6 → 45.2 s, CPU 31.7 → 29.8 s; bone RMS
+//! lower on 13 of 15 bones (L_upper_arm 7.85 → 7.33 mm), L_forearm 4.09 →
+//! 5.09 (the minimum's), L_hand 1.87 → 1.88. Still at the iteration limit,
+//! so the < 5 s bar is not met: at 0.2 ms per frame-iteration it allows
+//! ≈ 15–18 iterations' work, and no stopping rule is met that early.
 //!
 //! **Humanoid** (`examples/humanoid_fit`, seeds 1–10, 200 frames, main
 //! 18 Dec 2026): with the joint-marker rule of `joint_width` the mean
@@ -49,6 +80,7 @@
 
 use crate::error::{Error, Result};
 use crate::joints::JointOptions;
+use crate::kinematic::coarse::coarse_start;
 use crate::kinematic::init::{initialise, InitOptions};
 use crate::kinematic::params::{local_rotation, BodyState, Kind, Layout};
 use crate::kinematic::problem::Prior;
@@ -82,6 +114,10 @@ pub struct ArticulatedOptions {
     /// The quadratic soft-tissue term on bones with enough markers (module
     /// docs, `kinematic::soft`); None: rigid bones.
     pub soft_tissue: Option<SoftTissueOptions>,
+    /// Start the full LM from a fit on every k-th frame (`coarse`; takes
+    /// of ≥ 2·`coarse::SUBSAMPLE_FRAMES` frames). `max_iterations` then
+    /// bounds the work of both stages in full-take iterations.
+    pub coarse_to_fine: bool,
 }
 
 impl Default for ArticulatedOptions {
@@ -96,6 +132,7 @@ impl Default for ArticulatedOptions {
             mm_per_unit: 1.0,
             joints: JointOptions::default(),
             soft_tissue: None,
+            coarse_to_fine: true,
         }
     }
 }
@@ -155,6 +192,8 @@ pub struct ArticulatedFit {
     /// Per deforming bone, its local marker frame and per-frame quadratic
     /// coefficients (with `ArticulatedOptions::soft_tissue`).
     pub soft_tissue: Option<SoftTissueFit>,
+    /// The coarse stage's LM on the subsample (`coarse`), if it ran.
+    pub coarse: Option<Summary>,
 }
 
 /// Checks the spec against the take and the joint models.
@@ -232,7 +271,22 @@ pub fn fit_articulated(
     };
     let mut x = init.state;
     let callback = |_: usize, _: f64| progress.map_or(true, |p| p.iteration());
-    let mut summary = minimize(&mut problem, &mut x, &options.minimizer(), &callback)?;
+    let mut minimizer = options.minimizer();
+    let coarse = match options.coarse_to_fine {
+        true => coarse_start(
+            &init.layout,
+            positions,
+            &init.priors,
+            &mut x,
+            &minimizer,
+            &callback,
+        )?,
+        false => None,
+    };
+    if let Some(c) = &coarse {
+        minimizer.max_iterations = minimizer.max_iterations.saturating_sub(c.worth).max(1);
+    }
+    let mut summary = minimize(&mut problem, &mut x, &minimizer, &callback)?;
     let mut soft = None;
     if let Some(o) = &options.soft_tissue {
         let mut s = SoftTissueFit::new(&init.layout, &x, o, positions.frames());
@@ -277,6 +331,7 @@ pub fn fit_articulated(
         warnings,
         centre_source: init.centre_source.iter().map(|s| s.to_string()).collect(),
         soft_tissue: soft,
+        coarse: coarse.map(|c| c.summary),
     };
     if let Some(p) = progress {
         p.segment_done();

@@ -16,6 +16,7 @@
 //! and `soft` (the quadratic soft tissue per frame on bones with ≥ 4
 //! markers).
 
+pub mod coarse;
 pub mod fit;
 pub mod hip_regression;
 pub mod init;

@@ -1,0 +1,255 @@
+//! Temporal coarse-to-fine start of the body fit (issue #17, speed).
+//!
+//! The shared parameters (bone offsets, marker offsets, hinge axes) are
+//! fixed by the whole take, but a subsample of its frames fixes them
+//! nearly as well at a fraction of the cost per LM iteration (the Schur
+//! step is linear in the frames, `problem`). So on a long take:
+//!
+//! 1. **Coarse**: every k-th frame (`stride`: k = ⌊F / SUBSAMPLE_FRAMES⌋,
+//!    so the subsample has SUBSAMPLE_FRAMES to 2·SUBSAMPLE_FRAMES frames;
+//!    takes shorter than 2·SUBSAMPLE_FRAMES are fitted whole) is fitted
+//!    from the initialisation by the same LM and stopping rules. Every
+//!    prior row is scaled by √(F_sub / F), so the subsample's objective is
+//!    the full one's estimate times F_sub / F (the priors count per frame,
+//!    `init`; the gauge rows only fix exact null directions, where any
+//!    weight gives the same minimiser).
+//! 2. **Poses**: every frame's pose from the subsample's fitted poses,
+//!    interpolated between its two nearest samples (slerp of each local
+//!    rotation, linear in hinge angles and the root translation): a pose
+//!    consistent with the coarse shared parameters, not the
+//!    initialisation's (whose bone frames the coarse fit moved).
+//! 3. **Fine**: the full LM from there, to the same stopping rules
+//!    (`fit`), so the result is a minimum of the full objective; its
+//!    first steps, with the per-frame blocks eliminated exactly by Schur,
+//!    fix the interpolation's error. Its iteration limit is the options'
+//!    less the coarse stage's iterations counted at F_sub / F each
+//!    (`Coarse::worth`), so `max_iterations` bounds the same work.
+//!
+//! A per-frame pose solve given the shared parameters (the brief's
+//! alternative to 2) was not needed on CMU 01_01: the interpolated start
+//! costs 3.29e6, 1.8× the coarse stage's estimate (1.98e5 · F / F_sub =
+//! 1.82e6), and the full LM's first step takes it to 1.786e6, below that.
+//!
+//! Measured (19 Dec 2026, `examples/body_speed`, before/after back to
+//! back, 50-iteration limit, load 6–7; `fit`'s docs for CMU in full): CMU
+//! 01_01 cost 1.7691e6 → 1.7355e6 (a 400-iteration fit without the coarse
+//! start: 1.7350e6), wall 47.6 → 45.2 s; humanoid 2000 frames (k = 6)
+//! cost 1.2370e5 → 1.2342e5, wall 41.1 → 34.2 s (coarse 50 + full 41
+//! iterations); 500 frames unchanged (too short). Both still stop at the
+//! limit.
+
+use crate::error::Result;
+use crate::kinematic::params::{BodyState, Frames, Layout};
+use crate::kinematic::problem::{BodyProblem, Prior};
+use crate::markers::Positions;
+use crate::solver::{minimize, MinimizerOptions, Summary};
+
+/// Frames the coarse subsample aims at (module docs, rule 1).
+pub const SUBSAMPLE_FRAMES: usize = 300;
+
+/// The subsample stride k for a take of `frames` frames (1: no coarse
+/// stage).
+pub fn stride(frames: usize) -> usize {
+    (frames / SUBSAMPLE_FRAMES).max(1)
+}
+
+/// The coarse stage's LM and what it cost.
+pub struct Coarse {
+    pub summary: Summary,
+    /// Its iterations in full-take iterations, ⌈n · F_sub / F⌉ (the step
+    /// is linear in the frames): what `fit` takes off the full LM's
+    /// iteration limit, so the limit bounds the same work as without the
+    /// coarse stage.
+    pub worth: usize,
+}
+
+/// The coarse stage and the pose interpolation (module docs, 1–2): moves
+/// `x` to the coarse start of the full fit; None (x unchanged) when the
+/// take is too short to subsample.
+pub fn coarse_start(
+    layout: &Layout,
+    positions: &Positions,
+    priors: &[Prior],
+    x: &mut BodyState,
+    minimizer: &MinimizerOptions,
+    callback: &dyn Fn(usize, f64) -> bool,
+) -> Result<Option<Coarse>> {
+    let nf = positions.frames();
+    let k = stride(nf);
+    if k < 2 {
+        return Ok(None);
+    }
+    let samples: Vec<usize> = (0..nf).step_by(k).collect();
+    let sub_positions = subsample_positions(positions, &samples)?;
+    let scale = (samples.len() as f64 / nf as f64).sqrt();
+    let mut problem = BodyProblem {
+        layout,
+        positions: &sub_positions,
+        priors: priors
+            .iter()
+            .map(|p| Prior {
+                weight: p.weight * scale,
+                ..p.clone()
+            })
+            .collect(),
+    };
+    let mut sub = BodyState {
+        frames: subsample_frames(&x.frames, &samples),
+        shared: x.shared.clone(),
+    };
+    let summary = minimize(&mut problem, &mut sub, minimizer, callback)?;
+    interpolate_frames(&sub.frames, &samples, &mut x.frames);
+    x.shared = sub.shared;
+    let worth = (summary.iterations.len() * samples.len()).div_ceil(nf);
+    Ok(Some(Coarse { summary, worth }))
+}
+
+/// The take at frames `samples` only.
+fn subsample_positions(positions: &Positions, samples: &[usize]) -> Result<Positions> {
+    let (nm, all) = (positions.markers(), positions.as_slice());
+    let mut data = Vec::with_capacity(samples.len() * nm * 3);
+    for &i in samples {
+        data.extend_from_slice(&all[i * nm * 3..(i + 1) * nm * 3]);
+    }
+    Positions::new(samples.len(), nm, data)
+}
+
+/// The per-frame parameters at frames `samples` only.
+fn subsample_frames(f: &Frames, samples: &[usize]) -> Frames {
+    let nb = f.bones;
+    let pick = |i: usize| i * nb..(i + 1) * nb;
+    Frames {
+        bones: nb,
+        quats: samples
+            .iter()
+            .flat_map(|&i| f.quats[pick(i)].iter().copied())
+            .collect(),
+        angles: samples
+            .iter()
+            .flat_map(|&i| f.angles[pick(i)].iter().copied())
+            .collect(),
+        root: samples.iter().map(|&i| f.root[i]).collect(),
+    }
+}
+
+/// Every frame of `out` from the fitted subsample `sub` (at frames
+/// `samples`, increasing from 0): between samples s_j ≤ i < s_{j+1} with
+/// t = (i − s_j)/(s_{j+1} − s_j), slerp of the rotations and linear in the
+/// angles and the root; after the last sample, its pose.
+fn interpolate_frames(sub: &Frames, samples: &[usize], out: &mut Frames) {
+    let nb = sub.bones;
+    let nf = out.root.len();
+    for i in 0..nf {
+        let j = samples.partition_point(|&s| s <= i) - 1;
+        let (a, t) = match samples.get(j + 1) {
+            Some(&next) => (j, (i - samples[j]) as f64 / (next - samples[j]) as f64),
+            None => (j, 0.0),
+        };
+        let b = (a + 1).min(samples.len() - 1);
+        out.root[i] = sub.root[a].lerp(&sub.root[b], t);
+        for c in 0..nb {
+            let (qa, qb) = (sub.quats[a * nb + c], sub.quats[b * nb + c]);
+            out.quats[i * nb + c] = qa.try_slerp(&qb, t, 1e-12).unwrap_or(qa);
+            let (ea, eb) = (sub.angles[a * nb + c], sub.angles[b * nb + c]);
+            out.angles[i * nb + c] = [ea[0] + t * (eb[0] - ea[0]), ea[1] + t * (eb[1] - ea[1])];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematic::fit::{fit_articulated, ArticulatedOptions};
+    use crate::kinematic::skeleton::{BodySpec, BoneSpec, JointModel};
+    use crate::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
+    use nalgebra::{UnitQuaternion, Vector3};
+
+    /// The synthetic arm (shoulder spherical, elbow hinge2) at 900 frames,
+    /// fitted with and without the coarse stage at one iteration limit.
+    #[test]
+    fn the_coarse_start_fits_as_well_within_the_same_work() {
+        let c = synthetic_chain(&ChainOptions {
+            kind: ChainKind::Arm,
+            frames: 900,
+            noise_mm: 1.0,
+            ..Default::default()
+        })
+        .unwrap();
+        let joints = [JointModel::Free, JointModel::Spherical, JointModel::Hinge2];
+        let spec = BodySpec {
+            bones: (0..3)
+                .map(|s| BoneSpec {
+                    name: c.segments[s].clone(),
+                    parent: c.parents[s],
+                    joint: joints[s],
+                    markers: c.markers[s]
+                        .iter()
+                        .map(|l| c.labels.iter().position(|x| x == l).unwrap())
+                        .collect(),
+                })
+                .collect(),
+            labels: c.labels.clone(),
+        };
+        let fit = |coarse_to_fine| {
+            let o = ArticulatedOptions {
+                max_iterations: 20,
+                coarse_to_fine,
+                ..Default::default()
+            };
+            fit_articulated(&c.positions, &spec, &o, None).unwrap()
+        };
+        let (with, without) = (fit(true), fit(false));
+        assert!(without.coarse.is_none());
+        let coarse = with.coarse.as_ref().expect("900 frames are subsampled");
+        // Every 3rd frame: 300 frames.
+        assert_eq!(stride(900), 3);
+        assert!(coarse.final_cost < coarse.initial_cost);
+        // The fine stage's limit is the options' less the coarse work.
+        let worth = (coarse.iterations.len() * 300).div_ceil(900);
+        assert!(with.summary.iterations.len() <= 20 - worth);
+        // As low a cost within the same work.
+        let (a, b) = (with.summary.final_cost, without.summary.final_cost);
+        assert!(a <= b * (1.0 + 1e-6), "with {a:.6e}, without {b:.6e}");
+    }
+
+    #[test]
+    fn the_stride_keeps_a_few_hundred_frames() {
+        assert_eq!(stride(10), 1);
+        assert_eq!(stride(599), 1);
+        assert_eq!(stride(600), 2);
+        assert_eq!(stride(2751), 9);
+        assert_eq!(stride(50_000), 166);
+        for n in [600usize, 2751, 10_000, 50_000] {
+            let m = n.div_ceil(stride(n));
+            assert!(
+                (SUBSAMPLE_FRAMES..=2 * SUBSAMPLE_FRAMES).contains(&m),
+                "{n}: {m}"
+            );
+        }
+    }
+
+    #[test]
+    fn interpolation_hits_the_samples_and_goes_between() {
+        let q = |a: f64| UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.0, a));
+        let sub = Frames {
+            bones: 1,
+            quats: vec![q(0.0), q(0.4)],
+            angles: vec![[0.0, 1.0], [1.0, 3.0]],
+            root: vec![Vector3::zeros(), Vector3::new(4.0, 0.0, 0.0)],
+        };
+        let mut out = Frames {
+            bones: 1,
+            quats: vec![q(9.0); 6],
+            angles: vec![[9.0, 9.0]; 6],
+            root: vec![Vector3::repeat(9.0); 6],
+        };
+        interpolate_frames(&sub, &[0, 4], &mut out);
+        assert_eq!(out.root[0], Vector3::zeros());
+        assert!((out.root[1] - Vector3::new(1.0, 0.0, 0.0)).norm() < 1e-12);
+        assert!((out.quats[2].angle_to(&q(0.2))).abs() < 1e-12);
+        assert!((out.angles[3][1] - 2.5).abs() < 1e-12);
+        // After the last sample: its pose.
+        assert_eq!(out.root[5], Vector3::new(4.0, 0.0, 0.0));
+        assert!((out.quats[5].angle_to(&q(0.4))).abs() < 1e-12);
+    }
+}
