@@ -11,6 +11,7 @@
 //! humanoid's seed, `--check-init` reports a non-finite initial state, `--no-coarse` fits
 //! every frame from the start, without `kinematic::coarse`)
 
+use quadrig::kinematic::coarse::stride;
 use quadrig::kinematic::{fit_articulated, ArticulatedFit, ArticulatedOptions};
 use quadrig::segments::skeletons::{resolve, BodySource};
 use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
@@ -174,10 +175,14 @@ fn humanoids() -> quadrig::Result<()> {
             trace(&fit);
         }
         let it = fit.summary.iterations.len();
+        // The coarse stage's iterations in full-take iterations (F_sub / F).
+        let sub = frames.div_ceil(stride(frames)) as f64 / frames as f64;
+        let coarse = fit.coarse.as_ref().map_or(0, |c| c.iterations.len());
+        let work = it as f64 + coarse as f64 * sub;
         println!(
-            "humanoid {frames} frames: {s:.2} s, {:.3} ms per frame, {:.4} ms per frame-iteration, {it} iterations ({} accepted, {}), cost {:.4e} -> {:.4e} ({:.4e} per frame)",
+            "humanoid {frames} frames: {s:.2} s, {:.3} ms per frame, {:.4} ms per frame-iteration, {it} iterations after {coarse} on the subsample ({} accepted, {}), cost {:.4e} -> {:.4e} ({:.4e} per frame)",
             1e3 * s / frames as f64,
-            1e3 * s / (frames * it.max(1)) as f64,
+            1e3 * s / (frames as f64 * work.max(1.0)),
             fit.summary.accepted_steps(),
             fit.summary.termination.as_str(),
             fit.summary.initial_cost,
