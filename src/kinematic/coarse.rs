@@ -36,7 +36,13 @@
 //! start: 1.7350e6), wall 47.6 → 45.2 s; humanoid 2000 frames (k = 6)
 //! cost 1.2370e5 → 1.2342e5, wall 41.1 → 34.2 s (coarse 50 + full 41
 //! iterations); 500 frames unchanged (too short). Both still stop at the
-//! limit.
+//! limit. Bone pins (`examples/bonepin_body`, `docs/bonepins.md`): only
+//! the two takes of ≥ 600 frames change; rigid body, knee hinge2, 26
+//! segments 4.83° / 9.78 → 4.83° / 9.79 mm (FOROIT 1.88° / 5.29 → 1.92° /
+//! 5.37, LMAM 2.02° / 5.03 → 1.94° / 5.01), FOROIT hip centre 18.4 → 19.6
+//! mm; at 250 iterations both starts give the same 4.89° / 9.78 (the same
+//! minimum), so the 50-iteration differences are where each path stopped.
+//! Humanoid (`examples/humanoid_fit`, 200 frames): unchanged, too short.
 
 use crate::error::Result;
 use crate::kinematic::params::{BodyState, Frames, Layout};
