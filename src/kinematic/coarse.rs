@@ -70,8 +70,8 @@ pub struct Coarse {
 }
 
 /// The coarse stage and the pose interpolation (module docs, 1–2): moves
-/// `x` to the coarse start of the full fit; None (x unchanged) when the
-/// take is too short to subsample.
+/// `x` to the coarse start of the full fit (unless the coarse LM accepted
+/// no step); None (x unchanged) when the take is too short to subsample.
 pub fn coarse_start(
     layout: &Layout,
     positions: &Positions,
@@ -104,9 +104,13 @@ pub fn coarse_start(
         shared: x.shared.clone(),
     };
     let summary = minimize(&mut problem, &mut sub, minimizer, callback)?;
+    let worth = (summary.iterations.len() * samples.len()).div_ceil(nf);
+    if summary.accepted_steps() == 0 {
+        // No step helped (e.g. a non-finite start): keep the initialisation.
+        return Ok(Some(Coarse { summary, worth }));
+    }
     interpolate_frames(&sub.frames, &samples, &mut x.frames);
     x.shared = sub.shared;
-    let worth = (summary.iterations.len() * samples.len()).div_ceil(nf);
     Ok(Some(Coarse { summary, worth }))
 }
 
