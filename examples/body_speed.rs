@@ -8,8 +8,10 @@
 //! and 50,000 frames, `--sizes 500,2000` picks the humanoid sizes,
 //! `--humanoid` skips CMU, `--cmu` skips the humanoid, `--trace` prints
 //! the LM rows, `--iterations N` sets the iteration limit, `--seed N` the
-//! humanoid's seed, `--check-init` reports a non-finite initial state)
+//! humanoid's seed, `--check-init` reports a non-finite initial state, `--no-coarse` fits
+//! every frame from the start, without `kinematic::coarse`)
 
+use quadrig::kinematic::coarse::stride;
 use quadrig::kinematic::{fit_articulated, ArticulatedFit, ArticulatedOptions};
 use quadrig::segments::skeletons::{resolve, BodySource};
 use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
@@ -27,6 +29,16 @@ fn shared() -> PathBuf {
 
 fn describe(fit: &ArticulatedFit) {
     let sk = &fit.animation.skeleton;
+    if let Some(c) = &fit.coarse {
+        println!(
+            "  coarse subsample: LM iterations {} (accepted {}), cost {:.4e} -> {:.4e}, {}",
+            c.iterations.len(),
+            c.accepted_steps(),
+            c.initial_cost,
+            c.final_cost,
+            c.termination.as_str()
+        );
+    }
     println!("  {} bones; {}", sk.bones.len(), fit.summary.message);
     println!(
         "  LM iterations {} (accepted {}), cost {:.4e} -> {:.4e}",
@@ -103,7 +115,10 @@ fn seed() -> u64 {
 }
 
 fn options() -> ArticulatedOptions {
-    let mut o = ArticulatedOptions::default();
+    let mut o = ArticulatedOptions {
+        coarse_to_fine: !flag("--no-coarse"),
+        ..Default::default()
+    };
     if let Some(n) = value("--iterations") {
         o.max_iterations = n.parse().expect("--iterations N");
     }
@@ -160,10 +175,14 @@ fn humanoids() -> quadrig::Result<()> {
             trace(&fit);
         }
         let it = fit.summary.iterations.len();
+        // The coarse stage's iterations in full-take iterations (F_sub / F).
+        let sub = frames.div_ceil(stride(frames)) as f64 / frames as f64;
+        let coarse = fit.coarse.as_ref().map_or(0, |c| c.iterations.len());
+        let work = it as f64 + coarse as f64 * sub;
         println!(
-            "humanoid {frames} frames: {s:.2} s, {:.3} ms per frame, {:.4} ms per frame-iteration, {it} iterations ({} accepted, {}), cost {:.4e} -> {:.4e} ({:.4e} per frame)",
+            "humanoid {frames} frames: {s:.2} s, {:.3} ms per frame, {:.4} ms per frame-iteration, {it} iterations after {coarse} on the subsample ({} accepted, {}), cost {:.4e} -> {:.4e} ({:.4e} per frame)",
             1e3 * s / frames as f64,
-            1e3 * s / (frames * it.max(1)) as f64,
+            1e3 * s / (frames as f64 * work.max(1.0)),
             fit.summary.accepted_steps(),
             fit.summary.termination.as_str(),
             fit.summary.initial_cost,
