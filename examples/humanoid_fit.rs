@@ -5,13 +5,19 @@
 //! centre error, the worst bone length error (bones whose parent is not the
 //! root), the mean bone-pose error of the fit and of per-frame Kabsch on
 //! the bones with ≥ 3 markers, the LM iterations, termination and cost;
-//! then per joint the centre error (mean over frames) of every seed, and
-//! per bone its marker RMS.
+//! then per joint the centre error (mean over frames) of every seed, the
+//! same for the initial state (`kinematic::init`), the signed mean error
+//! in the true parent's frame (x, y, z: fit, [initial]), per bone the
+//! signed length error (the parent's proximal joint to this joint; fit,
+//! [initial]), and per bone its marker RMS. The worst length names the
+//! bone whose length it is (the parent of the joint).
 //!
 //! `cargo run --release --features eval --example humanoid_fit`
 //! (`-- --seeds 1 3` for seeds 1..=3, `--frames N`, `--iterations N`)
 
 use quadrig::eval::bonepin::pose_errors_beside_kabsch;
+use quadrig::kinematic::init::{initialise, InitOptions};
+use quadrig::kinematic::problem::pose;
 use quadrig::kinematic::{fit_articulated, ArticulatedOptions};
 use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
 use std::time::Instant;
@@ -44,6 +50,9 @@ fn run() -> quadrig::Result<()> {
     };
     let mut per_joint: Vec<(String, Vec<f64>)> = Vec::new();
     let mut per_bone_rms: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut per_joint_init: Vec<Vec<f64>> = Vec::new();
+    let mut per_length: Vec<(String, Vec<[f64; 2]>)> = Vec::new();
+    let mut per_joint_xyz: Vec<Vec<[f64; 6]>> = Vec::new();
     let mut rows = Vec::new();
     println!("| seed | worst centre mm (joint) | mean centre mm | worst length % (bone) | body deg / mm | kabsch deg / mm | iterations | termination | cost | s |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
@@ -54,6 +63,16 @@ fn run() -> quadrig::Result<()> {
             seed,
             ..Default::default()
         })?;
+        let init = initialise(
+            &h.positions,
+            &h.spec,
+            &InitOptions {
+                joints: &options.joints,
+                hip_prior_weight: options.hip_prior_weight,
+                marker_prior_weight: options.marker_prior_weight,
+                mm_per_unit: options.mm_per_unit,
+            },
+        )?;
         let t = Instant::now();
         let fit = fit_articulated(&h.positions, &h.spec, &options, None)?;
         let secs = t.elapsed().as_secs_f64();
@@ -66,6 +85,35 @@ fn run() -> quadrig::Result<()> {
             per_bone_rms = (0..nb)
                 .map(|b| (truth.skeleton.bones[b].name.clone(), Vec::new()))
                 .collect();
+            per_joint_init = vec![Vec::new(); nb - 1];
+            per_joint_xyz = vec![Vec::new(); nb - 1];
+        }
+        let init_poses: Vec<_> = (0..frames)
+            .map(|i| pose(&init.layout, &init.state, i))
+            .collect();
+        // Signed mean error of each joint centre in the true parent's frame
+        // (fit, then initial state).
+        for b in 1..nb {
+            let p = truth.skeleton.bones[b].parent.expect("non-root");
+            let mut acc = [0.0; 6];
+            for i in 0..frames {
+                let r = truth.world_poses(i)[p].rotation.inverse();
+                let t = truth.joint_positions(i)[b];
+                let d1 = r * (got.joint_positions(i)[b] - t);
+                let d0 = r * (init_poses[i].p[b] - t);
+                for k in 0..3 {
+                    acc[k] += d1[k] / frames as f64;
+                    acc[k + 3] += d0[k] / frames as f64;
+                }
+            }
+            per_joint_xyz[b - 1].push(acc);
+        }
+        for b in 1..nb {
+            let e = (0..frames)
+                .map(|i| (truth.joint_positions(i)[b] - init_poses[i].p[b]).norm())
+                .sum::<f64>()
+                / frames as f64;
+            per_joint_init[b - 1].push(e);
         }
         let (mut worst, mut worst_at, mut sum) = (0.0f64, 0, 0.0);
         let (mut length, mut length_at) = (0.0f64, 0);
@@ -85,8 +133,20 @@ fn run() -> quadrig::Result<()> {
                     got.skeleton.bones[b].offset.norm(),
                 );
                 let pct = 100.0 * (g - t).abs() / t;
+                // The length of the parent: its proximal to this joint.
+                let p = truth.skeleton.bones[b].parent.expect("non-root");
+                let key = format!(
+                    "{} (to {})",
+                    truth.skeleton.bones[p].name, truth.skeleton.bones[b].name
+                );
+                let g0 = init.state.shared.offsets[b].norm();
+                let both = [100.0 * (g - t) / t, 100.0 * (g0 - t) / t];
+                match per_length.iter_mut().find(|e| e.0 == key) {
+                    Some(e) => e.1.push(both),
+                    None => per_length.push((key, vec![both])),
+                }
                 if pct > length {
-                    (length, length_at) = (pct, b);
+                    (length, length_at) = (pct, p);
                 }
             }
         }
@@ -146,6 +206,41 @@ fn run() -> quadrig::Result<()> {
             list.join(" "),
             e.iter().sum::<f64>() / e.len() as f64
         );
+    }
+    println!("\n| joint (child bone) | initial centre error mm per seed | mean |");
+    println!("|---|---|---|");
+    for ((name, _), e) in per_joint.iter().zip(&per_joint_init) {
+        let list: Vec<String> = e.iter().map(|x| format!("{x:.1}")).collect();
+        println!(
+            "| {name} | {} | {:.1} |",
+            list.join(" "),
+            e.iter().sum::<f64>() / e.len() as f64
+        );
+    }
+    println!(
+        "\n| joint | signed mean error x y z mm in the true parent frame per seed: fit [init] |"
+    );
+    println!("|---|---|");
+    for ((name, _), e) in per_joint.iter().zip(&per_joint_xyz) {
+        let list: Vec<String> = e
+            .iter()
+            .map(|a| {
+                format!(
+                    "{:+.0} {:+.0} {:+.0} [{:+.0} {:+.0} {:+.0}]",
+                    a[0], a[1], a[2], a[3], a[4], a[5]
+                )
+            })
+            .collect();
+        println!("| {name} | {} |", list.join(" ; "));
+    }
+    println!("\n| bone length (proximal to distal joint) | signed error % per seed: fit [init] |");
+    println!("|---|---|");
+    for (name, e) in &per_length {
+        let list: Vec<String> = e
+            .iter()
+            .map(|x| format!("{:+.1} [{:+.1}]", x[0], x[1]))
+            .collect();
+        println!("| {name} | {} |", list.join(" "));
     }
     println!("\n| bone | marker RMS mm per seed |");
     println!("|---|---|");

@@ -517,13 +517,17 @@ fn humanoid_scores(seed: u64) -> HumanoidScores {
 /// The bar (#17) over 10 seeds. Measured 18 Dec 2026
 /// (`cargo run --release --features eval --example humanoid_fit`, seeds
 /// 1–10, 200 frames), before → after the joint-width centres: worst joint
-/// per seed 44–76 → 17–51 mm (knees 19–62 → 3–29 mm; hands, feet and the
-/// 2-marker knees now the worst), mean over joints 14.7 → 9.7 mm; worst
-/// bone length 3.3–14.9 % → 4.3–12.1 %; bone pose 2.21° / 4.07 mm →
-/// 2.04° / 2.41 mm against Kabsch's 2.14° / 3.84 mm (rotation not 20 %
-/// below).
+/// per seed 44–76 → 17–51 mm, mean over joints 14.7 → 10.2 mm. 19 Dec
+/// 2026, after the marker prior anchored on the rule's markers and pass
+/// two's ankle carried to the shank's new track (`kinematic::init`): worst
+/// joint per seed 13.9–42.1 mm (knees 3–30, the rule's width; feet), mean
+/// over joints 5.7–12.7 mm (8.4 over seeds; 10.2 before), worst bone
+/// length 2.7–8.2 % (thighs from the knee rule, forearms; 4.3–14.7 %
+/// before), bone pose 1.48° / 2.18 mm against Kabsch's 2.14° / 3.84 mm
+/// (2.19° / 2.49 before: rotation now 31 % below on the mean, but above
+/// 0.8 × Kabsch on seeds 6 and 9 in rotation, on seed 7 in both).
 #[test]
-#[ignore = "measured (seeds 1-10, 200 frames): worst joint centre 17-51 mm (mean over joints 7.1-16.3 mm, hands and feet worst), worst bone length 4.3-12.1 %, bone pose 2.04 deg / 2.41 mm vs Kabsch 2.14 deg / 3.84 mm (rotation 5 % below, not 20 %)"]
+#[ignore = "measured 19 Dec 2026 (seeds 1-10, 200 frames): worst joint centre 13.9-42.1 mm per seed (mean over joints 5.7-12.7 mm; knees and feet worst), worst bone length 2.7-8.2 %, bone pose 1.48 deg / 2.18 mm vs Kabsch 2.14 deg / 3.84 mm (31 % / 43 % below on the mean; above 0.8 x Kabsch on seeds 6 and 9 in rotation, 7 in both)"]
 fn humanoid_joint_centres_lengths_and_poses() {
     for seed in 1..=10 {
         let s = humanoid_scores(seed);
@@ -539,10 +543,13 @@ fn humanoid_joint_centres_lengths_and_poses() {
 
 /// What the humanoid meets (seeds 1–3; the 10-seed sweep is the example):
 /// a finite fit, the mean joint-centre error over the 14 joints below
-/// 10 mm on every seed (measured 8.1, 9.4, 7.3 mm), the knees placed from
-/// KNE by the joint-width rule within 25 mm (measured 10.6–19.2 mm; 39–61
-/// mm before it, with the centre on KNE), and the bone translation at
-/// least 20 % below Kabsch over the seeds (measured 2.41 vs 4.15 mm).
+/// 10 mm on every seed (measured 19 Dec 2026: 7.5, 9.2, 6.0 mm; 8.1,
+/// 9.4, 7.3 before the anchored marker prior of `kinematic::init`), the
+/// knees placed from KNE by the joint-width rule within 25 mm (measured
+/// 6.4–21.1 mm; 39–61 mm with the centre on KNE), and the bone pose at
+/// least 20 % below Kabsch over the seeds in translation (measured 2.11
+/// vs 4.15 mm) and in rotation (1.11° vs 2.18°; 1.81° before the anchor,
+/// not below).
 #[test]
 fn humanoid_mean_centres_knees_and_translation() {
     let all: Vec<HumanoidScores> = (1..=3).map(humanoid_scores).collect();
@@ -568,4 +575,7 @@ fn humanoid_mean_centres_knees_and_translation() {
         body <= 0.8 * kab,
         "translation {body} mm vs Kabsch {kab} mm"
     );
+    let body = all.iter().map(|s| s.body.0).sum::<f64>() / n;
+    let kab = all.iter().map(|s| s.kabsch.0).sum::<f64>() / n;
+    assert!(body <= 0.8 * kab, "rotation {body}° vs Kabsch {kab}°");
 }

@@ -28,6 +28,34 @@
 //!    `fit`'s docs), fits at the 50-iteration limit 4 → 3 of 10 (all
 //!    converge by the function tolerance within 111 iterations), and no
 //!    NaN fit (seed 6 ended NaN before: `track::swing_between`).
+//!
+//!    **The prior's anchor.** Where the parent's origin is free (its
+//!    centre from SCoRE/SARA, not slid: `origin_is_free`) the marker
+//!    prior holds P(o_b − m̄) at its initial value, m̄ the mean of the
+//!    parent's markers the rule used (WRA + WRB on the forearm;
+//!    `marker_prior`), not o_b alone: o_b is measured from the parent's
+//!    origin, which the fit moves relative to the parent's markers (the
+//!    SCoRE elbow in the forearm's frame), and a prior on o_b alone kept
+//!    the wrist where the initial elbow put it, so the forearm came out
+//!    5–12 % short on 17 of 20 arms. **Pass two's
+//!    frames.** A rule's point is in pass one's parent track coordinates;
+//!    a parent without a track of its own (the shank: knee centre, TIB,
+//!    ANK) is tracked again from its moved centre, so the point is carried
+//!    to the new track (`place_all`); before, the ankle landed ≈ 20 mm
+//!    medial of the rule's point (rule 56–62 mm from ANK instead of its
+//!    39–43 mm).
+//!
+//!    Measured (`examples/humanoid_fit`, seeds 1–10, 200 frames, 19 Dec
+//!    2026), before → after both: mean centre over the 14 joints 10.2 →
+//!    8.4 mm, wrists (hands) 15.6 / 15.5 → 6.8 / 6.0 mm, ankles 12.4 /
+//!    17.6 → 12.3 / 14.2 mm (the rule now 39–43 mm from ANK, the truth
+//!    33–52), worst bone length per seed 4.3–14.7 → 2.7–8.2 % (forearms
+//!    −12…+1 → −7…+8 %), bone pose 2.19° / 2.49 mm → 1.48° / 2.18 mm
+//!    against Kabsch's 2.14° / 3.84 (rotation 31 % below on the mean);
+//!    seed 5's left forearm 46.8 → 6.5 mm. Knees unchanged (16–17 mm
+//!    mean: the knee rule's width, 51–58 mm from KNE against the truth's
+//!    41–60). 9 of 10 fits stop at the 50-iteration limit (3 before);
+//!    with 300 iterations the mean centre is 8.2 mm and 2 still stop.
 //! 3. Bone frames (a hinge2's second axis: the bone's long axis made
 //!    orthogonal to the flexion axis): the root's is its track frame (origin at its markers'
 //!    centroid), every other bone's is its parent's at the reference frame
@@ -46,7 +74,9 @@
 use crate::error::{Error, Result};
 use crate::joints::{estimate_joint, JointChoice, JointKind, JointOptions};
 use crate::kinematic::hip_regression::{find_pelvis_markers, harrington};
-use crate::kinematic::joint_width::{centre_from_joint_markers, joint_marker, JointSite};
+use crate::kinematic::joint_width::{
+    centre_from_joint_markers, joint_marker, rule_markers, JointSite,
+};
 use crate::kinematic::params::{BodyState, Frames, Kind, Layout, Shared};
 use crate::kinematic::problem::{Prior, Ref};
 use crate::kinematic::skeleton::{BodySpec, JointModel};
@@ -375,6 +405,7 @@ fn place_all(
     reference: usize,
     o: &InitOptions,
     fixed: &[Option<Vector3<f64>>],
+    first: Option<&[Track]>,
 ) -> Result<Placed> {
     let nb = spec.bones.len();
     let mut warnings = Vec::new();
@@ -397,6 +428,20 @@ fn place_all(
     let mut marker_local = vec![root.local.clone()];
     c.origin[0] = root.local.iter().sum::<Vector3<f64>>() / root.local.len() as f64;
     for (b, t) in own.iter().enumerate().skip(1) {
+        // `fixed` is in pass one's parent track coordinates; a parent
+        // without a track of its own hangs on its (moved) centre and was
+        // placed again, so its coordinates changed: carry the point over
+        // (mean over frames of the same world point). Without this the
+        // ankle, placed in the shank's pass-one frame (knee centre on KNE),
+        // landed ≈ 20 mm medial of the rule's point once the knee centre
+        // moved medially (seeds 1–10, 19 Dec 2026).
+        let p = spec.bones[b].parent.expect("non-root");
+        let fixed_b = match (fixed[b], first) {
+            (Some(f), Some(first)) if own[p].is_none() => {
+                Some(mean_in_child(&first[p], &c.tracks[p], &f, pos.frames()))
+            }
+            (f, _) => f,
+        };
         let (track, local) = place_bone(
             pos,
             spec,
@@ -405,7 +450,7 @@ fn place_all(
             t.clone(),
             reference,
             o,
-            fixed[b],
+            fixed_b,
             &mut warnings,
         )?;
         c.tracks.push(track);
@@ -413,6 +458,10 @@ fn place_all(
     }
     Ok((c, marker_local, warnings))
 }
+
+/// A centre from a joint-marker rule: the point (parent track
+/// coordinates) and the parent's marker columns it was placed from.
+type RuleCentre = (Vector3<f64>, Vec<usize>);
 
 /// Centres from joint markers (`joint_width`) for the bones placed from a
 /// marker in pass one, in the parent's track coordinates.
@@ -424,7 +473,7 @@ fn joint_marker_centres(
     state: &BodyState,
     cm: &[Matrix3<f64>],
     o: &InitOptions,
-) -> Vec<Option<Vector3<f64>>> {
+) -> Vec<Option<RuleCentre>> {
     let nb = spec.bones.len();
     let axis = |b: usize| -> Option<Vector3<f64>> {
         c.kinds[b]
@@ -483,8 +532,12 @@ fn joint_marker_centres(
                 mm_per_unit: o.mm_per_unit,
             };
             let rule = centre_from_joint_markers(spec, &site)?;
+            let used: Vec<usize> = rule_markers(spec, &site)
+                .into_iter()
+                .map(|j| spec.bones[p].markers[j])
+                .collect();
             if !slide {
-                return Some(rule);
+                return Some((rule, used));
             }
             let kind = joint_marker(&spec.labels[spec.bones[p].markers[nearest]])?;
             if !kind.slides_score_centre() {
@@ -492,7 +545,7 @@ fn joint_marker_centres(
             }
             let a = site.child_axis?.try_normalize(1e-12)?;
             let cp = c.parent_side[b];
-            Some(cp + a * a.dot(&(rule - cp)))
+            Some((cp + a * a.dot(&(rule - cp)), used))
         })
         .collect()
 }
@@ -511,35 +564,56 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
         })
         .collect();
     let (mut c, mut marker_local, mut warnings) =
-        place_all(pos, spec, &own, reference, o, &vec![None; nb])?;
+        place_all(pos, spec, &own, reference, o, &vec![None; nb], None)?;
     let (mut layout, mut state, cm) = assemble(spec, &c, &marker_local, reference, nf);
     // Pass two: the centres placed from a joint marker by the joint-width
     // rules (they need pass one's hinge axes), and every track that hangs
     // on them again.
-    let fixed = joint_marker_centres(pos, spec, &c, &marker_local, &state, &cm, o);
+    let rules = joint_marker_centres(pos, spec, &c, &marker_local, &state, &cm, o);
+    let fixed: Vec<Option<Vector3<f64>>> = rules.iter().map(|r| r.as_ref().map(|r| r.0)).collect();
     if fixed.iter().any(|f| f.is_some()) {
-        (c, marker_local, warnings) = place_all(pos, spec, &own, reference, o, &fixed)?;
+        let first = c.tracks.clone();
+        (c, marker_local, warnings) =
+            place_all(pos, spec, &own, reference, o, &fixed, Some(&first))?;
         (layout, state, _) = assemble(spec, &c, &marker_local, reference, nf);
     }
     let mut priors = gauge_rows(&layout, &state, &spec_children(spec));
     // Centres placed from a joint marker are weakly determined when the
-    // bone has 1–2 markers: a weak prior keeps them near the marker.
+    // bone has 1–2 markers: a weak prior keeps them at their offset from
+    // the marker(s) they were placed from (`marker_prior`).
     for b in (1..nb).filter(|&b| c.source[b] == "marker") {
-        priors.push(Prior {
-            terms: vec![(Ref::Offset(b), Matrix3::identity())],
-            target: state.shared.offsets[b],
-            weight: (o.marker_prior_weight * nf as f64).sqrt(),
-        });
+        let anchor = match &rules[b] {
+            _ if !origin_is_free(spec, &c, &fixed, b) => Vec::new(),
+            Some((_, used)) => used.clone(),
+            None => nearest_marker_column(spec, &c, &marker_local, b),
+        };
+        priors.push(marker_prior(
+            &layout,
+            &state,
+            b,
+            &anchor,
+            Matrix3::identity(),
+            o,
+            nf,
+        ));
     }
     // A SCoRE hinge centre slid to the rule: the same weak prior, along the
     // flexion axis only (across it the motion fixes the centre).
     for b in (1..nb).filter(|&b| c.source[b] == "score" && fixed[b].is_some()) {
         let a = state.shared.axes[b].into_inner();
-        priors.push(Prior {
-            terms: vec![(Ref::Offset(b), a * a.transpose())],
-            target: a * a.dot(&state.shared.offsets[b]),
-            weight: (o.marker_prior_weight * nf as f64).sqrt(),
-        });
+        let anchor = match &rules[b] {
+            Some((_, used)) if origin_is_free(spec, &c, &fixed, b) => used.clone(),
+            _ => Vec::new(),
+        };
+        priors.push(marker_prior(
+            &layout,
+            &state,
+            b,
+            &anchor,
+            a * a.transpose(),
+            o,
+            nf,
+        ));
     }
     for (b, h) in c.hip.iter().enumerate() {
         if let Some(h) = h {
@@ -557,6 +631,80 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
         warnings,
         centre_source: c.source,
     })
+}
+
+/// Whether the fit may move the origin of b's parent relative to the
+/// parent's markers: its centre came from SCoRE/SARA (the motion places
+/// it) and no prior holds it. The root's origin is tied to its markers'
+/// mean by the gauge, and a centre from a joint marker or the hip
+/// regression is held by its own prior, so there b's prior stays on o_b
+/// alone. So does a knee slid to the rule (`fixed`): along its axis the
+/// motion hardly fixes it, and b's prior measured from it helps hold it
+/// (anchored on ANK instead, the Vicon CGM walk's left knee slid 102 mm
+/// laterally, `tests/body_cgm.rs`, 19 Dec 2026).
+fn origin_is_free(spec: &BodySpec, c: &Centres, fixed: &[Option<Vector3<f64>>], b: usize) -> bool {
+    spec.bones[b]
+        .parent
+        .is_some_and(|p| c.source[p] == "score" && fixed[p].is_none())
+}
+
+/// The parent's marker column at bone b's centre when the nearest-point
+/// rule put it on a marker (`nearest_parent_point`), else none.
+fn nearest_marker_column(
+    spec: &BodySpec,
+    c: &Centres,
+    marker_local: &[Vec<Vector3<f64>>],
+    b: usize,
+) -> Vec<usize> {
+    let Some(p) = spec.bones[b].parent else {
+        return Vec::new();
+    };
+    marker_local[p]
+        .iter()
+        .position(|m| *m == c.parent_side[b])
+        .map(|j| vec![spec.bones[p].markers[j]])
+        .unwrap_or_default()
+}
+
+/// The marker prior of bone b's centre: P (o_b − mean of the anchor
+/// markers m_k on the parent) held at its initial value, weight
+/// √(w · frames). Anchored on the markers the centre was placed from
+/// (when `origin_is_free`), the centre follows them when the fit moves
+/// the parent's origin relative to its markers (it does: the SCoRE elbow
+/// in the forearm's frame is corrected by the fit, and a prior on o_b
+/// alone left the wrist where the initial elbow put it, the forearm
+/// 5–12 % short; `examples/humanoid_fit`, 19 Dec 2026). No anchor: P o_b
+/// held at its initial value.
+fn marker_prior(
+    layout: &Layout,
+    state: &BodyState,
+    b: usize,
+    anchor_columns: &[usize],
+    project: Matrix3<f64>,
+    o: &InitOptions,
+    nf: usize,
+) -> Prior {
+    let p = layout.bones[b].parent.expect("non-root");
+    let ks: Vec<usize> = anchor_columns
+        .iter()
+        .filter_map(|&col| {
+            (0..layout.marker_bone.len())
+                .find(|&k| layout.marker_bone[k] == p && layout.marker_column[k] == col)
+        })
+        .collect();
+    let n = ks.len().max(1) as f64;
+    let mean = ks
+        .iter()
+        .map(|&k| state.shared.markers[k])
+        .sum::<Vector3<f64>>()
+        / n;
+    let mut terms = vec![(Ref::Offset(b), project)];
+    terms.extend(ks.iter().map(|&k| (Ref::Marker(k), -project / n)));
+    Prior {
+        terms,
+        target: project * (state.shared.offsets[b] - mean),
+        weight: (o.marker_prior_weight * nf as f64).sqrt(),
+    }
 }
 
 fn spec_children(spec: &BodySpec) -> Vec<Vec<usize>> {

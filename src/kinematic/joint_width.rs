@@ -147,17 +147,32 @@ pub struct JointSite<'a> {
     pub mm_per_unit: f64,
 }
 
+/// Index (into `s.markers`) of the joint marker's partner on the joint's
+/// other side (KNM for KNE, WRB for WRA, ...), if the parent carries it.
+fn partner_of(spec: &BodySpec, s: &JointSite) -> Option<usize> {
+    let partner = joint_marker(&spec.labels[s.columns[s.nearest]])?.partner()?;
+    (0..s.markers.len())
+        .find(|&j| j != s.nearest && joint_marker(&spec.labels[s.columns[j]]) == Some(partner))
+}
+
+/// The markers (indices into `s.markers`) the rule places the centre
+/// from: the joint marker and its partner when both are there. The fit's
+/// marker prior holds the centre at its offset from their mean (`init`),
+/// so the centre follows these markers when the fit moves the parent's
+/// origin.
+pub fn rule_markers(spec: &BodySpec, s: &JointSite) -> Vec<usize> {
+    std::iter::once(s.nearest)
+        .chain(partner_of(spec, s))
+        .collect()
+}
+
 /// The joint centre by the rules of the module docs, None when the nearest
 /// parent marker is not a joint marker or no rule applies.
 pub fn centre_from_joint_markers(spec: &BodySpec, s: &JointSite) -> Option<Vector3<f64>> {
     let m = s.markers[s.nearest];
     let kind = joint_marker(&spec.labels[s.columns[s.nearest]])?;
-    if let Some(partner) = kind.partner() {
-        let other = (0..s.markers.len())
-            .find(|&j| j != s.nearest && joint_marker(&spec.labels[s.columns[j]]) == Some(partner));
-        if let Some(j) = other {
-            return Some((m + s.markers[j]) * 0.5);
-        }
+    if let Some(j) = partner_of(spec, s) {
+        return Some((m + s.markers[j]) * 0.5);
     }
     let ratio = kind.width_of_length()?;
     let axis = if kind.axis_from_parent() {
