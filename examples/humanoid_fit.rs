@@ -96,11 +96,11 @@ fn run() -> quadrig::Result<()> {
         for b in 1..nb {
             let p = truth.skeleton.bones[b].parent.expect("non-root");
             let mut acc = [0.0; 6];
-            for i in 0..frames {
+            for (i, init_pose) in init_poses.iter().enumerate() {
                 let r = truth.world_poses(i)[p].rotation.inverse();
                 let t = truth.joint_positions(i)[b];
                 let d1 = r * (got.joint_positions(i)[b] - t);
-                let d0 = r * (init_poses[i].p[b] - t);
+                let d0 = r * (init_pose.p[b] - t);
                 for k in 0..3 {
                     acc[k] += d1[k] / frames as f64;
                     acc[k + 3] += d0[k] / frames as f64;
