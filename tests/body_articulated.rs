@@ -579,3 +579,62 @@ fn humanoid_mean_centres_knees_and_translation() {
     let kab = all.iter().map(|s| s.kabsch.0).sum::<f64>() / n;
     assert!(body <= 0.8 * kab, "rotation {body}° vs Kabsch {kab}°");
 }
+
+/// A take in metres (`mm_per_unit` 1000) gives the skeleton of the same
+/// take in millimetres × 0.001 through the whole-body path
+/// (`body_skeleton::fit_body_skeleton`, which fits in millimetres and
+/// scales back): bone offsets, tails, root trajectory and bone RMS within
+/// 1e-6 of the body's size (seed 4, which converges within the limit).
+#[test]
+fn humanoid_in_metres_gives_the_millimetre_skeleton_scaled() {
+    use quadrig::body::BodyOptions;
+    use quadrig::body_skeleton::{fit_body_skeleton, SkeletonBody};
+    use quadrig::progress::FitProgress;
+    use quadrig::segments::skeletons::BodySource;
+    use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
+    let h = synthetic_humanoid(&HumanoidOptions {
+        frames: 200,
+        gaps: 4,
+        seed: 4,
+        ..Default::default()
+    })
+    .unwrap();
+    let run = |pos: &Positions, mm_per_unit: f64| -> SkeletonBody {
+        fit_body_skeleton(
+            pos,
+            &h.labels,
+            BodySource::Auto,
+            &BodyOptions::default(),
+            &ArticulatedOptions {
+                mm_per_unit,
+                ..Default::default()
+            },
+            &FitProgress::new(),
+        )
+        .unwrap()
+    };
+    let mm = run(&h.positions, 1.0);
+    let m = run(&h.positions.scaled(0.001), 1000.0);
+    let (a, b) = (&mm.fit.animation, &m.fit.animation);
+    // 1e-6 of a 1.8 m body, in mm.
+    let tol = 1e-6 * 1800.0;
+    for (x, y) in a.skeleton.bones.iter().zip(&b.skeleton.bones) {
+        assert_eq!(x.name, y.name);
+        assert!(
+            (y.offset * 1000.0 - x.offset).norm() < tol,
+            "{} offset",
+            x.name
+        );
+        assert!((y.tail * 1000.0 - x.tail).norm() < tol, "{} tail", x.name);
+    }
+    for (x, y) in a.root_translation.iter().zip(&b.root_translation) {
+        assert!((y * 1000.0 - x).norm() < tol, "root {x} {y}");
+    }
+    for (x, y) in mm.fit.bone_rms.iter().zip(&m.fit.bone_rms) {
+        assert!((y * 1000.0 - x).abs() < tol, "rms {x} {y}");
+    }
+    assert_eq!(
+        mm.fit.summary.iterations.len(),
+        m.fit.summary.iterations.len()
+    );
+}
