@@ -24,7 +24,8 @@ use quadrig::eval::relative::relative_motion_errors;
 use quadrig::fit::{fit_segment, FitOptions, Regularization};
 use quadrig::joints::{estimate_joint, JointChoice, JointKind, JointOptions};
 use quadrig::kinematic::{
-    fit_articulated, ArticulatedOptions, BodySpec, BoneSpec, JointModel, SoftTissueOptions,
+    fit_articulated, ArticulatedOptions, BodySpec, BoneSpec, JointModel, ReweightKind,
+    ReweightOptions, SoftTissueOptions,
 };
 use quadrig::markers::Positions;
 use quadrig::motion::RigidMotion;
@@ -36,13 +37,95 @@ const KNEES: [JointModel; 3] = [JointModel::Spherical, JointModel::Hinge, JointM
 /// The soft-tissue prior weights ρ tried (fixed grid; the knee is hinge2).
 const PRIORS: [f64; 4] = [0.03, 0.1, 0.3, 1.0];
 
-/// The rigid body fit (knee hinge2) with the LM budget of the soft-tissue
-/// fit (1 + `SoftTissueOptions::rounds` runs of the LM): is a gain the
-/// soft tissue's or only more iterations'?
-const LONG: usize = 2 + KNEES.len();
+/// The eigenvalue floors of the reweighted body (`kinematic::reweight`,
+/// covariance weights; fixed grid).
+const FLOORS: [f64; 3] = [0.03, 0.1, 0.3];
 
-/// Column of the first soft-tissue variant.
-const SOFT: usize = LONG + 1;
+/// One column: how its bones are fitted.
+enum Method {
+    Kabsch,
+    Quadratic,
+    Body(JointModel, ArticulatedOptions),
+}
+
+/// The columns, Kabsch first (the LOLO score is relative to it). With
+/// `BONEPIN_COLUMNS=reweight` only Kabsch, the rigid body (knee hinge2)
+/// and the reweighted bodies.
+fn columns() -> Vec<(String, Method)> {
+    let quick = std::env::var("BONEPIN_COLUMNS").is_ok_and(|v| v == "reweight");
+    let mut c = vec![("Kabsch".to_string(), Method::Kabsch)];
+    if !quick {
+        c.push(("quadratic".into(), Method::Quadratic));
+    }
+    for &k in &KNEES {
+        if !quick || k == JointModel::Hinge2 {
+            c.push((
+                format!("body, knee {}", k.as_str()),
+                Method::Body(k, ArticulatedOptions::default()),
+            ));
+        }
+    }
+    if !quick {
+        // The rigid body fit (knee hinge2) with the LM budget of the
+        // soft-tissue fit (1 + `SoftTissueOptions::rounds` runs of the LM):
+        // is a gain the soft tissue's or only more iterations'?
+        c.push((
+            format!(
+                "body, knee hinge2, {} iterations",
+                long_options().max_iterations
+            ),
+            Method::Body(JointModel::Hinge2, long_options()),
+        ));
+        for &r in &PRIORS {
+            c.push((
+                format!("body + soft ρ={r}"),
+                Method::Body(JointModel::Hinge2, soft_options(r)),
+            ));
+        }
+    }
+    for &f in &FLOORS {
+        c.push((
+            format!("body + reweight cov f={f}"),
+            Method::Body(
+                JointModel::Hinge2,
+                reweight_options(ReweightKind::Covariance, f),
+            ),
+        ));
+    }
+    c.push((
+        "body + reweight scalar f=0.1".into(),
+        Method::Body(
+            JointModel::Hinge2,
+            reweight_options(ReweightKind::Scalar, 0.1),
+        ),
+    ));
+    c.push((
+        "body + reweight Huber".into(),
+        Method::Body(
+            JointModel::Hinge2,
+            reweight_options(ReweightKind::Huber, 0.1),
+        ),
+    ));
+    c
+}
+
+fn reweight_options(kind: ReweightKind, floor: f64) -> ArticulatedOptions {
+    ArticulatedOptions {
+        reweight: Some(ReweightOptions {
+            kind,
+            floor,
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+/// The columns whose names start with `prefix` (a LOLO choice set).
+fn group(names: &[String], prefix: &str) -> Vec<usize> {
+    (0..names.len())
+        .filter(|&c| names[c].starts_with(prefix))
+        .collect()
+}
 
 fn long_options() -> ArticulatedOptions {
     let d = ArticulatedOptions::default();
@@ -113,51 +196,64 @@ fn score(t: &Take, motions: &[RigidMotion]) -> quadrig::Result<Errors> {
         .collect()
 }
 
-/// Columns: Kabsch, quadratic, body with each knee model, the long rigid
-/// body fit (`LONG`), body (knee hinge2) with soft tissue at each prior
-/// weight of `PRIORS`.
+/// One error list per column of `columns()`.
 fn evaluate(t: &Take) -> quadrig::Result<Vec<Errors>> {
     let seg = parent_first(t);
-    let kabsch: Vec<RigidMotion> = seg
-        .iter()
-        .map(|(_, c)| kabsch_motion(&t.positions.select(c)))
-        .collect();
-    let quad: Vec<RigidMotion> = seg
-        .iter()
-        .map(|(_, c)| Ok(fit_segment(&t.positions.select(c), &FitOptions::default())?.motion))
-        .collect::<quadrig::Result<_>>()?;
-    let mut out = vec![score(t, &kabsch)?, score(t, &quad)?];
-    let variants = KNEES
-        .iter()
-        .map(|&k| (k, ArticulatedOptions::default()))
-        .chain(std::iter::once((JointModel::Hinge2, long_options())))
-        .chain(
-            PRIORS
+    let mut out = Vec::new();
+    for (_, method) in columns() {
+        let motions: Vec<RigidMotion> = match method {
+            Method::Kabsch => seg
                 .iter()
-                .map(|&r| (JointModel::Hinge2, soft_options(r))),
-        );
-    for (knee, options) in variants {
-        let fit = fit_articulated(&t.positions, &spec(t, knee), &options, None)?;
-        if let Some(s) = &fit.soft_tissue {
-            let c = &s.costs;
-            eprintln!(
-                "  {} knee {} soft: {} bones, {} rounds{}, J {:.4e} -> {:.4e}",
-                t.stem,
-                knee.as_str(),
-                s.bones.len(),
-                s.rounds,
-                if s.rejected {
-                    " (last (b) rejected)"
-                } else {
-                    ""
-                },
-                c.first().copied().unwrap_or(f64::NAN),
-                c.last().copied().unwrap_or(f64::NAN)
-            );
-        }
-        out.push(score(t, &[bone_motion(&fit, 0), bone_motion(&fit, 1)])?);
+                .map(|(_, c)| kabsch_motion(&t.positions.select(c)))
+                .collect(),
+            Method::Quadratic => seg
+                .iter()
+                .map(|(_, c)| {
+                    Ok(fit_segment(&t.positions.select(c), &FitOptions::default())?.motion)
+                })
+                .collect::<quadrig::Result<_>>()?,
+            Method::Body(knee, options) => {
+                let fit = fit_articulated(&t.positions, &spec(t, knee), &options, None)?;
+                report_rounds(t, knee, &fit);
+                vec![bone_motion(&fit, 0), bone_motion(&fit, 1)]
+            }
+        };
+        out.push(score(t, &motions)?);
     }
     Ok(out)
+}
+
+/// The soft-tissue or reweighting rounds of a fit, on stderr.
+fn report_rounds(t: &Take, knee: JointModel, fit: &quadrig::kinematic::ArticulatedFit) {
+    if let Some(s) = &fit.soft_tissue {
+        let c = &s.costs;
+        eprintln!(
+            "  {} knee {} soft: {} bones, {} rounds{}, J {:.4e} -> {:.4e}",
+            t.stem,
+            knee.as_str(),
+            s.bones.len(),
+            s.rounds,
+            if s.rejected {
+                " (last (b) rejected)"
+            } else {
+                ""
+            },
+            c.first().copied().unwrap_or(f64::NAN),
+            c.last().copied().unwrap_or(f64::NAN)
+        );
+    }
+    if let Some(r) = &fit.reweighting {
+        eprintln!(
+            "  {} reweight: {} rounds{}, P {:?}",
+            t.stem,
+            r.rounds,
+            if r.rejected { " (last rejected)" } else { "" },
+            r.objective
+                .iter()
+                .map(|v| format!("{v:.5e}"))
+                .collect::<Vec<_>>()
+        );
+    }
 }
 
 fn cell(e: (f64, f64)) -> String {
@@ -215,14 +311,7 @@ fn leave_one_lab_out(
 
 /// Column names (the header of every table).
 fn column_names() -> Vec<String> {
-    let mut names = vec!["Kabsch".to_string(), "quadratic".to_string()];
-    names.extend(KNEES.iter().map(|k| format!("body, knee {}", k.as_str())));
-    names.push(format!(
-        "body, knee hinge2, {} iterations",
-        long_options().max_iterations
-    ));
-    names.extend(PRIORS.iter().map(|r| format!("body + soft ρ={r}")));
-    names
+    columns().into_iter().map(|(n, _)| n).collect()
 }
 
 fn header(first: &[&str]) {
@@ -254,43 +343,54 @@ fn print_tables(rows: &[(String, Vec<Errors>)]) {
     }
     let cells: Vec<String> = all.iter().map(|c| cell(mean(c))).collect();
     println!("| all ({}) | {} |", all[0].len(), cells.join(" | "));
-    let knees: Vec<usize> = (2..LONG).collect();
-    let softs: Vec<usize> = (SOFT..ncol).collect();
-    let every: Vec<usize> = (2..ncol).collect();
-    let rigid = leave_one_lab_out(rows, &knees);
-    let soft = leave_one_lab_out(rows, &softs);
-    let any = leave_one_lab_out(rows, &every);
+    let knees: Vec<usize> = group(&names, "body, knee")
+        .into_iter()
+        .filter(|&c| !names[c].contains("iterations"))
+        .collect();
+    let choices: Vec<(&str, Vec<usize>)> = [
+        ("body (knee chosen)", knees),
+        ("body + soft (ρ chosen)", group(&names, "body + soft")),
+        (
+            "body + reweight cov (f chosen)",
+            group(&names, "body + reweight cov"),
+        ),
+        (
+            "body + reweight (variant chosen)",
+            group(&names, "body + reweight"),
+        ),
+        ("body (variant chosen)", group(&names, "body")),
+    ]
+    .into_iter()
+    .filter(|(_, c)| !c.is_empty())
+    .collect();
+    let picks: Vec<Vec<(String, usize, Errors)>> = choices
+        .iter()
+        .map(|(_, c)| leave_one_lab_out(rows, c))
+        .collect();
     println!(
-        "\nleave one lab out (chosen on the other 5 labs: the knee model for the rigid body; \
-         ρ for the body with soft tissue, knee hinge2; any of the {} body variants):",
-        every.len()
+        "\nleave one lab out (each column chosen on the other 5 labs among: {}):",
+        choices
+            .iter()
+            .map(|(n, c)| format!("{n}: {} columns", c.len()))
+            .collect::<Vec<_>>()
+            .join("; ")
     );
-    println!("| held-out lab | Kabsch | body (knee chosen) | body + soft (ρ chosen) | body (variant chosen) |");
-    println!("|---|---|---|---|---|");
-    let mut held: Vec<Errors> = vec![Vec::new(); 3];
-    for (((lab, r, er), (_, s, es)), (_, a, ea)) in rigid.iter().zip(&soft).zip(&any) {
-        let k = mean(&labs[lab][0]);
-        println!(
-            "| {lab} | {} | {} ({}) | {} ({}) | {} ({}) |",
-            cell(k),
-            cell(mean(er)),
-            names[*r].trim_start_matches("body, "),
-            cell(mean(es)),
-            names[*s].trim_start_matches("body + soft "),
-            cell(mean(ea)),
-            names[*a]
-        );
-        held[0].extend(er.iter().copied());
-        held[1].extend(es.iter().copied());
-        held[2].extend(ea.iter().copied());
+    let titles: Vec<&str> = choices.iter().map(|(n, _)| *n).collect();
+    println!("| held-out lab | Kabsch | {} |", titles.join(" | "));
+    println!("|{}", "---|".repeat(2 + titles.len()));
+    let mut held: Vec<Errors> = vec![Vec::new(); choices.len()];
+    for (l, lab) in labs.keys().enumerate() {
+        let mut cells = vec![cell(mean(&labs[lab][0]))];
+        for (g, p) in picks.iter().enumerate() {
+            let (_, chosen, e) = &p[l];
+            cells.push(format!("{} ({})", cell(mean(e)), names[*chosen]));
+            held[g].extend(e.iter().copied());
+        }
+        println!("| {lab} | {} |", cells.join(" | "));
     }
-    println!(
-        "| all | {} | {} | {} | {} |",
-        cell(mean(&all[0])),
-        cell(mean(&held[0])),
-        cell(mean(&held[1])),
-        cell(mean(&held[2]))
-    );
+    let mut cells = vec![cell(mean(&all[0]))];
+    cells.extend(held.iter().map(|e| cell(mean(e))));
+    println!("| all | {} |", cells.join(" | "));
 }
 
 fn main() {

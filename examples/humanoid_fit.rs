@@ -9,10 +9,12 @@
 //! per bone its marker RMS.
 //!
 //! `cargo run --release --features eval --example humanoid_fit`
-//! (`-- --seeds 1 3` for seeds 1..=3, `--frames N`, `--iterations N`)
+//! (`-- --seeds 1 3` for seeds 1..=3, `--frames N`, `--iterations N`,
+//! `--reweight cov|scalar|huber` for the reweighted body fit,
+//! `kinematic::reweight`, with `--floor-percent P` its floor in %)
 
 use quadrig::eval::bonepin::pose_errors_beside_kabsch;
-use quadrig::kinematic::{fit_articulated, ArticulatedOptions};
+use quadrig::kinematic::{fit_articulated, ArticulatedOptions, ReweightKind, ReweightOptions};
 use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
 use std::time::Instant;
 
@@ -38,8 +40,29 @@ fn run() -> quadrig::Result<()> {
         arg("--seeds", 1).unwrap_or(10) as u64,
     );
     let frames = arg("--frames", 0).unwrap_or(200);
+    let args: Vec<String> = std::env::args().collect();
+    let kind = args
+        .iter()
+        .position(|a| a == "--reweight")
+        .and_then(|i| args.get(i + 1))
+        .map(|k| match k.as_str() {
+            "cov" => Ok(ReweightKind::Covariance),
+            "scalar" => Ok(ReweightKind::Scalar),
+            "huber" => Ok(ReweightKind::Huber),
+            o => Err(quadrig::Error::invalid(format!(
+                "--reweight cov|scalar|huber, got {o}"
+            ))),
+        })
+        .transpose()?;
+    let reweight = kind.map(|kind| ReweightOptions {
+        kind,
+        floor: arg("--floor-percent", 0)
+            .map_or(ReweightOptions::default().floor, |p| p as f64 / 100.0),
+        ..Default::default()
+    });
     let options = ArticulatedOptions {
         max_iterations: arg("--iterations", 0).unwrap_or(50),
+        reweight,
         ..Default::default()
     };
     let mut per_joint: Vec<(String, Vec<f64>)> = Vec::new();

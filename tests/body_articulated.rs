@@ -7,7 +7,7 @@ use quadrig::eval::bonepin::{bone_motion, kabsch_motion as kabsch, pose_errors_b
 use quadrig::eval::relative::relative_motion_errors;
 use quadrig::kinematic::{
     fit_articulated, ArticulatedFit, ArticulatedOptions, BodySpec, BoneSpec, Dof, JointModel,
-    SoftTissueFit, SoftTissueOptions,
+    ReweightKind, ReweightOptions, SoftTissueFit, SoftTissueOptions,
 };
 use quadrig::markers::Positions;
 use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticChain};
@@ -340,6 +340,56 @@ fn soft_tissue_term_beats_the_rigid_body_fit() {
         rigid.body_deg,
         rigid.body_mm
     );
+}
+
+/// Mean scores of the chains of `soft_scores` (seeds given) fitted with
+/// `options`.
+fn chain_scores(seeds: std::ops::RangeInclusive<u64>, options: &ArticulatedOptions) -> Scores {
+    let mut all = Vec::new();
+    for seed in seeds {
+        for kind in [ChainKind::Leg, ChainKind::Arm, ChainKind::TwoLegs] {
+            all.push(run_with(kind, 15.0, 1.0, true, seed, options).0);
+        }
+    }
+    let n = all.len() as f64;
+    let m = |f: &dyn Fn(&Scores) -> f64| all.iter().map(f).sum::<f64>() / n;
+    Scores {
+        centre_mm: m(&|s| s.centre_mm),
+        length_pct: m(&|s| s.length_pct),
+        body_deg: m(&|s| s.body_deg),
+        body_mm: m(&|s| s.body_mm),
+        kabsch_deg: m(&|s| s.kabsch_deg),
+        kabsch_mm: m(&|s| s.kabsch_mm),
+    }
+}
+
+fn reweighted(kind: ReweightKind) -> ArticulatedOptions {
+    ArticulatedOptions {
+        reweight: Some(ReweightOptions {
+            kind,
+            ..Default::default()
+        }),
+        ..Default::default()
+    }
+}
+
+/// The reweighted body fits (`kinematic::reweight`, default floor) on the
+/// chains of `soft_scores`, seeds 1–2, beside the unweighted body.
+#[test]
+fn reweighted_body_fit_on_chains() {
+    let rigid = chain_scores(1..=2, &ArticulatedOptions::default());
+    for kind in [
+        ReweightKind::Covariance,
+        ReweightKind::Scalar,
+        ReweightKind::Huber,
+    ] {
+        let s = chain_scores(1..=2, &reweighted(kind));
+        println!(
+            "{kind:?}: bone pose {:.3}° {:.3} mm, centre {:.2} mm, length {:.2} %; rigid body {:.3}° {:.3} mm, centre {:.2} mm, length {:.2} %; kabsch {:.3}° {:.3} mm",
+            s.body_deg, s.body_mm, s.centre_mm, s.length_pct, rigid.body_deg, rigid.body_mm,
+            rigid.centre_mm, rigid.length_pct, s.kabsch_deg, s.kabsch_mm
+        );
+    }
 }
 
 fn leg() -> (SyntheticChain, BodySpec) {

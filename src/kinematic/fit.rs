@@ -53,6 +53,7 @@ use crate::kinematic::init::{initialise, InitOptions};
 use crate::kinematic::params::{local_rotation, BodyState, Kind, Layout};
 use crate::kinematic::problem::Prior;
 use crate::kinematic::problem::{marker_rows, pose, BodyProblem};
+use crate::kinematic::reweight::{ReweightOptions, Reweighting};
 use crate::kinematic::skeleton::{
     Animation, BodySpec, Bone, Dof, JointModel, MarkerAttach, Skeleton,
 };
@@ -82,6 +83,9 @@ pub struct ArticulatedOptions {
     /// The quadratic soft-tissue term on bones with enough markers (module
     /// docs, `kinematic::soft`); None: rigid bones.
     pub soft_tissue: Option<SoftTissueOptions>,
+    /// Per-marker weights by reweighted rounds after the unweighted fit
+    /// (`kinematic::reweight`); None: unweighted. Not with `soft_tissue`.
+    pub reweight: Option<ReweightOptions>,
 }
 
 impl Default for ArticulatedOptions {
@@ -96,6 +100,7 @@ impl Default for ArticulatedOptions {
             mm_per_unit: 1.0,
             joints: JointOptions::default(),
             soft_tissue: None,
+            reweight: None,
         }
     }
 }
@@ -124,6 +129,14 @@ impl ArticulatedOptions {
         }
         if let Some(s) = &self.soft_tissue {
             s.validate()?;
+        }
+        if let Some(r) = &self.reweight {
+            r.validate()?;
+            if self.soft_tissue.is_some() {
+                return Err(Error::invalid(
+                    "reweight and soft_tissue cannot both be set",
+                ));
+            }
         }
         Ok(())
     }
@@ -155,6 +168,8 @@ pub struct ArticulatedFit {
     /// Per deforming bone, its local marker frame and per-frame quadratic
     /// coefficients (with `ArticulatedOptions::soft_tissue`).
     pub soft_tissue: Option<SoftTissueFit>,
+    /// What the reweighted rounds did (with `ArticulatedOptions::reweight`).
+    pub reweighting: Option<Reweighting>,
 }
 
 /// Checks the spec against the take and the joint models.
@@ -229,10 +244,25 @@ pub fn fit_articulated(
         layout: &init.layout,
         positions,
         priors: init.priors.clone(),
+        factors: None,
     };
     let mut x = init.state;
     let callback = |_: usize, _: f64| progress.map_or(true, |p| p.iteration());
     let mut summary = minimize(&mut problem, &mut x, &options.minimizer(), &callback)?;
+    let mut reweighting = None;
+    if let Some(o) = &options.reweight {
+        let (last, r) = crate::kinematic::reweight::run(
+            &init.layout,
+            positions,
+            &init.priors,
+            &mut x,
+            o,
+            &options.minimizer(),
+            &callback,
+        )?;
+        summary = last.unwrap_or(summary);
+        reweighting = Some(r);
+    }
     let mut soft = None;
     if let Some(o) = &options.soft_tissue {
         let mut s = SoftTissueFit::new(&init.layout, &x, o, positions.frames());
@@ -277,6 +307,7 @@ pub fn fit_articulated(
         warnings,
         centre_source: init.centre_source.iter().map(|s| s.to_string()).collect(),
         soft_tissue: soft,
+        reweighting,
     };
     if let Some(p) = progress {
         p.segment_done();
@@ -301,6 +332,7 @@ impl Rounds<'_> {
             layout: self.layout,
             positions: &targets,
             priors: self.priors.to_vec(),
+            factors: None,
         };
         crate::solver::Problem::cost(&problem, x) + s.prior_cost(self.layout, x, self.positions)
     }
@@ -326,6 +358,7 @@ impl Rounds<'_> {
                 layout: self.layout,
                 positions: &targets,
                 priors: self.priors.to_vec(),
+                factors: None,
             };
             let mut y = x.clone();
             let summary = minimize(&mut problem, &mut y, minimizer, callback)?;

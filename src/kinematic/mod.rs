@@ -13,8 +13,8 @@
 //! `problem` (residuals, Jacobians, Schur step), `params` (layout, state,
 //! step), `hip_regression` (Harrington 2007), `joint_width` (centres
 //! from joint markers: Plug-in Gait's rules with anthropometric widths)
-//! and `soft` (the quadratic soft tissue per frame on bones with ≥ 4
-//! markers).
+//! `soft` (the quadratic soft tissue per frame on bones with ≥ 4
+//! markers) and `reweight` (per-marker weights by reweighted rounds).
 
 pub mod fit;
 pub mod hip_regression;
@@ -22,10 +22,12 @@ pub mod init;
 pub mod joint_width;
 pub mod params;
 pub mod problem;
+pub mod reweight;
 pub mod skeleton;
 pub mod soft;
 pub mod track;
 
 pub use fit::{fit_articulated, ArticulatedFit, ArticulatedOptions};
+pub use reweight::{ReweightKind, ReweightOptions, Reweighting};
 pub use skeleton::{Animation, BodySpec, Bone, BoneSpec, Dof, JointModel, MarkerAttach, Skeleton};
 pub use soft::{SoftBone, SoftTissueFit, SoftTissueOptions};

@@ -7,6 +7,14 @@
 //! samples have no residual. Plus linear rows on the shared parameters
 //! (`Prior`): the gauge rows and the hip-regression prior (`fit`).
 //!
+//! **Row factors** (optional, `RowFactors`, built by `reweight`): a 3×3
+//! factor S_ik per frame and marker multiplies the marker's residual and
+//! its Jacobian rows, r → S r, J → S J, so the cost is ½ Σ rᵀ(SᵀS)r, a
+//! weighted least squares with W_ik = SᵀS (the paper's Sec. 2.3 weights,
+//! eq. 13, carried into the body fit). The per-frame blocks keep their
+//! sparsity (S mixes the 3 rows of one marker only), so the Schur step
+//! below is unchanged; without factors S = I.
+//!
 //! **Jacobian** (world frame; d = x − p_c for an ancestor-or-self c of b):
 //! ∂x/∂m_k = R_b; ∂x/∂o_c = R_parent(c); ∂x/∂t_root = I;
 //! rotation increment q_c ← q_c·exp(δ): ∂x/∂δ_j = (R_c e_j) × d;
@@ -207,6 +215,21 @@ fn bone_columns(
     let _ = i;
 }
 
+/// A 3×3 factor per frame and marker applied to the marker's residual and
+/// Jacobian rows (module docs, "Row factors"); frame-major, markers in
+/// layout order.
+#[derive(Clone, Debug)]
+pub struct RowFactors {
+    pub markers: usize,
+    pub s: Vec<Matrix3<f64>>,
+}
+
+impl RowFactors {
+    pub fn get(&self, i: usize, k: usize) -> &Matrix3<f64> {
+        &self.s[i * self.markers + k]
+    }
+}
+
 /// Which shared 3-vector a prior term reads.
 #[derive(Clone, Copy, Debug)]
 pub enum Ref {
@@ -256,6 +279,8 @@ pub struct BodyProblem<'a> {
     pub layout: &'a Layout,
     pub positions: &'a Positions,
     pub priors: Vec<Prior>,
+    /// Row factors (None: unweighted).
+    pub factors: Option<&'a RowFactors>,
 }
 
 pub struct BodyStep {
@@ -285,6 +310,19 @@ struct FrameNormal {
 }
 
 impl BodyProblem<'_> {
+    /// Marker k's residual and (when given) rows at frame i times its row
+    /// factor (module docs, "Row factors").
+    fn weigh(&self, i: usize, k: usize, r: &mut Vector3<f64>, rows: Option<&mut MarkerRows>) {
+        let Some(f) = self.factors else { return };
+        let s = f.get(i, k);
+        *r = s * *r;
+        if let Some(rows) = rows {
+            for (_, v) in rows.frame.iter_mut().chain(rows.shared.iter_mut()) {
+                *v = s * *v;
+            }
+        }
+    }
+
     /// Visit every visible marker of frame i with its residual and rows.
     #[cfg(test)]
     fn visit_frame(&self, x: &BodyState, i: usize, mut f: impl FnMut(&Vector3<f64>, &MarkerRows)) {
@@ -295,8 +333,9 @@ impl BodyProblem<'_> {
             let Some(y) = self.positions.get(i, l.marker_column[k]) else {
                 continue;
             };
-            let xw = marker_rows(l, x, &pose, i, k, Some(&mut rows));
-            f(&(xw - y), &rows);
+            let mut r = marker_rows(l, x, &pose, i, k, Some(&mut rows)) - y;
+            self.weigh(i, k, &mut r, Some(&mut rows));
+            f(&r, &rows);
         }
     }
 
@@ -307,7 +346,9 @@ impl BodyProblem<'_> {
         (0..l.marker_bone.len())
             .filter_map(|k| {
                 let y = self.positions.get(i, l.marker_column[k])?;
-                Some(0.5 * (marker_rows(l, x, &pose, i, k, None) - y).norm_squared())
+                let mut r = marker_rows(l, x, &pose, i, k, None) - y;
+                self.weigh(i, k, &mut r, None);
+                Some(0.5 * r.norm_squared())
             })
             .sum()
     }
@@ -510,7 +551,11 @@ impl BodyProblem<'_> {
                     continue;
                 };
                 let mut r = marker_rows(l, x, pose, i, k, Some(&mut ws.rows)) - y;
+                self.weigh(i, k, &mut r, Some(&mut ws.rows));
                 let rows = &ws.rows;
+                // ∂r/∂m_k: R_b, times the row factor.
+                bb.jm[t] =
+                    Matrix3::from_columns(&[rows.shared[0].1, rows.shared[1].1, rows.shared[2].1]);
                 if let Some(ds) = ds {
                     r += rows
                         .shared
@@ -556,7 +601,6 @@ impl BodyProblem<'_> {
             let Some(acc) = sums.as_deref_mut() else {
                 continue;
             };
-            let rb = &pose.r[b];
             bb.wj.gemm_tr(1.0, &bb.jf, &bb.jj, 0.0);
             bb.hj.gemm_tr(1.0, &bb.jj, &bb.jj, 0.0);
             bb.gj.gemv_tr(1.0, &bb.jj, &bb.r, 0.0);
@@ -574,11 +618,12 @@ impl BodyProblem<'_> {
                     }
                 }
             }
-            let rtr = rb.transpose() * rb;
             for (t, &k) in sp.markers[b].iter().enumerate() {
                 if !bb.visible[t] {
                     continue;
                 }
+                let rb = &bb.jm[t];
+                let rtr = rb.transpose() * rb;
                 let mc = l.marker_col[k];
                 let rt = Vector3::new(bb.r[3 * t], bb.r[3 * t + 1], bb.r[3 * t + 2]);
                 let go = rb.transpose() * rt;
@@ -588,7 +633,8 @@ impl BodyProblem<'_> {
                         acc.hss[(mc + a, mc + c)] += rtr[(a, c)];
                     }
                 }
-                // Own-offset columns: W = J_fᵀ R_b, H_ss(joint, own) = J_Jᵀ R_b.
+                // Own-offset columns: W = J_fᵀ R_b, H_ss(joint, own) = J_Jᵀ R_b
+                // (R_b times the row factor when there is one).
                 for (j, &ca) in bb.fcols.iter().enumerate() {
                     let v = Vector3::new(
                         bb.jf[(3 * t, j)],
@@ -702,7 +748,8 @@ impl BodyProblem<'_> {
             let Some(y) = self.positions.get(i, l.marker_column[k]) else {
                 continue;
             };
-            let r = marker_rows(l, x, &pose, i, k, Some(&mut ws.rows)) - y;
+            let mut r = marker_rows(l, x, &pose, i, k, Some(&mut ws.rows)) - y;
+            self.weigh(i, k, &mut r, Some(&mut ws.rows));
             let rows = &ws.rows;
             let mut jd: Vector3<f64> = rows.shared.iter().map(|(c, u)| u * ds[*c]).sum();
             jd += rows
@@ -929,6 +976,8 @@ struct BoneWork {
     fcols: Vec<usize>,
     jcols: Vec<usize>,
     visible: Vec<bool>,
+    /// Per marker: its rows on its own offset (R_b, times the row factor).
+    jm: Vec<Matrix3<f64>>,
     r: DVector<f64>,
     jf: DMatrix<f64>,
     jj: DMatrix<f64>,
@@ -950,6 +999,7 @@ impl Work {
                     fcols: vec![0; f],
                     jcols: vec![0; s],
                     visible: vec![false; sp.count[b]],
+                    jm: vec![Matrix3::identity(); sp.count[b]],
                     r: DVector::zeros(m),
                     jf: DMatrix::zeros(m, f),
                     jj: DMatrix::zeros(m, s),
@@ -1226,7 +1276,8 @@ mod tests {
                 let Some(y) = p.positions.get(i, l.marker_column[k]) else {
                     continue;
                 };
-                let r = marker_rows(l, x, &ps, i, k, Some(&mut rows)) - y;
+                let mut r = marker_rows(l, x, &ps, i, k, Some(&mut rows)) - y;
+                p.weigh(i, k, &mut r, Some(&mut rows));
                 let cols: Vec<(usize, Vector3<f64>)> = rows
                     .frame
                     .iter()
@@ -1256,6 +1307,28 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
+    /// Row factors that are not rotations, nor symmetric, nor the same for
+    /// every frame and marker.
+    fn some_factors(markers: usize, frames: usize) -> RowFactors {
+        let s = (0..markers * frames)
+            .map(|n| {
+                let t = n as f64;
+                Matrix3::new(
+                    1.2 + 0.3 * (0.7 * t).sin(),
+                    0.2 * (1.3 * t).cos(),
+                    -0.1,
+                    0.05 * (t + 1.0).sin(),
+                    0.6 + 0.2 * (0.4 * t).cos(),
+                    0.3,
+                    0.0,
+                    -0.15 * (0.9 * t).sin(),
+                    0.9,
+                )
+            })
+            .collect();
+        RowFactors { markers, s }
+    }
+
     #[test]
     fn sparse_step_equals_the_dense_elimination_and_a_dense_solve() {
         let cases = [
@@ -1263,11 +1336,22 @@ mod tests {
             arm(JointModel::Spherical),
             humanoid(12),
         ];
-        for (c, (init, pos)) in cases.iter().enumerate() {
+        let factors: Vec<RowFactors> = cases
+            .iter()
+            .map(|(init, pos)| some_factors(init.layout.marker_bone.len(), pos.frames()))
+            .collect();
+        for (c, ((init, pos), f)) in cases
+            .iter()
+            .flat_map(|case| [(case, None), (case, Some(()))])
+            .zip(factors.iter().flat_map(|f| [f, f]))
+            .map(|((case, w), f)| (case, w.map(|_| f)))
+            .enumerate()
+        {
             let mut p = BodyProblem {
                 layout: &init.layout,
                 positions: pos,
                 priors: init.priors.clone(),
+                factors: f,
             };
             let x = &init.state;
             for damping in [1e-6, 1e-2, 10.0] {
@@ -1301,10 +1385,22 @@ mod tests {
     #[test]
     fn step_decreases_the_cost_as_predicted() {
         let (init, pos) = arm(JointModel::Hinge2);
+        let f = some_factors(init.layout.marker_bone.len(), pos.frames());
+        for factors in [None, Some(&f)] {
+            step_decreases(&init, &pos, factors);
+        }
+    }
+
+    fn step_decreases(
+        init: &crate::kinematic::init::Init,
+        pos: &Positions,
+        factors: Option<&RowFactors>,
+    ) {
         let mut p = BodyProblem {
             layout: &init.layout,
-            positions: &pos,
+            positions: pos,
             priors: init.priors.clone(),
+            factors,
         };
         let x = init.state.clone();
         let c0 = p.cost(&x);

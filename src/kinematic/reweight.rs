@@ -1,0 +1,529 @@
+//! Per-marker weights in the whole-body fit by iteratively reweighted
+//! least squares (`ArticulatedOptions::reweight`, off by default): the
+//! paper's Sec. 2.3 weighting (eq. 13, W_k = Σ_k⁻¹ from each marker's
+//! residual covariance in its segment's frame) carried into the global fit.
+//! Soft-tissue artefact is not isotropic noise: some markers slide more
+//! than others, and along particular directions in the bone's frame.
+//!
+//! **Rounds.** After the unweighted fit x₀: estimate the weights from x's
+//! residuals, build the row factors S_ik (`problem::RowFactors`, so that
+//! the cost of frame i's marker k is ½ rᵀ S_ikᵀ S_ik r), refit the body LM
+//! from x with them, and repeat, at most `rounds` times. The weights are
+//! frozen during each LM, so each refit is an exact weighted least squares
+//! (its Jacobian rows are S J, `problem`).
+//!
+//! **Kinds** (e_ik = R_b(i)ᵀ r_ik, marker k's residual in its bone's
+//! frame at the state the weights are estimated from; n_k its visible
+//! frames):
+//! - `Covariance`: Σ_k = (1/n_k) Σ_i e_ik e_ikᵀ (about zero: the marker
+//!   offset absorbs the mean), eigenvalues floored at f·s̄², s̄² = the mean
+//!   over markers of tr Σ_k / 3 (the mean variance per axis) and f =
+//!   `floor`, so that no marker and no direction gets more than 1/f times
+//!   the mean weight. W_ik = R_b(i) s̄² Σ_k⁻¹ R_b(i)ᵀ, S_ik = s̄
+//!   Λ_k^{-1/2} V_kᵀ R_b(i)ᵀ (Σ_k = V Λ Vᵀ): the weight turns with the
+//!   bone, R_b(i) taken at the state the weights were estimated from.
+//! - `Scalar`: σ_k² = max(tr Σ_k / 3, f·s̄²), S = (s̄/σ_k) I.
+//! - `Huber`: per sample, on the residual norm t = |r_ik|, weight
+//!   w = min(1, c/t), S = √w I, the IRLS weights of the Huber loss with
+//!   c = 1.345 σ̂ (the usual 95 %-efficiency constant) and σ̂ the robust
+//!   per-axis scale of the unweighted fit: median t / 1.5382 (the median
+//!   of a χ with 3 degrees of freedom). `floor` is not used.
+//!
+//! The weights are normalised to a mean of about one (s̄²), so the body's
+//! priors (gauge, hip regression, joint markers: `problem::Prior`) keep
+//! their weight relative to an average marker.
+//!
+//! **Stopping rule.** Each kind has an objective in x alone:
+//! `Covariance` and `Scalar` the Gaussian negative log-likelihood with the
+//! covariances profiled out, P(x) = Σ_k [n_k log det Σ̂_k(x) +
+//! Σ_i e_ikᵀ Σ̂_k(x)⁻¹ e_ik] (Σ̂ as above, floored; isotropic for `Scalar`);
+//! `Huber` Σ ρ_c(|r_ik|) with c fixed. A refit that raises P is not kept
+//! and the rounds stop; they stop too when P falls by less than
+//! `tolerance` (relative). `Reweighting::objective` records P after the
+//! unweighted fit and after each kept round.
+//!
+//! **Measured**: see `docs/bonepins.md` and the numbers on
+//! `ReweightOptions`.
+
+use crate::error::{Error, Result};
+use crate::kinematic::params::{BodyState, Layout};
+use crate::kinematic::problem::{marker_rows, pose, BodyProblem, Prior, RowFactors};
+use crate::markers::Positions;
+use crate::solver::{minimize, MinimizerOptions, Summary};
+use nalgebra::{Matrix3, Vector3};
+
+/// Which weights (module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReweightKind {
+    /// A 3×3 inverse covariance per marker in its bone's frame.
+    Covariance,
+    /// One inverse variance per marker.
+    Scalar,
+    /// Huber weights per sample on the residual norm.
+    Huber,
+}
+
+/// Options of the reweighted body fit (module docs).
+#[derive(Clone, Debug)]
+pub struct ReweightOptions {
+    pub kind: ReweightKind,
+    /// At most this many weighted refits after the unweighted fit.
+    pub rounds: usize,
+    /// Eigenvalue floor relative to the mean variance per axis (0 < f ≤ 1).
+    pub floor: f64,
+    /// Relative decrease of the objective below which the rounds stop.
+    pub tolerance: f64,
+}
+
+impl Default for ReweightOptions {
+    fn default() -> Self {
+        ReweightOptions {
+            kind: ReweightKind::Covariance,
+            rounds: 4,
+            floor: 0.1,
+            tolerance: 1e-3,
+        }
+    }
+}
+
+impl ReweightOptions {
+    pub fn validate(&self) -> Result<()> {
+        if self.rounds == 0 {
+            return Err(Error::invalid("reweight rounds must be at least 1"));
+        }
+        if !(self.floor.is_finite() && self.floor > 0.0 && self.floor <= 1.0) {
+            return Err(Error::invalid(format!(
+                "reweight floor must be in (0, 1], got {}",
+                self.floor
+            )));
+        }
+        if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
+            return Err(Error::invalid(format!(
+                "reweight tolerance must be a non-negative finite number, got {}",
+                self.tolerance
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// What the rounds did.
+#[derive(Clone, Debug)]
+pub struct Reweighting {
+    /// Weighted refits run (kept or not).
+    pub rounds: usize,
+    /// The objective P after the unweighted fit and after each kept round.
+    pub objective: Vec<f64>,
+    /// The last refit raised P and was not kept.
+    pub rejected: bool,
+    /// Per marker (layout order), the floored residual covariance in its
+    /// bone's frame at the final state (capture units²; `Covariance` and
+    /// `Scalar`; isotropic for `Scalar`), empty for `Huber`.
+    pub covariances: Vec<Matrix3<f64>>,
+}
+
+/// Markers with fewer visible frames than this get the mean weight.
+const MIN_SAMPLES: usize = 6;
+
+/// χ₃ median: the median of |r| over the per-axis standard deviation.
+const CHI3_MEDIAN: f64 = 1.5382;
+
+/// Huber's constant in units of σ̂.
+const HUBER_K: f64 = 1.345;
+
+/// Residuals of every visible sample at x: per frame, per marker, the
+/// world residual and the bone's world rotation.
+struct Residuals {
+    markers: usize,
+    r: Vec<Option<(Vector3<f64>, Matrix3<f64>)>>,
+}
+
+impl Residuals {
+    fn new(l: &Layout, x: &BodyState, pos: &Positions) -> Residuals {
+        let nm = l.marker_bone.len();
+        let mut r = Vec::with_capacity(pos.frames() * nm);
+        for i in 0..pos.frames() {
+            let p = pose(l, x, i);
+            for k in 0..nm {
+                r.push(
+                    pos.get(i, l.marker_column[k])
+                        .map(|y| (marker_rows(l, x, &p, i, k, None) - y, p.r[l.marker_bone[k]])),
+                );
+            }
+        }
+        Residuals { markers: nm, r }
+    }
+
+    fn frames(&self) -> usize {
+        self.r.len() / self.markers.max(1)
+    }
+
+    fn get(&self, i: usize, k: usize) -> Option<&(Vector3<f64>, Matrix3<f64>)> {
+        self.r[i * self.markers + k].as_ref()
+    }
+}
+
+/// Floored covariances per marker in its bone's frame and the mean
+/// variance per axis s̄² (module docs).
+fn covariances(res: &Residuals, o: &ReweightOptions) -> (Vec<Matrix3<f64>>, Vec<usize>, f64) {
+    let nm = res.markers;
+    let mut sum = vec![Matrix3::zeros(); nm];
+    let mut n = vec![0usize; nm];
+    for i in 0..res.frames() {
+        for k in 0..nm {
+            if let Some((r, rb)) = res.get(i, k) {
+                let e = rb.transpose() * r;
+                sum[k] += e * e.transpose();
+                n[k] += 1;
+            }
+        }
+    }
+    let raw: Vec<Option<Matrix3<f64>>> = sum
+        .iter()
+        .zip(&n)
+        .map(|(s, &c)| (c >= MIN_SAMPLES).then(|| s / c as f64))
+        .collect();
+    let traces: Vec<f64> = raw.iter().flatten().map(|s| s.trace() / 3.0).collect();
+    let mean = if traces.is_empty() {
+        1.0
+    } else {
+        traces.iter().sum::<f64>() / traces.len() as f64
+    };
+    let mean = if mean > 0.0 && mean.is_finite() {
+        mean
+    } else {
+        1.0
+    };
+    let lo = o.floor * mean;
+    let cov = raw
+        .into_iter()
+        .map(|s| match (s, o.kind) {
+            (None, _) => Matrix3::identity() * mean,
+            (Some(s), ReweightKind::Scalar) => Matrix3::identity() * (s.trace() / 3.0).max(lo),
+            (Some(s), _) => {
+                let eig = s.symmetric_eigen();
+                let l = eig.eigenvalues.map(|v| v.max(lo));
+                &eig.eigenvectors * Matrix3::from_diagonal(&l) * eig.eigenvectors.transpose()
+            }
+        })
+        .collect();
+    (cov, n, mean)
+}
+
+/// The Gaussian objective P(x) with the covariances profiled out.
+fn gaussian_objective(res: &Residuals, cov: &[Matrix3<f64>], n: &[usize]) -> f64 {
+    let inv: Vec<Matrix3<f64>> = cov
+        .iter()
+        .map(|c| c.try_inverse().unwrap_or_else(Matrix3::identity))
+        .collect();
+    let mut p: f64 = cov
+        .iter()
+        .zip(n)
+        .map(|(c, &m)| m as f64 * c.determinant().max(f64::MIN_POSITIVE).ln())
+        .sum();
+    for i in 0..res.frames() {
+        for (k, w) in inv.iter().enumerate() {
+            if let Some((r, rb)) = res.get(i, k) {
+                let e = rb.transpose() * r;
+                p += e.dot(&(w * e));
+            }
+        }
+    }
+    p
+}
+
+/// Huber's loss ρ_c(t).
+fn huber(t: f64, c: f64) -> f64 {
+    if t <= c {
+        0.5 * t * t
+    } else {
+        c * t - 0.5 * c * c
+    }
+}
+
+fn huber_objective(res: &Residuals, c: f64) -> f64 {
+    res.r
+        .iter()
+        .flatten()
+        .map(|(r, _)| huber(r.norm(), c))
+        .sum()
+}
+
+/// Huber's c from the robust scale of the residuals (module docs).
+fn huber_scale(res: &Residuals) -> f64 {
+    let mut t: Vec<f64> = res.r.iter().flatten().map(|(r, _)| r.norm()).collect();
+    if t.is_empty() {
+        return 1.0;
+    }
+    t.sort_by(f64::total_cmp);
+    let med = t[t.len() / 2];
+    let c = HUBER_K * med / CHI3_MEDIAN;
+    if c > 0.0 && c.is_finite() {
+        c
+    } else {
+        1.0
+    }
+}
+
+/// The weights at x: row factors and the objective P(x).
+struct Weights {
+    factors: RowFactors,
+    objective: f64,
+    covariances: Vec<Matrix3<f64>>,
+}
+
+fn weights(res: &Residuals, o: &ReweightOptions, huber_c: f64) -> Weights {
+    let nm = res.markers;
+    let nf = res.frames();
+    let mut s = vec![Matrix3::identity(); nf * nm];
+    if o.kind == ReweightKind::Huber {
+        for i in 0..nf {
+            for k in 0..nm {
+                if let Some((r, _)) = res.get(i, k) {
+                    let t = r.norm();
+                    if t > huber_c {
+                        s[i * nm + k] *= (huber_c / t).sqrt();
+                    }
+                }
+            }
+        }
+        return Weights {
+            factors: RowFactors { markers: nm, s },
+            objective: huber_objective(res, huber_c),
+            covariances: Vec::new(),
+        };
+    }
+    let (cov, n, mean) = covariances(res, o);
+    // A_k = s̄ Λ^{-1/2} Vᵀ, so A_kᵀA_k = s̄² Σ_k⁻¹ (bone frame).
+    let a: Vec<Matrix3<f64>> = cov
+        .iter()
+        .map(|c| {
+            let eig = c.symmetric_eigen();
+            let d = eig.eigenvalues.map(|v| (mean / v).sqrt());
+            Matrix3::from_diagonal(&d) * eig.eigenvectors.transpose()
+        })
+        .collect();
+    for i in 0..nf {
+        for k in 0..nm {
+            if let Some((_, rb)) = res.get(i, k) {
+                s[i * nm + k] = a[k] * rb.transpose();
+            }
+        }
+    }
+    Weights {
+        factors: RowFactors { markers: nm, s },
+        objective: gaussian_objective(res, &cov, &n),
+        covariances: cov,
+    }
+}
+
+/// The reweighted rounds from the unweighted fit x (module docs); returns
+/// the summary of the last kept LM, if any, and what the rounds did.
+pub fn run(
+    layout: &Layout,
+    positions: &Positions,
+    priors: &[Prior],
+    x: &mut BodyState,
+    o: &ReweightOptions,
+    minimizer: &MinimizerOptions,
+    callback: &dyn Fn(usize, f64) -> bool,
+) -> Result<(Option<Summary>, Reweighting)> {
+    let res = Residuals::new(layout, x, positions);
+    let huber_c = huber_scale(&res);
+    let mut w = weights(&res, o, huber_c);
+    let mut out = Reweighting {
+        rounds: 0,
+        objective: vec![w.objective],
+        rejected: false,
+        covariances: Vec::new(),
+    };
+    let mut last = None;
+    for _ in 0..o.rounds {
+        let mut problem = BodyProblem {
+            layout,
+            positions,
+            priors: priors.to_vec(),
+            factors: Some(&w.factors),
+        };
+        let mut y = x.clone();
+        let summary = minimize(&mut problem, &mut y, minimizer, callback)?;
+        out.rounds += 1;
+        let next = weights(&Residuals::new(layout, &y, positions), o, huber_c);
+        let before = w.objective;
+        if !(next.objective <= before) {
+            out.rejected = true;
+            break;
+        }
+        *x = y;
+        last = Some(summary);
+        out.objective.push(next.objective);
+        w = next;
+        if before - w.objective <= o.tolerance * before.abs() {
+            break;
+        }
+    }
+    out.covariances = w.covariances;
+    Ok((last, out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn residuals(e: &[Vector3<f64>], markers: usize) -> Residuals {
+        Residuals {
+            markers,
+            r: e.iter().map(|v| Some((*v, Matrix3::identity()))).collect(),
+        }
+    }
+
+    #[test]
+    fn covariance_weights_whiten_and_are_floored() {
+        // Marker 0 slides 10× more along x than along y, z; marker 1 is
+        // isotropic.
+        let e: Vec<Vector3<f64>> = (0..200)
+            .flat_map(|i| {
+                let t = i as f64 * 0.37;
+                [
+                    Vector3::new(10.0 * t.sin(), t.cos(), (2.0 * t).sin()),
+                    Vector3::new(2.0 * (1.3 * t).cos(), 2.0 * (0.7 * t).sin(), 2.0 * t.cos()),
+                ]
+            })
+            .collect();
+        let res = residuals(&e, 2);
+        let o = ReweightOptions::default();
+        let w = weights(&res, &o, 1.0);
+        let (cov, _, mean) = covariances(&res, &o);
+        let eig0 = cov[0].symmetric_eigen().eigenvalues;
+        let lo = eig0.min();
+        assert!(
+            (lo - o.floor * mean).abs() < 1e-9 * mean,
+            "floored {lo} vs {}",
+            o.floor * mean
+        );
+        let s = w.factors.get(0, 0);
+        let wx = (s * Vector3::x()).norm_squared();
+        let wy = (s * Vector3::y()).norm_squared();
+        assert!(wx * 20.0 < wy, "x weighted less: {wx} vs {wy}");
+        // SᵀS = s̄² Σ⁻¹.
+        let m = s.transpose() * s - cov[0].try_inverse().unwrap() * mean;
+        assert!(m.norm() < 1e-9 * (s.transpose() * s).norm());
+        let sc = weights(
+            &res,
+            &ReweightOptions {
+                kind: ReweightKind::Scalar,
+                ..o.clone()
+            },
+            1.0,
+        );
+        let s1 = sc.factors.get(0, 1);
+        assert!((s1 - Matrix3::identity() * s1[(0, 0)]).norm() < 1e-12);
+        assert!(s1[(0, 0)] > sc.factors.get(0, 0)[(0, 0)]);
+    }
+
+    #[test]
+    fn huber_weights_only_large_residuals() {
+        let e = [Vector3::new(0.5, 0.0, 0.0), Vector3::new(0.0, 4.0, 0.0)];
+        let res = residuals(&e, 2);
+        let o = ReweightOptions {
+            kind: ReweightKind::Huber,
+            ..Default::default()
+        };
+        let w = weights(&res, &o, 1.0);
+        assert_eq!(*w.factors.get(0, 0), Matrix3::identity());
+        assert!((w.factors.get(0, 1)[(1, 1)] - 0.5).abs() < 1e-12);
+        assert!((w.objective - (0.125 + 4.0 - 0.5)).abs() < 1e-12);
+    }
+
+    /// The leg chain with 15 mm soft tissue, fitted with each kind: the
+    /// objective never rises over the kept rounds, the rounds stop within
+    /// the limit, and the covariances are per marker.
+    #[test]
+    fn rounds_lower_the_objective_on_a_chain() {
+        use crate::kinematic::fit::{fit_articulated, ArticulatedOptions};
+        use crate::kinematic::skeleton::{BodySpec, BoneSpec, JointModel};
+        use crate::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
+        let c = synthetic_chain(&ChainOptions {
+            kind: ChainKind::Leg,
+            frames: 120,
+            soft_tissue_mm: 15.0,
+            noise_mm: 1.0,
+            ..Default::default()
+        })
+        .unwrap();
+        let joints = [JointModel::Free, JointModel::Spherical, JointModel::Hinge2];
+        let spec = BodySpec {
+            bones: (0..c.segments.len())
+                .map(|s| BoneSpec {
+                    name: c.segments[s].clone(),
+                    parent: c.parents[s],
+                    joint: joints[s.min(2)],
+                    markers: c.markers[s]
+                        .iter()
+                        .map(|l| c.labels.iter().position(|x| x == l).unwrap())
+                        .collect(),
+                })
+                .collect(),
+            labels: c.labels.clone(),
+        };
+        for kind in [
+            ReweightKind::Covariance,
+            ReweightKind::Scalar,
+            ReweightKind::Huber,
+        ] {
+            let o = ReweightOptions {
+                kind,
+                ..Default::default()
+            };
+            let options = ArticulatedOptions {
+                reweight: Some(o.clone()),
+                ..Default::default()
+            };
+            let fit = fit_articulated(&c.positions, &spec, &options, None).unwrap();
+            let r = fit.reweighting.expect("reweighting");
+            assert!(r.rounds >= 1 && r.rounds <= o.rounds, "{kind:?}: {r:?}");
+            assert_eq!(r.objective.len(), 1 + r.rounds - r.rejected as usize);
+            for w in r.objective.windows(2) {
+                assert!(w[1] <= w[0], "{kind:?}: objective rose {:?}", r.objective);
+            }
+            let markers = fit.markers.len();
+            let expect = if kind == ReweightKind::Huber {
+                0
+            } else {
+                markers
+            };
+            assert_eq!(r.covariances.len(), expect);
+        }
+        let both = ArticulatedOptions {
+            reweight: Some(ReweightOptions::default()),
+            soft_tissue: Some(Default::default()),
+            ..Default::default()
+        };
+        assert!(both.validate().is_err());
+    }
+
+    #[test]
+    fn options_are_validated() {
+        assert!(ReweightOptions::default().validate().is_ok());
+        for bad in [
+            ReweightOptions {
+                rounds: 0,
+                ..Default::default()
+            },
+            ReweightOptions {
+                floor: 0.0,
+                ..Default::default()
+            },
+            ReweightOptions {
+                floor: 1.5,
+                ..Default::default()
+            },
+            ReweightOptions {
+                tolerance: f64::NAN,
+                ..Default::default()
+            },
+        ] {
+            assert!(bad.validate().is_err(), "{bad:?}");
+        }
+    }
+}
