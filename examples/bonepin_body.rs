@@ -9,7 +9,11 @@
 //! prior weight ρ from the fixed grid `PRIORS`: every column is shown, and
 //! leave-one-lab-out rows pick the knee, ρ, or any body variant on 5 labs
 //! (sum over their segments of the error relative to Kabsch, rotation plus
-//! translation) and score the 6th. The shoulder is always spherical. Then joint centres against the true ones
+//! translation) and score the 6th. The reweighted body
+//! (`ArticulatedOptions::reweight`, knee hinge2): covariance weights at
+//! each floor of `FLOORS`, a scalar weight and Huber weights, with LOLO
+//! rows choosing the floor or the variant (`BONEPIN_COLUMNS=reweight`
+//! computes only Kabsch, the rigid body and these columns). The shoulder is always spherical. Then joint centres against the true ones
 //! (the landmarks file): the FOROIT hip (pelvis from virtual markers on its
 //! true pose) and the S2M glenohumeral centre, body fit vs SCoRE on Kabsch.
 //!

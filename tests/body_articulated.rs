@@ -373,8 +373,13 @@ fn reweighted(kind: ReweightKind) -> ArticulatedOptions {
     }
 }
 
-/// The reweighted body fits (`kinematic::reweight`, default floor) on the
-/// chains of `soft_scores`, seeds 1–2, beside the unweighted body.
+/// The reweighted body fits (`kinematic::reweight`, default floor 0.1) on
+/// the chains of `soft_scores`, seeds 1–2, beside the unweighted body.
+/// Measured 19 Dec 2026, bone pose: covariance 0.870° / 1.779 mm, scalar
+/// 1.017° / 2.094, Huber 1.010° / 2.129, unweighted body 1.073° / 2.468,
+/// Kabsch 1.695° / 3.891; mean centre 2.50 / 2.66 / 2.88 against 3.27 mm.
+/// Asserted: every kind below the unweighted body in rotation and
+/// translation, the covariance weights 10 % below.
 #[test]
 fn reweighted_body_fit_on_chains() {
     let rigid = chain_scores(1..=2, &ArticulatedOptions::default());
@@ -388,6 +393,19 @@ fn reweighted_body_fit_on_chains() {
             "{kind:?}: bone pose {:.3}° {:.3} mm, centre {:.2} mm, length {:.2} %; rigid body {:.3}° {:.3} mm, centre {:.2} mm, length {:.2} %; kabsch {:.3}° {:.3} mm",
             s.body_deg, s.body_mm, s.centre_mm, s.length_pct, rigid.body_deg, rigid.body_mm,
             rigid.centre_mm, rigid.length_pct, s.kabsch_deg, s.kabsch_mm
+        );
+        let margin = if kind == ReweightKind::Covariance {
+            0.9
+        } else {
+            1.0
+        };
+        assert!(
+            s.body_deg < margin * rigid.body_deg && s.body_mm < margin * rigid.body_mm,
+            "{kind:?}: {}° {} mm, rigid body {}° {} mm",
+            s.body_deg,
+            s.body_mm,
+            rigid.body_deg,
+            rigid.body_mm
         );
     }
 }

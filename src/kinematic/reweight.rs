@@ -42,8 +42,34 @@
 //! `tolerance` (relative). `Reweighting::objective` records P after the
 //! unweighted fit and after each kept round.
 //!
-//! **Measured**: see `docs/bonepins.md` and the numbers on
-//! `ReweightOptions`.
+//! **Measured** (19 Dec 2026, default `rounds` 4, `tolerance` 1e-3; mean
+//! bone-pose error, degrees / mm):
+//! - Bone pins (`examples/bonepin_body`, `BONEPIN_COLUMNS=reweight`, 26
+//!   segments, knee hinge2; `docs/bonepins.md`): covariance f = 0.03 /
+//!   0.1 / 0.3: 4.62° / 9.42, 4.60° / 9.32, 4.60° / 9.35; scalar (f = 0.1)
+//!   4.87° / 9.39; Huber 4.76° / 9.51; against the unweighted body 4.83° /
+//!   9.78 and Kabsch 4.90° / 10.24. Leave one lab out (f chosen on 5 labs:
+//!   0.1 on four splits, 0.3 on two) 4.64° / 9.37 (−5.3 % / −8.5 % against
+//!   Kabsch, −3.9 % / −4.2 % against the unweighted body), below Kabsch on
+//!   LMAM, OTTAWA, S2M and UNIBO, above on FOROIT (1.63° / 5.14 against
+//!   1.39° / 4.63) and in rotation on NTU (6.03° against 5.94°; 10.32 mm
+//!   against 10.58). Issue #17's bar (below Kabsch on every lab, 20 % below
+//!   on average) is not met.
+//! - Synthetic chains (`tests/body_articulated.rs`, seeds 1–2, 15 mm soft
+//!   tissue): covariance 0.870° / 1.779 mm, scalar 1.017° / 2.094, Huber
+//!   1.010° / 2.129 against the unweighted body's 1.073° / 2.468 (Kabsch
+//!   1.695° / 3.891); mean joint centre 2.50 / 2.66 / 2.88 against 3.27 mm.
+//! - Humanoid (`examples/humanoid_fit --reweight cov`, seeds 1–10, 200
+//!   frames): bone pose 1.47° / 1.32 mm against the unweighted body's
+//!   2.19° / 2.49 (Kabsch 2.14° / 3.84: 31 % / 66 % below it), mean joint
+//!   centre 10.3 against 10.2 mm, but the worst joint per seed 49.0 mm on
+//!   average against 28.8 (the hands: seed 7's right hand 182.6 mm against
+//!   29.1, seed 9's left hand 76.8 against 34.5); 5–19 s per seed against
+//!   1–3 s (1 + up to 4 LM runs).
+//!
+//! So it stays off by default: better bone poses everywhere measured, but
+//! the humanoid's hands (3 markers, one joint centre set by them) can be
+//! pulled far off, and it costs up to 5 LM runs.
 
 use crate::error::{Error, Result};
 use crate::kinematic::params::{BodyState, Layout};
