@@ -286,10 +286,20 @@ pub fn cgm24_body_rows(
     capture: &Capture,
     map: &SegmentMap,
 ) -> Result<(SkeletonBody, Vec<BodyCentreRow>)> {
+    cgm24_body_rows_with(capture, map, &ArticulatedOptions::default())
+}
+
+/// `cgm24_body_rows` with the body fit's options `base` (its `mm_per_unit`
+/// replaced by the capture's).
+pub fn cgm24_body_rows_with(
+    capture: &Capture,
+    map: &SegmentMap,
+    base: &ArticulatedOptions,
+) -> Result<(SkeletonBody, Vec<BodyCentreRow>)> {
     let markers = capture.markers_only();
     let articulated = ArticulatedOptions {
         mm_per_unit: capture.units.to_metres() * 1000.0,
-        ..ArticulatedOptions::default()
+        ..base.clone()
     };
     let sk = fit_body_skeleton(
         &markers.positions,
