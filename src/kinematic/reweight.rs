@@ -66,6 +66,10 @@
 //!   average against 28.8 (the hands: seed 7's right hand 182.6 mm against
 //!   29.1, seed 9's left hand 76.8 against 34.5); 5–19 s per seed against
 //!   1–3 s (1 + up to 4 LM runs).
+//! - Vicon CGM walk (`tests/body_cgm.rs`, mean distance to CGM 2.4's
+//!   centres, mm, reweighted / unweighted): hips 26.1 / 21.9 (L) and 36.9 /
+//!   40.1 (R), knees 29.7 / 29.9 and 20.7 / 32.8, ankles 14.3 / 18.5 and
+//!   9.1 / 11.2 (4 rounds; CGM 2.4's centres are estimates, not truth).
 //!
 //! So it stays off by default: better bone poses everywhere measured, but
 //! the humanoid's hands (3 markers, one joint centre set by them) can be
