@@ -233,7 +233,7 @@ fn covariances(res: &Residuals, o: &ReweightOptions) -> (Vec<Matrix3<f64>>, Vec<
             (Some(s), _) => {
                 let eig = s.symmetric_eigen();
                 let l = eig.eigenvalues.map(|v| v.max(lo));
-                &eig.eigenvectors * Matrix3::from_diagonal(&l) * eig.eigenvectors.transpose()
+                eig.eigenvectors * Matrix3::from_diagonal(&l) * eig.eigenvectors.transpose()
             }
         })
         .collect();
@@ -380,7 +380,8 @@ pub fn run(
         out.rounds += 1;
         let next = weights(&Residuals::new(layout, &y, positions), o, huber_c);
         let before = w.objective;
-        if !(next.objective <= before) {
+        // NaN counts as a rise.
+        if next.objective.is_nan() || next.objective > before {
             out.rejected = true;
             break;
         }
