@@ -122,8 +122,8 @@ fn vicon_cgm_body_centres_stay_near_the_cgm24_centres_measured() {
 /// The reweighted body fit (`ArticulatedOptions::reweight`, default
 /// covariance weights; off by default) keeps every centre within the same
 /// bounds. Measured 19 Dec 2026 (mean mm, reweighted / unweighted): hips
-/// 26.1 / 21.9 (L) and 36.9 / 40.1 (R), knees 29.7 / 29.9 and 20.7 / 32.8,
-/// ankles 14.3 / 18.5 and 9.1 / 11.2.
+/// 23.9 / 21.9 (L) and 37.9 / 40.1 (R), knees 23.7 / 29.9 and 20.4 / 32.8,
+/// ankles 15.4 / 18.5 and 9.2 / 11.2.
 #[test]
 fn vicon_cgm_reweighted_body_centres_stay_within_the_bounds() {
     let map =

@@ -55,25 +55,36 @@
 //!   1.39° / 4.63) and in rotation on NTU (6.03° against 5.94°; 10.32 mm
 //!   against 10.58). Issue #17's bar (below Kabsch on every lab, 20 % below
 //!   on average) is not met.
+//!   With the default f = 0.3 (fixed on the humanoid, below): 4.60° /
+//!   9.35, below Kabsch on every lab but FOROIT (NTU 5.89° / 10.28 against
+//!   5.94° / 10.58; FOROIT 1.63° / 5.14 against 1.39° / 4.63).
 //! - Synthetic chains (`tests/body_articulated.rs`, seeds 1–2, 15 mm soft
-//!   tissue): covariance 0.870° / 1.779 mm, scalar 1.017° / 2.094, Huber
-//!   1.010° / 2.129 against the unweighted body's 1.073° / 2.468 (Kabsch
-//!   1.695° / 3.891); mean joint centre 2.50 / 2.66 / 2.88 against 3.27 mm.
-//! - Humanoid (`examples/humanoid_fit --reweight cov`, seeds 1–10, 200
-//!   frames): bone pose 1.47° / 1.32 mm against the unweighted body's
-//!   2.19° / 2.49 (Kabsch 2.14° / 3.84: 31 % / 66 % below it), mean joint
-//!   centre 10.3 against 10.2 mm, but the worst joint per seed 49.0 mm on
-//!   average against 28.8 (the hands: seed 7's right hand 182.6 mm against
-//!   29.1, seed 9's left hand 76.8 against 34.5); 5–19 s per seed against
-//!   1–3 s (1 + up to 4 LM runs).
+//!   tissue), f = 0.3 / 0.1: covariance 0.861° / 1.744 mm and 0.870° /
+//!   1.779, scalar 0.998° / 2.013 and 1.017° / 2.094, Huber 1.010° / 2.129,
+//!   against the unweighted body's 1.073° / 2.468 (Kabsch 1.695° / 3.891);
+//!   mean joint centre 2.51 (covariance, f = 0.3) against 3.27 mm, mean
+//!   bone-length error 0.68 against 0.45 %.
+//! - Humanoid (`examples/humanoid_fit --reweight cov [--floor-percent
+//!   10]`, seeds 1–10, 200 frames), f = 0.3: bone pose 1.77° / 1.72 mm
+//!   against the unweighted body's 2.19° / 2.49 (Kabsch 2.14° / 3.84: 17 %
+//!   / 55 % below it), mean joint centre 9.0 against 10.2 mm, worst joint
+//!   per seed 26.1 mm on average (largest 44.4) against 28.8 (51.1), 1.4–5.8
+//!   s per seed against 0.8–3.4. With f = 0.1: bone pose 1.47° / 1.32 mm
+//!   and mean centre 10.3 mm, but the worst joint 49.0 mm on average (the
+//!   hands: seed 7's right hand 182.6 mm against 29.1, seed 9's left 76.8
+//!   against 34.5): so the default floor is 0.3.
 //! - Vicon CGM walk (`tests/body_cgm.rs`, mean distance to CGM 2.4's
-//!   centres, mm, reweighted / unweighted): hips 26.1 / 21.9 (L) and 36.9 /
-//!   40.1 (R), knees 29.7 / 29.9 and 20.7 / 32.8, ankles 14.3 / 18.5 and
-//!   9.1 / 11.2 (4 rounds; CGM 2.4's centres are estimates, not truth).
+//!   centres, mm, f = 0.3 / f = 0.1 / unweighted): hips 23.9 / 26.1 / 21.9
+//!   (L) and 37.9 / 36.9 / 40.1 (R), knees 23.7 / 29.7 / 29.9 and 20.4 /
+//!   20.7 / 32.8, ankles 15.4 / 14.3 / 18.5 and 9.2 / 9.1 / 11.2 (CGM 2.4's
+//!   centres are estimates, not truth).
 //!
-//! So it stays off by default: better bone poses everywhere measured, but
-//! the humanoid's hands (3 markers, one joint centre set by them) can be
-//! pulled far off, and it costs up to 5 LM runs.
+//! It is off by default (`ArticulatedOptions::reweight` None): better on
+//! every measure above except the CGM left hip and the chains' bone
+//! lengths, but it costs 1 + up to 4 LM runs (≈ 2× on the humanoid), and
+//! as the default it would change every body fit's numbers (CMU time,
+//! humanoid and CGM bounds, the soft-tissue variants, which exclude it):
+//! that switch is left to a merge that remeasures them.
 
 use crate::error::{Error, Result};
 use crate::kinematic::params::{BodyState, Layout};
@@ -100,6 +111,9 @@ pub struct ReweightOptions {
     /// At most this many weighted refits after the unweighted fit.
     pub rounds: usize,
     /// Eigenvalue floor relative to the mean variance per axis (0 < f ≤ 1).
+    /// Default 0.3, set on the synthetic humanoid (at 0.1 its hands, 3
+    /// markers, were pulled off: module docs), not on the bone pins, where
+    /// leave one lab out picks 0.1 on four splits and 0.3 on two.
     pub floor: f64,
     /// Relative decrease of the objective below which the rounds stop.
     pub tolerance: f64,
@@ -110,7 +124,7 @@ impl Default for ReweightOptions {
         ReweightOptions {
             kind: ReweightKind::Covariance,
             rounds: 4,
-            floor: 0.1,
+            floor: 0.3,
             tolerance: 1e-3,
         }
     }
