@@ -436,7 +436,10 @@ mod tests {
             })
             .collect();
         let res = residuals(&e, 2);
-        let o = ReweightOptions::default();
+        let o = ReweightOptions {
+            floor: 0.1,
+            ..Default::default()
+        };
         let w = weights(&res, &o, 1.0);
         let (cov, _, mean) = covariances(&res, &o);
         let eig0 = cov[0].symmetric_eigen().eigenvalues;
@@ -450,6 +453,9 @@ mod tests {
         let wx = (s * Vector3::x()).norm_squared();
         let wy = (s * Vector3::y()).norm_squared();
         assert!(wx * 20.0 < wy, "x weighted less: {wx} vs {wy}");
+        // No direction weighs more than 1/f times the mean (y, z floored).
+        let top = (s.transpose() * s).symmetric_eigen().eigenvalues.max();
+        assert!((top - 1.0 / o.floor).abs() < 1e-9 / o.floor, "{top}");
         // SᵀS = s̄² Σ⁻¹.
         let m = s.transpose() * s - cov[0].try_inverse().unwrap() * mean;
         assert!(m.norm() < 1e-9 * (s.transpose() * s).norm());
