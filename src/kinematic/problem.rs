@@ -11,7 +11,7 @@
 //! factor S_ik per frame and marker multiplies the marker's residual and
 //! its Jacobian rows, r → S r, J → S J, so the cost is ½ Σ rᵀ(SᵀS)r, a
 //! weighted least squares with W_ik = SᵀS (the paper's Sec. 2.3 weights,
-//! eq. 13, carried into the body fit). The per-frame blocks keep their
+//! eq. 12, carried into the body fit). The per-frame blocks keep their
 //! sparsity (S mixes the 3 rows of one marker only), so the Schur step
 //! below is unchanged; without factors S = I.
 //!

@@ -1,7 +1,11 @@
 //! Per-marker weights in the whole-body fit by iteratively reweighted
 //! least squares (`ArticulatedOptions::reweight`, off by default): the
-//! paper's Sec. 2.3 weighting (eq. 13, W_k = Σ_k⁻¹ from each marker's
-//! residual covariance in its segment's frame) carried into the global fit.
+//! paper's Sec. 2.3 weighting (eq. 12, C_j = cov(E_j)⁻¹ from each point's
+//! residual against the rigid reconstruction, alternated with the motion
+//! and shape updates of eqs. 13–14) carried into the global fit. One
+//! difference: the paper takes cov(E_j) of the world-frame residual; here
+//! it is taken in the marker's bone frame, so the weight turns with the
+//! bone (a marker sliding along the thigh's axis keeps that direction).
 //! Soft-tissue artefact is not isotropic noise: some markers slide more
 //! than others, and along particular directions in the bone's frame.
 //!
