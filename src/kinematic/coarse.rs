@@ -98,6 +98,7 @@ pub fn coarse_start(
                 ..p.clone()
             })
             .collect(),
+        factors: None,
     };
     let mut sub = BodyState {
         frames: subsample_frames(&x.frames, &samples),

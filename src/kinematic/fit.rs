@@ -31,6 +31,13 @@
 //! **Coarse to fine** (`coarse_to_fine`, on by default; takes of ≥ 600
 //! frames): the LM first fits every k-th frame (`coarse`), then the full
 //! take from there; `max_iterations` bounds the work of both.
+//! **Reweighting** (`reweight`, off by default): per-marker inverse
+//! covariances of the residual in the bone frame (the paper's Sec. 2.3
+//! weights) by reweighted rounds after the unweighted fit (`reweight`).
+//! Measured 19 Dec 2026: bone pins 4.64° / 9.37 mm with the floor chosen
+//! leave one lab out, 4.60° / 9.35 at the default (unweighted 4.83° /
+//! 9.78, Kabsch 4.90° / 10.24); chains, humanoid (poses and centres) and
+//! 5 of the 6 CGM centres better; numbers in `kinematic::reweight`.
 //!
 //! Measured (18 Dec 2026, `examples/body_speed --cmu`, release, 2 cores,
 //! load ≈ 2): CMU 01_01 (15 bones, 41 markers, 2751 frames) 13.9 s wall,
@@ -87,6 +94,7 @@ use crate::kinematic::init::{initialise, InitOptions};
 use crate::kinematic::params::{local_rotation, BodyState, Kind, Layout};
 use crate::kinematic::problem::Prior;
 use crate::kinematic::problem::{marker_rows, pose, BodyProblem};
+use crate::kinematic::reweight::{ReweightOptions, Reweighting};
 use crate::kinematic::skeleton::{
     Animation, BodySpec, Bone, Dof, JointModel, MarkerAttach, Skeleton,
 };
@@ -120,6 +128,9 @@ pub struct ArticulatedOptions {
     /// of ≥ 2·`coarse::SUBSAMPLE_FRAMES` frames). `max_iterations` then
     /// bounds the work of both stages in full-take iterations.
     pub coarse_to_fine: bool,
+    /// Per-marker weights by reweighted rounds after the unweighted fit
+    /// (`kinematic::reweight`); None: unweighted. Not with `soft_tissue`.
+    pub reweight: Option<ReweightOptions>,
 }
 
 impl Default for ArticulatedOptions {
@@ -135,6 +146,7 @@ impl Default for ArticulatedOptions {
             joints: JointOptions::default(),
             soft_tissue: None,
             coarse_to_fine: true,
+            reweight: None,
         }
     }
 }
@@ -163,6 +175,14 @@ impl ArticulatedOptions {
         }
         if let Some(s) = &self.soft_tissue {
             s.validate()?;
+        }
+        if let Some(r) = &self.reweight {
+            r.validate()?;
+            if self.soft_tissue.is_some() {
+                return Err(Error::invalid(
+                    "reweight and soft_tissue cannot both be set",
+                ));
+            }
         }
         Ok(())
     }
@@ -196,6 +216,8 @@ pub struct ArticulatedFit {
     pub soft_tissue: Option<SoftTissueFit>,
     /// The coarse stage's LM on the subsample (`coarse`), if it ran.
     pub coarse: Option<Summary>,
+    /// What the reweighted rounds did (with `ArticulatedOptions::reweight`).
+    pub reweighting: Option<Reweighting>,
 }
 
 /// Checks the spec against the take and the joint models.
@@ -270,6 +292,7 @@ pub fn fit_articulated(
         layout: &init.layout,
         positions,
         priors: init.priors.clone(),
+        factors: None,
     };
     let mut x = init.state;
     let callback = |_: usize, _: f64| progress.map_or(true, |p| p.iteration());
@@ -289,6 +312,20 @@ pub fn fit_articulated(
         minimizer.max_iterations = minimizer.max_iterations.saturating_sub(c.worth).max(1);
     }
     let mut summary = minimize(&mut problem, &mut x, &minimizer, &callback)?;
+    let mut reweighting = None;
+    if let Some(o) = &options.reweight {
+        let (last, r) = crate::kinematic::reweight::run(
+            &init.layout,
+            positions,
+            &init.priors,
+            &mut x,
+            o,
+            &options.minimizer(),
+            &callback,
+        )?;
+        summary = last.unwrap_or(summary);
+        reweighting = Some(r);
+    }
     let mut soft = None;
     if let Some(o) = &options.soft_tissue {
         let mut s = SoftTissueFit::new(&init.layout, &x, o, positions.frames());
@@ -336,6 +373,7 @@ pub fn fit_articulated(
         centre_source: init.centre_source.iter().map(|s| s.to_string()).collect(),
         soft_tissue: soft,
         coarse: coarse.map(|c| c.summary),
+        reweighting,
     };
     if let Some(p) = progress {
         p.segment_done();
@@ -360,6 +398,7 @@ impl Rounds<'_> {
             layout: self.layout,
             positions: &targets,
             priors: self.priors.to_vec(),
+            factors: None,
         };
         crate::solver::Problem::cost(&problem, x) + s.prior_cost(self.layout, x, self.positions)
     }
@@ -393,6 +432,7 @@ impl Rounds<'_> {
                 layout: self.layout,
                 positions: &targets,
                 priors: self.priors.to_vec(),
+                factors: None,
             };
             let mut y = x.clone();
             let summary = minimize(&mut problem, &mut y, minimizer, callback)?;
