@@ -74,18 +74,20 @@
 //! so the < 5 s bar is not met: at 0.2 ms per frame-iteration it allows
 //! ≈ 15–18 iterations' work, and no stopping rule is met that early.
 //!
-//! **Humanoid** (`examples/humanoid_fit`, seeds 1–10, 200 frames, main
-//! 18 Dec 2026): with the joint-marker rule of `joint_width` the mean
-//! joint-centre error over the 14 joints is 10.2 mm (14.7 before the rule),
-//! knees 2.8–29.4 mm (19–62), bone pose 2.19° / 2.49 mm against Kabsch's
-//! 2.14° / 3.84 (translation 35 % below, rotation 2 % above); 3 of 10
-//! seeds stop at the iteration limit. Seed 5 is one of them and its path
-//! depends on rounding: on the branch that built the rule, before it was
-//! merged with the sparse Schur step (equal to the dense one to 1e-9, not
-//! to the bit) and the soft-tissue loop, its left forearm came out 7.7 mm
-//! off and the mean 9.7 mm; on main 46.8 and 10.2 (cause not isolated). The
-//! earlier diagnosis (right leg starting in the wrong basin, its knee axis
-//! 33–41° off on seeds 1 and 8) is 13–24° off after `init`'s second pass.
+//! **Humanoid** (`examples/humanoid_fit`, seeds 1–10, 200 frames, merged
+//! main 19 Dec 2026): mean joint-centre error over the 14 joints 8.4 mm
+//! (10.2 on 18 Dec, 14.7 before the joint-marker rule of `joint_width`),
+//! hands 6.8 / 6.0 mm (15.6 / 15.5), bone pose 1.48° / 2.18 mm against
+//! Kabsch's 2.14° / 3.84 (31 % / 43 % below), worst bone length per seed
+//! 2.7–8.2 % (thighs and forearms: the knee rule's centre and a knee axis
+//! 13–24° off move it along the thigh); 9 of 10 seeds at the 50-iteration
+//! limit (3 on 18 Dec). What changed: `init`'s wrist prior holds the
+//! centre's offset from the WRA/WRB markers it was placed from (it held the
+//! offset from the first elbow estimate: forearms 5–12 % short, seed 5's
+//! elbow 46.8 mm off, now 6.5) and pass two carries the ankle rule's point
+//! into the re-tracked shank frame. With `reweight` (covariance, default
+//! floor): mean centre 7.2 mm, bone pose 1.08° / 1.38 mm (50 % / 36 % of
+//! Kabsch), worst length 2.7–8.1 %, 5 of 10 at the limit.
 
 use crate::error::{Error, Result};
 use crate::joints::JointOptions;
