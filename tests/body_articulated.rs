@@ -14,36 +14,16 @@ use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticC
 
 /// The chain's body spec: anatomical joint models (universal → spherical).
 fn spec_of(c: &SyntheticChain) -> BodySpec {
-    let bones = c
-        .segments
-        .iter()
-        .enumerate()
-        .map(|(s, name)| {
-            let joint = match c.parents[s] {
-                None => JointModel::Free,
-                Some(_) => {
-                    let j = c.joints.iter().find(|j| &j.child == name).unwrap();
-                    match j.kind {
-                        quadrig::joints::JointKind::Hinge => JointModel::Hinge,
-                        quadrig::joints::JointKind::Universal => JointModel::Spherical,
-                    }
-                }
-            };
-            BoneSpec {
-                name: name.clone(),
-                parent: c.parents[s],
-                joint,
-                markers: c.markers[s]
-                    .iter()
-                    .map(|l| c.labels.iter().position(|x| x == l).unwrap())
-                    .collect(),
+    c.body_spec(|s| match c.parents[s] {
+        None => JointModel::Free,
+        Some(_) => {
+            let j = c.joints.iter().find(|j| j.child == c.segments[s]).unwrap();
+            match j.kind {
+                quadrig::joints::JointKind::Hinge => JointModel::Hinge,
+                quadrig::joints::JointKind::Universal => JointModel::Spherical,
             }
-        })
-        .collect();
-    BodySpec {
-        bones,
-        labels: c.labels.clone(),
-    }
+        }
+    })
 }
 
 /// Remove `len`-frame gaps from every marker at random starts.

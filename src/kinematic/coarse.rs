@@ -171,7 +171,7 @@ fn interpolate_frames(sub: &Frames, samples: &[usize], out: &mut Frames) {
 mod tests {
     use super::*;
     use crate::kinematic::fit::{fit_articulated, ArticulatedOptions};
-    use crate::kinematic::skeleton::{BodySpec, BoneSpec, JointModel};
+    use crate::kinematic::skeleton::JointModel;
     use crate::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
     use nalgebra::{UnitQuaternion, Vector3};
 
@@ -187,20 +187,7 @@ mod tests {
         })
         .unwrap();
         let joints = [JointModel::Free, JointModel::Spherical, JointModel::Hinge2];
-        let spec = BodySpec {
-            bones: (0..3)
-                .map(|s| BoneSpec {
-                    name: c.segments[s].clone(),
-                    parent: c.parents[s],
-                    joint: joints[s],
-                    markers: c.markers[s]
-                        .iter()
-                        .map(|l| c.labels.iter().position(|x| x == l).unwrap())
-                        .collect(),
-                })
-                .collect(),
-            labels: c.labels.clone(),
-        };
+        let spec = c.body_spec(|s| joints[s]);
         let fit = |coarse_to_fine| {
             let o = ArticulatedOptions {
                 max_iterations: 20,

@@ -1127,7 +1127,7 @@ mod tests {
     use super::*;
     use crate::joints::JointOptions;
     use crate::kinematic::init::{initialise, InitOptions};
-    use crate::kinematic::skeleton::{BodySpec, BoneSpec, JointModel};
+    use crate::kinematic::skeleton::JointModel;
     use crate::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
     use nalgebra::UnitQuaternion;
 
@@ -1141,21 +1141,7 @@ mod tests {
         })
         .unwrap();
         let joints = [JointModel::Free, JointModel::Spherical, elbow];
-        let bones = (0..3)
-            .map(|s| BoneSpec {
-                name: c.segments[s].clone(),
-                parent: c.parents[s],
-                joint: joints[s],
-                markers: c.markers[s]
-                    .iter()
-                    .map(|l| c.labels.iter().position(|x| x == l).unwrap())
-                    .collect(),
-            })
-            .collect();
-        let spec = BodySpec {
-            bones,
-            labels: c.labels.clone(),
-        };
+        let spec = c.body_spec(|s| joints[s]);
         let o = JointOptions::default();
         let mut init = initialise(
             &c.positions,

@@ -496,7 +496,7 @@ mod tests {
     #[test]
     fn rounds_lower_the_objective_on_a_chain() {
         use crate::kinematic::fit::{fit_articulated, ArticulatedOptions};
-        use crate::kinematic::skeleton::{BodySpec, BoneSpec, JointModel};
+        use crate::kinematic::skeleton::JointModel;
         use crate::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
         let c = synthetic_chain(&ChainOptions {
             kind: ChainKind::Leg,
@@ -507,20 +507,7 @@ mod tests {
         })
         .unwrap();
         let joints = [JointModel::Free, JointModel::Spherical, JointModel::Hinge2];
-        let spec = BodySpec {
-            bones: (0..c.segments.len())
-                .map(|s| BoneSpec {
-                    name: c.segments[s].clone(),
-                    parent: c.parents[s],
-                    joint: joints[s.min(2)],
-                    markers: c.markers[s]
-                        .iter()
-                        .map(|l| c.labels.iter().position(|x| x == l).unwrap())
-                        .collect(),
-                })
-                .collect(),
-            labels: c.labels.clone(),
-        };
+        let spec = c.body_spec(|s| joints[s.min(2)]);
         for kind in [
             ReweightKind::Covariance,
             ReweightKind::Scalar,

@@ -17,6 +17,7 @@
 
 use crate::error::{Error, Result};
 use crate::joints::JointKind;
+use crate::kinematic::skeleton::{BodySpec, BoneSpec, JointModel};
 use crate::markers::Positions;
 use crate::motion::RigidMotion;
 use crate::synth::rng::SplitMix64;
@@ -376,6 +377,32 @@ fn rotation_from(kind: JointKind, angles_deg: &[f64]) -> Matrix3<f64> {
             let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), a[1]);
             let ry = Rotation3::from_axis_angle(&Vector3::y_axis(), a[2]);
             *(rx * rz * ry).matrix()
+        }
+    }
+}
+
+impl SyntheticChain {
+    /// The chain as a body spec for `kinematic::fit_articulated`: one bone
+    /// per segment (same names, parents and markers), bone s with joint
+    /// model `joint(s)`.
+    pub fn body_spec(&self, joint: impl Fn(usize) -> JointModel) -> BodySpec {
+        let bones = self
+            .segments
+            .iter()
+            .enumerate()
+            .map(|(s, name)| BoneSpec {
+                name: name.clone(),
+                parent: self.parents[s],
+                joint: joint(s),
+                markers: self.markers[s]
+                    .iter()
+                    .map(|l| self.labels.iter().position(|x| x == l).unwrap())
+                    .collect(),
+            })
+            .collect();
+        BodySpec {
+            bones,
+            labels: self.labels.clone(),
         }
     }
 }
