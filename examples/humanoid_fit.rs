@@ -18,7 +18,7 @@
 //! `kinematic::reweight`, with `--floor-percent P` its floor in %)
 
 use quadrig::eval::bonepin::pose_errors_beside_kabsch;
-use quadrig::kinematic::init::{initialise, InitOptions};
+use quadrig::kinematic::init::initialise;
 use quadrig::kinematic::problem::pose;
 use quadrig::kinematic::{fit_articulated, ArticulatedOptions, ReweightKind, ReweightOptions};
 use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
@@ -86,16 +86,7 @@ fn run() -> quadrig::Result<()> {
             seed,
             ..Default::default()
         })?;
-        let init = initialise(
-            &h.positions,
-            &h.spec,
-            &InitOptions {
-                joints: &options.joints,
-                hip_prior_weight: options.hip_prior_weight,
-                marker_prior_weight: options.marker_prior_weight,
-                mm_per_unit: options.mm_per_unit,
-            },
-        )?;
+        let init = initialise(&h.positions, &h.spec, &options.init_options())?;
         let t = Instant::now();
         let fit = fit_articulated(&h.positions, &h.spec, &options, None)?;
         let secs = t.elapsed().as_secs_f64();

@@ -11,7 +11,7 @@ use quadrig::bind::{bind, deformation_at, BindOptions, Bound};
 use quadrig::body::{fit_body_with, Body, BodyOptions, JointTypes, SegmentSpec};
 use quadrig::rig::Rig;
 use quadrig::rig_build::build_rig;
-use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
+use quadrig::synth::chain::ChainKind;
 use quadrig::Error;
 
 #[path = "common/body_chain.rs"]
@@ -23,22 +23,10 @@ fn leg() -> (Body, Rig, f64) {
     chain(ChainKind::Leg)
 }
 
-fn synthetic(kind: ChainKind) -> quadrig::synth::chain::SyntheticChain {
-    synthetic_chain(&ChainOptions {
-        kind,
-        frames: 200,
-        soft_tissue_mm: 15.0,
-        noise_mm: 0.1,
-        seed: 4,
-        ..Default::default()
-    })
-    .unwrap()
-}
-
 /// The leg fitted as one skeleton: its bones as segments and the body rig
 /// with its soft-tissue keys.
 fn body_leg() -> (Body, Rig, f64, quadrig::kinematic::ArticulatedFit) {
-    let c = synthetic(ChainKind::Leg);
+    let c = body_chain::soft_chain(ChainKind::Leg);
     let sk = body_chain::fit_chain(&c, true);
     let rig = quadrig::rig_build::build_body_rig(&sk.fit, "leg", 100.0, 0.001).unwrap();
     let size = body_chain::capture_size(&c.positions);
@@ -58,7 +46,7 @@ fn both_legs() -> Vec<(&'static str, Body, Rig, f64)> {
 }
 
 fn chain(kind: ChainKind) -> (Body, Rig, f64) {
-    let c = synthetic(kind);
+    let c = body_chain::soft_chain(kind);
     let body = fit_body_with(
         &c.positions,
         &c.labels,

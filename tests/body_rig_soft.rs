@@ -26,19 +26,7 @@ use quadrig::kinematic::ArticulatedFit;
 use quadrig::markers::Positions;
 use quadrig::rig_build::body_soft::reconstruction;
 use quadrig::rig_build::build_body_rig;
-use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticChain};
-
-fn leg() -> SyntheticChain {
-    synthetic_chain(&ChainOptions {
-        kind: ChainKind::Leg,
-        frames: 200,
-        soft_tissue_mm: 15.0,
-        noise_mm: 0.1,
-        seed: 4,
-        ..Default::default()
-    })
-    .unwrap()
-}
+use quadrig::synth::chain::ChainKind;
 
 /// RMS distance of `model(i)` (per attached marker) from the observed
 /// samples over the take.
@@ -67,7 +55,7 @@ fn rms(
 
 #[test]
 fn body_rig_keys_reproduce_the_body_model() {
-    let c = leg();
+    let c = body_chain::soft_chain(ChainKind::Leg);
     let size = capture_size(&c.positions);
     let sk = fit_chain(&c, true);
     let rigid = fit_chain(&c, false);
@@ -129,7 +117,7 @@ fn body_rig_keys_reproduce_the_body_model() {
 
 #[test]
 fn body_rig_gltf_with_morph_targets_validates_and_evaluates() {
-    let c = leg();
+    let c = body_chain::soft_chain(ChainKind::Leg);
     let sk = fit_chain(&c, true);
     let rig = build_body_rig(&sk.fit, "leg", 100.0, 0.001).unwrap();
     let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"));

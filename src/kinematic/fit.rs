@@ -188,6 +188,15 @@ impl ArticulatedOptions {
         }
         Ok(())
     }
+    /// The initialisation's share of these options (`kinematic::init`).
+    pub fn init_options(&self) -> InitOptions<'_> {
+        InitOptions {
+            joints: &self.joints,
+            hip_prior_weight: self.hip_prior_weight,
+            marker_prior_weight: self.marker_prior_weight,
+            mm_per_unit: self.mm_per_unit,
+        }
+    }
     fn minimizer(&self) -> MinimizerOptions {
         MinimizerOptions {
             max_iterations: self.max_iterations,
@@ -280,16 +289,7 @@ pub fn fit_articulated(
         p.begin(1);
         p.segment_started("body");
     }
-    let init = initialise(
-        positions,
-        spec,
-        &InitOptions {
-            joints: &options.joints,
-            hip_prior_weight: options.hip_prior_weight,
-            marker_prior_weight: options.marker_prior_weight,
-            mm_per_unit: options.mm_per_unit,
-        },
-    )?;
+    let init = initialise(positions, spec, &options.init_options())?;
     let mut problem = BodyProblem {
         layout: &init.layout,
         positions,

@@ -11,7 +11,22 @@ use quadrig::markers::Positions;
 use quadrig::progress::FitProgress;
 use quadrig::segments::skeletons::BodySource;
 use quadrig::segments::SegmentMap;
-use quadrig::synth::chain::SyntheticChain;
+use quadrig::synth::chain::{synthetic_chain, ChainKind, ChainOptions, SyntheticChain};
+
+/// The bind and body-rig tests' chain: 200 frames, 15 mm of soft tissue,
+/// 0.1 mm noise, seed 4.
+#[allow(dead_code)]
+pub fn soft_chain(kind: ChainKind) -> SyntheticChain {
+    synthetic_chain(&ChainOptions {
+        kind,
+        frames: 200,
+        soft_tissue_mm: 15.0,
+        noise_mm: 0.1,
+        seed: 4,
+        ..Default::default()
+    })
+    .unwrap()
+}
 
 /// The chain fitted as one skeleton; `soft`: the shape keys' half-step
 /// (the default), else the rigid body alone.
