@@ -14,10 +14,12 @@ user's-groups path). Then the evaluated playback: `scene.frame_set` over
 `--playback` frames with the character's evaluated mesh fetched from the
 depsgraph each frame, in frames per second, for the whole scene and with
 parts switched off (the character hidden, its keys muted, its Armature
-modifier off), so the cost of shape keys, armature and the rest of the
-scene can be told apart.
+modifier off, or everything but the character and its armature hidden),
+so the cost of shape keys, armature and the rest of the scene can be told
+apart.
 
     .venv/bin/python scripts/bench_bind_blender.py [--voxels 14 35] [--playback 240] [--zip Z]
+        [--method segments|body]
 
 The add-on imports the first `quadrig` on sys.path: with the venv's own
 install (`pip install dist/wheel/...`) that one, whatever the zip holds;
@@ -138,6 +140,15 @@ def playback_split(bpy, scene, obj, frames):
     obj.hide_viewport = True
     out["character hidden"] = playback(bpy, scene, obj, frames)
     obj.hide_viewport = False
+    # The character and its armature alone: markers and rig meshes hidden.
+    others = [
+        o for o in scene.objects if o is not obj and o.type != "ARMATURE" and not o.hide_viewport
+    ]
+    for o in others:
+        o.hide_viewport = True
+    out["only character + armature"] = playback(bpy, scene, obj, frames)
+    for o in others:
+        o.hide_viewport = False
     return out
 
 
@@ -191,6 +202,9 @@ def main():
     ap.add_argument("--no-own-groups", action="store_true")
     ap.add_argument("--exact", action="store_true", help="exact keys (18 per segment)")
     ap.add_argument(
+        "--method", choices=("segments", "body"), default="segments", help="Fit Rig's Skeleton"
+    )
+    ap.add_argument(
         "--compare-heat",
         action="store_true",
         help="also bone heat on the whole mesh, compared with the weights bound",
@@ -219,6 +233,7 @@ def main():
     scene = bpy.context.scene
     if args.frames:
         scene.frame_end = scene.frame_start + args.frames - 1
+    scene.quadrig.method = args.method
     t0 = time.perf_counter()
     assert bpy.ops.quadrig.fit() == {"FINISHED"}
     t_fit = time.perf_counter() - t0
