@@ -260,19 +260,21 @@ fn rigid_and_soft(seeds: std::ops::RangeInclusive<u64>) -> (Scores, Scores, Vec<
             fits.push(f.expect("soft-tissue fit"));
         }
     }
-    let mean = |all: &[Scores]| {
-        let n = all.len() as f64;
-        let m = |f: &dyn Fn(&Scores) -> f64| all.iter().map(f).sum::<f64>() / n;
-        Scores {
-            centre_mm: m(&|s| s.centre_mm),
-            length_pct: m(&|s| s.length_pct),
-            body_deg: m(&|s| s.body_deg),
-            body_mm: m(&|s| s.body_mm),
-            kabsch_deg: m(&|s| s.kabsch_deg),
-            kabsch_mm: m(&|s| s.kabsch_mm),
-        }
-    };
-    (mean(&rigid_all), mean(&soft_all), fits)
+    (mean_scores(&rigid_all), mean_scores(&soft_all), fits)
+}
+
+/// The mean of each score over `all`.
+fn mean_scores(all: &[Scores]) -> Scores {
+    let n = all.len() as f64;
+    let m = |f: &dyn Fn(&Scores) -> f64| all.iter().map(f).sum::<f64>() / n;
+    Scores {
+        centre_mm: m(&|s| s.centre_mm),
+        length_pct: m(&|s| s.length_pct),
+        body_deg: m(&|s| s.body_deg),
+        body_mm: m(&|s| s.body_mm),
+        kabsch_deg: m(&|s| s.kabsch_deg),
+        kabsch_mm: m(&|s| s.kabsch_mm),
+    }
 }
 
 /// Measured (18 Dec 2026, seeds 1–2, the three chains): mean bone pose
@@ -331,16 +333,7 @@ fn chain_scores(seeds: std::ops::RangeInclusive<u64>, options: &ArticulatedOptio
             all.push(run_with(kind, 15.0, 1.0, true, seed, options).0);
         }
     }
-    let n = all.len() as f64;
-    let m = |f: &dyn Fn(&Scores) -> f64| all.iter().map(f).sum::<f64>() / n;
-    Scores {
-        centre_mm: m(&|s| s.centre_mm),
-        length_pct: m(&|s| s.length_pct),
-        body_deg: m(&|s| s.body_deg),
-        body_mm: m(&|s| s.body_mm),
-        kabsch_deg: m(&|s| s.kabsch_deg),
-        kabsch_mm: m(&|s| s.kabsch_mm),
-    }
+    mean_scores(&all)
 }
 
 fn reweighted(kind: ReweightKind) -> ArticulatedOptions {
