@@ -14,9 +14,12 @@ user's-groups path). Then the evaluated playback: `scene.frame_set` over
 `--playback` frames with the character's evaluated mesh fetched from the
 depsgraph each frame, in frames per second, for the whole scene and with
 parts switched off (the character hidden, its keys muted, its Armature
-modifier off, or everything but the character and its armature hidden),
-so the cost of shape keys, armature and the rest of the scene can be told
-apart.
+modifier off, or everything but the character and its armature hidden:
+with its keys, as plain skinning, as the bare mesh; then the character
+with each kind of the other objects, the markers or the rig's segment
+meshes, shown again), so the cost of shape keys, armature and the rest of
+the scene can be told apart. It prints the vertex groups per vertex too
+(the Armature modifier's work per vertex).
 
     .venv/bin/python scripts/bench_bind_blender.py [--voxels 14 35] [--playback 240] [--zip Z]
         [--method segments|body]
@@ -147,8 +150,33 @@ def playback_split(bpy, scene, obj, frames):
     for o in others:
         o.hide_viewport = True
     out["only character + armature"] = playback(bpy, scene, obj, frames)
+    # Blender's own floor for this mesh: plain skinning (our keys muted),
+    # then the bare mesh (armature off as well), nothing else evaluated.
+    for kb in ours:
+        kb.mute = True
+    out["only character, keys muted"] = playback(bpy, scene, obj, frames)
+    mod.show_viewport = False
+    out["only character, bare mesh"] = playback(bpy, scene, obj, frames)
+    mod.show_viewport = True
+    for kb in ours:
+        kb.mute = False
+    kinds = defaultdict(list)
+    for o in others:
+        kinds[o.type].append(o)
+    for kind, objs in kinds.items():
+        for o in objs:
+            o.hide_viewport = False
+        out[f"character + {len(objs)} {kind}"] = playback(bpy, scene, obj, frames)
+        for kb in ours:
+            kb.mute = True
+        out[f"character + {len(objs)} {kind}, keys muted"] = playback(bpy, scene, obj, frames)
+        for kb in ours:
+            kb.mute = False
+        for o in objs:
+            o.hide_viewport = True
     for o in others:
         o.hide_viewport = False
+    out["scene again"] = playback(bpy, scene, obj, frames)
     return out
 
 
@@ -276,6 +304,11 @@ def main():
             f"{len(rec['keys'])} keys"
         )
         timers.show()
+        per_vertex = np.array([len(v.groups) for v in obj.data.vertices])
+        print(
+            f"  vertex groups per vertex: mean {per_vertex.mean():.2f}, "
+            f"max {per_vertex.max()}, {100 * (per_vertex > 4).mean():.1f} % above 4"
+        )
         if args.compare_heat:
             compare_heat(bpy, qr, obj, arm, body, rest)
         fps = playback_split(bpy, scene, obj, play_frames)
