@@ -131,7 +131,9 @@ pub struct ArticulatedOptions {
     /// bounds the work of both stages in full-take iterations.
     pub coarse_to_fine: bool,
     /// Per-marker weights by reweighted rounds after the unweighted fit
-    /// (`kinematic::reweight`); None: unweighted. Not with `soft_tissue`.
+    /// (`kinematic::reweight`); None: unweighted. With `soft_tissue` only
+    /// at its `rounds` 0 (the half-step of a body rig's shape keys, run on
+    /// the reweighted fit).
     pub reweight: Option<ReweightOptions>,
 }
 
@@ -180,9 +182,13 @@ impl ArticulatedOptions {
         }
         if let Some(r) = &self.reweight {
             r.validate()?;
-            if self.soft_tissue.is_some() {
+            // Soft tissue's rounds 0 (a body rig's shape keys) is one
+            // half-step after the (reweighted) rigid fit, so the two
+            // compose; its rounds refit the body unweighted.
+            if self.soft_tissue.as_ref().is_some_and(|s| s.rounds > 0) {
                 return Err(Error::invalid(
-                    "reweight and soft_tissue cannot both be set",
+                    "reweight and soft_tissue with rounds ≥ 1 cannot both be set \
+                     (soft_tissue rounds 0, the shape keys' half-step, can)",
                 ));
             }
         }

@@ -87,7 +87,8 @@
 //! every measure above except the CGM left hip and the chains' bone
 //! lengths, but it costs 1 + up to 4 LM runs (≈ 2× on the humanoid), and
 //! as the default it would change every body fit's numbers (CMU time,
-//! humanoid and CGM bounds, the soft-tissue variants, which exclude it):
+//! humanoid and CGM bounds, the soft-tissue variants, which exclude it
+//! at rounds ≥ 1; the shape keys' half-step, rounds 0, composes with it):
 //! that switch is left to a merge that remeasures them.
 
 use crate::error::{Error, Result};
@@ -536,12 +537,49 @@ mod tests {
             };
             assert_eq!(r.covariances.len(), expect);
         }
-        let both = ArticulatedOptions {
+    }
+
+    /// Reweighting composes with soft tissue's rounds 0 (a body rig's shape
+    /// keys: one half-step on the reweighted rigid fit) and is refused with
+    /// rounds ≥ 1, whose body refits would drop the weights.
+    #[test]
+    fn reweight_with_soft_tissue_only_at_rounds_zero() {
+        use crate::kinematic::fit::{fit_articulated, ArticulatedOptions};
+        use crate::kinematic::skeleton::JointModel;
+        use crate::kinematic::soft::SoftTissueOptions;
+        use crate::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
+        let with = |rounds| ArticulatedOptions {
             reweight: Some(ReweightOptions::default()),
-            soft_tissue: Some(Default::default()),
+            soft_tissue: Some(SoftTissueOptions {
+                rounds,
+                ..Default::default()
+            }),
             ..Default::default()
         };
-        assert!(both.validate().is_err());
+        for rounds in [1, 4] {
+            let e = with(rounds).validate().unwrap_err().to_string();
+            assert!(e.contains("reweight") && e.contains("soft_tissue"), "{e}");
+        }
+        let o = with(0);
+        o.validate().unwrap();
+        let c = synthetic_chain(&ChainOptions {
+            kind: ChainKind::Leg,
+            frames: 120,
+            soft_tissue_mm: 15.0,
+            noise_mm: 1.0,
+            ..Default::default()
+        })
+        .unwrap();
+        let joints = [JointModel::Free, JointModel::Spherical, JointModel::Hinge2];
+        let spec = c.body_spec(|s| joints[s.min(2)]);
+        let fit = fit_articulated(&c.positions, &spec, &o, None).unwrap();
+        let r = fit.reweighting.expect("reweighting");
+        assert!(r.rounds >= 1, "{r:?}");
+        let s = fit.soft_tissue.expect("soft tissue");
+        assert!(!s.bones.is_empty(), "no deforming bone");
+        // The half-step: J before and after it, not raised.
+        assert_eq!(s.costs.len(), 2, "{:?}", s.costs);
+        assert!(s.costs[1] <= s.costs[0], "{:?}", s.costs);
     }
 
     #[test]
