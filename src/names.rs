@@ -1,6 +1,6 @@
 //! One spelling for every value of the core's named enums (model, local
 //! frame, joint kind, units, point kind, synthetic chain kind, glTF up
-//! axis).
+//! axis, body method, reweight kind).
 //!
 //! Each enum lists its values in `ALL` and spells them with `as_str`; its
 //! `FromStr` accepts exactly those spellings (through `parse`) and its
@@ -98,6 +98,8 @@ mod tests {
         round_trip::<PointKind>();
         round_trip::<ChainKind>();
         round_trip::<crate::export::gltf::UpAxis>();
+        round_trip::<crate::kinematic::ReweightKind>();
+        round_trip::<crate::body_skeleton::BodyMethod>();
     }
 
     #[test]

@@ -32,6 +32,12 @@ LocalFrame: TypeAlias = Literal["principal", "first", "optimal"]
 JointKind: TypeAlias = Literal["universal", "hinge"]
 Units: TypeAlias = Literal["mm", "cm", "m"]
 BodyMethod: TypeAlias = Literal["segments", "body"]
+ReweightKind: TypeAlias = Literal["covariance", "scalar", "huber"]
+"""Per-marker weights of the ``method="body"`` fit (``fit_body(reweight=)``),
+refitted from the residuals of the unweighted fit: "covariance" a 3×3
+inverse covariance per marker in its bone's frame (markers that slide along
+a direction count less along it), "scalar" one inverse variance per marker,
+"huber" Huber weights per sample on the residual norm (outliers count less)."""
 UpAxis: TypeAlias = Literal["Z", "Y"]
 ChainKind: TypeAlias = Literal["leg", "arm", "legs"]
 PointKind: TypeAlias = Literal[
@@ -293,8 +299,12 @@ class Body:
         """The articulated skeleton of a ``method="body"`` fit as plain data
         (source, bones, parents, joint_models, bone_lengths, markers,
         marker_rms, bone_rms, termination, message, iterations,
-        centre_source, dropped, warnings, soft_bones, soft_costs); None for
-        ``method="segments"``."""
+        centre_source, dropped, warnings, soft_bones, soft_costs,
+        reweighting); None for ``method="segments"``. ``reweighting``: None
+        without ``fit_body(reweight=)``, else {"kind", "rounds" (weighted
+        refits run), "objective" (after the unweighted fit and each kept
+        round, non-increasing), "rejected" (the last refit raised it and was
+        not kept)}."""
     def write_bvh(
         self, path: StrPath, rate: float = 100.0, up_axis: UpAxis = "Z", scale: float = 1.0
     ) -> None:
@@ -512,6 +522,7 @@ def fit_body(
     progress: FitProgress | None = None,
     method: BodyMethod = "segments",
     marker_set: str = "auto",
+    reweight: ReweightKind | None = None,
 ) -> Body:
     """Fit every segment, the skeleton tree and its joints.
 
@@ -519,7 +530,10 @@ def fit_body(
     bones from a full-body marker set (``marker_set``) or from ``segments``
     given as a dict with ``parents``; with the quadratic model its bones
     with 4 markers or more get the soft tissue of the rig's shape keys
-    (``bound`` and ``regularization`` as for the segments).
+    (``bound`` and ``regularization`` as for the segments). ``reweight``
+    (``method="body"`` only) refits the skeleton with per-marker weights
+    (``ReweightKind``; a few more LM runs), recorded in
+    ``Body.skeleton["reweighting"]``.
 
     ``parents``: (parent, child) pairs — the order of ``Body.tree`` and of
     segment-map files — or a dict {child: parent}; None finds the tree from

@@ -109,6 +109,27 @@ pub enum ReweightKind {
     Huber,
 }
 
+impl ReweightKind {
+    /// The one spelling (`crate::names`): "covariance", "scalar", "huber".
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ReweightKind::Covariance => "covariance",
+            ReweightKind::Scalar => "scalar",
+            ReweightKind::Huber => "huber",
+        }
+    }
+}
+
+crate::names::named!(
+    ReweightKind,
+    "reweight kind",
+    [
+        ReweightKind::Covariance,
+        ReweightKind::Scalar,
+        ReweightKind::Huber
+    ]
+);
+
 /// Options of the reweighted body fit (module docs).
 #[derive(Clone, Debug)]
 pub struct ReweightOptions {
@@ -159,6 +180,8 @@ impl ReweightOptions {
 /// What the rounds did.
 #[derive(Clone, Debug)]
 pub struct Reweighting {
+    /// The weights' kind (`ReweightOptions::kind`).
+    pub kind: ReweightKind,
     /// Weighted refits run (kept or not).
     pub rounds: usize,
     /// The objective P after the unweighted fit and after each kept round.
@@ -381,6 +404,7 @@ pub fn run(
     let huber_c = huber_scale(&res);
     let mut w = weights(&res, o, huber_c);
     let mut out = Reweighting {
+        kind: o.kind,
         rounds: 0,
         objective: vec![w.objective],
         rejected: false,

@@ -13,7 +13,7 @@ use crate::fit::FitOptions;
 use crate::joints::Joint;
 use crate::kinematic::fit::ArticulatedFit;
 use crate::kinematic::fit::ArticulatedOptions;
-use crate::kinematic::SoftTissueOptions;
+use crate::kinematic::{ReweightKind, ReweightOptions, Reweighting, SoftTissueOptions};
 use crate::progress::FitProgress;
 use crate::report::{body_report, JointReport};
 use crate::rig::Rig;
@@ -530,6 +530,11 @@ impl PyBody {
             "soft_costs",
             soft.map_or_else(Vec::new, |s| s.costs.clone()),
         )?;
+        let rw = sk.fit.reweighting.as_ref();
+        d.set_item(
+            "reweighting",
+            rw.map(|r| reweighting_dict(py, r)).transpose()?,
+        )?;
         Ok(Some(d))
     }
 
@@ -739,6 +744,33 @@ impl PyBody {
     }
 }
 
+/// `Body.skeleton["reweighting"]`: what the reweighted rounds did
+/// (`kinematic::reweight::Reweighting`).
+fn reweighting_dict<'py>(py: Python<'py>, r: &Reweighting) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("kind", r.kind.as_str())?;
+    d.set_item("rounds", r.rounds)?;
+    d.set_item("objective", r.objective.clone())?;
+    d.set_item("rejected", r.rejected)?;
+    Ok(d)
+}
+
+/// `reweight=`: None / absent for the unweighted body fit, else the kind
+/// with the core's default rounds, floor and tolerance; only with
+/// `method="body"`.
+fn reweight_arg(arg: &Arg<'_>, method: BodyMethod) -> PyResult<Option<ReweightOptions>> {
+    let kind: Option<ReweightKind> = arg.optional("reweight")?;
+    if method == BodyMethod::Segments && kind.is_some() {
+        return Err(PyValueError::new_err(
+            "reweight: used only with method='body'",
+        ));
+    }
+    Ok(kind.map(|kind| ReweightOptions {
+        kind,
+        ..ReweightOptions::default()
+    }))
+}
+
 /// `progress=`: a `FitProgress`, or None / absent for a private one.
 fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress>>> {
     match arg {
@@ -762,7 +794,7 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
 ///     model: Model = 'quadratic', volume: bool = True, bound: float = 0.5,
 ///     root: str | None = None, units: Units | None = None, regularization: float | None = None,
 ///     progress: FitProgress | None = None, method: BodyMethod = 'segments',
-///     marker_set: str = 'auto') -> Body
+///     marker_set: str = 'auto', reweight: ReweightKind | None = None) -> Body
 ///
 /// Fit every segment, the skeleton tree and its joints.
 ///
@@ -773,6 +805,10 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
 /// markers or more is also fitted as a segment. `Body.animation()`,
 /// `Body.skeleton` and `Body.write_bvh` then give the skeleton, and
 /// `Body.rig` / `export_gltf` write it as a connected armature.
+/// `reweight` ("covariance", "scalar" or "huber"; `method="body"` only)
+/// refits the skeleton with per-marker weights from its residuals
+/// (`kinematic::reweight`, the core's default rounds: a few more LM runs);
+/// `Body.skeleton["reweighting"]` records them.
 ///
 /// `segments`: "prefix" (label `R_thigh_M01` → segment `R_thigh`) or a
 /// dict segment → marker labels. `parents`: (parent, child) pairs, or a
@@ -790,10 +826,11 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
                  joint_types=Arg::Absent, model=Arg::Absent, volume=Arg::Absent,
                  bound=Arg::Absent, root=Arg::Absent, units=Arg::Absent,
                  regularization=Arg::Absent, progress=Arg::Absent, method=Arg::Absent,
-                 marker_set=Arg::Absent),
+                 marker_set=Arg::Absent, reweight=Arg::Absent),
     text_signature = "(positions, labels, segments='prefix', parents=None, joint_types='auto', \
                       model='quadratic', volume=True, bound=0.5, root=None, units=None, \
-                      regularization=None, progress=None, method='segments', marker_set='auto')"
+                      regularization=None, progress=None, method='segments', marker_set='auto', \
+                      reweight=None)"
 )]
 #[allow(clippy::too_many_arguments)]
 fn fit_body<'py>(
@@ -812,6 +849,7 @@ fn fit_body<'py>(
     progress: Arg<'py>,
     method: Arg<'py>,
     marker_set: Arg<'py>,
+    reweight: Arg<'py>,
 ) -> PyResult<PyBody> {
     let pos = positions_from_py(positions, "positions")?;
     let labels: Vec<String> = extract(labels, "labels")?;
@@ -822,6 +860,7 @@ fn fit_body<'py>(
             "marker_set: used only with method='body'",
         ));
     }
+    let reweight = reweight_arg(&reweight, method)?;
     // None is the default for these two as well as absence.
     let spec = segments
         .optional::<SegmentSpec>("segments")?
@@ -872,6 +911,7 @@ fn fit_body<'py>(
         let articulated = ArticulatedOptions {
             mm_per_unit: units.map_or(1.0, |u| u.to_metres() * 1000.0),
             soft_tissue: SoftTissueOptions::shape_keys(&options.fit),
+            reweight,
             ..Default::default()
         };
         let sk = py.detach(|| {

@@ -4,7 +4,8 @@
 //! * `From<crate::Error> for PyErr`: `?` on a core result raises the
 //!   exception a caller expects (ValueError, OSError, `quadrig.Cancelled`).
 //! * `Wrap<T>`: `FromPyObject` for the core's named enums (any
-//!   `crate::names::Named`: the one spelling of each value) and for the
+//!   `crate::names::Named`: the one spelling of each value; model, frame,
+//!   joint kind, units, body method, reweight kind, …) and for the
 //!   plain values the API takes (non-negative integers, finite numbers,
 //!   strict booleans, label lists, paths, positions arrays, segment
 //!   specifications, parent pairs, joint types), `IntoPyObject` for the

@@ -1,0 +1,118 @@
+"""fit_body(method="body", reweight=...): the skeleton refitted with
+per-marker weights (quadrig::kinematic::reweight), through Python, scored
+on the synthetic chains' true bone motions."""
+
+import json
+
+import numpy as np
+import pytest
+import quadrig
+
+CHAINS = ("leg", "arm", "legs")
+
+
+def _relative_errors(world, motion):
+    """Mean rotation (degrees) and translation (mm) error of a fitted bone's
+    world poses (F, 4, 4) against its true motion, each frame relative to
+    frame 0 (the fitted bone frame is not the true one): ΔR_i = R_i R_0ᵀ,
+    and the true origin at frame 0 carried by the fitted motion (the Rust
+    tests' ``eval::relative::relative_motion_errors``)."""
+    rot, tr = world[:, :3, :3], world[:, :3, 3]
+    true_rot, true_tr = motion["rotations"], motion["translations"]
+    d_fit = rot @ rot[0].T
+    d_true = true_rot @ true_rot[0].T
+    e = d_fit @ np.transpose(d_true, (0, 2, 1))
+    cos = (np.trace(e, axis1=1, axis2=2) - 1.0) / 2.0
+    deg = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    carried = np.einsum("fij,j->fi", d_fit, true_tr[0] - tr[0]) + tr
+    return deg.mean(), np.linalg.norm(carried - true_tr, axis=1).mean()
+
+
+def _chain(kind):
+    return quadrig.synthetic_chain(kind=kind, frames=300, soft_tissue_mm=15.0, noise=1.0, seed=1)
+
+
+def _fit(c, reweight):
+    """The chain's body fit from its own segments and parents."""
+    segments = {s: c["markers"][s] for s in c["segments"]}
+    parents = [(p, s) for s, p in zip(c["segments"], c["parents"], strict=True) if p]
+    return quadrig.fit_body(
+        c["positions"],
+        c["labels"],
+        segments=segments,
+        parents=parents,
+        method="body",
+        units="mm",
+        reweight=reweight,
+    )
+
+
+def _score(c, body):
+    """Mean relative bone-motion error over the chain's bones."""
+    anim = body.animation()
+    poses, names = anim.world_poses(), list(anim.names)
+    errs = [_relative_errors(poses[:, names.index(s)], c["motions"][s]) for s in c["segments"]]
+    return np.mean(errs, axis=0)
+
+
+@pytest.fixture(scope="module")
+def fits():
+    """{chain kind: (chain, unweighted body, covariance-weighted body)}."""
+    out = {}
+    for kind in CHAINS:
+        c = _chain(kind)
+        out[kind] = (c, _fit(c, None), _fit(c, "covariance"))
+    return out
+
+
+def test_covariance_weights_lower_the_bone_motion_error(fits):
+    """15 mm soft tissue, 1 mm noise: over the leg, the arm and the two legs
+    the covariance-weighted skeleton's bones move closer to the truth, in
+    rotation and in translation."""
+    plain = np.mean([_score(c, b) for c, b, _ in fits.values()], axis=0)
+    weighted = np.mean([_score(c, w) for c, _, w in fits.values()], axis=0)
+    assert weighted[0] < plain[0] and weighted[1] < plain[1], (weighted, plain)
+
+
+def test_skeleton_records_the_rounds(fits):
+    for _, plain, weighted in fits.values():
+        assert plain.skeleton["reweighting"] is None
+        rw = weighted.skeleton["reweighting"]
+        assert set(rw) == {"kind", "rounds", "objective", "rejected"}
+        assert rw["kind"] == "covariance"
+        assert rw["rounds"] >= 1
+        # The objective after the unweighted fit and after each kept round.
+        assert len(rw["objective"]) == 1 + rw["rounds"] - int(rw["rejected"])
+        obj = np.array(rw["objective"])
+        assert np.all(np.diff(obj) <= 0.0), obj
+        assert obj[-1] < obj[0]
+        # The quadratic model's shape keys (one half-step) on the weighted fit.
+        sk = weighted.skeleton
+        assert sk["soft_bones"] and len(sk["soft_costs"]) == 2
+        assert sk["soft_costs"][1] <= sk["soft_costs"][0]
+        assert json.loads(json.dumps(rw)) == rw
+
+
+@pytest.mark.parametrize("kind", ["scalar", "huber"])
+def test_every_kind_runs(fits, kind):
+    c = fits["leg"][0]
+    rw = _fit(c, kind).skeleton["reweighting"]
+    assert rw["kind"] == kind and rw["rounds"] >= 1
+    assert np.all(np.diff(rw["objective"]) <= 0.0), rw
+
+
+def test_bad_reweight_arguments_are_named(fits):
+    c = fits["leg"][0]
+    with pytest.raises(ValueError, match="reweight: expected one of 'covariance', 'scalar'"):
+        _fit(c, "robust")
+    with pytest.raises(TypeError, match="reweight"):
+        _fit(c, 3)
+    with pytest.raises(ValueError, match="reweight: used only with method='body'"):
+        quadrig.fit_body(c["positions"], c["labels"], reweight="covariance")
+    with pytest.raises(ValueError, match="reweight: used only with method='body'"):
+        quadrig.fit_body(
+            c["positions"], c["labels"], method="segments", reweight="huber", model="rigid"
+        )
+    # None is the default, with either method.
+    b = quadrig.fit_body(c["positions"], c["labels"], reweight=None, model="rigid")
+    assert b.skeleton is None
