@@ -54,6 +54,7 @@ DEFAULTS = {
     "up_axis": "auto",  # "auto" (Y for .trc, Z for .c3d), "Y", "Z"
     "method": "segments",  # "segments" or "body" (one articulated skeleton)
     "bvh": False,  # with method "body": also write rig.bvh
+    "reweight": None,  # with method "body": None, "covariance", "scalar" or "huber"
 }
 
 
@@ -238,7 +239,8 @@ def _fit_segments(path: pathlib.Path, cap, options: dict):
 def _fit_skeleton(cap, options: dict):
     """``method="body"``: one articulated skeleton, its bones from the
     full-body marker set the take uses (``quadrig.body_spec``) or from a
-    segment map file with parents."""
+    segment map file with parents; ``reweight``: its per-marker weights
+    (the report's ``skeleton["reweighting"]``)."""
     import quadrig
     from quadrig import segment_map
 
@@ -254,6 +256,7 @@ def _fit_skeleton(cap, options: dict):
         bound=options["bound"],
         units=cap.units,
         method="body",
+        reweight=options["reweight"],
         **kw,
     )
     seg = {"warnings": [], "source": body.skeleton["source"]}

@@ -133,6 +133,9 @@ def _summary(report: dict) -> str:
             f"    skeleton ({sk['source']}): {len(sk['bones'])} bones, "
             f"{sk['iterations']} it ({sk['termination']})"
         )
+        if rw := sk.get("reweighting"):
+            rejected = ", last one not kept" if rw["rejected"] else ""
+            lines.append(f"      reweighted ({rw['kind']}): {rw['rounds']} round(s){rejected}")
         for bone, parent, length in zip(
             sk["bones"], sk["parents"], sk["bone_lengths"], strict=True
         ):
@@ -165,6 +168,7 @@ def _fit_options(args) -> dict:
         "up_axis": args.up_axis,
         "method": args.method,
         "bvh": args.bvh,
+        "reweight": args.reweight,
     }
 
 
@@ -268,6 +272,8 @@ def _check_fit_options(ap: argparse.ArgumentParser, args) -> None:
         ap.error("argument --jobs: not with --cluster (the cluster's workers run the takes)")
     if args.bvh and args.method != "body":
         ap.error("argument --bvh: needs --method body (a per-segment rig is not connected)")
+    if args.reweight and args.method != "body":
+        ap.error("argument --reweight: needs --method body (it weights the skeleton's markers)")
     import quadrig
 
     try:
@@ -335,6 +341,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--bvh",
         action="store_true",
         help="with --method body: also write OUT/rig.bvh (Y up, capture units)",
+    )
+    fit.add_argument(
+        "--reweight",
+        default=None,
+        choices=["covariance", "scalar", "huber"],
+        help="with --method body: refit the skeleton with per-marker weights from its "
+        "residuals ('covariance': a 3x3 inverse covariance per marker in its bone's frame; "
+        "'scalar': one inverse variance per marker; 'huber': Huber weights per sample); "
+        "a few more fits of the skeleton; the report's skeleton.reweighting records the "
+        "rounds (default: unweighted)",
     )
     fit.add_argument(
         "--up-axis",
