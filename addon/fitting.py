@@ -40,6 +40,7 @@ class FitError(ValueError):
 class FitSettings:
     model: str = "quadratic"  # "quadratic" | "weighted" | "rigid"
     method: str = "segments"  # "segments" | "body" (props.METHOD_ITEMS)
+    reweight: str = "NONE"  # with method "body": "NONE" | a reweight kind (props.REWEIGHT_ITEMS)
     volume: bool = True
     bound: float = 0.5
     joint_types: str = "auto"  # "auto" | "hinge" | "universal"
@@ -92,6 +93,14 @@ def joint_types_arg(kind, segmentation):
     return {n: kind for n in names}
 
 
+def reweight_arg(settings):
+    """``reweight`` for ``fit_body``: None ("NONE", or Skeleton: Segments,
+    where Marker Weights is not drawn), else the kind; the core checks it."""
+    if settings.method != "body" or settings.reweight == "NONE":
+        return None
+    return settings.reweight
+
+
 def fit_range(context, source):
     """(first, last) scene frames to sample: the markers' keyed frames within
     the scene range (a scene range far wider than the take costs nothing).
@@ -141,6 +150,7 @@ def prepare(context, settings, source=None):
         raise FitError(f"unknown model {settings.model!r}")
     if settings.method not in ("segments", "body"):
         raise FitError(f"unknown skeleton method {settings.method!r}")
+    reweight = reweight_arg(settings)
     if settings.export_gltf:
         check_export_path(settings.export_gltf)
     mapping = seg.mapping()
@@ -164,6 +174,7 @@ def prepare(context, settings, source=None):
         "parents": seg.parents(),
         "root": None,
         "method": settings.method,
+        "reweight": reweight,
         # A structure the user made (collections, map) names the bones;
         # otherwise the core detects the full-body marker set.
         "body_from_structure": seg.method in ("COLLECTIONS", "ARMATURE", "MAP") and seg.has_tree,
@@ -239,12 +250,15 @@ def _fit(positions, labels, segments, options, progress=None):
         # Blender is Z-up: the writer rotates to glTF's Y-up once, at the root.
         body.export_gltf(path, up_axis="Z", **gltf)
 
-    return CoreResult(rig, body.to_dict(), write_gltf, body)
+    report = body.to_dict()
+    if body.skeleton is not None:
+        report["reweighting"] = body.skeleton["reweighting"]
+    return CoreResult(rig, report, write_gltf, body)
 
 
 def _fit_skeleton(positions, labels, segments, options, progress=None):
     """``fit_body(method="body")``: one articulated skeleton (the add-on's
-    Skeleton: Body)."""
+    Skeleton: Body), with the Marker Weights' ``reweight``."""
     import quadrig
 
     tree = options["parents"]
@@ -260,6 +274,7 @@ def _fit_skeleton(positions, labels, segments, options, progress=None):
         units="m",  # marker empties are in Blender units (metres)
         progress=progress,
         method="body",
+        reweight=options.get("reweight"),
         **kw,
     )
 

@@ -37,6 +37,8 @@ def _draw_results(layout, props, res):
             resid = "–" if resid is None else f"{1000 * resid:.1f} mm"
             flag = " (degenerate)" if j.get("degenerate") else ""
             col.label(text=f"{j.get('parent')} → {j.get('child')}: {j.get('kind')} {resid}{flag}")
+    if rw := res.get("reweighting"):
+        box.label(text=f"Marker weights: {rw.get('kind')}, {rw.get('rounds')} round(s)")
     for w in [*res.get("warnings", []), *res.get("addon_warnings", [])]:
         box.label(text=str(w), icon="ERROR")
     box.operator("quadrig.render_preview", icon="RENDER_STILL")
@@ -97,6 +99,8 @@ class QUADRIG_PT_main(bpy.types.Panel):
         box = layout.box()
         box.prop(props, "model")
         box.prop(props, "method")
+        if props.method == "body":
+            box.prop(props, "reweight")
         row = box.row()
         row.prop(props, "volume")
         row.prop(props, "bound")

@@ -30,6 +30,29 @@ METHOD_ITEMS = [
         "(Plug-in Gait, CMU, CGM 2) or from the segment structure: a connected armature",
     ),
 ]
+# ``fit_body(reweight=)``: "NONE" is the unweighted body fit (reweight None).
+REWEIGHT_ITEMS = [
+    ("NONE", "None", "Every marker counts the same in the skeleton fit (the default)"),
+    (
+        "covariance",
+        "Covariance",
+        "Refit the skeleton with a 3x3 weight per marker from its residuals in its bone's "
+        "frame: a marker that slides with the skin along a direction counts less along it. "
+        "A few more fits of the skeleton",
+    ),
+    (
+        "scalar",
+        "Scalar",
+        "Refit the skeleton with one weight per marker from its residuals: markers that "
+        "slide more count less. A few more fits of the skeleton",
+    ),
+    (
+        "huber",
+        "Huber",
+        "Refit the skeleton with Huber weights per sample: frames where a marker is far "
+        "off count less. A few more fits of the skeleton",
+    ),
+]
 SEGMENTATION_ITEMS = [
     (
         "AUTO",
@@ -94,6 +117,12 @@ class QuadrigSceneProps(bpy.types.PropertyGroup):
     segmentation: EnumProperty(name="Segments", items=SEGMENTATION_ITEMS, default="AUTO")
     model: EnumProperty(name="Model", items=MODEL_ITEMS, default="quadratic")
     method: EnumProperty(name="Skeleton", items=METHOD_ITEMS, default="segments")
+    reweight: EnumProperty(
+        name="Marker Weights",
+        description="Per-marker weights of the Body skeleton fit",
+        items=REWEIGHT_ITEMS,
+        default="NONE",
+    )
     volume: BoolProperty(
         name="Preserve Volume",
         description="Constrain the deformation to keep each segment's volume",

@@ -13,10 +13,10 @@ from helpers import world_vertices
 FRAMES = 120
 
 
-def _humanoid_scene(qr, scene):
+def _humanoid_scene(qr, scene, seed=3):
     import bpy
 
-    h = quadrig.synthetic_humanoid(frames=FRAMES, seed=3)
+    h = quadrig.synthetic_humanoid(frames=FRAMES, seed=seed)
     pos = h["positions"] * 0.001  # Blender units: metres
     scene.frame_start = 1
     scene.frame_end = FRAMES
@@ -47,6 +47,51 @@ def test_fit_rig_body_writes_a_connected_skeleton(scene, qr):
     _check_connected(scene, arm, anim, range(0, FRAMES, 7))
     # The user's markers are untouched.
     assert {o.name for o in coll.objects} == markers_before
+
+
+def test_marker_weights_reach_the_body_fit_and_its_record(scene, qr):
+    """Skeleton: Body with Marker Weights: Covariance: the core's reweighted
+    rounds are in the stored report, in the kept ``Body`` and in the fit
+    settings recorded on the armature (the ones a refit reads back); None
+    leaves the fit unweighted. Seed 1: its first weighted round is kept
+    (on seed 3's 120 frames the first refit raises the objective and is
+    not kept)."""
+    import bpy
+
+    _humanoid_scene(qr, scene, seed=1)
+    props = scene.quadrig
+    assert props.reweight == "NONE"
+    assert bpy.ops.quadrig.fit(method="body") == {"FINISHED"}
+    assert json.loads(props.results_json)["reweighting"] is None
+    plain = qr.fitting.body_of(bpy.context, bpy.data.objects[props.last_rig])
+    props.method, props.reweight = "body", "covariance"
+    assert bpy.ops.quadrig.fit() == {"FINISHED"}
+    arm = bpy.data.objects[props.last_rig]
+    rw = json.loads(props.results_json)["reweighting"]
+    assert rw["kind"] == "covariance" and rw["rounds"] >= 1
+    assert len(rw["objective"]) >= 2, rw  # a weighted round kept
+    assert np.all(np.diff(rw["objective"]) <= 0.0), rw
+    body = qr.fitting.body_of(bpy.context, arm)
+    assert body.skeleton["reweighting"] == rw
+    # The weights moved the skeleton: its markers' residuals differ.
+    assert body.skeleton["marker_rms"] != plain.skeleton["marker_rms"]
+    record = json.loads(arm[qr.fitting.FIT_SETTINGS])
+    assert (record["method"], record["reweight"]) == ("body", "covariance")
+    # The operator's own setting overrides the scene's.
+    assert bpy.ops.quadrig.fit(reweight="huber") == {"FINISHED"}
+    rw = json.loads(props.results_json)["reweighting"]
+    assert rw["kind"] == "huber"
+
+
+def test_marker_weights_are_not_sent_with_skeleton_segments(qr):
+    """Marker Weights is a Body setting: with Skeleton: Segments it is not
+    passed to the core (which would refuse it)."""
+    s = qr.fitting.FitSettings(method="segments", reweight="covariance")
+    assert qr.fitting.reweight_arg(s) is None
+    s.method = "body"
+    assert qr.fitting.reweight_arg(s) == "covariance"
+    s.reweight = "NONE"
+    assert qr.fitting.reweight_arg(s) is None
 
 
 def _check_connected(scene, arm, anim, frames, start=1):

@@ -1,6 +1,7 @@
 """Operator wiring with the core's reader (real files) and the panel's
 draw code (run against a recording layout that checks every property name)."""
 
+import json
 import pathlib
 
 import numpy as np
@@ -115,6 +116,38 @@ def test_panel_draws_settings_segments_and_results(scene, qr, rigdata):
     assert any(t.startswith("pelvis: 1.50%, 10 it") for t in labels)
     assert any("pelvis → thigh: hinge 2.0 mm" in t for t in labels)
     assert ("template_list", "QUADRIG_UL_segments") in log
+
+
+def test_marker_weights_are_drawn_under_skeleton_body(scene, qr):
+    """Marker Weights shows under Skeleton only when Skeleton is Body, and
+    the results say which weights the fit used."""
+    import bpy
+
+    props = scene.quadrig
+    items = type(props).bl_rna.properties["reweight"].enum_items
+    assert [i.identifier for i in items] == ["NONE", "covariance", "scalar", "huber"]
+    assert all(i.description for i in items)
+    assert props.reweight == "NONE"
+
+    def drawn():
+        log = []
+
+        class Self:
+            layout = _Layout(log)
+
+        bpy.types.QUADRIG_PT_main.draw(Self(), bpy.context)
+        return log
+
+    assert ("prop", "reweight") not in drawn()
+    props.method = "body"
+    log = drawn()
+    props_drawn = [e[1] for e in log if e[0] == "prop"]
+    assert props_drawn.index("reweight") == props_drawn.index("method") + 1
+    rw = {"kind": "scalar", "rounds": 2, "objective": [3.0, 2.0, 1.5], "rejected": False}
+    props.results_json = json.dumps({"segments": {}, "joints": [], "reweighting": rw})
+    props.last_rig = "markers_rig"
+    labels = [e[2].get("text", "") for e in drawn() if e[0] == "label"]
+    assert "Marker weights: scalar, 2 round(s)" in labels
 
 
 def test_bound_default_and_range_are_the_cores(scene):
