@@ -7,7 +7,8 @@
 //! `cargo run --release --example body_speed` (`-- --long` adds 10,000
 //! and 50,000 frames, `--sizes 500,2000` picks the humanoid sizes,
 //! `--humanoid` skips CMU, `--cmu` skips the humanoid, `--trace` prints
-//! the LM rows, `--iterations N` sets the iteration limit, `--seed N` the
+//! the LM rows, `--iterations N` sets the iteration limit, `--function-tolerance X`
+//! the LM's function tolerance, `--seed N` the
 //! humanoid's seed, `--check-init` reports a non-finite initial state, `--no-coarse` fits
 //! every frame from the start, without `kinematic::coarse`)
 
@@ -121,6 +122,9 @@ fn options() -> ArticulatedOptions {
     };
     if let Some(n) = value("--iterations") {
         o.max_iterations = n.parse().expect("--iterations N");
+    }
+    if let Some(f) = value("--function-tolerance") {
+        o.function_tolerance = f.parse().expect("--function-tolerance X");
     }
     o
 }

@@ -15,7 +15,8 @@
 //! `cargo run --release --features eval --example humanoid_fit`
 //! (`-- --seeds 1 3` for seeds 1..=3, `--frames N`, `--iterations N`,
 //! `--reweight cov|scalar|huber` for the reweighted body fit,
-//! `kinematic::reweight`, with `--floor-percent P` its floor in %)
+//! `kinematic::reweight`, with `--floor-percent P` its floor in %,
+//! `--function-tolerance X` the LM's)
 
 use quadrig::eval::bonepin::pose_errors_beside_kabsch;
 use quadrig::kinematic::init::initialise;
@@ -70,6 +71,16 @@ fn run() -> quadrig::Result<()> {
         max_iterations: arg("--iterations", 0).unwrap_or(50),
         reweight,
         ..Default::default()
+    };
+    let options = ArticulatedOptions {
+        function_tolerance: args
+            .iter()
+            .position(|a| a == "--function-tolerance")
+            .and_then(|i| args.get(i + 1))
+            .map_or(options.function_tolerance, |v| {
+                v.parse().expect("--function-tolerance X")
+            }),
+        ..options
     };
     let mut per_joint: Vec<(String, Vec<f64>)> = Vec::new();
     let mut per_bone_rms: Vec<(String, Vec<f64>)> = Vec::new();
