@@ -37,7 +37,19 @@
 //!    origin, which the fit moves relative to the parent's markers (the
 //!    SCoRE elbow in the forearm's frame), and a prior on o_b alone kept
 //!    the wrist where the initial elbow put it, so the forearm came out
-//!    5–12 % short on 17 of 20 arms. **Pass two's
+//!    5–12 % short on 17 of 20 arms. Where the origin is held (a thigh
+//!    below a regression hip) the prior is on o_b alone, and that lets the
+//!    parent's markers slide instead (measured 22 Dec 2026, not solved):
+//!    CMU 01_01's left knee ends 177 mm from LKNE (57 mm after the
+//!    initialisation; the right 73), its shank 568 mm against the right's
+//!    457. A second prior holding the rule's offset from KNE too gave 54 /
+//!    57 mm and shanks 489 / 467, the Vicon CGM ankles 18.5 / 11.2 → 8.8 /
+//!    9.5 mm from CGM 2.4's and the humanoid's mean centre 8.4 → 7.9 mm,
+//!    but seed 2's left knee 21.1 → 26.4 mm and CMU's left shoulder 122 →
+//!    20 mm from LSHO (thorax to shoulder 424 → 512 mm, the right's 419);
+//!    along the knee axis only it leaves CMU's knee where it was (shank
+//!    562 mm); the anchored prior without the one on o_b moved the CGM
+//!    left knee to 104 mm from CGM 2.4's. **Pass two's
 //!    frames.** A rule's point is in pass one's parent track coordinates;
 //!    a parent without a track of its own (the shank: knee centre, TIB,
 //!    ANK) is tracked again from its moved centre, so the point is carried
