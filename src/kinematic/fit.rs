@@ -74,6 +74,19 @@
 //! so the < 5 s bar is not met: at 0.2 ms per frame-iteration it allows
 //! ≈ 15–18 iterations' work, and no stopping rule is met that early.
 //!
+//! The tail is not cut by stopping or damping it (22 Dec 2026,
+//! `examples/humanoid_fit`, seeds 1–10): Ceres' default function tolerance
+//! 1e-6 stops 1 of 10 seeds before the limit, 1e-5 stops 2, with the same
+//! centres, lengths and poses to the printed digits (the cost still falls
+//! by more than 1e-5 an iteration at the 50th). Holding every marker
+//! offset near its initial value by a Tikhonov prior of weight w per frame
+//! (an experiment, not kept) makes the LM converge (w = 1e-3: 9 of 10 by
+//! the function tolerance, 13–34 iterations, mean 24) but costs the pose:
+//! 1.48° / 2.18 mm → 2.07° / 2.56 (0.96 of Kabsch in rotation; w = 1e-2
+//! 2.38° / 3.12): the slide of the offsets in the tail is what brings the
+//! bones onto the bone poses. A shorter tail needs better steps along the
+//! curved valley (e.g. geodesic acceleration), not an earlier stop.
+//!
 //! **Humanoid** (`examples/humanoid_fit`, seeds 1–10, 200 frames, merged
 //! main 19 Dec 2026): mean joint-centre error over the 14 joints 8.4 mm
 //! (10.2 on 18 Dec, 14.7 before the joint-marker rule of `joint_width`),
