@@ -487,6 +487,8 @@ struct HumanoidScores {
     body: (f64, f64),
     kabsch: (f64, f64),
     cost: f64,
+    /// The fit's joint-marker drift warnings (`kinematic::drift`).
+    drift: Vec<String>,
 }
 
 impl HumanoidScores {
@@ -539,6 +541,12 @@ fn humanoid_scores(seed: u64) -> HumanoidScores {
         body,
         kabsch: kab,
         cost: fit.summary.final_cost,
+        drift: fit
+            .warnings
+            .iter()
+            .filter(|w| w.contains("joint-marker rule"))
+            .cloned()
+            .collect(),
     };
     println!(
         "humanoid seed {seed}: worst centre {:.1} mm, mean centre {:.1} mm, worst length {:.2} %, body {:.2}° {:.2} mm, kabsch {:.2}° {:.2} mm; {} ({} iterations)",
@@ -596,6 +604,8 @@ fn humanoid_mean_centres_knees_and_translation() {
     let all: Vec<HumanoidScores> = (1..=3).map(humanoid_scores).collect();
     for (seed, s) in (1..).zip(&all) {
         assert!(s.cost.is_finite(), "seed {seed}: cost {}", s.cost);
+        // No rule centre slides off its markers (`kinematic::drift`).
+        assert!(s.drift.is_empty(), "seed {seed}: {:#?}", s.drift);
         assert!(
             s.mean_centre() < 10.0,
             "seed {seed}: mean joint centre {} mm",

@@ -105,6 +105,7 @@
 use crate::error::{Error, Result};
 use crate::joints::JointOptions;
 use crate::kinematic::coarse::coarse_start;
+use crate::kinematic::drift::{drift_warnings, relative_to_rule_markers};
 use crate::kinematic::init::{initialise, InitOptions};
 use crate::kinematic::params::{local_rotation, BodyState, Kind, Layout};
 use crate::kinematic::problem::Prior;
@@ -315,6 +316,7 @@ pub fn fit_articulated(
         priors: init.priors.clone(),
         factors: None,
     };
+    let rule_before = relative_to_rule_markers(&init.layout, &init.state, &init.rule_columns);
     let mut x = init.state;
     let callback = |_: usize, _: f64| progress.map_or(true, |p| p.iteration());
     let mut minimizer = options.minimizer();
@@ -366,6 +368,13 @@ pub fn fit_articulated(
         soft = Some(s);
     }
     let mut warnings = init.warnings;
+    warnings.extend(drift_warnings(
+        spec,
+        &init.rule_columns,
+        &rule_before,
+        &relative_to_rule_markers(&init.layout, &x, &init.rule_columns),
+        options.mm_per_unit,
+    ));
     if !summary.converged() {
         warnings.push(format!("body fit: {}", summary.message));
     }

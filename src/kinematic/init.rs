@@ -105,6 +105,10 @@ pub struct Init {
     /// Per bone: where its joint centre came from ("score", "regression",
     /// "marker", "root").
     pub centre_source: Vec<&'static str>,
+    /// Per bone: the take columns of the parent's joint markers its centre
+    /// was placed from by a rule (`joint_width`; empty: no rule), for
+    /// `drift`.
+    pub rule_columns: Vec<Vec<usize>>,
 }
 
 /// Settings the initialisation reads.
@@ -642,6 +646,10 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
         priors,
         warnings,
         centre_source: c.source,
+        rule_columns: rules
+            .iter()
+            .map(|r| r.as_ref().map_or_else(Vec::new, |(_, used)| used.clone()))
+            .collect(),
     })
 }
 

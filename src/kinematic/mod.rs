@@ -14,9 +14,11 @@
 //! step), `hip_regression` (Harrington 2007), `joint_width` (centres
 //! from joint markers: Plug-in Gait's rules with anthropometric widths)
 //! `soft` (the quadratic soft tissue per frame on bones with ≥ 4
-//! markers) and `reweight` (per-marker weights by reweighted rounds).
+//! markers), `reweight` (per-marker weights by reweighted rounds) and
+//! `drift` (a warning when a rule's joint centre slides off its markers).
 
 pub mod coarse;
+pub mod drift;
 pub mod fit;
 pub mod hip_regression;
 pub mod init;

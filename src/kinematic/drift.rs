@@ -1,0 +1,99 @@
+//! A warning when the fit carries a joint centre placed by a joint-marker
+//! rule (`joint_width`: the knee medial of KNE, the wrist between WRA and
+//! WRB, …) far from the markers it was placed from (issue #17: never a rig
+//! with a silently wrong limb).
+//!
+//! The rule's centre is held by weak priors (`init`, "the prior's
+//! anchor"), and where the parent's origin is itself held (a thigh below a
+//! regression hip) the prior is on the bone offset alone, so the parent's
+//! markers can slide around the centre instead. Measured 22 Dec 2026 on
+//! CMU 01_01 (`examples/body_speed --cmu`): the left knee is placed 55 mm
+//! from LKNE's offset in the thigh and ends 176 mm from it (its shank 568
+//! mm against the right's 457), the right knee moves 20 mm, the wrists 5.
+//! The rule's own uncertainty is ±10–15 % of a joint width (≈ 10 mm at
+//! the knee), so a move of more than `DRIFT_WARN_MM`, half a knee's width,
+//! is the fit sliding along a direction the motion does not fix.
+//!
+//! The measure is in the parent's frame, where both the centre (the bone
+//! offset o_b) and the markers (their offsets m_k) are constant: the change
+//! of o_b − mean(m_k) from the initial state to the fit.
+
+use crate::kinematic::params::{BodyState, Layout};
+use crate::kinematic::skeleton::BodySpec;
+use nalgebra::Vector3;
+
+/// A rule's centre moved farther than this from its joint markers (mm):
+/// half a knee's width (module docs).
+pub const DRIFT_WARN_MM: f64 = 50.0;
+
+/// Per bone: its centre relative to the mean of the parent's markers the
+/// rule used (`rule_columns[b]`, take columns), in the parent's frame;
+/// None where no rule placed it.
+pub fn relative_to_rule_markers(
+    layout: &Layout,
+    state: &BodyState,
+    rule_columns: &[Vec<usize>],
+) -> Vec<Option<Vector3<f64>>> {
+    rule_columns
+        .iter()
+        .enumerate()
+        .map(|(b, cols)| {
+            let p = layout.bones[b].parent?;
+            let ks: Vec<usize> = cols
+                .iter()
+                .filter_map(|&col| {
+                    (0..layout.marker_bone.len())
+                        .find(|&k| layout.marker_bone[k] == p && layout.marker_column[k] == col)
+                })
+                .collect();
+            if ks.is_empty() {
+                return None;
+            }
+            let mean = ks
+                .iter()
+                .map(|&k| state.shared.markers[k])
+                .sum::<Vector3<f64>>()
+                / ks.len() as f64;
+            Some(state.shared.offsets[b] - mean)
+        })
+        .collect()
+}
+
+/// One warning per joint whose rule centre moved more than
+/// `DRIFT_WARN_MM` relative to its markers between `before` and `after`
+/// (`relative_to_rule_markers` of the initial and the fitted state).
+pub fn drift_warnings(
+    spec: &BodySpec,
+    rule_columns: &[Vec<usize>],
+    before: &[Option<Vector3<f64>>],
+    after: &[Option<Vector3<f64>>],
+    mm_per_unit: f64,
+) -> Vec<String> {
+    let mut out = Vec::new();
+    for (b, (v0, v1)) in before.iter().zip(after).enumerate() {
+        let (Some(v0), Some(v1), Some(p)) = (v0, v1, spec.bones[b].parent) else {
+            continue;
+        };
+        let moved = (v1 - v0).norm() * mm_per_unit;
+        if moved <= DRIFT_WARN_MM {
+            continue;
+        }
+        let labels: Vec<&str> = rule_columns[b]
+            .iter()
+            .map(|&c| spec.labels[c].as_str())
+            .collect();
+        out.push(format!(
+            "joint {}-{}: the fit moved the centre {moved:.0} mm from where the joint-marker \
+             rule put it relative to {} (now {:.0} mm from {}, {:.0} mm after the \
+             initialisation; more than {DRIFT_WARN_MM:.0} mm): the motion does not fix it, \
+             check this joint and the bone lengths beside it",
+            spec.bones[p].name,
+            spec.bones[b].name,
+            labels.join(" + "),
+            v1.norm() * mm_per_unit,
+            if labels.len() > 1 { "their mean" } else { "it" },
+            v0.norm() * mm_per_unit,
+        ));
+    }
+    out
+}
