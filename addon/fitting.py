@@ -411,6 +411,13 @@ def finish(context, inp, result):
     return commit(context, inp, stage(inp, result))
 
 
+def core_warnings(staged):
+    """The core's warnings in a staged fit's report (joints the motion does
+    not determine, a joint-marker centre the fit moved off its markers, the
+    iteration limit, ...), for the operator to report."""
+    return [str(w) for w in staged.report.get("warnings", [])]
+
+
 def summary(report_json):
     """A short text of a stored report (for the operator's INFO report)."""
     try:

@@ -258,7 +258,7 @@ class QUADRIG_OT_fit(bpy.types.Operator):
         if undo:
             _undo_push("Before Fit Rig")
         arm = fitting.commit(context, inp, staged)
-        for w in inp.segmentation.problems() + inp.warnings:
+        for w in inp.segmentation.problems() + inp.warnings + fitting.core_warnings(staged):
             self.report({"WARNING"}, w)
         if staged.gltf_path:
             self.report({"INFO"}, f"glTF written to {staged.gltf_path} (the core's writer)")

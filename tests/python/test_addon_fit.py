@@ -366,3 +366,26 @@ def test_fit_needs_a_source(scene, qr):
     assert not bpy.ops.quadrig.fit.poll() and not bpy.ops.quadrig.find_segments.poll()
     with pytest.raises(RuntimeError, match="poll"):
         bpy.ops.quadrig.fit()
+
+
+def test_the_cores_warnings_are_reported(scene, qr, stub_core, rigdata, monkeypatch):
+    """A warning in the core's report (here a joint-marker drift, as on CMU
+    01_01's left knee) reaches the user as a WARNING report of Fit Rig, before
+    the closing INFO lines."""
+    import bpy
+
+    text = "joint thigh-shank: the fit moved the centre 138 mm from where the rule put it"
+
+    def report(rig):
+        r = rigdata.report(rig)
+        r["warnings"] = [text]
+        return r
+
+    monkeypatch.setattr(stub_core, "rigdata", type("R", (), {"rig": rigdata.rig, "report": report}))
+    _marker_scene(qr, scene)
+    inp = qr.fitting.prepare(bpy.context, qr.fitting.FitSettings())
+    op = FakeModalOp(bpy.types.QUADRIG_OT_fit, qr.fitting.FitJob(inp).start())
+    assert op._job.wait(5)
+    assert op.modal(bpy.context, "TIMER") == {"FINISHED"}
+    assert ({"WARNING"}, text) in op.reports
+    assert op.reports[-1][0] == {"INFO"}
