@@ -29,6 +29,8 @@
 //! (42–49 mm) has the old weakness. The right hip is 29 mm lateral. The
 //! issue's old 30 mm bound (the joints issue) is met by the left hip, the
 //! left knee and both ankles only: `#[ignore]`d below with the numbers.
+//! 22 Dec 2026, with `kinematic::init`'s split rule prior: ankles 8.4 /
+//! 8.7 mm, knees 30.3 / 32.9, hips 21.2 / 40.5 (same bounds).
 
 mod common;
 

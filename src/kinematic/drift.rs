@@ -4,12 +4,15 @@
 //! with a silently wrong limb).
 //!
 //! The rule's centre is held by weak priors (`init`, "the prior's
-//! anchor"), and where the parent's origin is itself held (a thigh below a
-//! regression hip) the prior is on the bone offset alone, so the parent's
-//! markers can slide around the centre instead. Measured 22 Dec 2026 on
-//! CMU 01_01 (`examples/body_speed --cmu`): the left knee is placed 55 mm
-//! from LKNE's offset in the thigh and ends 176 mm from it (its shank 568
-//! mm against the right's 457), the right knee moves 20 mm, the wrists 5.
+//! anchor"); where they leave a direction free the fit can slide along it.
+//! Measured 22 Dec 2026 on CMU 01_01 (`examples/body_speed --cmu`) before
+//! `init` split the prior of a centre under a held origin: the left knee,
+//! placed 55 mm from LKNE's offset in the thigh, ended 176 mm from it (its
+//! shank 568 mm against the right's 457), the right knee moved 20 mm, the
+//! wrists 5; this warning named the left knee. With the split prior no
+//! joint of CMU 01_01, the Vicon CGM walk or the humanoid seeds 1–3 is
+//! warned (`tests/body_cmu.rs`, `tests/body_cgm.rs`,
+//! `tests/body_articulated.rs`).
 //! The rule's own uncertainty is ±10–15 % of a joint width (≈ 10 mm at
 //! the knee), so a move of more than `DRIFT_WARN_MM`, half a knee's width,
 //! is the fit sliding along a direction the motion does not fix.

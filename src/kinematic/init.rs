@@ -38,18 +38,28 @@
 //!    SCoRE elbow in the forearm's frame), and a prior on o_b alone kept
 //!    the wrist where the initial elbow put it, so the forearm came out
 //!    5–12 % short on 17 of 20 arms. Where the origin is held (a thigh
-//!    below a regression hip) the prior is on o_b alone, and that lets the
-//!    parent's markers slide instead (measured 22 Dec 2026, not solved):
-//!    CMU 01_01's left knee ends 177 mm from LKNE (57 mm after the
-//!    initialisation; the right 73), its shank 568 mm against the right's
-//!    457. A second prior holding the rule's offset from KNE too gave 54 /
-//!    57 mm and shanks 489 / 467, the Vicon CGM ankles 18.5 / 11.2 → 8.8 /
-//!    9.5 mm from CGM 2.4's and the humanoid's mean centre 8.4 → 7.9 mm,
-//!    but seed 2's left knee 21.1 → 26.4 mm and CMU's left shoulder 122 →
-//!    20 mm from LSHO (thorax to shoulder 424 → 512 mm, the right's 419);
-//!    along the knee axis only it leaves CMU's knee where it was (shank
-//!    562 mm); the anchored prior without the one on o_b moved the CGM
-//!    left knee to 104 mm from CGM 2.4's. **Pass two's
+//!    below a regression hip, `origin_is_free` false) a prior on o_b
+//!    alone let the parent's markers slide around the centre instead:
+//!    CMU 01_01's left knee ended 177 mm from LKNE (57 mm after the
+//!    initialisation), its shank 568 mm against the right's 457 (the
+//!    markers say ≈ 430: LKNE–LANK 428.8 ± 6.2 mm, RKNE–RANK 432.2 ± 6.4).
+//!    So there the weight is split between two priors, on o_b and on
+//!    P(o_b − m̄) of the rule's markers (each at weight/2 in the squared
+//!    sense, so the rule counts as much as before). Measured 22 Dec 2026
+//!    (before → after): CMU left knee 177 → 54 mm from LKNE (the right
+//!    73 → 57), shanks 568 / 457 → 486 / 465 mm, thighs 392 / 435 → 406 /
+//!    437; Vicon CGM walk (`tests/body_cgm.rs`) ankles 18.5 / 11.2 → 8.4 /
+//!    8.7 mm from CGM 2.4's, knees 29.9 / 32.8 → 30.3 / 32.9, hips within
+//!    0.6 mm; humanoid (seeds 1–10) mean centre 8.4 → 7.8 mm, worst length
+//!    5.59 → 5.16 % (largest 8.23 → 7.33), bone pose 1.48° / 2.18 → 1.45° /
+//!    2.16 mm. Tried and not kept: the second prior at full weight (seed
+//!    2's left knee 21.1 → 26.4 mm), along the knee axis only (CMU's knee
+//!    stays 177 mm off), the anchored prior alone (the Vicon CGM left knee
+//!    104 mm from CGM 2.4's: the thigh turned about its hip–KNE line). On
+//!    CMU the left shoulder (SCoRE on a planar arm swing, held by nothing
+//!    along the swing axis) ends in another basin with it: 122 → 20 mm
+//!    from LSHO, thorax origin to shoulder 424 → 511 mm against the
+//!    right's 418 (a rule for the shoulder is the next step). **Pass two's
 //!    frames.** A rule's point is in pass one's parent track coordinates;
 //!    a parent without a track of its own (the shank: knee centre, TIB,
 //!    ANK) is tracked again from its moved centre, so the point is carried
@@ -603,15 +613,16 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
             Some((_, used)) => used.clone(),
             None => nearest_marker_column(spec, &c, &marker_local, b),
         };
-        priors.push(marker_prior(
-            &layout,
-            &state,
-            b,
-            &anchor,
-            Matrix3::identity(),
-            o,
-            nf,
-        ));
+        let mut prior = marker_prior(&layout, &state, b, &anchor, Matrix3::identity(), o, nf);
+        // A held origin: the rule's relation to its joint markers too, the
+        // weight split between the two (module docs, "the prior's anchor").
+        if let (Some((_, used)), true) = (&rules[b], anchor.is_empty()) {
+            let mut second = marker_prior(&layout, &state, b, used, Matrix3::identity(), o, nf);
+            second.weight *= std::f64::consts::FRAC_1_SQRT_2;
+            prior.weight *= std::f64::consts::FRAC_1_SQRT_2;
+            priors.push(second);
+        }
+        priors.push(prior);
     }
     // A SCoRE hinge centre slid to the rule: the same weak prior, along the
     // flexion axis only (across it the motion fixes the centre).
@@ -657,8 +668,9 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
 /// parent's markers: its centre came from SCoRE/SARA (the motion places
 /// it) and no prior holds it. The root's origin is tied to its markers'
 /// mean by the gauge, and a centre from a joint marker or the hip
-/// regression is held by its own prior, so there b's prior stays on o_b
-/// alone. So does a knee slid to the rule (`fixed`): along its axis the
+/// regression is held by its own prior, so there b's prior is on o_b
+/// (split with one on the rule's markers, if a rule placed it: module
+/// docs). So does a knee slid to the rule (`fixed`): along its axis the
 /// motion hardly fixes it, and b's prior measured from it helps hold it
 /// (anchored on ANK instead, the Vicon CGM walk's left knee slid 102 mm
 /// laterally, `tests/body_cgm.rs`, 19 Dec 2026).
