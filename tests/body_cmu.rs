@@ -1,10 +1,13 @@
 //! The whole-body fit (default options) of CMU 01_01 (41 markers, 2751
-//! frames at 120 Hz; ~20 s): the drift warning of `kinematic::drift` on the
-//! joint it is for. Measured 22 Dec 2026 (`examples/body_speed --cmu`):
-//! the left knee, placed 55 mm from LKNE by the knee rule, ends 177 mm
-//! from it (its shank 568 mm against the right's 457); the right knee
-//! moves 20 mm, the wrists 5 mm. A fit that keeps the left knee on its
-//! marker makes the first test fail: then it is the test to change.
+//! frames at 120 Hz; ~20 s): its knees stay on their markers
+//! (`kinematic::init`, "the prior's anchor"; `kinematic::drift`) and the
+//! fit converges within the default iteration limit (`kinematic::coarse`).
+//! Measured 22 Dec 2026 (`examples/body_speed --cmu`): before the split
+//! prior the left knee, placed 55 mm from LKNE by the knee rule, ended
+//! 177 mm from it (shanks 568 / 457 mm; the markers' LKNE–LANK 428.8 mm,
+//! RKNE–RANK 432.2); now no drift warning, shanks 486 / 465 mm. Before the
+//! coarse stage's own budget the LM stopped at its limit (coarse 50, full
+//! 44 iterations); now by the function tolerance (151 + 20).
 
 mod common;
 
@@ -28,37 +31,42 @@ fn fitted() -> &'static ArticulatedFit {
     })
 }
 
-fn drift(fit: &ArticulatedFit) -> Vec<&String> {
-    fit.warnings
+fn length(fit: &ArticulatedFit, bone: &str) -> f64 {
+    let sk = &fit.animation.skeleton;
+    sk.bones
+        .iter()
+        .find(|b| b.name == bone)
+        .unwrap_or_else(|| panic!("no bone {bone}"))
+        .offset
+        .norm()
+}
+
+#[test]
+fn cmu_knees_stay_on_their_markers_and_the_shanks_match() {
+    let fit = fitted();
+    let drift: Vec<&String> = fit
+        .warnings
         .iter()
         .filter(|w| w.contains("joint-marker rule"))
-        .collect()
+        .collect();
+    assert!(drift.is_empty(), "{drift:#?}");
+    // The shank is the foot's offset from the knee (mm: the take is in mm).
+    let (l, r) = (length(fit, "L_foot"), length(fit, "R_foot"));
+    println!("shanks {l:.1} / {r:.1} mm");
+    assert!((l - r).abs() < 40.0, "shanks {l:.1} / {r:.1} mm");
 }
 
 #[test]
-fn cmu_left_knee_sliding_off_lkne_is_warned_with_its_numbers() {
+fn cmu_fit_converges_within_the_default_limit() {
     let fit = fitted();
-    let d = drift(fit);
-    println!("{d:#?}");
-    let left = d
-        .iter()
-        .find(|w| w.starts_with("joint L_thigh-L_shank:"))
-        .unwrap_or_else(|| panic!("no drift warning on the left knee: {:#?}", fit.warnings));
-    assert!(left.contains("LKNE"), "{left}");
-    // "now N mm from it": the centre's distance from LKNE's offset.
-    let now: f64 = left
-        .split("now ")
-        .nth(1)
-        .and_then(|s| s.split(" mm").next())
-        .and_then(|s| s.parse().ok())
-        .expect("distance in the warning");
-    assert!(now > 100.0, "{left}");
-}
-
-#[test]
-fn cmu_right_knee_and_wrists_are_not_warned() {
-    let fit = fitted();
-    for w in drift(fit) {
-        assert!(w.starts_with("joint L_thigh-L_shank:"), "{w}");
-    }
+    let s = &fit.summary;
+    let coarse = fit.coarse.as_ref().expect("a coarse stage on 2751 frames");
+    println!(
+        "coarse {} iterations ({}), full {} ({})",
+        coarse.iterations.len(),
+        coarse.termination.as_str(),
+        s.iterations.len(),
+        s.termination.as_str()
+    );
+    assert!(s.converged(), "{}", s.message);
 }

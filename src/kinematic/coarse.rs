@@ -8,7 +8,9 @@
 //! 1. **Coarse**: every k-th frame (`stride`: k = ⌊F / SUBSAMPLE_FRAMES⌋,
 //!    so the subsample has SUBSAMPLE_FRAMES to 2·SUBSAMPLE_FRAMES frames;
 //!    takes shorter than 2·SUBSAMPLE_FRAMES are fitted whole) is fitted
-//!    from the initialisation by the same LM and stopping rules. Every
+//!    from the initialisation by the same LM and stopping rules, with up
+//!    to half the work of the options' limit (`coarse_iterations`: with
+//!    50 and k = 9, 225 subsample iterations, worth 25 full ones). Every
 //!    prior row is scaled by √(F_sub / F), so the subsample's objective is
 //!    the full one's estimate times F_sub / F (the priors count per frame,
 //!    `init`; the gauge rows only fix exact null directions, where any
@@ -59,6 +61,12 @@ pub fn stride(frames: usize) -> usize {
     (frames / SUBSAMPLE_FRAMES).max(1)
 }
 
+/// The coarse LM's iteration limit: half the work of `max_iterations`
+/// full-take iterations, counted at F_sub / F each (module docs, rule 1).
+pub fn coarse_iterations(max_iterations: usize, frames: usize, sub_frames: usize) -> usize {
+    (max_iterations * frames / (2 * sub_frames.max(1))).max(1)
+}
+
 /// The coarse stage's LM and what it cost.
 pub struct Coarse {
     pub summary: Summary,
@@ -104,7 +112,11 @@ pub fn coarse_start(
         frames: subsample_frames(&x.frames, &samples),
         shared: x.shared.clone(),
     };
-    let summary = minimize(&mut problem, &mut sub, minimizer, callback)?;
+    let own = MinimizerOptions {
+        max_iterations: coarse_iterations(minimizer.max_iterations, nf, samples.len()),
+        ..minimizer.clone()
+    };
+    let summary = minimize(&mut problem, &mut sub, &own, callback)?;
     let worth = (summary.iterations.len() * samples.len()).div_ceil(nf);
     if summary.accepted_steps() == 0 {
         // No step helped (e.g. a non-finite start): keep the initialisation.

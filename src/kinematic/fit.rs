@@ -74,6 +74,15 @@
 //! so the < 5 s bar is not met: at 0.2 ms per frame-iteration it allows
 //! ≈ 15–18 iterations' work, and no stopping rule is met that early.
 //!
+//! Since 22 Dec 2026 the coarse stage may use half the budget's work
+//! (`coarse::coarse_iterations`; it was capped at `max_iterations` of its
+//! own, worth 6 full ones): on CMU 01_01 it converges in 151 subsample
+//! iterations (worth 17) and the full LM after 20 more, by the function
+//! tolerance, in 11.6 s wall / 21.1 s CPU (17.2 / 31.8 s at the limit
+//! before, same machine, idle); the cost 1.8127e6 includes `init`'s split
+//! rule prior (with the old prior: 1.7310e6 converged against 1.7311e6 at
+//! the limit). The humanoid's 200 frames have no coarse stage.
+//!
 //! The tail is not cut by stopping or damping it (22 Dec 2026,
 //! `examples/humanoid_fit`, seeds 1–10): Ceres' default function tolerance
 //! 1e-6 stops 1 of 10 seeds before the limit, 1e-5 stops 2, with the same
