@@ -21,6 +21,7 @@
 //! offset o_b) and the markers (their offsets m_k) are constant: the change
 //! of o_b − mean(m_k) from the initial state to the fit.
 
+use crate::kinematic::init::{markers_at_columns, mean_offset};
 use crate::kinematic::params::{BodyState, Layout};
 use crate::kinematic::skeleton::BodySpec;
 use nalgebra::Vector3;
@@ -42,21 +43,7 @@ pub fn relative_to_rule_markers(
         .enumerate()
         .map(|(b, cols)| {
             let p = layout.bones[b].parent?;
-            let ks: Vec<usize> = cols
-                .iter()
-                .filter_map(|&col| {
-                    (0..layout.marker_bone.len())
-                        .find(|&k| layout.marker_bone[k] == p && layout.marker_column[k] == col)
-                })
-                .collect();
-            if ks.is_empty() {
-                return None;
-            }
-            let mean = ks
-                .iter()
-                .map(|&k| state.shared.markers[k])
-                .sum::<Vector3<f64>>()
-                / ks.len() as f64;
+            let mean = mean_offset(state, &markers_at_columns(layout, p, cols))?;
             Some(state.shared.offsets[b] - mean)
         })
         .collect()

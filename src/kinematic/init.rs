@@ -717,19 +717,9 @@ fn marker_prior(
     nf: usize,
 ) -> Prior {
     let p = layout.bones[b].parent.expect("non-root");
-    let ks: Vec<usize> = anchor_columns
-        .iter()
-        .filter_map(|&col| {
-            (0..layout.marker_bone.len())
-                .find(|&k| layout.marker_bone[k] == p && layout.marker_column[k] == col)
-        })
-        .collect();
+    let ks = markers_at_columns(layout, p, anchor_columns);
     let n = ks.len().max(1) as f64;
-    let mean = ks
-        .iter()
-        .map(|&k| state.shared.markers[k])
-        .sum::<Vector3<f64>>()
-        / n;
+    let mean = mean_offset(state, &ks).unwrap_or_else(Vector3::zeros);
     let mut terms = vec![(Ref::Offset(b), project)];
     terms.extend(ks.iter().map(|&k| (Ref::Marker(k), -project / n)));
     Prior {
@@ -737,6 +727,29 @@ fn marker_prior(
         target: project * (state.shared.offsets[b] - mean),
         weight: (o.marker_prior_weight * nf as f64).sqrt(),
     }
+}
+
+/// The attached markers (layout indices) of bone `p` at take columns
+/// `columns`.
+pub fn markers_at_columns(layout: &Layout, p: usize, columns: &[usize]) -> Vec<usize> {
+    columns
+        .iter()
+        .filter_map(|&col| {
+            (0..layout.marker_bone.len())
+                .find(|&k| layout.marker_bone[k] == p && layout.marker_column[k] == col)
+        })
+        .collect()
+}
+
+/// The mean offset of attached markers `ks` in their bone's frame (None:
+/// no markers).
+pub fn mean_offset(state: &BodyState, ks: &[usize]) -> Option<Vector3<f64>> {
+    (!ks.is_empty()).then(|| {
+        ks.iter()
+            .map(|&k| state.shared.markers[k])
+            .sum::<Vector3<f64>>()
+            / ks.len() as f64
+    })
 }
 
 fn spec_children(spec: &BodySpec) -> Vec<Vec<usize>> {

@@ -444,6 +444,27 @@ pub fn run(
 mod tests {
     use super::*;
 
+    /// The synthetic leg of these tests: 120 frames, 15 mm soft tissue,
+    /// 1 mm noise, hip spherical and knee hinge2.
+    fn soft_leg() -> (
+        crate::synth::chain::SyntheticChain,
+        crate::kinematic::skeleton::BodySpec,
+    ) {
+        use crate::kinematic::skeleton::JointModel;
+        use crate::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
+        let c = synthetic_chain(&ChainOptions {
+            kind: ChainKind::Leg,
+            frames: 120,
+            soft_tissue_mm: 15.0,
+            noise_mm: 1.0,
+            ..Default::default()
+        })
+        .unwrap();
+        let joints = [JointModel::Free, JointModel::Spherical, JointModel::Hinge2];
+        let spec = c.body_spec(|s| joints[s.min(2)]);
+        (c, spec)
+    }
+
     fn residuals(e: &[Vector3<f64>], markers: usize) -> Residuals {
         Residuals {
             markers,
@@ -521,18 +542,7 @@ mod tests {
     #[test]
     fn rounds_lower_the_objective_on_a_chain() {
         use crate::kinematic::fit::{fit_articulated, ArticulatedOptions};
-        use crate::kinematic::skeleton::JointModel;
-        use crate::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
-        let c = synthetic_chain(&ChainOptions {
-            kind: ChainKind::Leg,
-            frames: 120,
-            soft_tissue_mm: 15.0,
-            noise_mm: 1.0,
-            ..Default::default()
-        })
-        .unwrap();
-        let joints = [JointModel::Free, JointModel::Spherical, JointModel::Hinge2];
-        let spec = c.body_spec(|s| joints[s.min(2)]);
+        let (c, spec) = soft_leg();
         for kind in [
             ReweightKind::Covariance,
             ReweightKind::Scalar,
@@ -569,9 +579,7 @@ mod tests {
     #[test]
     fn reweight_with_soft_tissue_only_at_rounds_zero() {
         use crate::kinematic::fit::{fit_articulated, ArticulatedOptions};
-        use crate::kinematic::skeleton::JointModel;
         use crate::kinematic::soft::SoftTissueOptions;
-        use crate::synth::chain::{synthetic_chain, ChainKind, ChainOptions};
         let with = |rounds| ArticulatedOptions {
             reweight: Some(ReweightOptions::default()),
             soft_tissue: Some(SoftTissueOptions {
@@ -586,16 +594,7 @@ mod tests {
         }
         let o = with(0);
         o.validate().unwrap();
-        let c = synthetic_chain(&ChainOptions {
-            kind: ChainKind::Leg,
-            frames: 120,
-            soft_tissue_mm: 15.0,
-            noise_mm: 1.0,
-            ..Default::default()
-        })
-        .unwrap();
-        let joints = [JointModel::Free, JointModel::Spherical, JointModel::Hinge2];
-        let spec = c.body_spec(|s| joints[s.min(2)]);
+        let (c, spec) = soft_leg();
         let fit = fit_articulated(&c.positions, &spec, &o, None).unwrap();
         let r = fit.reweighting.expect("reweighting");
         assert!(r.rounds >= 1, "{r:?}");
