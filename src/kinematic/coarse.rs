@@ -45,6 +45,13 @@
 //! mm; at 250 iterations both starts give the same 4.89° / 9.78 (the same
 //! minimum), so the 50-iteration differences are where each path stopped.
 //! Humanoid (`examples/humanoid_fit`, 200 frames): unchanged, too short.
+//!
+//! With the coarse stage's own budget (`coarse_iterations`, 22 Dec 2026,
+//! idle): CMU 01_01 coarse 151 + full 20 iterations, both ending by the
+//! function tolerance, 17.2 → 11.6 s wall; humanoid (`body_speed
+//! --humanoid`) 2000 frames 61 + 6 iterations, 4.2 s, cost 1.2342e5 →
+//! 1.2000e5; 10,000 frames 80 + 22, 32.6 s, converged; 0.127 / 0.130 /
+//! 0.133 ms per frame-iteration at 500 / 2000 / 10,000 frames.
 
 use crate::error::Result;
 use crate::kinematic::params::{BodyState, Frames, Layout};
