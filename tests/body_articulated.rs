@@ -487,7 +487,8 @@ struct HumanoidScores {
     body: (f64, f64),
     kabsch: (f64, f64),
     cost: f64,
-    /// The fit's joint-marker drift warnings (`kinematic::drift`).
+    /// The fit's joint-marker drift and mirrored-bone warnings
+    /// (`kinematic::drift`, `kinematic::symmetry`).
     drift: Vec<String>,
 }
 
@@ -544,7 +545,7 @@ fn humanoid_scores(seed: u64) -> HumanoidScores {
         drift: fit
             .warnings
             .iter()
-            .filter(|w| w.contains("joint-marker rule"))
+            .filter(|w| w.contains("joint-marker rule") || w.contains("likely misplaced"))
             .cloned()
             .collect(),
     };
@@ -604,7 +605,8 @@ fn humanoid_mean_centres_knees_and_translation() {
     let all: Vec<HumanoidScores> = (1..=3).map(humanoid_scores).collect();
     for (seed, s) in (1..).zip(&all) {
         assert!(s.cost.is_finite(), "seed {seed}: cost {}", s.cost);
-        // No rule centre slides off its markers (`kinematic::drift`).
+        // No rule centre slides off its markers (`kinematic::drift`), no
+        // mirrored pair differs past the bound (`kinematic::symmetry`).
         assert!(s.drift.is_empty(), "seed {seed}: {:#?}", s.drift);
         assert!(
             s.mean_centre() < 10.0,

@@ -194,9 +194,11 @@ fn vicon_cgm_body_centres_within_30_mm_of_cgm24() {
 }
 
 /// No rule centre slides off its joint markers here (`kinematic::drift`):
-/// the knees stay 30–33 mm from CGM 2.4's, so no drift warning.
+/// the knees stay 30–33 mm from CGM 2.4's, so no drift warning; nor do the
+/// mirrored bones differ past `kinematic::symmetry`'s bound.
 #[test]
-fn vicon_cgm_body_fit_has_no_joint_marker_drift_warning() {
+fn vicon_cgm_body_fit_has_no_drift_or_symmetry_warning() {
     let w = &fitted().0.fit.warnings;
-    assert!(!w.iter().any(|w| w.contains("joint-marker rule")), "{w:#?}");
+    let named = |w: &String| w.contains("joint-marker rule") || w.contains("likely misplaced");
+    assert!(!w.iter().any(named), "{w:#?}");
 }

@@ -7,7 +7,9 @@
 //! 177 mm from it (shanks 568 / 457 mm; the markers' LKNE–LANK 428.8 mm,
 //! RKNE–RANK 432.2); now no drift warning, shanks 486 / 465 mm. Before the
 //! coarse stage's own budget the LM stopped at its limit (coarse 50, full
-//! 44 iterations); now by the function tolerance (151 + 20).
+//! 44 iterations); now by the function tolerance (151 + 20). The shoulders
+//! are asymmetric (`kinematic::symmetry`): a fit that makes them match
+//! makes the last test fail, and then it is the test to change.
 
 mod common;
 
@@ -69,4 +71,23 @@ fn cmu_fit_converges_within_the_default_limit() {
         s.termination.as_str()
     );
     assert!(s.converged(), "{}", s.message);
+}
+
+#[test]
+fn cmu_shoulders_are_named_as_asymmetric_and_nothing_else() {
+    let fit = fitted();
+    let sym: Vec<&String> = fit
+        .warnings
+        .iter()
+        .filter(|w| w.contains("likely misplaced"))
+        .collect();
+    println!("{sym:#?}");
+    // The left shoulder (SCoRE on a planar arm swing) lands in another
+    // basin than the right one (`kinematic::symmetry` docs): 511 / 418 mm.
+    assert_eq!(sym.len(), 1, "{sym:#?}");
+    assert!(
+        sym[0].starts_with("bones L_upper_arm / R_upper_arm:"),
+        "{}",
+        sym[0]
+    );
 }

@@ -124,6 +124,7 @@ use crate::kinematic::skeleton::{
     Animation, BodySpec, Bone, Dof, JointModel, MarkerAttach, Skeleton,
 };
 use crate::kinematic::soft::{SoftTissueFit, SoftTissueOptions};
+use crate::kinematic::symmetry::symmetry_warnings;
 use crate::markers::Positions;
 use crate::progress::FitProgress;
 use crate::solver::{minimize, MinimizerOptions, Summary};
@@ -396,8 +397,10 @@ pub fn fit_articulated(
         targets.as_ref().unwrap_or(positions),
         spec.bones.len(),
     );
+    let animation = animation(&init.layout, &x, spec, positions)?;
+    warnings.extend(symmetry_warnings(&animation.skeleton, options.mm_per_unit));
     let fit = ArticulatedFit {
-        animation: animation(&init.layout, &x, spec, positions)?,
+        animation,
         markers: (0..init.layout.marker_bone.len())
             .map(|k| MarkerAttach {
                 label: spec.labels[init.layout.marker_column[k]].clone(),

@@ -15,7 +15,8 @@
 //! from joint markers: Plug-in Gait's rules with anthropometric widths)
 //! `soft` (the quadratic soft tissue per frame on bones with ≥ 4
 //! markers), `reweight` (per-marker weights by reweighted rounds) and
-//! `drift` (a warning when a rule's joint centre slides off its markers).
+//! `drift` (a warning when a rule's joint centre slides off its markers),
+//! `symmetry` (a warning when mirrored bones differ in length).
 
 pub mod coarse;
 pub mod drift;
@@ -28,6 +29,7 @@ pub mod problem;
 pub mod reweight;
 pub mod skeleton;
 pub mod soft;
+pub mod symmetry;
 pub mod track;
 
 pub use fit::{fit_articulated, ArticulatedFit, ArticulatedOptions};
