@@ -194,19 +194,9 @@ fn soft_scores(seeds: std::ops::RangeInclusive<u64>) -> (Scores, f64, f64) {
             all.push(run(kind, 15.0, 1.0, true, seed));
         }
     }
-    let n = all.len() as f64;
-    let mean = |f: &dyn Fn(&Scores) -> f64| all.iter().map(f).sum::<f64>() / n;
     let worst_centre = all.iter().map(|s| s.centre_mm).fold(0.0, f64::max);
     let worst_length = all.iter().map(|s| s.length_pct).fold(0.0, f64::max);
-    let s = Scores {
-        centre_mm: mean(&|s| s.centre_mm),
-        length_pct: mean(&|s| s.length_pct),
-        body_deg: mean(&|s| s.body_deg),
-        body_mm: mean(&|s| s.body_mm),
-        kabsch_deg: mean(&|s| s.kabsch_deg),
-        kabsch_mm: mean(&|s| s.kabsch_mm),
-    };
-    (s, worst_centre, worst_length)
+    (mean_scores(&all), worst_centre, worst_length)
 }
 
 #[test]
@@ -545,7 +535,10 @@ fn humanoid_scores(seed: u64) -> HumanoidScores {
         drift: fit
             .warnings
             .iter()
-            .filter(|w| w.contains("joint-marker rule") || w.contains("likely misplaced"))
+            .filter(|w| {
+                w.contains(quadrig::kinematic::drift::DRIFT_MARK)
+                    || w.contains(quadrig::kinematic::symmetry::SYMMETRY_MARK)
+            })
             .cloned()
             .collect(),
     };

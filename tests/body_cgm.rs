@@ -199,6 +199,7 @@ fn vicon_cgm_body_centres_within_30_mm_of_cgm24() {
 #[test]
 fn vicon_cgm_body_fit_has_no_drift_or_symmetry_warning() {
     let w = &fitted().0.fit.warnings;
-    let named = |w: &String| w.contains("joint-marker rule") || w.contains("likely misplaced");
+    use quadrig::kinematic::{drift::DRIFT_MARK, symmetry::SYMMETRY_MARK};
+    let named = |w: &String| w.contains(DRIFT_MARK) || w.contains(SYMMETRY_MARK);
     assert!(!w.iter().any(named), "{w:#?}");
 }

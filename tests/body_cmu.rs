@@ -13,6 +13,8 @@
 
 mod common;
 
+use quadrig::kinematic::drift::DRIFT_MARK;
+use quadrig::kinematic::symmetry::SYMMETRY_MARK;
 use quadrig::kinematic::{fit_articulated, ArticulatedFit, ArticulatedOptions};
 use quadrig::segments::skeletons::{resolve, BodySource};
 use std::sync::OnceLock;
@@ -43,14 +45,15 @@ fn length(fit: &ArticulatedFit, bone: &str) -> f64 {
         .norm()
 }
 
+/// The fit's warnings that carry `mark`.
+fn warnings_with<'a>(fit: &'a ArticulatedFit, mark: &str) -> Vec<&'a String> {
+    fit.warnings.iter().filter(|w| w.contains(mark)).collect()
+}
+
 #[test]
 fn cmu_knees_stay_on_their_markers_and_the_shanks_match() {
     let fit = fitted();
-    let drift: Vec<&String> = fit
-        .warnings
-        .iter()
-        .filter(|w| w.contains("joint-marker rule"))
-        .collect();
+    let drift = warnings_with(fit, DRIFT_MARK);
     assert!(drift.is_empty(), "{drift:#?}");
     // The shank is the foot's offset from the knee (mm: the take is in mm).
     let (l, r) = (length(fit, "L_foot"), length(fit, "R_foot"));
@@ -76,11 +79,7 @@ fn cmu_fit_converges_within_the_default_limit() {
 #[test]
 fn cmu_shoulders_are_named_as_asymmetric_and_nothing_else() {
     let fit = fitted();
-    let sym: Vec<&String> = fit
-        .warnings
-        .iter()
-        .filter(|w| w.contains("likely misplaced"))
-        .collect();
+    let sym = warnings_with(fit, SYMMETRY_MARK);
     println!("{sym:#?}");
     // The left shoulder (SCoRE on a planar arm swing) lands in another
     // basin than the right one (`kinematic::symmetry` docs): 511 / 418 mm.

@@ -26,6 +26,9 @@ use crate::kinematic::params::{BodyState, Layout};
 use crate::kinematic::skeleton::BodySpec;
 use nalgebra::Vector3;
 
+/// The words every drift warning carries (what callers and tests match).
+pub const DRIFT_MARK: &str = "from where the joint-marker rule put it";
+
 /// A rule's centre moved farther than this from its joint markers (mm):
 /// half a knee's width (module docs).
 pub const DRIFT_WARN_MM: f64 = 50.0;
@@ -73,8 +76,8 @@ pub fn drift_warnings(
             .map(|&c| spec.labels[c].as_str())
             .collect();
         out.push(format!(
-            "joint {}-{}: the fit moved the centre {moved:.0} mm from where the joint-marker \
-             rule put it relative to {} (now {:.0} mm from {}, {:.0} mm after the \
+            "joint {}-{}: the fit moved the centre {moved:.0} mm {DRIFT_MARK} \
+             relative to {} (now {:.0} mm from {}, {:.0} mm after the \
              initialisation; more than {DRIFT_WARN_MM:.0} mm): the motion does not fix it, \
              check this joint and the bone lengths beside it",
             spec.bones[p].name,

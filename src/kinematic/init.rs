@@ -608,15 +608,16 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
     // bone has 1–2 markers: a weak prior keeps them at their offset from
     // the marker(s) they were placed from (`marker_prior`).
     for b in (1..nb).filter(|&b| c.source[b] == "marker") {
+        let free = origin_is_free(spec, &c, &fixed, b);
         let anchor = match &rules[b] {
-            _ if !origin_is_free(spec, &c, &fixed, b) => Vec::new(),
+            _ if !free => Vec::new(),
             Some((_, used)) => used.clone(),
             None => nearest_marker_column(spec, &c, &marker_local, b),
         };
         let mut prior = marker_prior(&layout, &state, b, &anchor, Matrix3::identity(), o, nf);
         // A held origin: the rule's relation to its joint markers too, the
         // weight split between the two (module docs, "the prior's anchor").
-        if let (Some((_, used)), true) = (&rules[b], anchor.is_empty()) {
+        if let (Some((_, used)), false) = (&rules[b], free) {
             let mut second = marker_prior(&layout, &state, b, used, Matrix3::identity(), o, nf);
             second.weight *= std::f64::consts::FRAC_1_SQRT_2;
             prior.weight *= std::f64::consts::FRAC_1_SQRT_2;

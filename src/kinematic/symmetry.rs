@@ -18,6 +18,9 @@
 
 use crate::kinematic::skeleton::Skeleton;
 
+/// The words every symmetry warning carries (what callers and tests match).
+pub const SYMMETRY_MARK: &str = "a joint centre on one side is likely misplaced";
+
 /// Relative left–right difference, |a − b| / max(a, b), above which a pair
 /// is named (module docs).
 pub const SYMMETRY_WARN: f64 = 0.15;
@@ -56,8 +59,7 @@ pub fn symmetry_warnings(skeleton: &Skeleton, mm_per_unit: f64) -> Vec<String> {
                 };
                 format!(
                     "bones {} / {}: their joints sit {:.0} / {:.0} mm from their parents' \
-                     ({} / {}) origins, {:.0} % apart (more than {:.0} %): a joint centre on \
-                     one side is likely misplaced",
+                     ({} / {}) origins, {:.0} % apart (more than {:.0} %): {SYMMETRY_MARK}",
                     bones[l].name,
                     bones[r].name,
                     a * mm_per_unit,
