@@ -480,6 +480,9 @@ struct HumanoidScores {
     /// The fit's joint-marker drift and mirrored-bone warnings
     /// (`kinematic::drift`, `kinematic::symmetry`).
     drift: Vec<String>,
+    /// Per thigh and shank (bones whose distal joint is placed by the
+    /// knee and ankle rules): its name and |length error| %.
+    legs: Vec<(String, f64)>,
 }
 
 impl HumanoidScores {
@@ -511,6 +514,7 @@ fn humanoid_scores(seed: u64) -> HumanoidScores {
     let (truth, got) = (&h.truth, &fit.animation);
     let mut centres = Vec::new();
     let mut length: f64 = 0.0;
+    let mut legs = Vec::new();
     for b in 1..truth.bones() {
         let e = (0..nf)
             .map(|i| (truth.joint_positions(i)[b] - got.joint_positions(i)[b]).norm())
@@ -523,6 +527,12 @@ fn humanoid_scores(seed: u64) -> HumanoidScores {
                 got.skeleton.bones[b].offset.norm(),
             );
             length = length.max(100.0 * (g - t).abs() / t);
+            // The bone this joint ends: its parent (a thigh or shank).
+            let p = truth.skeleton.bones[b].parent.unwrap();
+            let name = &truth.skeleton.bones[p].name;
+            if name.ends_with("_thigh") || name.ends_with("_shank") {
+                legs.push((name.clone(), 100.0 * (g - t).abs() / t));
+            }
         }
     }
     let (body, kab) = pose_errors_beside_kabsch(truth, got, &h.positions, &h.spec).unwrap();
@@ -541,6 +551,7 @@ fn humanoid_scores(seed: u64) -> HumanoidScores {
             })
             .cloned()
             .collect(),
+        legs,
     };
     println!(
         "humanoid seed {seed}: worst centre {:.1} mm, mean centre {:.1} mm, worst length {:.2} %, body {:.2}° {:.2} mm, kabsch {:.2}° {:.2} mm; {} ({} iterations)",
@@ -568,9 +579,13 @@ fn humanoid_scores(seed: u64) -> HumanoidScores {
 /// length 2.7–8.2 % (thighs from the knee rule, forearms; 4.3–14.7 %
 /// before), bone pose 1.48° / 2.18 mm against Kabsch's 2.14° / 3.84 mm
 /// (2.19° / 2.49 before: rotation now 31 % below on the mean, but above
-/// 0.8 × Kabsch on seeds 6 and 9 in rotation, on seed 7 in both).
+/// 0.8 × Kabsch on seeds 6 and 9 in rotation, on seed 7 in both). 22 Dec
+/// 2026, after the knee and ankle rules' chord (`kinematic::joint_width`):
+/// worst joint per seed 8.8–21.1 mm, mean over joints 6.5 mm over seeds,
+/// worst bone length 2.6–7.3 % (thighs within 3.2 %; forearms, whose
+/// elbows come from SCoRE, up to 7.3 %), bone pose 1.44° / 2.14 mm.
 #[test]
-#[ignore = "measured 19 Dec 2026 (seeds 1-10, 200 frames): worst joint centre 13.9-42.1 mm per seed (mean over joints 5.7-12.7 mm; knees and feet worst), worst bone length 2.7-8.2 %, bone pose 1.48 deg / 2.18 mm vs Kabsch 2.14 deg / 3.84 mm (31 % / 43 % below on the mean; above 0.8 x Kabsch on seeds 6 and 9 in rotation, 7 in both)"]
+#[ignore = "measured 22 Dec 2026 (seeds 1-10, 200 frames): worst joint centre 8.8-21.1 mm per seed (mean over joints 4.3-9.0 mm, 6.5 over seeds; knees, feet and elbows worst), worst bone length 2.6-7.3 % (mean 4.05 %; forearms worst), bone pose 1.44 deg / 2.14 mm vs Kabsch 2.14 deg / 3.84 mm (33 % / 44 % below on the mean; above 0.8 x Kabsch on seeds 6 and 9 in rotation, 7 in both)"]
 fn humanoid_joint_centres_lengths_and_poses() {
     for seed in 1..=10 {
         let s = humanoid_scores(seed);
@@ -586,13 +601,16 @@ fn humanoid_joint_centres_lengths_and_poses() {
 
 /// What the humanoid meets (seeds 1–3; the 10-seed sweep is the example):
 /// a finite fit, the mean joint-centre error over the 14 joints below
-/// 10 mm on every seed (measured 19 Dec 2026: 7.5, 9.2, 6.0 mm; 8.1,
-/// 9.4, 7.3 before the anchored marker prior of `kinematic::init`), the
-/// knees placed from KNE by the joint-width rule within 25 mm (measured
-/// 6.4–21.1 mm; 39–61 mm with the centre on KNE), and the bone pose at
-/// least 20 % below Kabsch over the seeds in translation (measured 2.11
-/// vs 4.15 mm) and in rotation (1.11° vs 2.18°; 1.81° before the anchor,
-/// not below).
+/// 10 mm on every seed (measured 22 Dec 2026: 6.8, 6.2, 5.9 mm; 7.9,
+/// 7.9, 6.5 before the knee rule's chord of `kinematic::joint_width`;
+/// 8.1, 9.4, 7.3 before the anchored marker prior of `kinematic::init`),
+/// the knees placed from KNE by the joint-width rule within 15 mm
+/// (measured 3.3–12.3 mm; 5.9–24.1 before the chord, 39–61 mm with the
+/// centre on KNE), thighs and shanks within 4.5 % of their length
+/// (measured up to 3.6 %; up to 7.1 % before the chord: the knee 15–25 mm
+/// up or down the thigh), and the bone pose at least 20 % below Kabsch
+/// over the seeds in translation (measured 2.06 vs 4.15 mm) and in
+/// rotation (1.09° vs 2.18°; 1.81° before the anchor, not below).
 #[test]
 fn humanoid_mean_centres_knees_and_translation() {
     let all: Vec<HumanoidScores> = (1..=3).map(humanoid_scores).collect();
@@ -608,10 +626,14 @@ fn humanoid_mean_centres_knees_and_translation() {
         );
         for knee in ["L_shank", "R_shank"] {
             assert!(
-                s.centre(knee) < 25.0,
+                s.centre(knee) < 15.0,
                 "seed {seed}: {knee} centre {} mm",
                 s.centre(knee)
             );
+        }
+        assert_eq!(s.legs.len(), 4, "seed {seed}: {:?}", s.legs);
+        for (bone, pct) in &s.legs {
+            assert!(*pct < 4.5, "seed {seed}: {bone} length off by {pct} %");
         }
     }
     let n = all.len() as f64;

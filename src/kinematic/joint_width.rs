@@ -39,6 +39,28 @@
 //!   marker removed: that component is the larger, and with an axis a few
 //!   tens of degrees off it gave the wrong side, measured on seeds 1 and 8
 //!   of the humanoid, the right knee 105 mm off). No axis: no offset.
+//! - **The chord.** The offset is not taken along the fitted axis as it
+//!   is, but as Plug-in Gait's chord function does: in the plane of the
+//!   parent's proximal centre and the axis, with the marker's offset
+//!   square to the segment's line from that centre to the joint centre
+//!   (c − m ⟂ o − c, |c − m| = (width + marker)/2; `chord`). So only the
+//!   axis's part square to the segment sets the direction, and the
+//!   centre sits at the marker's level along the segment (a lateral
+//!   epicondyle or malleolus on the flexion axis). Taken along the axis
+//!   as fitted, a hinge axis 15–25° off the true one (common on a walk:
+//!   `init`'s docs) put the centre 15–25 mm up or down the segment, which
+//!   went straight into the bone lengths. Measured 22 Dec 2026, along
+//!   the axis → chord: synthetic humanoid (`examples/humanoid_fit`, seeds
+//!   1–10) knees 17.4 / 15.4 → 11.0 / 7.9 mm (L / R mean), ankles 10.7 /
+//!   11.2 → 8.4 / 10.4, mean centre over the 14 joints 7.8 → 6.5 mm, worst
+//!   centre per seed 22.1 → 15.2 mm (largest 30.7 → 21.1), worst bone
+//!   length per seed 5.16 → 4.05 % (thighs −7.1…+6.0 → −3.0…+3.2 %), bone
+//!   pose 1.45° / 2.16 → 1.44° / 2.14 mm; Vicon CGM walk against CGM
+//!   2.4's centres (`tests/body_cgm.rs`) knees 30.3 / 32.9 → 29.3 / 32.6
+//!   mm, ankles 8.4 / 8.7 → 7.6 / 8.1; CMU 01_01 shanks 486 / 465 → 460 /
+//!   458 mm (the markers' KNE–ANK 429 / 432) and its fit converges sooner
+//!   (coarse 151 + full 20 → 119 + 16 iterations). The elbows of the
+//!   humanoid come from SCoRE and do not use the rule (unchanged).
 //!
 //! Measured on the synthetic humanoid (`examples/humanoid_fit`, 18 Dec
 //! 2026): see `init`'s docs.
@@ -196,7 +218,29 @@ pub fn centre_from_joint_markers(spec: &BodySpec, s: &JointSite) -> Option<Vecto
     } else {
         -axis
     };
-    Some(m + medial * half)
+    Some(m + chord(medial, m, s.origin, half))
+}
+
+/// Plug-in Gait's chord (module docs, "the chord"): the offset of length
+/// `half` from the joint marker `m` to the centre c, in the plane of the
+/// parent's proximal centre `origin` and the flexion axis `medial`, such
+/// that c − m ⟂ origin − c (the marker on the flexion axis through c, the
+/// axis square to the segment's line origin → c). With u the unit of
+/// origin − m, L = |origin − m| and d the medial direction square to u,
+/// c − m = half (cos β u + sin β d), cos β = half / L (Thales: c on the
+/// circle with diameter origin → m). An axis along the segment, or a
+/// segment shorter than `half`: along the axis as given.
+fn chord(medial: Vector3<f64>, m: Vector3<f64>, origin: Vector3<f64>, half: f64) -> Vector3<f64> {
+    let to_origin = origin - m;
+    let length = to_origin.norm();
+    let u = to_origin / length;
+    match (medial - u * u.dot(&medial)).try_normalize(1e-6) {
+        Some(d) if length > half => {
+            let cos = half / length;
+            (u * cos + d * (1.0 - cos * cos).sqrt()) * half
+        }
+        _ => medial * half,
+    }
 }
 
 #[cfg(test)]
@@ -226,7 +270,7 @@ mod tests {
     }
 
     #[test]
-    fn lateral_marker_moves_medially_by_half_the_width() {
+    fn lateral_marker_moves_medially_by_half_the_width_on_the_chord() {
         // Thigh 400 mm along −y, KNE 50 mm lateral (+x), midline at x < 0.
         let markers = [
             Vector3::new(30.0, -200.0, 0.0),
@@ -245,10 +289,25 @@ mod tests {
         };
         let c = centre_from_joint_markers(&sp, &site).unwrap();
         let half = 0.5 * (WIDTH_OF_LENGTH[0] * (markers[1].norm()) + MARKER_DIAMETER_MM);
-        assert!(
-            (c - (markers[1] - Vector3::x() * half)).norm() < 1e-9,
-            "{c}"
-        );
+        let m = markers[1];
+        // Half the width from the marker, medially, in the plane of the
+        // segment and the axis, with the marker's offset square to the
+        // segment's line origin → centre (the chord).
+        assert!(((c - m).norm() - half).abs() < 1e-9, "{c}");
+        assert!(c.x < m.x && c.z.abs() < 1e-12, "{c}");
+        assert!((c - m).dot(&(site.origin - c)).abs() < 1e-9, "{c}");
+        // An axis tilted along the segment (the fitted hinge axis is often
+        // 10–25° off) gives the same centre: only its part square to the
+        // segment sets the direction.
+        let tilted = centre_from_joint_markers(
+            &sp,
+            &JointSite {
+                child_axis: Some(Vector3::new(-1.0, 0.4, 0.0)),
+                ..site
+            },
+        )
+        .unwrap();
+        assert!((tilted - c).norm() < 1e-9, "{tilted} vs {c}");
         // The same in metres.
         let m2: Vec<_> = markers.iter().map(|v| v / 1000.0).collect();
         let c2 = centre_from_joint_markers(
