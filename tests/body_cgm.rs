@@ -31,6 +31,18 @@
 //! left knee and both ankles only: `#[ignore]`d below with the numbers.
 //! 22 Dec 2026, with `kinematic::init`'s split rule prior: ankles 8.4 /
 //! 8.7 mm, knees 30.3 / 32.9, hips 21.2 / 40.5 (same bounds).
+//!
+//! **Knees held to KNE as well** (22 Dec 2026, `kinematic::init`): the
+//! slid SCoRE knee hangs on a thigh whose origin (the regression hip) is
+//! held, and its axial prior held the knee only in the thigh's frame, so
+//! the thigh's cluster turned and KNE came to 33 / 29 mm from the knee
+//! centre instead of the rule's 54 (CGM 2.4's: 57 / 56). With the axial
+//! prior split like the marker-placed knees' (in the thigh's frame and
+//! from KNE), after the chord of `kinematic::joint_width`: knees 29.3 /
+//! 32.6 → 16.2 / 16.9 mm, (+3.5, +12.3, −9.8) and (−9.4, −10.5, −9.1) in
+//! CGM 2.4's femur axes, ankles 7.6 / 8.1 → 6.7 / 7.4, hips 21.1 / 40.6 →
+//! 20.9 / 42.0; reweighted knees 13.7 / 16.5. Bounds re-set from these
+//! (≈ 25 %).
 
 mod common;
 
@@ -91,9 +103,9 @@ fn vicon_cgm_body_fit_has_hips_knees_and_ankles_over_the_whole_take() {
 /// margin (module docs).
 fn bound(joint: &str) -> f64 {
     match joint.split_once(' ').map(|(_, j)| j) {
-        Some("hip") => 51.0,
-        Some("knee") => 41.0,
-        Some("ankle") => 24.0,
+        Some("hip") => 53.0,
+        Some("knee") => 22.0,
+        Some("ankle") => 10.0,
         _ => panic!("joint {joint}"),
     }
 }
@@ -154,9 +166,10 @@ fn vicon_cgm_reweighted_body_centres_stay_within_the_bounds() {
     }
 }
 
-/// The body fit's knee error lies along the flexion axis, lateral (module
-/// docs): measured 28–30 mm lateral (53–58 before the knee rule), under
-/// 10 mm anterior or proximal.
+/// The body fit's knee error along the flexion axis, lateral (module
+/// docs): measured 12.3 / 10.5 mm lateral (28–30 before the knee prior
+/// held KNE, 53–58 before the knee rule), under 10 mm anterior or
+/// proximal.
 #[test]
 fn vicon_cgm_body_knees_are_off_along_the_flexion_axis_laterally() {
     for r in fitted().1.iter().filter(|r| r.joint.ends_with("knee")) {
@@ -164,7 +177,7 @@ fn vicon_cgm_body_knees_are_off_along_the_flexion_axis_laterally() {
         // CGM's second axis points left: lateral on the left leg.
         let lateral = if r.joint.starts_with('L') { m.y } else { -m.y };
         assert!(
-            (15.0..45.0).contains(&lateral),
+            (5.0..16.0).contains(&lateral),
             "{}: {lateral:.1} mm lateral",
             r.joint
         );
@@ -179,9 +192,9 @@ fn vicon_cgm_body_knees_are_off_along_the_flexion_axis_laterally() {
 }
 
 #[test]
-#[ignore = "measured 18 Dec 2026: body-fit hip centres 21.9 (L) and 40.1 mm (R) from \
-            CGM 2.4's, knees 29.9 and 32.8 mm, ankles 18.5 and 11.2 mm; the joints issue's \
-            30 mm bound fails on the right hip and the right knee"]
+#[ignore = "measured 22 Dec 2026: body-fit hip centres 20.9 (L) and 42.0 mm (R) from \
+            CGM 2.4's, knees 16.2 and 16.9 mm, ankles 6.7 and 7.4 mm; the joints issue's \
+            30 mm bound fails on the right hip"]
 fn vicon_cgm_body_centres_within_30_mm_of_cgm24() {
     for r in &fitted().1 {
         assert!(
@@ -194,7 +207,7 @@ fn vicon_cgm_body_centres_within_30_mm_of_cgm24() {
 }
 
 /// No rule centre slides off its joint markers here (`kinematic::drift`):
-/// the knees stay 30–33 mm from CGM 2.4's, so no drift warning; nor do the
+/// the knees stay 16–17 mm from CGM 2.4's, so no drift warning; nor do the
 /// mirrored bones differ past `kinematic::symmetry`'s bound.
 #[test]
 fn vicon_cgm_body_fit_has_no_drift_or_symmetry_warning() {

@@ -59,7 +59,16 @@
 //!    CMU the left shoulder (SCoRE on a planar arm swing, held by nothing
 //!    along the swing axis) ends in another basin with it: 122 → 20 mm
 //!    from LSHO, thorax origin to shoulder 424 → 511 mm against the
-//!    right's 418 (a rule for the shoulder is the next step). **Pass two's
+//!    right's 418 (a rule for the shoulder is the next step). The slid
+//!    SCoRE knee (a thigh with its own cluster under a regression hip,
+//!    the Vicon CGM walk) had the same weakness along its axis: held in
+//!    the thigh's frame only, the cluster turned and KNE ended 33 / 29 mm
+//!    from the knee instead of the rule's 54; its axial prior is now split
+//!    the same way (one loop for both kinds of rule centre), measured 22
+//!    Dec 2026: Vicon CGM knees 29.3 / 32.6 → 16.2 / 16.9 mm from CGM
+//!    2.4's (`tests/body_cgm.rs`), ankles 7.6 / 8.1 → 6.7 / 7.4, hips
+//!    within 1.4 mm; the humanoid and CMU 01_01 (their knees are placed
+//!    from KNE, not slid) unchanged. **Pass two's
 //!    frames.** A rule's point is in pass one's parent track coordinates;
 //!    a parent without a track of its own (the shank: knee centre, TIB,
 //!    ANK) is tracked again from its moved centre, so the point is carried
@@ -606,42 +615,34 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
     let mut priors = gauge_rows(&layout, &state, &spec_children(spec));
     // Centres placed from a joint marker are weakly determined when the
     // bone has 1–2 markers: a weak prior keeps them at their offset from
-    // the marker(s) they were placed from (`marker_prior`).
-    for b in (1..nb).filter(|&b| c.source[b] == "marker") {
+    // the marker(s) they were placed from (`marker_prior`). A SCoRE hinge
+    // centre slid to the rule: the same prior along the flexion axis only
+    // (across it the motion fixes the centre).
+    for b in 1..nb {
+        let project = match (c.source[b], fixed[b]) {
+            ("marker", _) => Matrix3::identity(),
+            ("score", Some(_)) => {
+                let a = state.shared.axes[b].into_inner();
+                a * a.transpose()
+            }
+            _ => continue,
+        };
         let free = origin_is_free(spec, &c, &fixed, b);
         let anchor = match &rules[b] {
             _ if !free => Vec::new(),
             Some((_, used)) => used.clone(),
             None => nearest_marker_column(spec, &c, &marker_local, b),
         };
-        let mut prior = marker_prior(&layout, &state, b, &anchor, Matrix3::identity(), o, nf);
+        let mut prior = marker_prior(&layout, &state, b, &anchor, project, o, nf);
         // A held origin: the rule's relation to its joint markers too, the
         // weight split between the two (module docs, "the prior's anchor").
         if let (Some((_, used)), false) = (&rules[b], free) {
-            let mut second = marker_prior(&layout, &state, b, used, Matrix3::identity(), o, nf);
+            let mut second = marker_prior(&layout, &state, b, used, project, o, nf);
             second.weight *= std::f64::consts::FRAC_1_SQRT_2;
             prior.weight *= std::f64::consts::FRAC_1_SQRT_2;
             priors.push(second);
         }
         priors.push(prior);
-    }
-    // A SCoRE hinge centre slid to the rule: the same weak prior, along the
-    // flexion axis only (across it the motion fixes the centre).
-    for b in (1..nb).filter(|&b| c.source[b] == "score" && fixed[b].is_some()) {
-        let a = state.shared.axes[b].into_inner();
-        let anchor = match &rules[b] {
-            Some((_, used)) if origin_is_free(spec, &c, &fixed, b) => used.clone(),
-            _ => Vec::new(),
-        };
-        priors.push(marker_prior(
-            &layout,
-            &state,
-            b,
-            &anchor,
-            a * a.transpose(),
-            o,
-            nf,
-        ));
     }
     for (b, h) in c.hip.iter().enumerate() {
         if let Some(h) = h {
