@@ -175,6 +175,8 @@ def prepare(context, settings, source=None):
         "root": None,
         "method": settings.method,
         "reweight": reweight,
+        # Measured joint widths from the imported file (C3D PROCESSING).
+        "subject": markers.subject_of(src.id_block) if settings.method == "body" else None,
         # A structure the user made (collections, map) names the bones;
         # otherwise the core detects the full-body marker set.
         "body_from_structure": seg.method in ("COLLECTIONS", "ARMATURE", "MAP") and seg.has_tree,
@@ -275,6 +277,7 @@ def _fit_skeleton(positions, labels, segments, options, progress=None):
         progress=progress,
         method="body",
         reweight=options.get("reweight"),
+        subject=options.get("subject"),
         **kw,
     )
 

@@ -303,6 +303,10 @@ class QUADRIG_OT_import_markers(bpy.types.Operator, ImportHelper):
         return {"FINISHED"}
 
     def _finish(self, context, cap, coll):
+        if cap.subject:
+            # The subject's measurements (C3D PROCESSING): Fit Rig's body
+            # skeleton takes the measured joint widths from them.
+            coll[markers.SUBJECT_KEY] = dict(cap.subject)
         for w in cap.warnings:
             self.report({"WARNING"}, w)
         offset = coll["quadrig_frame_offset"]

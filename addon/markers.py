@@ -24,6 +24,21 @@ import numpy as np
 from bpy_extras import anim_utils
 from mathutils import Matrix
 
+# The subject's measurements a marker collection carries (ID property set
+# by the importer from ``Capture.subject``: C3D PROCESSING, e.g. LKneeWidth
+# in mm), for ``fit_body(subject=...)``.
+SUBJECT_KEY = "quadrig_subject"
+
+
+def subject_of(id_block):
+    """The subject's measurements stored on a marker source (name → float),
+    or None when it has none."""
+    stored = id_block.get(SUBJECT_KEY) if id_block is not None else None
+    if not stored:
+        return None
+    return {str(k): float(v) for k, v in stored.to_dict().items()}
+
+
 # Labels that mocap software gives to markers it could not identify:
 # empty, "*12" (Vicon), "M017"/"M17" (generic numbered), "Unlabeled 3" (Qualisys).
 _UNLABELED = re.compile(r"^(\s*|\*\d*|M\d+|unlabel(l)?ed.*|uname\*?\d*)$", re.IGNORECASE)

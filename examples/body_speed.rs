@@ -200,8 +200,7 @@ fn humanoids() -> quadrig::Result<()> {
 /// Where the initial state of the humanoid at `frames` is not finite
 /// (bones, frames), and its initial cost.
 fn check_init(frames: usize) -> quadrig::Result<()> {
-    use quadrig::joints::JointOptions;
-    use quadrig::kinematic::init::{initialise, InitOptions};
+    use quadrig::kinematic::init::initialise;
     let h = synthetic_humanoid(&HumanoidOptions {
         frames,
         gaps: frames / 50,
@@ -209,17 +208,7 @@ fn check_init(frames: usize) -> quadrig::Result<()> {
         ..Default::default()
     })?;
     let o = ArticulatedOptions::default();
-    let joints = JointOptions::default();
-    let init = initialise(
-        &h.positions,
-        &h.spec,
-        &InitOptions {
-            joints: &joints,
-            hip_prior_weight: o.hip_prior_weight,
-            marker_prior_weight: o.marker_prior_weight,
-            mm_per_unit: 1.0,
-        },
-    )?;
+    let init = initialise(&h.positions, &h.spec, &o.init_options())?;
     let s = &init.state;
     let nb = s.frames.bones;
     let bad_q: Vec<(usize, usize)> = (0..s.frames.quats.len())

@@ -46,6 +46,8 @@ const PRIORS: [f64; 4] = [0.03, 0.1, 0.3, 1.0];
 const FLOORS: [f64; 3] = [0.03, 0.1, 0.3];
 
 /// One column: how its bones are fitted.
+// A dozen candidates built once: the options inline, not boxed.
+#[allow(clippy::large_enum_variant)]
 enum Method {
     Kabsch,
     Quadratic,

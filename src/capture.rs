@@ -185,6 +185,13 @@ pub struct Capture {
     pub warnings: Vec<String>,
     /// Source file name, for messages.
     pub source: String,
+    /// The subject's measurements as the capture software stored them,
+    /// name and value in file order: C3D's PROCESSING group (Vicon
+    /// Nexus' Plug-in Gait / CGM subject parameters, e.g. `LKneeWidth`,
+    /// `InterAsisDistance`, lengths in millimetres), its single finite
+    /// numbers only; empty for TRC and files without the group. The body
+    /// fit takes the joint widths from it (`kinematic::JointWidths`).
+    pub subject: Vec<(String, f64)>,
 }
 
 impl Capture {
@@ -271,6 +278,7 @@ impl Capture {
             events: self.events.clone(),
             warnings: self.warnings.clone(),
             source: self.source.clone(),
+            subject: self.subject.clone(),
         }
     }
 
@@ -443,6 +451,7 @@ mod tests {
             events: Vec::new(),
             warnings: Vec::new(),
             source: "synthetic".into(),
+            subject: Vec::new(),
         }
     }
 

@@ -41,8 +41,11 @@
 //! from KNE), after the chord of `kinematic::joint_width`: knees 29.3 /
 //! 32.6 → 16.2 / 16.9 mm, (+3.5, +12.3, −9.8) and (−9.4, −10.5, −9.1) in
 //! CGM 2.4's femur axes, ankles 7.6 / 8.1 → 6.7 / 7.4, hips 21.1 / 40.6 →
-//! 20.9 / 42.0; reweighted knees 13.7 / 16.5. Bounds re-set from these
-//! (≈ 25 %).
+//! 20.9 / 42.0; reweighted knees 13.7 / 16.5. With the subject's knee and
+//! ankle widths the file stores (`Capture::subject`: 102 / 101 and 72 /
+//! 72 mm) in place of the anthropometric proportions, as CGM itself does:
+//! knees 13.6 / 15.6 mm, ankles 6.5 / 7.0, hips 21.1 / 42.0; reweighted
+//! knees 11.4 / 17.0. Bounds re-set from these (≈ 25 %).
 
 mod common;
 
@@ -104,8 +107,8 @@ fn vicon_cgm_body_fit_has_hips_knees_and_ankles_over_the_whole_take() {
 fn bound(joint: &str) -> f64 {
     match joint.split_once(' ').map(|(_, j)| j) {
         Some("hip") => 53.0,
-        Some("knee") => 22.0,
-        Some("ankle") => 10.0,
+        Some("knee") => 20.0,
+        Some("ankle") => 9.0,
         _ => panic!("joint {joint}"),
     }
 }
@@ -167,7 +170,7 @@ fn vicon_cgm_reweighted_body_centres_stay_within_the_bounds() {
 }
 
 /// The body fit's knee error along the flexion axis, lateral (module
-/// docs): measured 12.3 / 10.5 mm lateral (28–30 before the knee prior
+/// docs): measured 8.8 / 7.9 mm lateral (28–30 before the knee prior
 /// held KNE, 53–58 before the knee rule), under 10 mm anterior or
 /// proximal.
 #[test]
@@ -192,8 +195,8 @@ fn vicon_cgm_body_knees_are_off_along_the_flexion_axis_laterally() {
 }
 
 #[test]
-#[ignore = "measured 22 Dec 2026: body-fit hip centres 20.9 (L) and 42.0 mm (R) from \
-            CGM 2.4's, knees 16.2 and 16.9 mm, ankles 6.7 and 7.4 mm; the joints issue's \
+#[ignore = "measured 22 Dec 2026: body-fit hip centres 21.1 (L) and 42.0 mm (R) from \
+            CGM 2.4's, knees 13.6 and 15.6 mm, ankles 6.5 and 7.0 mm; the joints issue's \
             30 mm bound fails on the right hip"]
 fn vicon_cgm_body_centres_within_30_mm_of_cgm24() {
     for r in &fitted().1 {
@@ -207,7 +210,7 @@ fn vicon_cgm_body_centres_within_30_mm_of_cgm24() {
 }
 
 /// No rule centre slides off its joint markers here (`kinematic::drift`):
-/// the knees stay 16–17 mm from CGM 2.4's, so no drift warning; nor do the
+/// the knees stay 14–16 mm from CGM 2.4's, so no drift warning; nor do the
 /// mirrored bones differ past `kinematic::symmetry`'s bound.
 #[test]
 fn vicon_cgm_body_fit_has_no_drift_or_symmetry_warning() {

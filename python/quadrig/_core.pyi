@@ -523,6 +523,7 @@ def fit_body(
     method: BodyMethod = "segments",
     marker_set: str = "auto",
     reweight: ReweightKind | None = None,
+    subject: Mapping[str, float] | None = None,
 ) -> Body:
     """Fit every segment, the skeleton tree and its joints.
 
@@ -533,7 +534,10 @@ def fit_body(
     (``bound`` and ``regularization`` as for the segments). ``reweight``
     (``method="body"`` only) refits the skeleton with per-marker weights
     (``ReweightKind``; a few more LM runs), recorded in
-    ``Body.skeleton["reweighting"]``.
+    ``Body.skeleton["reweighting"]``. ``subject`` (``method="body"`` only):
+    the subject's measurements as ``Capture.subject`` gives them; the knee,
+    ankle and elbow widths in it (``LKneeWidth``, ... mm) replace the
+    anthropometric proportions of the joint-marker rules.
 
     ``parents``: (parent, child) pairs — the order of ``Body.tree`` and of
     segment-map files — or a dict {child: parent}; None finds the tree from
@@ -638,6 +642,10 @@ class Capture:
     def markers(self) -> int: ...
     @property
     def source(self) -> str: ...
+    @property
+    def subject(self) -> dict[str, float]:
+        """The subject's measurements the file stores (C3D PROCESSING,
+        e.g. ``LKneeWidth`` in mm), in file order; empty for TRC."""
     @property
     def kinds(self) -> list[PointKind]:
         """What each column holds ("marker", "modeled", "angle", ...)."""

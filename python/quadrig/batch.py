@@ -257,6 +257,7 @@ def _fit_skeleton(cap, options: dict):
         units=cap.units,
         method="body",
         reweight=options["reweight"],
+        subject=cap.subject,  # measured joint widths (C3D PROCESSING), if any
         **kw,
     )
     seg = {"warnings": [], "source": body.skeleton["source"]}

@@ -18,7 +18,7 @@ use crate::capture::Capture;
 use crate::error::{Error, Result};
 use crate::fit::{FitOptions, Model};
 use crate::joints::JointKind;
-use crate::kinematic::{Animation, ArticulatedOptions};
+use crate::kinematic::{Animation, ArticulatedOptions, JointWidths};
 use crate::markers::Positions;
 use crate::progress::FitProgress;
 use crate::segments::skeletons::BodySource;
@@ -290,7 +290,8 @@ pub fn cgm24_body_rows(
 }
 
 /// `cgm24_body_rows` with the body fit's options `base` (its `mm_per_unit`
-/// replaced by the capture's).
+/// replaced by the capture's, and its joint widths, when it gives none,
+/// by the subject's the capture stores: `Capture::subject`).
 pub fn cgm24_body_rows_with(
     capture: &Capture,
     map: &SegmentMap,
@@ -299,6 +300,11 @@ pub fn cgm24_body_rows_with(
     let markers = capture.markers_only();
     let articulated = ArticulatedOptions {
         mm_per_unit: capture.units.to_metres() * 1000.0,
+        joint_widths: if base.joint_widths.is_empty() {
+            JointWidths::from_subject(&capture.subject)
+        } else {
+            base.joint_widths.clone()
+        },
         ..base.clone()
     };
     let sk = fit_body_skeleton(

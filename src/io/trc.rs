@@ -264,6 +264,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<Capture, String> {
         events: Vec::new(),
         warnings,
         source: name.to_string(),
+        subject: Vec::new(),
     };
     capture.drop_implausible();
     capture.flag_segment_axes();

@@ -116,6 +116,7 @@ use crate::joints::JointOptions;
 use crate::kinematic::coarse::coarse_start;
 use crate::kinematic::drift::{drift_warnings, relative_to_rule_markers};
 use crate::kinematic::init::{initialise, InitOptions};
+use crate::kinematic::joint_width::JointWidths;
 use crate::kinematic::params::{local_rotation, BodyState, Kind, Layout};
 use crate::kinematic::problem::Prior;
 use crate::kinematic::problem::{marker_rows, pose, BodyProblem};
@@ -159,6 +160,10 @@ pub struct ArticulatedOptions {
     /// at its `rounds` 0 (the half-step of a body rig's shape keys, run on
     /// the reweighted fit).
     pub reweight: Option<ReweightOptions>,
+    /// The subject's measured joint widths for the joint-marker rules
+    /// (`joint_width::JointWidths`, e.g. from `Capture::subject`); none
+    /// given: the anthropometric proportions.
+    pub joint_widths: JointWidths,
 }
 
 impl Default for ArticulatedOptions {
@@ -175,6 +180,7 @@ impl Default for ArticulatedOptions {
             soft_tissue: None,
             coarse_to_fine: true,
             reweight: None,
+            joint_widths: JointWidths::default(),
         }
     }
 }
@@ -193,6 +199,18 @@ impl ArticulatedOptions {
                 return Err(Error::invalid(format!(
                     "{name} must be a non-negative finite number, got {v}"
                 )));
+            }
+        }
+        let w = &self.joint_widths;
+        for (joint, pair) in [("knee", w.knee), ("ankle", w.ankle), ("elbow", w.elbow)] {
+            for (side, v) in ["left", "right"].iter().zip(pair) {
+                if v.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
+                    return Err(Error::invalid(format!(
+                        "joint_widths: the {side} {joint} width must be a positive number \
+                         of millimetres, got {}",
+                        v.unwrap()
+                    )));
+                }
             }
         }
         if !(self.mm_per_unit.is_finite() && self.mm_per_unit > 0.0) {
@@ -225,6 +243,7 @@ impl ArticulatedOptions {
             hip_prior_weight: self.hip_prior_weight,
             marker_prior_weight: self.marker_prior_weight,
             mm_per_unit: self.mm_per_unit,
+            widths: &self.joint_widths,
         }
     }
     fn minimizer(&self) -> MinimizerOptions {

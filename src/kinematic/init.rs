@@ -106,7 +106,7 @@ use crate::error::{Error, Result};
 use crate::joints::{estimate_joint, JointChoice, JointKind, JointOptions};
 use crate::kinematic::hip_regression::{find_pelvis_markers, harrington};
 use crate::kinematic::joint_width::{
-    centre_from_joint_markers, joint_marker, rule_markers, JointSite,
+    centre_from_joint_markers, joint_marker, rule_markers, JointSite, JointWidths,
 };
 use crate::kinematic::params::{BodyState, Frames, Kind, Layout, Shared};
 use crate::kinematic::problem::{Prior, Ref};
@@ -136,6 +136,8 @@ pub struct InitOptions<'a> {
     pub hip_prior_weight: f64,
     pub marker_prior_weight: f64,
     pub mm_per_unit: f64,
+    /// The subject's measured joint widths (`joint_width::JointWidths`).
+    pub widths: &'a JointWidths,
 }
 
 /// Tracks and joint centres in track coordinates, before the bone frames.
@@ -565,6 +567,7 @@ fn joint_marker_centres(
                 parent_axis: axis(p).map(to_track),
                 midline: mid / n as f64,
                 mm_per_unit: o.mm_per_unit,
+                widths: o.widths,
             };
             let rule = centre_from_joint_markers(spec, &site)?;
             let used: Vec<usize> = rule_markers(spec, &site)

@@ -62,6 +62,15 @@
 //!   (coarse 151 + full 20 → 119 + 16 iterations). The elbows of the
 //!   humanoid come from SCoRE and do not use the rule (unchanged).
 //!
+//! - **Measured widths.** Where the subject's knee, ankle or elbow width
+//!   was measured (`JointWidths`: Plug-in Gait's `LKneeWidth`, ...; Vicon
+//!   Nexus stores them in a C3D's PROCESSING group, `Capture::subject`),
+//!   it replaces the proportion, as in Plug-in Gait itself. Measured 22
+//!   Dec 2026 on the Vicon CGM walk (knee widths 102 / 101 mm, ankles 72 /
+//!   72; `tests/body_cgm.rs`): knees
+//!   16.2 / 16.9 → 13.6 / 15.6 mm from CGM 2.4's, ankles 6.7 / 7.4 → 6.5 /
+//!   7.0, hips unchanged to 0.2 mm.
+//!
 //! Measured on the synthetic humanoid (`examples/humanoid_fit`, 18 Dec
 //! 2026): see `init`'s docs.
 
@@ -133,6 +142,65 @@ impl JointMarker {
 /// arm length (module docs: 0.055/0.245, 0.041/0.246, 0.040/0.186).
 pub const WIDTH_OF_LENGTH: [f64; 3] = [0.055 / 0.245, 0.041 / 0.246, 0.040 / 0.186];
 
+/// Joint widths measured on the subject (mm; index 0 left, 1 right), by
+/// Plug-in Gait's subject parameter names (`LKneeWidth`, `RKneeWidth`,
+/// `LAnkleWidth`, `RAnkleWidth`, `LElbowWidth`, `RElbowWidth`; Vicon
+/// Nexus stores them in a C3D's PROCESSING group, `Capture::subject`).
+/// Where one is given the rule uses it instead of the anthropometric
+/// proportion (module docs, "Measured widths").
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct JointWidths {
+    pub knee: [Option<f64>; 2],
+    pub ankle: [Option<f64>; 2],
+    pub elbow: [Option<f64>; 2],
+}
+
+impl JointWidths {
+    /// The widths among a subject's measurements (names matched without
+    /// regard to case; a value ≤ 0, Nexus' "not measured", is none).
+    pub fn from_subject(subject: &[(String, f64)]) -> JointWidths {
+        let find = |name: &str| {
+            subject
+                .iter()
+                .find(|(n, _)| n.eq_ignore_ascii_case(name))
+                .map(|&(_, v)| v)
+                .filter(|v| v.is_finite() && *v > 0.0)
+        };
+        let sides = |joint: &str| {
+            [
+                find(&format!("L{joint}Width")),
+                find(&format!("R{joint}Width")),
+            ]
+        };
+        JointWidths {
+            knee: sides("Knee"),
+            ankle: sides("Ankle"),
+            elbow: sides("Elbow"),
+        }
+    }
+
+    /// Whether no width is given.
+    pub fn is_empty(&self) -> bool {
+        *self == JointWidths::default()
+    }
+
+    /// The measured width (mm) at the joint a lateral marker labelled
+    /// `label` sits on, if given.
+    pub fn of(&self, label: &str) -> Option<f64> {
+        let side = match label.rsplit(':').next()?.chars().next()? {
+            'L' | 'l' => 0,
+            'R' | 'r' => 1,
+            _ => return None,
+        };
+        match joint_marker(label)? {
+            JointMarker::KneeLateral => self.knee[side],
+            JointMarker::AnkleLateral => self.ankle[side],
+            JointMarker::ElbowLateral => self.elbow[side],
+            _ => None,
+        }
+    }
+}
+
 /// The joint marker a label names (module docs), None for any other.
 pub fn joint_marker(label: &str) -> Option<JointMarker> {
     let base = label.rsplit(':').next().unwrap_or(label);
@@ -167,6 +235,8 @@ pub struct JointSite<'a> {
     /// A point on the body's midline (the root's origin), mean over frames.
     pub midline: Vector3<f64>,
     pub mm_per_unit: f64,
+    /// The subject's measured joint widths, where given.
+    pub widths: &'a JointWidths,
 }
 
 /// Index (into `s.markers`) of the joint marker's partner on the joint's
@@ -203,8 +273,12 @@ pub fn centre_from_joint_markers(spec: &BodySpec, s: &JointSite) -> Option<Vecto
         s.child_axis
     }?
     .try_normalize(1e-12)?;
-    let length_mm = (m - s.origin).norm() * s.mm_per_unit;
-    let half = 0.5 * (ratio * length_mm + MARKER_DIAMETER_MM) / s.mm_per_unit;
+    let label = &spec.labels[s.columns[s.nearest]];
+    let width_mm = s
+        .widths
+        .of(label)
+        .unwrap_or_else(|| ratio * (m - s.origin).norm() * s.mm_per_unit);
+    let half = 0.5 * (width_mm + MARKER_DIAMETER_MM) / s.mm_per_unit;
     // Toward the midline across the parent's long axis (origin → marker):
     // the midline point is mostly along that axis (the pelvis above the
     // knee), so a tilted axis would otherwise take its sign from it.
@@ -286,6 +360,7 @@ mod tests {
             parent_axis: None,
             midline: Vector3::new(-100.0, 50.0, 0.0),
             mm_per_unit: 1.0,
+            widths: &JointWidths::default(),
         };
         let c = centre_from_joint_markers(&sp, &site).unwrap();
         let half = 0.5 * (WIDTH_OF_LENGTH[0] * (markers[1].norm()) + MARKER_DIAMETER_MM);
@@ -335,6 +410,52 @@ mod tests {
     }
 
     #[test]
+    fn measured_widths_replace_the_proportion_by_side_and_joint() {
+        let subject: Vec<(String, f64)> = [
+            ("LKneeWidth", 102.0),
+            ("RKneeWidth", 0.0), // Nexus' "not measured"
+            ("lanklewidth", 72.0),
+            ("Bodymass", 77.6),
+        ]
+        .iter()
+        .map(|&(n, v)| (n.to_string(), v))
+        .collect();
+        let w = JointWidths::from_subject(&subject);
+        assert_eq!(w.knee, [Some(102.0), None]);
+        assert_eq!(w.ankle, [Some(72.0), None]);
+        assert_eq!(w.elbow, [None, None]);
+        assert_eq!(w.of("subj:LKNE"), Some(102.0));
+        assert_eq!(w.of("RKNE"), None);
+        assert_eq!(w.of("LANK"), Some(72.0));
+        assert_eq!(w.of("LWRA"), None, "no width for the wrist bar");
+        assert!(JointWidths::default().is_empty() && !w.is_empty());
+        // The rule then offsets the marker by (width + marker) / 2.
+        let markers = [
+            Vector3::new(30.0, -200.0, 0.0),
+            Vector3::new(50.0, -400.0, 0.0),
+        ];
+        let site = JointSite {
+            markers: &markers,
+            columns: &[0, 1],
+            nearest: 1,
+            origin: Vector3::zeros(),
+            child_axis: Some(Vector3::new(-1.0, 0.0, 0.0)),
+            parent_axis: None,
+            midline: Vector3::new(-100.0, 50.0, 0.0),
+            mm_per_unit: 1.0,
+            widths: &w,
+        };
+        let c = centre_from_joint_markers(&spec(&["LTHI", "LKNE"]), &site).unwrap();
+        assert!(((c - markers[1]).norm() - 0.5 * (102.0 + MARKER_DIAMETER_MM)).abs() < 1e-9);
+        let c = centre_from_joint_markers(&spec(&["RTHI", "RKNE"]), &site).unwrap();
+        let half = 0.5 * (WIDTH_OF_LENGTH[0] * markers[1].norm() + MARKER_DIAMETER_MM);
+        assert!(
+            ((c - markers[1]).norm() - half).abs() < 1e-9,
+            "no right width: the proportion"
+        );
+    }
+
+    #[test]
     fn both_ends_give_the_midpoint() {
         let markers = [
             Vector3::new(10.0, -250.0, 28.0),
@@ -352,6 +473,7 @@ mod tests {
                 parent_axis: None,
                 midline: Vector3::zeros(),
                 mm_per_unit: 1.0,
+                widths: &JointWidths::default(),
             },
         )
         .unwrap();

@@ -33,6 +33,7 @@ pub mod symmetry;
 pub mod track;
 
 pub use fit::{fit_articulated, ArticulatedFit, ArticulatedOptions};
+pub use joint_width::JointWidths;
 pub use reweight::{ReweightKind, ReweightOptions, Reweighting};
 pub use skeleton::{Animation, BodySpec, Bone, BoneSpec, Dof, JointModel, MarkerAttach, Skeleton};
 pub use soft::{SoftBone, SoftTissueFit, SoftTissueOptions};

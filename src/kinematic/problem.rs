@@ -1151,6 +1151,7 @@ mod tests {
                 hip_prior_weight: 0.0,
                 marker_prior_weight: 0.0,
                 mm_per_unit: 1.0,
+                widths: &Default::default(),
             },
         )
         .unwrap();
@@ -1229,6 +1230,7 @@ mod tests {
                 hip_prior_weight: 0.05,
                 marker_prior_weight: 0.05,
                 mm_per_unit: 1.0,
+                widths: &Default::default(),
             },
         )
         .unwrap();

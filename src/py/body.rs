@@ -13,7 +13,9 @@ use crate::fit::FitOptions;
 use crate::joints::Joint;
 use crate::kinematic::fit::ArticulatedFit;
 use crate::kinematic::fit::ArticulatedOptions;
-use crate::kinematic::{ReweightKind, ReweightOptions, Reweighting, SoftTissueOptions};
+use crate::kinematic::{
+    JointWidths, ReweightKind, ReweightOptions, Reweighting, SoftTissueOptions,
+};
 use crate::progress::FitProgress;
 use crate::report::{body_report, JointReport};
 use crate::rig::Rig;
@@ -794,7 +796,8 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
 ///     model: Model = 'quadratic', volume: bool = True, bound: float = 0.5,
 ///     root: str | None = None, units: Units | None = None, regularization: float | None = None,
 ///     progress: FitProgress | None = None, method: BodyMethod = 'segments',
-///     marker_set: str = 'auto', reweight: ReweightKind | None = None) -> Body
+///     marker_set: str = 'auto', reweight: ReweightKind | None = None,
+///     subject: Mapping[str, float] | None = None) -> Body
 ///
 /// Fit every segment, the skeleton tree and its joints.
 ///
@@ -808,7 +811,11 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
 /// `reweight` ("covariance", "scalar" or "huber"; `method="body"` only)
 /// refits the skeleton with per-marker weights from its residuals
 /// (`kinematic::reweight`, the core's default rounds: a few more LM runs);
-/// `Body.skeleton["reweighting"]` records them.
+/// `Body.skeleton["reweighting"]` records them. `subject` (`method="body"`
+/// only): the subject's measurements, as `Capture.subject` gives them; the
+/// joint-marker rules take the knee, ankle and elbow widths from it
+/// (`LKneeWidth`, `RAnkleWidth`, ... in mm; Plug-in Gait's names) instead
+/// of the anthropometric proportions.
 ///
 /// `segments`: "prefix" (label `R_thigh_M01` → segment `R_thigh`) or a
 /// dict segment → marker labels. `parents`: (parent, child) pairs, or a
@@ -826,11 +833,11 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
                  joint_types=Arg::Absent, model=Arg::Absent, volume=Arg::Absent,
                  bound=Arg::Absent, root=Arg::Absent, units=Arg::Absent,
                  regularization=Arg::Absent, progress=Arg::Absent, method=Arg::Absent,
-                 marker_set=Arg::Absent, reweight=Arg::Absent),
+                 marker_set=Arg::Absent, reweight=Arg::Absent, subject=Arg::Absent),
     text_signature = "(positions, labels, segments='prefix', parents=None, joint_types='auto', \
                       model='quadratic', volume=True, bound=0.5, root=None, units=None, \
                       regularization=None, progress=None, method='segments', marker_set='auto', \
-                      reweight=None)"
+                      reweight=None, subject=None)"
 )]
 #[allow(clippy::too_many_arguments)]
 fn fit_body<'py>(
@@ -850,6 +857,7 @@ fn fit_body<'py>(
     method: Arg<'py>,
     marker_set: Arg<'py>,
     reweight: Arg<'py>,
+    subject: Arg<'py>,
 ) -> PyResult<PyBody> {
     let pos = positions_from_py(positions, "positions")?;
     let labels: Vec<String> = extract(labels, "labels")?;
@@ -861,6 +869,12 @@ fn fit_body<'py>(
         ));
     }
     let reweight = reweight_arg(&reweight, method)?;
+    let subject: Option<Vec<(String, f64)>> = subject.optional("subject")?;
+    if method == BodyMethod::Segments && subject.is_some() {
+        return Err(PyValueError::new_err(
+            "subject: used only with method='body'",
+        ));
+    }
     // None is the default for these two as well as absence.
     let spec = segments
         .optional::<SegmentSpec>("segments")?
@@ -912,6 +926,7 @@ fn fit_body<'py>(
             mm_per_unit: units.map_or(1.0, |u| u.to_metres() * 1000.0),
             soft_tissue: SoftTissueOptions::shape_keys(&options.fit),
             reweight,
+            joint_widths: JointWidths::from_subject(subject.as_deref().unwrap_or_default()),
             ..Default::default()
         };
         let sk = py.detach(|| {

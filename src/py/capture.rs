@@ -101,6 +101,19 @@ impl PyCapture {
     fn source(&self) -> String {
         self.inner.source.clone()
     }
+    /// The subject's measurements the file stores (C3D PROCESSING: Vicon
+    /// Nexus' Plug-in Gait / CGM subject parameters such as
+    /// `LKneeWidth`, in millimetres), name → value in file order; empty
+    /// for TRC. `fit_body(..., subject=cap.subject)` takes the joint
+    /// widths from it.
+    #[getter]
+    fn subject<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (k, v) in &self.inner.subject {
+            d.set_item(k, v)?;
+        }
+        Ok(d)
+    }
     /// What each column holds: "marker", or a model output stored as a
     /// point ("modeled" positions such as joint centres; "angle", "force",
     /// "moment", "power", "scalar", "reaction"), from the C3D POINT

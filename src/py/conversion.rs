@@ -474,6 +474,25 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Wrap<JointTypes> {
     }
 }
 
+/// A dict name → finite number (a subject's measurements, as
+/// `Capture.subject` gives them), in the dict's order.
+impl<'a, 'py> FromPyObject<'a, 'py> for Wrap<Vec<(String, f64)>> {
+    type Error = PyErr;
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        const EXPECTED: &str = "a dict name -> number";
+        let Ok(d) = obj.cast::<PyDict>() else {
+            return Err(type_error(EXPECTED, &obj));
+        };
+        let mut out = Vec::with_capacity(d.len());
+        for (k, v) in d.iter() {
+            let key: String = extract(&k, "measurement name")?;
+            let value: f64 = extract(&v, &format!("measurement {key:?}"))?;
+            out.push((key, value));
+        }
+        Ok(Wrap(out))
+    }
+}
+
 // -- serde views ----------------------------------------------------------------
 
 /// A `Serialize` view as plain Python objects (dict, list, float, int,

@@ -83,6 +83,46 @@ def test_marker_weights_reach_the_body_fit_and_its_record(scene, qr):
     assert rw["kind"] == "huber"
 
 
+def test_subject_measurements_on_the_collection_reach_the_body_fit(scene, qr):
+    """The subject's measurements the importer stores on a marker collection
+    (``markers.SUBJECT_KEY``, from C3D PROCESSING) reach Skeleton: Body: a
+    left knee width of 160 mm (the rule's proportion gives ≈ 95 mm here)
+    puts the left knee centre ≈ 30 mm farther from LKNE (measured 22 Dec
+    2026: 49.6 -> 81.1 mm), the right knee where it was (49.2 -> 49.1)."""
+    import bpy
+
+    coll = _humanoid_scene(qr, scene)
+    frames = range(0, FRAMES, 10)
+
+    def knee_to_kne():
+        assert bpy.ops.quadrig.fit(method="body") == {"FINISHED"}
+        arm = bpy.data.objects[scene.quadrig.last_rig]
+        body = qr.fitting.body_of(bpy.context, arm)
+        joints = body.animation(rate=100.0).joint_positions()
+        names = list(body.skeleton["bones"])
+        out = {}
+        for side in "LR":
+            kne = coll.objects[f"{side}KNE"]
+            d = []
+            for i in frames:
+                scene.frame_set(1 + i)
+                d.append(
+                    np.linalg.norm(
+                        np.array(kne.matrix_world.translation)
+                        - joints[i, names.index(f"{side}_shank")]
+                    )
+                )
+            out[side] = 1000.0 * float(np.mean(d))  # mm
+        return out
+
+    plain = knee_to_kne()
+    coll[qr.markers.SUBJECT_KEY] = {"LKneeWidth": 160.0, "Height": 1750.0}
+    assert qr.markers.subject_of(coll) == {"LKneeWidth": 160.0, "Height": 1750.0}
+    wide = knee_to_kne()
+    assert wide["L"] > plain["L"] + 15.0, (plain, wide)
+    assert abs(wide["R"] - plain["R"]) < 5.0, (plain, wide)
+
+
 def test_marker_weights_are_not_sent_with_skeleton_segments(qr):
     """Marker Weights is a Body setting: with Skeleton: Segments it is not
     passed to the core (which would refuse it)."""

@@ -216,6 +216,11 @@ def test_import_operator_on_a_nexus_file(scene, qr, shared):
     assert keyed == 30
     labels = {qr.markers.marker_label(o) for o in coll.objects}
     assert "LASI" in labels and "LHipAngles" not in labels and "LHJC_CGM_2.4" not in labels
+    # The subject's measurements ride on the collection for Fit Rig's body
+    # skeleton (the measured joint widths).
+    subject = qr.markers.subject_of(coll)
+    assert subject["LKneeWidth"] == 102.0 and subject["RAnkleWidth"] == 72.0
+    assert len(subject) == len(__import__("quadrig").read(str(path)).subject)
     assert bpy.ops.quadrig.import_markers(filepath=str(path), modeled=True) == {"FINISHED"}
     coll = scene.quadrig.source
     assert len(coll.objects) == 108  # 36 markers and 72 modeled markers

@@ -330,6 +330,7 @@ fn parse(bytes: &[u8], name: &str) -> std::result::Result<C3dFile, String> {
         events,
         warnings,
         source: name.to_string(),
+        subject: subject_measurements(&parameters),
     };
     capture.drop_implausible();
     capture.flag_segment_axes();
@@ -498,6 +499,25 @@ fn point_kinds(params: &Parameters, raw: &[String], warnings: &mut Vec<String>) 
             } else {
                 kind_of.get(l).copied().unwrap_or(PointKind::Marker)
             }
+        })
+        .collect()
+}
+
+/// The subject's measurements (`Capture::subject`): every PROCESSING
+/// parameter holding one finite number (Vicon Nexus writes the Plug-in
+/// Gait / CGM subject parameters there: `Bodymass`, `Height`,
+/// `LKneeWidth`, ...; the Vicon CGM sample stores 69 such values).
+fn subject_measurements(parameters: &Parameters) -> Vec<(String, f64)> {
+    let Some(group) = parameters.group("PROCESSING") else {
+        return Vec::new();
+    };
+    group
+        .params
+        .iter()
+        .filter(|p| !matches!(p.data, ParamData::Char(_)) && p.len() == 1)
+        .filter_map(|p| {
+            let v = p.first_float()?;
+            v.is_finite().then(|| (p.name.clone(), v))
         })
         .collect()
 }
