@@ -1,6 +1,8 @@
 //! Speed and shape of the whole-body kinematic fit (`kinematic::fit_articulated`):
 //! CMU 01_01 (its full-body set resolved by `segments::skeletons`) with
-//! its bone lengths, residuals and time; then the synthetic humanoid
+//! its bone lengths, residuals and time, and its joint centres' distances
+//! from their joint markers (SHO, KNE, ELB; the shoulder's offset from SHO
+//! in the thorax's marker axes); then the synthetic humanoid
 //! (`synth::humanoid`, 39 Plug-in Gait markers, 15 bones) at 500 and
 //! 50,000 frames, time per frame.
 //!
@@ -14,6 +16,7 @@
 
 use quadrig::kinematic::coarse::stride;
 use quadrig::kinematic::{fit_articulated, ArticulatedFit, ArticulatedOptions};
+use quadrig::markers::Positions;
 use quadrig::segments::skeletons::{resolve, BodySource};
 use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
 use std::path::PathBuf;
@@ -28,7 +31,7 @@ fn shared() -> PathBuf {
     }
 }
 
-fn describe(fit: &ArticulatedFit) {
+fn describe(fit: &ArticulatedFit, positions: &Positions, labels: &[String]) {
     let sk = &fit.animation.skeleton;
     if let Some(c) = &fit.coarse {
         println!(
@@ -63,8 +66,93 @@ fn describe(fit: &ArticulatedFit) {
             fit.centre_source[b]
         );
     }
+    joint_marker_distances(fit, positions, labels);
     for w in &fit.warnings {
         println!("  warning: {w}");
+    }
+}
+
+/// The fitted joint centres' distances from their joint markers (SHO on the
+/// upper arm: from its origin; KNE on the thigh, ELB on the upper arm:
+/// from the child's origin), and the shoulder centre's offset from SHO in
+/// the thorax's marker axes (up: T10/STRN → C7/CLAV; forward: C7 → CLAV;
+/// left), mean over frames of the take's SHO.
+fn joint_marker_distances(fit: &ArticulatedFit, positions: &Positions, labels: &[String]) {
+    let sk = &fit.animation.skeleton;
+    let base = |l: &str| l.rsplit(':').next().unwrap_or(l).to_string();
+    let find = |bone: usize, name: &str| {
+        fit.markers
+            .iter()
+            .find(|m| m.bone == bone && base(&m.label) == name)
+    };
+    let Some(th) = sk.bones.iter().position(|b| b.name == "thorax") else {
+        return;
+    };
+    let th_m = |n: &str| find(th, n).map(|m| m.offset);
+    let axes = match (th_m("C7"), th_m("CLAV"), th_m("T10"), th_m("STRN")) {
+        (Some(c7), Some(cl), Some(t10), Some(st)) => {
+            let up = ((c7 + cl) - (t10 + st)).normalize();
+            let fw = cl - c7;
+            let fw = (fw - up * up.dot(&fw)).normalize();
+            Some((up, fw, up.cross(&fw)))
+        }
+        _ => None,
+    };
+    for (b, bone) in sk.bones.iter().enumerate() {
+        let Some(p) = bone.parent else { continue };
+        for (side, which) in [("L", "SHO"), ("R", "SHO")] {
+            if bone.name != format!("{side}_upper_arm") {
+                continue;
+            }
+            if let Some(m) = find(b, &format!("{side}{which}")) {
+                let d = m.offset.norm();
+                let (mut s, mut n) = (nalgebra::Vector3::zeros(), 0);
+                if let Some((up, fw, left)) = axes {
+                    // SHO in the thorax frame at every frame, minus the centre.
+                    for i in 0..fit.animation.frames() {
+                        let poses = fit.animation.world_poses(i);
+                        let w = poses[b] * nalgebra::Point3::from(m.offset);
+                        let local = poses[p].inverse() * w;
+                        let v = local.coords - bone.offset;
+                        s += nalgebra::Vector3::new(v.dot(&up), v.dot(&fw), v.dot(&left));
+                        n += 1;
+                    }
+                }
+                let v = s / n.max(1) as f64;
+                // The take's SHO (not the model's) from the thorax origin.
+                if let Some(col) = labels.iter().position(|l| *l == m.label) {
+                    let (mut q, mut k) = (nalgebra::Vector3::zeros(), 0);
+                    for i in 0..fit.animation.frames() {
+                        if let Some(y) = positions.get(i, col) {
+                            let poses = fit.animation.world_poses(i);
+                            q += (poses[p].inverse() * nalgebra::Point3::from(y)).coords;
+                            k += 1;
+                        }
+                    }
+                    let q = q / k.max(1) as f64;
+                    if let Some((up, fw, left)) = axes {
+                        println!(
+                            "  take's {side}{which} from the thorax origin {:.1} (up, forward, left {:.1} {:.1} {:.1})",
+                            q.norm(), q.dot(&up), q.dot(&fw), q.dot(&left)
+                        );
+                    }
+                }
+                println!(
+                    "  {} centre {d:.1} from {side}{which}; {side}{which} - centre in thorax axes (up, forward, left) {:.1} {:.1} {:.1}; offset from {} {:.1}",
+                    bone.name, v.x, v.y, v.z, sk.bones[p].name, bone.offset.norm()
+                );
+            }
+        }
+        for which in ["KNE", "ELB"] {
+            let side = &bone.name[..1];
+            if let Some(m) = find(p, &format!("{side}{which}")) {
+                println!(
+                    "  {} centre {:.1} from {side}{which}",
+                    bone.name,
+                    (bone.offset - m.offset).norm()
+                );
+            }
+        }
     }
 }
 
@@ -149,7 +237,7 @@ fn cmu() -> quadrig::Result<()> {
         fit.markers.len(),
         t.elapsed().as_secs_f64()
     );
-    describe(&fit);
+    describe(&fit, &cap.positions, &cap.labels);
     Ok(())
 }
 

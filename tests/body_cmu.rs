@@ -7,9 +7,11 @@
 //! 177 mm from it (shanks 568 / 457 mm; the markers' LKNE–LANK 428.8 mm,
 //! RKNE–RANK 432.2); now no drift warning, shanks 486 / 465 mm. Before the
 //! coarse stage's own budget the LM stopped at its limit (coarse 50, full
-//! 44 iterations); now by the function tolerance (151 + 20). The shoulders
-//! are asymmetric (`kinematic::symmetry`): a fit that makes them match
-//! makes the last test fail, and then it is the test to change.
+//! 44 iterations); now by the function tolerance (151 + 20; with the
+//! shoulder rule 91 + 29). The shoulders were asymmetric
+//! (`kinematic::symmetry` named the upper arms, 511 / 418 mm) until the
+//! shoulder rule (`kinematic::init`, "the shoulder"): now 464 / 451 mm,
+//! shanks 486 / 461 mm.
 
 mod common;
 
@@ -76,17 +78,39 @@ fn cmu_fit_converges_within_the_default_limit() {
     assert!(s.converged(), "{}", s.message);
 }
 
+/// The fitted shoulder's distance from its acromion marker: the norm of
+/// SHO's offset in the upper arm (mm: the take is in mm).
+fn from_acromion(fit: &ArticulatedFit, bone: &str, label: &str) -> f64 {
+    let sk = &fit.animation.skeleton;
+    let b = sk.bones.iter().position(|x| x.name == bone).unwrap();
+    fit.markers
+        .iter()
+        .find(|m| m.bone == b && m.label.ends_with(label))
+        .unwrap_or_else(|| panic!("no {label} on {bone}"))
+        .offset
+        .norm()
+}
+
 #[test]
-fn cmu_shoulders_are_named_as_asymmetric_and_nothing_else() {
+fn cmu_shoulders_sit_below_the_acromion_and_match() {
+    // Before the shoulder rule (`kinematic::init`, "the shoulder") the left
+    // shoulder (SCoRE on a near-planar arm swing) ended 18 mm from LSHO and
+    // the right (SCoRE degenerate: the thorax's marker nearest the arm)
+    // 129 mm from RSHO, 511 / 418 mm from the thorax origin, and
+    // `kinematic::symmetry` named the upper arms. Measured 22 Dec 2026:
+    // 47.0 / 45.5 mm from LSHO / RSHO (the rule put them 54.5 / 59.7 mm),
+    // 463.9 / 450.6 mm from the thorax origin (2.9 % apart).
     let fit = fitted();
     let sym = warnings_with(fit, SYMMETRY_MARK);
-    println!("{sym:#?}");
-    // The left shoulder (SCoRE on a planar arm swing) lands in another
-    // basin than the right one (`kinematic::symmetry` docs): 511 / 418 mm.
-    assert_eq!(sym.len(), 1, "{sym:#?}");
-    assert!(
-        sym[0].starts_with("bones L_upper_arm / R_upper_arm:"),
-        "{}",
-        sym[0]
+    assert!(sym.is_empty(), "{sym:#?}");
+    let (l, r) = (length(fit, "L_upper_arm"), length(fit, "R_upper_arm"));
+    let (dl, dr) = (
+        from_acromion(fit, "L_upper_arm", "LSHO"),
+        from_acromion(fit, "R_upper_arm", "RSHO"),
     );
+    println!("shoulders {l:.1} / {r:.1} mm from the thorax origin, {dl:.1} / {dr:.1} mm from SHO");
+    assert!((l - r).abs() / l.max(r) < 0.08, "{l:.1} / {r:.1} mm");
+    for d in [dl, dr] {
+        assert!((35.0..65.0).contains(&d), "{dl:.1} / {dr:.1} mm from SHO");
+    }
 }

@@ -19,7 +19,10 @@
 //!
 //! The measure is in the parent's frame, where both the centre (the bone
 //! offset o_b) and the markers (their offsets m_k) are constant: the change
-//! of o_b − mean(m_k) from the initial state to the fit.
+//! of o_b − mean(m_k) from the initial state to the fit. A shoulder's rule
+//! marker (SHO) is on the upper arm itself (`joint_width`, "shoulder"):
+//! there the measure is the centre relative to SHO in the upper arm's
+//! frame, −m_SHO (CMU 01_01, 22 Dec 2026: 25.1 / 24.7 mm, not named).
 
 use crate::kinematic::init::{markers_at_columns, mean_offset};
 use crate::kinematic::params::{BodyState, Layout};
@@ -46,8 +49,12 @@ pub fn relative_to_rule_markers(
         .enumerate()
         .map(|(b, cols)| {
             let p = layout.bones[b].parent?;
-            let mean = mean_offset(state, &markers_at_columns(layout, p, cols))?;
-            Some(state.shared.offsets[b] - mean)
+            if let Some(mean) = mean_offset(state, &markers_at_columns(layout, p, cols)) {
+                return Some(state.shared.offsets[b] - mean);
+            }
+            // The shoulder's rule marker (SHO) is on the bone itself: the
+            // centre (its origin) relative to it in the bone's frame.
+            mean_offset(state, &markers_at_columns(layout, b, cols)).map(|m| -m)
         })
         .collect()
 }

@@ -59,13 +59,57 @@
 //!    CMU the left shoulder (SCoRE on a planar arm swing, held by nothing
 //!    along the swing axis) ends in another basin with it: 122 → 20 mm
 //!    from LSHO, thorax origin to shoulder 424 → 511 mm against the
-//!    right's 418 (a rule for the shoulder is the next step). **Pass two's
+//!    right's 418 (until the shoulder rule below). **Pass two's
 //!    frames.** A rule's point is in pass one's parent track coordinates;
 //!    a parent without a track of its own (the shank: knee centre, TIB,
 //!    ANK) is tracked again from its moved centre, so the point is carried
 //!    to the new track (`place_all`); before, the ankle landed ≈ 20 mm
 //!    medial of the rule's point (rule 56–62 mm from ANK instead of its
 //!    39–43 mm).
+//!
+//!    **The shoulder.** An upper arm carrying SHO and ELB under Plug-in
+//!    Gait's thorax markers (C7, T10, CLAV, STRN) whose centre SCoRE did
+//!    not place (degenerate: the nearest-point rule put it on a thorax
+//!    marker) or placed ill-conditioned (conditioning below
+//!    `SHOULDER_WEAK_SCORE` = 2 × `JointOptions::min_conditioning`, where
+//!    SCoRE itself drops a direction) takes its centre from Rab et al.'s
+//!    rule (`joint_width`: 17 % of SHO–ELB below SHO along the thorax's
+//!    up axis), held by two priors splitting the marker prior's weight
+//!    (`shoulder_priors`): SHO's offset in the upper arm (the centre
+//!    relative to the acromion marker) and the centre in the thorax frame
+//!    relative to the thorax markers' mean (the acromion rides on the
+//!    scapula, which follows the thorax more than the humerus: the model
+//!    attaches SHO to the humerus, `segments::skeletons`, and with only the
+//!    first prior the fit rotated the arm to pull the centre towards SHO).
+//!    Measured 22 Dec 2026 on CMU 01_01 (`examples/body_speed --cmu`),
+//!    before → after: SCoRE's conditioning 0.068 (left, near-planar swing)
+//!    and 0.038 (right, degenerate); shoulders 18.3 / 129.2 → 47.0 / 45.5
+//!    mm from LSHO / RSHO (the rule 54.5 / 59.7; the right was on a thorax
+//!    marker), thorax origin to shoulder 511.1 / 418.4 → 463.9 / 450.6 mm
+//!    (18 → 2.9 %: no symmetry warning), the centre 40 / 35 mm below SHO
+//!    along the thorax's up axis (the left was 10 mm above it) and 21 / 22
+//!    mm medial of it; upper arms (shoulder
+//!    to elbow) 377 / 394 → 341 / 347 mm; knees 53.7 / 57.6 → 52.4 / 56.8
+//!    mm from KNE, shanks 486 / 465 → 486 / 461, thighs 406 / 437 → 404 /
+//!    434; upper-arm marker RMS 7.5 / 7.9 → 9.1 / 8.8 mm and the final
+//!    cost 1.81e6 → 2.13e6 (the priors hold the centre against SHO's pull);
+//!    converged (coarse 91 + full 29 iterations, 151 + 20 before). On the
+//!    humanoid (seeds 1–10) the shoulders' conditioning is 0.094–0.234:
+//!    only seed 4's left shoulder (0.094) takes the rule, its initial
+//!    error 7.7 → 16.3 mm (the humanoid's SHO, 45 mm above and 15 mm
+//!    lateral of the centre, is the generator's choice, not anatomy; the
+//!    rule puts the centre ≈ 59 mm below it), fitted 5.4 → 5.0 mm; every
+//!    summary number unchanged (mean centre 7.8 mm, worst length 5.16 %,
+//!    pose 1.45° / 2.16 mm). Tried and not kept (CMU L / R from the thorax
+//!    origin, from SHO; humanoid): the rule at every shoulder with the SHO
+//!    prior alone, 515 / 438 mm (15.0 %), 42 / 60 mm, humanoid shoulders
+//!    fitted 2.5 / 1.9 → 3.9 / 3.3 mm, pose 1.45° → 1.97°; SCoRE's
+//!    centre slid to the rule along the swing axis (the knee's way) with
+//!    a prior along it, 520 / 440 mm (15.4 %: still warned), pose 1.75°;
+//!    the second prior on the centre in the thorax frame from its origin
+//!    instead of the markers' mean, 462 / 427 mm but the left knee 58.8 mm
+//!    from LKNE and its shank 494 mm; both priors at full weight, 460 /
+//!    445 mm, 50 / 50 mm, seed 4's shoulder 5.4 → 7.1 mm.
 //!
 //!    Measured (`examples/humanoid_fit`, seeds 1–10, 200 frames, 19 Dec
 //!    2026), before → after both: mean centre over the 14 joints 10.2 →
@@ -97,7 +141,8 @@ use crate::error::{Error, Result};
 use crate::joints::{estimate_joint, JointChoice, JointKind, JointOptions};
 use crate::kinematic::hip_regression::{find_pelvis_markers, harrington};
 use crate::kinematic::joint_width::{
-    centre_from_joint_markers, joint_marker, rule_markers, JointSite,
+    centre_from_joint_markers, is_acromion, joint_marker, rule_markers, shoulder_centre, thorax_up,
+    JointMarker, JointSite,
 };
 use crate::kinematic::params::{BodyState, Frames, Kind, Layout, Shared};
 use crate::kinematic::problem::{Prior, Ref};
@@ -138,6 +183,9 @@ struct Centres {
     origin: Vec<Vector3<f64>>,
     kinds: Vec<Kind>,
     source: Vec<&'static str>,
+    /// SCoRE's conditioning per bone (smallest / largest singular value),
+    /// where SCoRE ran; 0 where it did not.
+    conditioning: Vec<f64>,
     /// Hip regression per bone (parent track coordinates).
     hip: Vec<Option<Vector3<f64>>>,
 }
@@ -324,6 +372,7 @@ fn place_bone(
                 c.parent_side[b] = j.centre_parent;
                 c.origin[b] = j.centre_child;
                 c.source[b] = "score";
+                c.conditioning[b] = j.conditioning;
                 warnings.extend(j.warnings);
                 // Pass two: SCoRE's centre slid along the flexion axis to
                 // the joint-marker rule (`joint_marker_centres`); the child
@@ -447,6 +496,7 @@ fn place_all(
         parent_side: vec![Vector3::zeros(); nb],
         kinds: spec.bones.iter().map(|b| kind_of(b.joint)).collect(),
         source: vec!["root"; nb],
+        conditioning: vec![0.0; nb],
         hip,
         tracks: vec![root.clone()],
     };
@@ -576,6 +626,100 @@ fn joint_marker_centres(
         .collect()
 }
 
+/// A SCoRE shoulder whose conditioning (smallest / largest singular value)
+/// is below this multiple of `JointOptions::min_conditioning` (where SCoRE
+/// itself drops a direction) is placed by the shoulder rule instead (module
+/// docs, "the shoulder").
+pub const SHOULDER_WEAK_SCORE: f64 = 2.0;
+
+/// Shoulder centres by Rab et al.'s rule (`joint_width::shoulder_centre`)
+/// for the bones that carry an acromion marker (SHO) and an elbow marker
+/// (ELB) under a parent with Plug-in Gait's thorax markers, where SCoRE
+/// did not place the centre or placed it ill-conditioned (below
+/// `SHOULDER_WEAK_SCORE` × `JointOptions::min_conditioning`): in the
+/// parent's track coordinates, with the SHO column (a marker of the bone
+/// itself, not of its parent).
+fn shoulder_centres(
+    pos: &Positions,
+    spec: &BodySpec,
+    c: &Centres,
+    marker_local: &[Vec<Vector3<f64>>],
+    o: &InitOptions,
+) -> Vec<Option<RuleCentre>> {
+    (0..spec.bones.len())
+        .map(|b| {
+            let bone = &spec.bones[b];
+            let p = bone.parent?;
+            let weak = SHOULDER_WEAK_SCORE * o.joints.min_conditioning;
+            if !(c.source[b] == "marker" || c.source[b] == "score" && c.conditioning[b] < weak) {
+                return None;
+            }
+            let of = |pred: &dyn Fn(&str) -> bool| {
+                bone.markers
+                    .iter()
+                    .copied()
+                    .find(|&col| pred(&spec.labels[col]))
+            };
+            let sho = of(&is_acromion)?;
+            let elb = of(&|l| joint_marker(l) == Some(JointMarker::ElbowLateral))?;
+            let labels: Vec<&str> = spec.bones[p]
+                .markers
+                .iter()
+                .map(|&col| spec.labels[col].as_str())
+                .collect();
+            let up = thorax_up(&labels, &marker_local[p])?;
+            let acromion = mean_local(pos, &[sho], &c.tracks[p])?;
+            let (mut sum, mut n) = (0.0, 0usize);
+            for f in 0..pos.frames() {
+                if let (Some(a), Some(e)) = (pos.get(f, sho), pos.get(f, elb)) {
+                    sum += (a - e).norm();
+                    n += 1;
+                }
+            }
+            (n > 0).then(|| (shoulder_centre(acromion, sum / n as f64, up), vec![sho]))
+        })
+        .collect()
+}
+
+/// The two priors of a shoulder placed by its rule (module docs, "the
+/// shoulder"), each at weight √(w · frames / 2): the bone's SHO marker
+/// offset in its own frame (the centre relative to the acromion marker)
+/// and the centre's offset in the parent's frame relative to the mean of
+/// the parent's markers (the thorax's).
+fn shoulder_priors(
+    layout: &Layout,
+    state: &BodyState,
+    spec: &BodySpec,
+    b: usize,
+    acromion: &[usize],
+    o: &InitOptions,
+    nf: usize,
+) -> [Prior; 2] {
+    let weight = (o.marker_prior_weight * nf as f64 / 2.0).sqrt();
+    let ks = markers_at_columns(layout, b, acromion);
+    let n = ks.len().max(1) as f64;
+    let own = Prior {
+        terms: ks
+            .iter()
+            .map(|&k| (Ref::Marker(k), Matrix3::identity() / n))
+            .collect(),
+        target: mean_offset(state, &ks).unwrap_or_else(Vector3::zeros),
+        weight,
+    };
+    let p = spec.bones[b].parent.expect("non-root");
+    let mut parent = marker_prior(
+        layout,
+        state,
+        b,
+        &spec.bones[p].markers,
+        Matrix3::identity(),
+        o,
+        nf,
+    );
+    parent.weight = weight;
+    [own, parent]
+}
+
 /// Initial state, layout, gauge rows and hip priors (module docs).
 pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<Init> {
     let (nb, nf) = (spec.bones.len(), pos.frames());
@@ -595,7 +739,13 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
     // Pass two: the centres placed from a joint marker by the joint-width
     // rules (they need pass one's hinge axes), and every track that hangs
     // on them again.
-    let rules = joint_marker_centres(pos, spec, &c, &marker_local, &state, &cm, o);
+    let mut rules = joint_marker_centres(pos, spec, &c, &marker_local, &state, &cm, o);
+    let shoulders = shoulder_centres(pos, spec, &c, &marker_local, o);
+    for (b, s) in shoulders.iter().enumerate() {
+        if s.is_some() {
+            rules[b] = s.clone();
+        }
+    }
     let fixed: Vec<Option<Vector3<f64>>> = rules.iter().map(|r| r.as_ref().map(|r| r.0)).collect();
     if fixed.iter().any(|f| f.is_some()) {
         let first = c.tracks.clone();
@@ -607,7 +757,7 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
     // Centres placed from a joint marker are weakly determined when the
     // bone has 1–2 markers: a weak prior keeps them at their offset from
     // the marker(s) they were placed from (`marker_prior`).
-    for b in (1..nb).filter(|&b| c.source[b] == "marker") {
+    for b in (1..nb).filter(|&b| c.source[b] == "marker" && shoulders[b].is_none()) {
         let free = origin_is_free(spec, &c, &fixed, b);
         let anchor = match &rules[b] {
             _ if !free => Vec::new(),
@@ -627,7 +777,14 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
     }
     // A SCoRE hinge centre slid to the rule: the same weak prior, along the
     // flexion axis only (across it the motion fixes the centre).
-    for b in (1..nb).filter(|&b| c.source[b] == "score" && fixed[b].is_some()) {
+    for (b, rule) in shoulders.iter().enumerate() {
+        if let Some((_, acromion)) = rule {
+            priors.extend(shoulder_priors(&layout, &state, spec, b, acromion, o, nf));
+        }
+    }
+    for b in
+        (1..nb).filter(|&b| c.source[b] == "score" && fixed[b].is_some() && shoulders[b].is_none())
+    {
         let a = state.shared.axes[b].into_inner();
         let anchor = match &rules[b] {
             Some((_, used)) if origin_is_free(spec, &c, &fixed, b) => used.clone(),

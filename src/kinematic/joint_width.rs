@@ -40,6 +40,21 @@
 //!   tens of degrees off it gave the wrong side, measured on seeds 1 and 8
 //!   of the humanoid, the right knee 105 mm off). No axis: no offset.
 //!
+//! **Shoulder** (SHO, the acromion marker; on the upper arm, not its
+//! parent: `segments::skeletons`). Rab, Petuskey & Bagley (2002, "A method
+//! for determination of upper extremity kinematics", *Gait & Posture* 15,
+//! 113–119) place the glenohumeral centre below the acromion marker by
+//! 17 % of the acromion–elbow marker distance (`SHOULDER_DROP_OF_ARM`);
+//! "below" here is Plug-in Gait's thorax axis, midpoint(C7, CLAV) −
+//! midpoint(T10, STRN) (`thorax_up`), and SHO is its mean position in the
+//! thorax's track, the SHO–ELB distance its mean over frames. Plug-in
+//! Gait's own construction (the centre offset from SHO by the measured
+//! shoulder offset plus the marker radius) needs a subject measurement
+//! that a take does not carry; Rab's proportion is a population rule, like
+//! the widths above (≈ 60 mm on CMU 01_01's arms: SHO–ELB 355.5 / 372.4
+//! mm). `init` uses it only where SCoRE does not fix the shoulder (its
+//! docs, "the shoulder").
+//!
 //! Measured on the synthetic humanoid (`examples/humanoid_fit`, 18 Dec
 //! 2026): see `init`'s docs.
 
@@ -199,6 +214,44 @@ pub fn centre_from_joint_markers(spec: &BodySpec, s: &JointSite) -> Option<Vecto
     Some(m + medial * half)
 }
 
+/// Rab, Petuskey & Bagley (2002): the glenohumeral centre lies below the
+/// acromion marker by this fraction of the acromion–elbow distance (module
+/// docs, "shoulder").
+pub const SHOULDER_DROP_OF_ARM: f64 = 0.17;
+
+/// Whether a label names an acromion marker (SHO with its side letter; a
+/// subject prefix `name:` ignored).
+pub fn is_acromion(label: &str) -> bool {
+    let base = label.rsplit(':').next().unwrap_or(label);
+    let upper = base.to_ascii_uppercase();
+    upper.len() == 4 && matches!(&upper[..1], "L" | "R") && &upper[1..] == "SHO"
+}
+
+/// Plug-in Gait's thorax "up" axis from its markers (points indexed like
+/// `labels`): midpoint(C7, CLAV) − midpoint(T10, STRN), unit length; None
+/// when one of the four is missing.
+pub fn thorax_up(labels: &[&str], points: &[Vector3<f64>]) -> Option<Vector3<f64>> {
+    let at = |name: &str| {
+        labels
+            .iter()
+            .position(|l| l.rsplit(':').next().unwrap_or(l).eq_ignore_ascii_case(name))
+            .map(|i| points[i])
+    };
+    let up = (at("C7")? + at("CLAV")?) - (at("T10")? + at("STRN")?);
+    up.try_normalize(1e-12)
+}
+
+/// The shoulder centre by Rab et al.'s rule (module docs): the acromion
+/// marker moved down the thorax's `up` axis by `SHOULDER_DROP_OF_ARM` of
+/// the acromion–elbow distance (any unit: the rule is a proportion).
+pub fn shoulder_centre(
+    acromion: Vector3<f64>,
+    acromion_elbow: f64,
+    up: Vector3<f64>,
+) -> Vector3<f64> {
+    acromion - up.normalize() * (SHOULDER_DROP_OF_ARM * acromion_elbow)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -297,5 +350,31 @@ mod tests {
         )
         .unwrap();
         assert!((c - Vector3::new(2.5, -252.5, 0.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn shoulder_lies_below_the_acromion_by_rabs_proportion() {
+        assert!(is_acromion("LSHO") && is_acromion("subj:rsho"));
+        assert!(!is_acromion("SHO") && !is_acromion("LSHOX") && !is_acromion("LELB"));
+        // Plug-in Gait's thorax, tilted forward: up is C7/CLAV over T10/STRN.
+        let labels = ["C7", "T10", "CLAV", "STRN", "RBAK"];
+        let points = [
+            Vector3::new(0.0, 480.0, -35.0),
+            Vector3::new(0.0, 230.0, -50.0),
+            Vector3::new(0.0, 430.0, 110.0),
+            Vector3::new(0.0, 250.0, 150.0),
+            Vector3::new(-80.0, 340.0, -50.0),
+        ];
+        let up = thorax_up(&labels, &points).unwrap();
+        let expect = Vector3::new(0.0, 215.0, -12.5).normalize();
+        assert!((up - expect).norm() < 1e-12, "{up}");
+        assert!(thorax_up(&labels[1..], &points[1..]).is_none(), "no C7");
+        // 340 mm from the acromion marker to the elbow: 57.8 mm below it,
+        // in any unit.
+        let sho = Vector3::new(180.0, 470.0, -20.0);
+        let c = shoulder_centre(sho, 340.0, up);
+        assert!((c - (sho - expect * 57.8)).norm() < 1e-9, "{c}");
+        let c_m = shoulder_centre(sho / 1000.0, 0.340, up * 3.0);
+        assert!((c_m * 1000.0 - c).norm() < 1e-9);
     }
 }

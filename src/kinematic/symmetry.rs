@@ -13,8 +13,9 @@
 //! difference above `SYMMETRY_WARN` is outside both: a joint centre on one
 //! side is likely misplaced. Measured on CMU 01_01 (22 Dec 2026): the
 //! shoulders from the thorax origin 511 / 418 mm (18 %: the left one lands
-//! 20 mm from LSHO, the right 130 mm) are named; before `init`'s split
-//! rule prior the shanks 568 / 457 mm (20 %) were too.
+//! 20 mm from LSHO, the right 130 mm) were named until `init`'s shoulder
+//! rule (now 464 / 451 mm, 2.9 %: nothing is named); before `init`'s
+//! split rule prior the shanks 568 / 457 mm (20 %) were too.
 
 use crate::kinematic::skeleton::Skeleton;
 
