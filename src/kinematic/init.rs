@@ -1091,3 +1091,52 @@ pub fn gauge_rows(l: &Layout, x: &BodyState, children: &[Vec<usize>]) -> Vec<Pri
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
+
+    /// The upper arms' rule columns (SHO's label where the shoulder rule
+    /// placed the centre) on the humanoid at `amplitude`.
+    fn shoulder_rules(amplitude: f64) -> Vec<Vec<String>> {
+        let h = synthetic_humanoid(&HumanoidOptions {
+            frames: 200,
+            seed: 1,
+            amplitude,
+            ..Default::default()
+        })
+        .unwrap();
+        let joints = JointOptions::default();
+        let init = initialise(
+            &h.positions,
+            &h.spec,
+            &InitOptions {
+                joints: &joints,
+                hip_prior_weight: 1.0,
+                marker_prior_weight: 0.05,
+                mm_per_unit: 1.0,
+            },
+        )
+        .unwrap();
+        ["L_upper_arm", "R_upper_arm"]
+            .iter()
+            .map(|name| {
+                let b = h.spec.bones.iter().position(|x| x.name == *name).unwrap();
+                init.rule_columns[b]
+                    .iter()
+                    .map(|&c| h.spec.labels[c].clone())
+                    .collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn shoulders_take_the_rule_only_where_score_is_weak() {
+        // The range of motion in every joint fixes the shoulders (SCoRE's
+        // conditioning 0.094-0.234 over seeds 1-10): no rule.
+        assert_eq!(shoulder_rules(1.0), vec![Vec::<String>::new(); 2]);
+        // A walk alone swings the arms about one axis: the rule, from SHO.
+        assert_eq!(shoulder_rules(0.0), vec![vec!["LSHO"], vec!["RSHO"]]);
+    }
+}
