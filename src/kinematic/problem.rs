@@ -68,6 +68,18 @@
 //! N²), a tree-structured (supernodal) factorisation instead of the dense
 //! Cholesky of H_i.
 //!
+//! **Measured** (22 Dec 2026): the symmetric products J_fᵀJ_f, J_JᵀJ_J (in
+//! `accumulate`) and the diagonal blocks of Σ YᵀY (`add_upper_product`)
+//! are formed on one triangle only, and the back-substitution's predicted
+//! decrease comes from sums its one pass over the markers already forms
+//! (`frame_step_sparse`: the second pass, marker rows and J δ, is gone).
+//! Callgrind, humanoid 500 frames (`--iterations 3` less `--iterations
+//! 1`): 2.079e6 → 1.864e6 instructions per frame-iteration (−10.3 %).
+//! CMU 01_01 (`body_speed --cmu`, before/after back to back twice, load
+//! 7–8): 20.5 / 19.8 → 17.5 / 17.2 s CPU (−14 %), the same 151 + 20
+//! iterations and cost 1.8127e6. Plain-loop dot products instead of
+//! nalgebra's were 1 % more instructions (not kept).
+//!
 //! **Convergence** (same date): the humanoid at 2000 frames (default seed,
 //! 40 gaps) ends with `damping_exploded` after 13 iterations because its
 //! initial cost is NaN, not because of the damping: the initialisation
@@ -86,7 +98,7 @@ use crate::solver::dynamic::{back_substitute, eliminate, FrameBlock};
 use crate::solver::dynamic::{solve_lower_on_rows, solve_reduced, symmetrize_from_upper};
 use crate::solver::schur::FrameGroups;
 use crate::solver::{DampedStep, Problem};
-use nalgebra::{Cholesky, DMatrix, DVector, Matrix3, Vector3};
+use nalgebra::{Cholesky, DMatrix, DVector, DVectorView, Matrix3, Vector3};
 use rayon::prelude::*;
 
 /// Smallest Marquardt scale of a diagonal entry.
@@ -499,17 +511,21 @@ impl BodyProblem<'_> {
         }
         ws.y.transpose_to(&mut ws.yt);
         let (y, yt) = (&ws.y, &ws.yt);
-        acc.yty
-            .view_mut((0, 0), (nj, nj))
-            .gemm(1.0, &yt.rows(0, nj), &y.columns(0, nj), 1.0);
+        add_upper_product(
+            &mut acc.yty.view_mut((0, 0), (nj, nj)),
+            &yt.rows(0, nj),
+            &y.columns(0, nj),
+        );
         for &(r0, nr, m0, nm) in &sp.blocks {
             let ym = y.view((r0, m0), (nr, nm));
             acc.yty
                 .view_mut((0, m0), (nj, nm))
                 .gemm(1.0, &yt.view((0, r0), (nj, nr)), &ym, 1.0);
-            acc.yty
-                .view_mut((m0, m0), (nm, nm))
-                .gemm(1.0, &yt.view((m0, r0), (nm, nr)), &ym, 1.0);
+            add_upper_product(
+                &mut acc.yty.view_mut((m0, m0), (nm, nm)),
+                &yt.view((m0, r0), (nm, nr)),
+                &ym,
+            );
         }
         acc.ytz.gemv(1.0, yt, &ws.g, 1.0);
         Some(())
@@ -539,11 +555,18 @@ impl BodyProblem<'_> {
         if sums.is_some() {
             ws.y.fill(0.0);
         }
+        if ds.is_some() {
+            ws.gr.fill(0.0);
+            (ws.ru, ws.uu) = (0.0, 0.0);
+        }
         for &b in &sp.with_markers {
             let bb = &mut ws.bones[b];
             bb.jf.fill(0.0);
             bb.jj.fill(0.0);
             bb.r.fill(0.0);
+            if ds.is_some() {
+                bb.r0.fill(0.0);
+            }
             let mut any = false;
             for (t, &k) in sp.markers[b].iter().enumerate() {
                 bb.visible[t] = false;
@@ -557,11 +580,17 @@ impl BodyProblem<'_> {
                 bb.jm[t] =
                     Matrix3::from_columns(&[rows.shared[0].1, rows.shared[1].1, rows.shared[2].1]);
                 if let Some(ds) = ds {
-                    r += rows
+                    let u = rows
                         .shared
                         .iter()
                         .map(|(c, u)| u * ds[*c])
                         .sum::<Vector3<f64>>();
+                    ws.ru += r.dot(&u);
+                    ws.uu += u.norm_squared();
+                    for a in 0..3 {
+                        bb.r0[3 * t + a] = r[a];
+                    }
+                    r += u;
                 }
                 bb.visible[t] = true;
                 any = true;
@@ -584,38 +613,39 @@ impl BodyProblem<'_> {
             if !any {
                 continue;
             }
-            // Dot products of contiguous columns (3m_b long): at these sizes
-            // cheaper than a packed GEMM.
-            bb.hc.gemm_tr(1.0, &bb.jf, &bb.jf, 0.0);
-            bb.gf.gemv_tr(1.0, &bb.jf, &bb.r, 0.0);
+            // Dot products (at these sizes cheaper than a packed GEMM) of the stacked columns (3m_b long, contiguous):
+            // J_fᵀr, J_fᵀJ_f (symmetric: one per pair, into H_i's lower
+            // triangle, leaves-first rows), with sums J_fᵀJ_J into W_i and
+            // J_JᵀJ_J (one per pair, H_ss's upper triangle), J_Jᵀr.
+            let m = bb.r.len();
+            let (jf, jj, r) = (bb.jf.as_slice(), bb.jj.as_slice(), bb.r.as_slice());
             for (a, &ca) in bb.fcols.iter().enumerate() {
                 let pa = sp.perm[ca];
-                ws.g[pa] += bb.gf[a];
-                for (c, &cb) in bb.fcols.iter().enumerate() {
+                let fa = col(jf, m, a);
+                ws.g[pa] += dot(fa, r);
+                if ds.is_some() {
+                    ws.gr[pa] += dot(fa, bb.r0.as_slice());
+                }
+                for (c, &cb) in bb.fcols.iter().enumerate().take(a + 1) {
                     let pb = sp.perm[cb];
-                    if pb <= pa {
-                        ws.h[(pa, pb)] += bb.hc[(a, c)];
-                    }
+                    ws.h[(pa.max(pb), pa.min(pb))] += dot(fa, col(jf, m, c));
                 }
             }
             let Some(acc) = sums.as_deref_mut() else {
                 continue;
             };
-            bb.wj.gemm_tr(1.0, &bb.jf, &bb.jj, 0.0);
-            bb.hj.gemm_tr(1.0, &bb.jj, &bb.jj, 0.0);
-            bb.gj.gemv_tr(1.0, &bb.jj, &bb.r, 0.0);
             for (a, &ca) in bb.fcols.iter().enumerate() {
                 let pa = sp.perm[ca];
+                let fa = col(jf, m, a);
                 for (j, &cs) in bb.jcols.iter().enumerate() {
-                    ws.y[(pa, cs)] += bb.wj[(a, j)];
+                    ws.y[(pa, cs)] += dot(fa, col(jj, m, j));
                 }
             }
             for (j, &cj) in bb.jcols.iter().enumerate() {
-                acc.gs[cj] += bb.gj[j];
-                for (q, &cq) in bb.jcols.iter().enumerate() {
-                    if cj <= cq {
-                        acc.hss[(cj, cq)] += bb.hj[(j, q)];
-                    }
+                let uj = col(jj, m, j);
+                acc.gs[cj] += dot(uj, r);
+                for (q, &cq) in bb.jcols.iter().enumerate().take(j + 1) {
+                    acc.hss[(cj.min(cq), cj.max(cq))] += dot(uj, col(jj, m, q));
                 }
             }
             for (t, &k) in sp.markers[b].iter().enumerate() {
@@ -735,30 +765,25 @@ impl BodyProblem<'_> {
         let l = self.layout;
         let pose = pose(l, x, i);
         self.accumulate(x, i, &pose, sp, ws, Some(ds), None);
+        for a in 0..l.n_frame {
+            ws.dd[a] = damping * ws.h[(a, a)].max(DIAG_FLOOR) + 1e-12;
+        }
         damp_in_place(&mut ws.h, damping);
+        ws.gd.copy_from(&ws.g);
         let h = std::mem::replace(&mut ws.h, DMatrix::zeros(0, 0));
         let chol = Cholesky::new(h)?;
         chol.solve_mut(&mut ws.g);
         ws.h = chol.unpack_dirty();
-        let start = out.len();
         out.extend(sp.perm.iter().map(|&p| -ws.g[p]));
-        let di = &out[start..];
-        let (mut rj, mut jj) = (0.0, 0.0);
-        for k in 0..l.marker_bone.len() {
-            let Some(y) = self.positions.get(i, l.marker_column[k]) else {
-                continue;
-            };
-            let mut r = marker_rows(l, x, &pose, i, k, Some(&mut ws.rows)) - y;
-            self.weigh(i, k, &mut r, Some(&mut ws.rows));
-            let rows = &ws.rows;
-            let mut jd: Vector3<f64> = rows.shared.iter().map(|(c, u)| u * ds[*c]).sum();
-            jd += rows
-                .frame
-                .iter()
-                .map(|(c, v)| v * di[*c])
-                .sum::<Vector3<f64>>();
-            rj += r.dot(&jd);
-            jj += jd.norm_squared();
+        // With u = J_s δs, g' = J_fᵀ(r + u) and (H + D) δ_i = −g':
+        // rᵀJδ = Σ rᵀu + (J_fᵀr)ᵀδ_i and |Jδ|² = Σ|u|² + 2(J_fᵀu)ᵀδ_i +
+        // δ_iᵀHδ_i = Σ|u|² + (g' − 2 J_fᵀr)ᵀδ_i − Σ D δ_i², without a
+        // second pass over the markers (leaves-first order throughout).
+        let (mut rj, mut jj) = (ws.ru, ws.uu);
+        for a in 0..l.n_frame {
+            let d = -ws.g[a];
+            rj += ws.gr[a] * d;
+            jj += (ws.gd[a] - 2.0 * ws.gr[a]) * d - ws.dd[a] * d * d;
         }
         Some((rj, jj))
     }
@@ -821,6 +846,40 @@ impl BodyProblem<'_> {
             jj += jd.norm_squared();
         }
         (rj, jj)
+    }
+}
+
+/// Column a of a column-major matrix with m rows.
+fn col(v: &[f64], m: usize, a: usize) -> &[f64] {
+    &v[a * m..(a + 1) * m]
+}
+
+/// Σ a_j b_j of two equal-length slices (nalgebra's unrolled dot: fewer
+/// instructions than a plain loop at these lengths, callgrind).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len();
+    DVectorView::from_slice(a, n).dot(&DVectorView::from_slice(b, n))
+}
+
+/// Columns per GEMM of `add_upper_product`.
+const PANEL: usize = 16;
+
+/// c += aᵀ-rows `at` times `b` (c square, c = atᵀ b symmetric) on c's
+/// upper triangle and the panels of PANEL columns it cuts, not the rest
+/// of the lower one (`symmetrize_from_upper` copies the upper triangle
+/// down once the sums are complete).
+fn add_upper_product(
+    c: &mut nalgebra::DMatrixViewMut<f64>,
+    at: &nalgebra::DMatrixView<f64>,
+    b: &nalgebra::DMatrixView<f64>,
+) {
+    let n = c.ncols();
+    let mut c0 = 0;
+    while c0 < n {
+        let w = PANEL.min(n - c0);
+        c.view_mut((0, c0), (c0 + w, w))
+            .gemm(1.0, &at.rows(0, c0 + w), &b.columns(c0, w), 1.0);
+        c0 += w;
     }
 }
 
@@ -966,6 +1025,14 @@ struct Work {
     y: DMatrix<f64>,
     yt: DMatrix<f64>,
     rows: MarkerRows,
+    /// With δs (the back-substitution, u = J_s δs per marker): J_fᵀr
+    /// (leaves-first), Σ rᵀu and Σ |u|² over the frame's markers.
+    gr: DVector<f64>,
+    ru: f64,
+    uu: f64,
+    /// g_i + W_i δs and the damping added to H_i's diagonal.
+    gd: DVector<f64>,
+    dd: DVector<f64>,
     /// Per bone: its markers' stacked rows and their products.
     bones: Vec<BoneWork>,
 }
@@ -979,14 +1046,10 @@ struct BoneWork {
     /// Per marker: its rows on its own offset (R_b, times the row factor).
     jm: Vec<Matrix3<f64>>,
     r: DVector<f64>,
+    /// With δs (the back-substitution): r before J_s δs is added.
+    r0: DVector<f64>,
     jf: DMatrix<f64>,
     jj: DMatrix<f64>,
-    /// J_fᵀJ_f (F×F), J_fᵀJ_J (F×S), J_JᵀJ_J (S×S), J_fᵀr, J_Jᵀr.
-    hc: DMatrix<f64>,
-    wj: DMatrix<f64>,
-    hj: DMatrix<f64>,
-    gf: DVector<f64>,
-    gj: DVector<f64>,
 }
 
 impl Work {
@@ -1001,13 +1064,9 @@ impl Work {
                     visible: vec![false; sp.count[b]],
                     jm: vec![Matrix3::identity(); sp.count[b]],
                     r: DVector::zeros(m),
+                    r0: DVector::zeros(m),
                     jf: DMatrix::zeros(m, f),
                     jj: DMatrix::zeros(m, s),
-                    hc: DMatrix::zeros(f, f),
-                    wj: DMatrix::zeros(f, s),
-                    hj: DMatrix::zeros(s, s),
-                    gf: DVector::zeros(f),
-                    gj: DVector::zeros(s),
                 }
             })
             .collect();
@@ -1017,6 +1076,11 @@ impl Work {
             y: DMatrix::zeros(n, l.n_shared),
             yt: DMatrix::zeros(l.n_shared, n),
             rows: MarkerRows::default(),
+            gr: DVector::zeros(n),
+            ru: 0.0,
+            uu: 0.0,
+            gd: DVector::zeros(n),
+            dd: DVector::zeros(n),
             bones,
         }
     }
@@ -1364,6 +1428,31 @@ mod tests {
                     e < 1e-7 * scale,
                     "case {c} λ {damping}: against the dense KKT {e:.3e} (scale {scale:.3e})"
                 );
+            }
+        }
+    }
+
+    /// The panelled product fills the upper triangle of aᵀa exactly as
+    /// the full GEMM (sizes around PANEL, the joint block's 44 and an
+    /// inner size under nalgebra's small-matrix threshold).
+    #[test]
+    fn upper_product_matches_the_full_product_on_the_upper_triangle() {
+        let mut rng = crate::synth::SplitMix64::new(3);
+        for (n, k) in [(1, 3), (15, 6), (16, 48), (17, 2), (44, 48), (123, 6)] {
+            let a = DMatrix::from_fn(k, n, |_, _| rng.uniform(-1.0, 1.0));
+            let at = a.transpose();
+            let mut c = DMatrix::from_fn(n, n, |_, _| rng.uniform(-1.0, 1.0));
+            let full = &c + &at * &a;
+            add_upper_product(
+                &mut c.view_mut((0, 0), (n, n)),
+                &at.rows(0, n),
+                &a.columns(0, n),
+            );
+            for j in 0..n {
+                for i in 0..=j {
+                    let e = (c[(i, j)] - full[(i, j)]).abs();
+                    assert!(e < 1e-12 * k as f64, "n {n} k {k} ({i}, {j}): {e:.3e}");
+                }
             }
         }
     }
