@@ -52,6 +52,39 @@
 //! --humanoid`) 2000 frames 61 + 6 iterations, 4.2 s, cost 1.2342e5 →
 //! 1.2000e5; 10,000 frames 80 + 22, 32.6 s, converged; 0.127 / 0.130 /
 //! 0.133 ms per frame-iteration at 500 / 2000 / 10,000 frames.
+//!
+//! Tried for the < 5 s bar and not kept (22 Dec 2026, CMU 01_01,
+//! `body_speed --cmu`, load 5–7, so CPU seconds; today 151 + 20
+//! iterations, 21.9 s CPU, cost 1.8127e6 in every variant below):
+//!
+//! - **More levels** (strides 9 → 3 → all, each level's iterations
+//!   counted at F_level / F against the one budget, each started from the
+//!   previous level's fit interpolated): stride 3 converges in 20
+//!   iterations from stride 9's fit, but the full LM still takes 17 (151 +
+//!   20 + 17, 23.5 s CPU); 27 → 9 → 3: 191 + 65 + 20 + 18 (22.2 s); 27 →
+//!   9: 191 + 65 + 20 (21.6 s). Every level ends in its own tail of ≈ 20
+//!   iterations (the cost's excess over the level's minimum about halves
+//!   an iteration until the 1e-8 function tolerance): a better start at a
+//!   level shortens its tail only by the logarithm of the excess.
+//! - **One coarser level**: stride 27 (102 frames) or 18 (153) converges
+//!   in 191 / 111 iterations, but the interpolated start costs 7.29e7 /
+//!   1.95e7 (4.4 / 6.7 Hz samples miss the motion between them) and the
+//!   full LM takes 42 (its limit) / 43 iterations.
+//! - **A pose solve** of every frame given the coarse shared parameters
+//!   before the full LM (the LM on the poses only: the back-substitution
+//!   with δs = 0, ≈ 0.15 s an iteration here): after stride 9 it takes the
+//!   start 3.336e6 → 1.8130e6 in 6 iterations, and the full LM then takes
+//!   24 (against 20 without); after 9 → 3, 1.8517e6 → 1.812695e6 in 5 and
+//!   16 full; after 27 / 18, 7 / 6 iterations to 1.8187e6 / 1.8151e6 and
+//!   41 / 38 full. The interpolation's error is what the full LM's first
+//!   step removes anyway; its tail is the shared parameters' slide.
+//! - **Extrapolated steps** (after an accepted step, x + 2^j·δ while the
+//!   cost falls; cost evaluations only): longer in 8 of 229 iterations,
+//!   and the coarse LM then ran to its limit (224 iterations): the steps
+//!   are already as long as the curved valley allows.
+//!
+//! So the full take's ≈ 20 tail iterations stay, and the time is per
+//! iteration (`problem`, "Measured", 22 Dec 2026).
 
 use crate::error::Result;
 use crate::kinematic::params::{BodyState, Frames, Layout};
