@@ -81,7 +81,14 @@
 //! tolerance, in 11.6 s wall / 21.1 s CPU (17.2 / 31.8 s at the limit
 //! before, same machine, idle); the cost 1.8127e6 includes `init`'s split
 //! rule prior (with the old prior: 1.7310e6 converged against 1.7311e6 at
-//! the limit). The humanoid's 200 frames have no coarse stage.
+//! the limit). The humanoid's 200 frames have no coarse stage. Later that
+//! day the step got cheaper per iteration (`problem`, "Measured": one
+//! triangle of the symmetric products, one marker pass in the
+//! back-substitution): the same 151 + 20 iterations and cost 1.8127e6 at
+//! 14 % less CPU (back to back twice under load 7–8: 20.5 / 19.8 → 17.5 /
+//! 17.2 s; not re-timed idle). More coarse levels, a pose solve before the
+//! full LM and extrapolated steps were measured and not kept (`coarse`):
+//! every level ends in its own ≈ 20-iteration tail, so the bar stays unmet.
 //!
 //! The tail is not cut by stopping or damping it (22 Dec 2026,
 //! `examples/humanoid_fit`, seeds 1–10): Ceres' default function tolerance
