@@ -85,8 +85,9 @@
 //! day the step got cheaper per iteration (`problem`, "Measured": one
 //! triangle of the symmetric products, one marker pass in the
 //! back-substitution): the same 151 + 20 iterations and cost 1.8127e6 at
-//! 14 % less CPU (back to back twice under load 7–8: 20.5 / 19.8 → 17.5 /
-//! 17.2 s; not re-timed idle). More coarse levels, a pose solve before the
+//! 14 % less CPU back to back twice under load 7–8 (20.5 / 19.8 → 17.5 /
+//! 17.2 s), less near idle (load 1.7–1.9: 12.6 / 13.3 → 12.1 / 11.9 s
+//! wall, 23.0 / 24.3 → 22.6 / 21.9 s CPU). More coarse levels, a pose solve before the
 //! full LM and extrapolated steps were measured and not kept (`coarse`):
 //! every level ends in its own ≈ 20-iteration tail, so the bar stays unmet.
 //!

@@ -77,7 +77,10 @@
 //! 1`): 2.079e6 → 1.864e6 instructions per frame-iteration (−10.3 %).
 //! CMU 01_01 (`body_speed --cmu`, before/after back to back twice, load
 //! 7–8): 20.5 / 19.8 → 17.5 / 17.2 s CPU (−14 %), the same 151 + 20
-//! iterations and cost 1.8127e6; humanoid 2000 + 10,000 frames (`body_speed
+//! iterations and cost 1.8127e6; near idle (load 1.7–1.9, back to back
+//! twice) less: 12.6 / 13.3 → 12.1 / 11.9 s wall, 23.0 / 24.3 → 22.6 /
+//! 21.9 s CPU (−2 to −10 %, so the instructions saved were not where the
+//! idle time goes); humanoid 2000 + 10,000 frames (`body_speed
 //! --humanoid --sizes 2000,10000`, load 7) 60.9 → 48.3 s CPU (−21 %), the
 //! same 61 + 6 and 80 + 22 iterations and costs 1.2000e5 / 5.2332e5.
 //! Bone pins (`examples/bonepin_body`) and `examples/humanoid_fit`
