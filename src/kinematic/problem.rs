@@ -82,7 +82,9 @@
 //! 21.9 s CPU (−2 to −10 %, so the instructions saved were not where the
 //! idle time goes); humanoid 2000 + 10,000 frames (`body_speed
 //! --humanoid --sizes 2000,10000`, load 7) 60.9 → 48.3 s CPU (−21 %), the
-//! same 61 + 6 and 80 + 22 iterations and costs 1.2000e5 / 5.2332e5.
+//! same 61 + 6 and 80 + 22 iterations and costs 1.2000e5 / 5.2332e5;
+//! near idle (load 1.5–1.7) no gain: 30.1 → 30.9 s wall, 55.9 → 57.3 s
+//! CPU (2000 frames 4.60 → 3.27 s, 10,000 frames 25.4 → 27.5 s).
 //! Bone pins (`examples/bonepin_body`) and `examples/humanoid_fit`
 //! unchanged to the printed digits. Plain-loop dot products instead of
 //! nalgebra's were 1 % more instructions (not kept).
