@@ -580,12 +580,14 @@ fn humanoid_scores(seed: u64) -> HumanoidScores {
 /// before), bone pose 1.48° / 2.18 mm against Kabsch's 2.14° / 3.84 mm
 /// (2.19° / 2.49 before: rotation now 31 % below on the mean, but above
 /// 0.8 × Kabsch on seeds 6 and 9 in rotation, on seed 7 in both). 22 Dec
-/// 2026, after the knee and ankle rules' chord (`kinematic::joint_width`):
-/// worst joint per seed 8.8–21.1 mm, mean over joints 6.5 mm over seeds,
-/// worst bone length 2.6–7.3 % (thighs within 3.2 %; forearms, whose
-/// elbows come from SCoRE, up to 7.3 %), bone pose 1.44° / 2.14 mm.
+/// 2026, after the knee and ankle rules' chord (`kinematic::joint_width`)
+/// and the shoulder rule: worst joint per seed 8.9–21.2 mm, mean over
+/// joints 6.6 mm over seeds, worst bone length 1.5–7.3 % (thighs within
+/// 3.2 %; forearms, whose elbows come from SCoRE, up to 7.3 %), bone pose
+/// 1.46° / 2.15 mm (seed 5 stops at the iteration limit on a path that
+/// moves with rounding: its worst length is 3.5 or 5.6 % by build).
 #[test]
-#[ignore = "measured 22 Dec 2026 (seeds 1-10, 200 frames): worst joint centre 8.8-21.1 mm per seed (mean over joints 4.3-9.0 mm, 6.5 over seeds; knees, feet and elbows worst), worst bone length 2.6-7.3 % (mean 4.05 %; forearms worst), bone pose 1.44 deg / 2.14 mm vs Kabsch 2.14 deg / 3.84 mm (33 % / 44 % below on the mean; above 0.8 x Kabsch on seeds 6 and 9 in rotation, 7 in both)"]
+#[ignore = "measured 22 Dec 2026 (seeds 1-10, 200 frames): worst joint centre 8.9-21.2 mm per seed (mean over joints 4.4-9.0 mm, 6.6 over seeds; knees, feet and elbows worst), worst bone length 1.5-7.3 % (mean 4.05 %; forearms worst), bone pose 1.46 deg / 2.15 mm vs Kabsch 2.14 deg / 3.84 mm (32 % / 44 % below on the mean; above 0.8 x Kabsch on seeds 6 and 9 in rotation, 7 in both)"]
 fn humanoid_joint_centres_lengths_and_poses() {
     for seed in 1..=10 {
         let s = humanoid_scores(seed);

@@ -90,6 +90,9 @@
 //! wall, 23.0 / 24.3 → 22.6 / 21.9 s CPU). More coarse levels, a pose solve before the
 //! full LM and extrapolated steps were measured and not kept (`coarse`):
 //! every level ends in its own ≈ 20-iteration tail, so the bar stays unmet.
+//! With the knee rules' chord and the shoulder rule (`joint_width`, same
+//! day) CMU's objective changed (shoulder priors; cost 2.070e6): coarse 97
+//! + full 17 iterations, 8.3–8.7 s wall, 16.6 s CPU on the idle machine.
 //!
 //! The tail is not cut by stopping or damping it (22 Dec 2026,
 //! `examples/humanoid_fit`, seeds 1–10): Ceres' default function tolerance
