@@ -396,16 +396,17 @@ mod tests {
         }
     }
 
-    #[test]
-    fn lateral_marker_moves_medially_by_half_the_width_on_the_chord() {
-        // Thigh 400 mm along −y, KNE 50 mm lateral (+x), midline at x < 0.
-        let markers = [
-            Vector3::new(30.0, -200.0, 0.0),
-            Vector3::new(50.0, -400.0, 0.0),
-        ];
-        let sp = spec(&["LTHI", "LKNE"]);
-        let site = JointSite {
-            markers: &markers,
+    /// A thigh 400 mm along −y with THI and KNE 50 mm lateral (+x).
+    const THIGH: [Vector3<f64>; 2] = [
+        Vector3::new(30.0, -200.0, 0.0),
+        Vector3::new(50.0, -400.0, 0.0),
+    ];
+
+    /// KNE's site on `THIGH`: hip at the origin, flexion axis along −x,
+    /// the midline at x < 0.
+    fn thigh_site(widths: &JointWidths) -> JointSite<'_> {
+        JointSite {
+            markers: &THIGH,
             columns: &[0, 1],
             nearest: 1,
             origin: Vector3::zeros(),
@@ -413,8 +414,16 @@ mod tests {
             parent_axis: None,
             midline: Vector3::new(-100.0, 50.0, 0.0),
             mm_per_unit: 1.0,
-            widths: &JointWidths::default(),
-        };
+            widths,
+        }
+    }
+
+    #[test]
+    fn lateral_marker_moves_medially_by_half_the_width_on_the_chord() {
+        let markers = THIGH;
+        let sp = spec(&["LTHI", "LKNE"]);
+        let none = JointWidths::default();
+        let site = thigh_site(&none);
         let c = centre_from_joint_markers(&sp, &site).unwrap();
         let half = 0.5 * (WIDTH_OF_LENGTH[0] * (markers[1].norm()) + MARKER_DIAMETER_MM);
         let m = markers[1];
@@ -483,21 +492,8 @@ mod tests {
         assert_eq!(w.of("LWRA"), None, "no width for the wrist bar");
         assert!(JointWidths::default().is_empty() && !w.is_empty());
         // The rule then offsets the marker by (width + marker) / 2.
-        let markers = [
-            Vector3::new(30.0, -200.0, 0.0),
-            Vector3::new(50.0, -400.0, 0.0),
-        ];
-        let site = JointSite {
-            markers: &markers,
-            columns: &[0, 1],
-            nearest: 1,
-            origin: Vector3::zeros(),
-            child_axis: Some(Vector3::new(-1.0, 0.0, 0.0)),
-            parent_axis: None,
-            midline: Vector3::new(-100.0, 50.0, 0.0),
-            mm_per_unit: 1.0,
-            widths: &w,
-        };
+        let markers = THIGH;
+        let site = thigh_site(&w);
         let c = centre_from_joint_markers(&spec(&["LTHI", "LKNE"]), &site).unwrap();
         assert!(((c - markers[1]).norm() - 0.5 * (102.0 + MARKER_DIAMETER_MM)).abs() < 1e-9);
         let c = centre_from_joint_markers(&spec(&["RTHI", "RKNE"]), &site).unwrap();
