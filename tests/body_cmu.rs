@@ -39,12 +39,10 @@ fn fitted() -> &'static ArticulatedFit {
 
 fn length(fit: &ArticulatedFit, bone: &str) -> f64 {
     let sk = &fit.animation.skeleton;
-    sk.bones
-        .iter()
-        .find(|b| b.name == bone)
-        .unwrap_or_else(|| panic!("no bone {bone}"))
-        .offset
-        .norm()
+    let b = sk
+        .index_of(bone)
+        .unwrap_or_else(|| panic!("no bone {bone}"));
+    sk.bones[b].offset.norm()
 }
 
 /// The fit's warnings that carry `mark`.
@@ -82,7 +80,9 @@ fn cmu_fit_converges_within_the_default_limit() {
 /// SHO's offset in the upper arm (mm: the take is in mm).
 fn from_acromion(fit: &ArticulatedFit, bone: &str, label: &str) -> f64 {
     let sk = &fit.animation.skeleton;
-    let b = sk.bones.iter().position(|x| x.name == bone).unwrap();
+    let b = sk
+        .index_of(bone)
+        .unwrap_or_else(|| panic!("no bone {bone}"));
     fit.markers
         .iter()
         .find(|m| m.bone == b && m.label.ends_with(label))

@@ -19,6 +19,7 @@
 //! accepted in place of ASIS/PSIS: they sit a few cm from the bony
 //! landmarks, so the prior is only a prior.
 
+use crate::kinematic::joint_width::marker_name;
 use crate::markers::Positions;
 use nalgebra::{Matrix3, Vector3};
 
@@ -37,7 +38,7 @@ pub struct PelvisMarkers {
 pub fn find_pelvis_markers(labels: &[String]) -> Option<PelvisMarkers> {
     let find = |names: &[&str]| {
         labels.iter().position(|l| {
-            let base = l.rsplit(':').next().unwrap_or(l);
+            let base = marker_name(l);
             names.iter().any(|n| base.eq_ignore_ascii_case(n))
         })
     };

@@ -202,11 +202,7 @@ impl JointWidths {
     /// The measured width (mm) at the joint a lateral marker labelled
     /// `label` sits on, if given.
     pub fn of(&self, label: &str) -> Option<f64> {
-        let side = match label.rsplit(':').next()?.chars().next()? {
-            'L' | 'l' => 0,
-            'R' | 'r' => 1,
-            _ => return None,
-        };
+        let (side, _) = sided(label)?;
         match joint_marker(label)? {
             JointMarker::KneeLateral => self.knee[side],
             JointMarker::AnkleLateral => self.ankle[side],
@@ -216,14 +212,27 @@ impl JointWidths {
     }
 }
 
+/// A label's marker name, its subject prefix `name:` dropped.
+pub fn marker_name(label: &str) -> &str {
+    label.rsplit(':').next().unwrap_or(label)
+}
+
+/// A sided marker label's side (0 left, 1 right: its first letter L or R)
+/// and the rest of its marker name in upper case (`LKNE` → (0, "KNE")).
+fn sided(label: &str) -> Option<(usize, String)> {
+    let upper = marker_name(label).to_ascii_uppercase();
+    let side = match upper.chars().next()? {
+        'L' => 0,
+        'R' => 1,
+        _ => return None,
+    };
+    Some((side, upper[1..].to_string()))
+}
+
 /// The joint marker a label names (module docs), None for any other.
 pub fn joint_marker(label: &str) -> Option<JointMarker> {
-    let base = label.rsplit(':').next().unwrap_or(label);
-    let upper = base.to_ascii_uppercase();
-    let rest = upper
-        .strip_prefix('L')
-        .or_else(|| upper.strip_prefix('R'))?;
-    Some(match rest {
+    let (_, rest) = sided(label)?;
+    Some(match rest.as_str() {
         "KNE" => JointMarker::KneeLateral,
         "KNM" => JointMarker::KneeMedial,
         "ANK" => JointMarker::AnkleLateral,
@@ -340,9 +349,7 @@ pub const SHOULDER_DROP_OF_ARM: f64 = 0.17;
 /// Whether a label names an acromion marker (SHO with its side letter; a
 /// subject prefix `name:` ignored).
 pub fn is_acromion(label: &str) -> bool {
-    let base = label.rsplit(':').next().unwrap_or(label);
-    let upper = base.to_ascii_uppercase();
-    upper.len() == 4 && matches!(&upper[..1], "L" | "R") && &upper[1..] == "SHO"
+    sided(label).is_some_and(|(_, rest)| rest == "SHO")
 }
 
 /// Plug-in Gait's thorax "up" axis from its markers (points indexed like
@@ -352,7 +359,7 @@ pub fn thorax_up(labels: &[&str], points: &[Vector3<f64>]) -> Option<Vector3<f64
     let at = |name: &str| {
         labels
             .iter()
-            .position(|l| l.rsplit(':').next().unwrap_or(l).eq_ignore_ascii_case(name))
+            .position(|l| marker_name(l).eq_ignore_ascii_case(name))
             .map(|i| points[i])
     };
     let up = (at("C7")? + at("CLAV")?) - (at("T10")? + at("STRN")?);
