@@ -107,6 +107,20 @@
 //! bones onto the bone poses. A shorter tail needs better steps along the
 //! curved valley (e.g. geodesic acceleration), not an earlier stop.
 //!
+//! **Function tolerance 1e-6** (Ceres' default; 1e-8 until 22 Dec 2026,
+//! session 11). On CMU 01_01, whose LM does converge, the last iterations
+//! at 1e-8 bought a relative cost decrease of 4e-6 in all: 97 + 17
+//! iterations, cost 2.069890e6, against 83 + 7 and 2.0699e6 at 1e-6, with
+//! the same bone lengths and joint-marker distances to 0.1 mm (L_shank
+//! 433.5, L_forearm 340.5 mm; LKNE 54.7 mm from its centre). Wall time on
+//! the idle machine 6.5–7.3 → 4.4–5.2 s (`body_speed --cmu`, 8.9 s CPU).
+//! The humanoid (10 seeds) is unchanged to the printed digits (8 of 10
+//! seeds at the 50-iteration limit either way), and so are the bone pins
+//! (`examples/bonepin_body`: 26 segments 4.83° / 9.79 mm, reweighted 4.60°
+//! / 9.32, leave one lab out 4.63° / 9.38; the FOROIT hip 20.3 → 19.9 mm).
+//! The coarse stage keeps the full LM's tolerance: stopping it at 1e-4
+//! or 1e-3 leaves the full LM 19 or 36 iterations (6.9 / 10.0 s).
+//!
 //! **Humanoid** (`examples/humanoid_fit`, seeds 1–10, 200 frames, merged
 //! main 19 Dec 2026): mean joint-centre error over the 14 joints 8.4 mm
 //! (10.2 on 18 Dec, 14.7 before the joint-marker rule of `joint_width`),
@@ -146,7 +160,8 @@ use nalgebra::Vector3;
 #[derive(Clone, Debug)]
 pub struct ArticulatedOptions {
     pub max_iterations: usize,
-    /// Relative cost decrease below which the LM stops.
+    /// Relative cost decrease below which the LM stops (default 1e-6,
+    /// Ceres' default; module docs, "Function tolerance 1e-6").
     pub function_tolerance: f64,
     pub parameter_tolerance: f64,
     pub gradient_tolerance: f64,
@@ -181,7 +196,7 @@ impl Default for ArticulatedOptions {
     fn default() -> Self {
         ArticulatedOptions {
             max_iterations: 50,
-            function_tolerance: 1e-8,
+            function_tolerance: 1e-6,
             parameter_tolerance: 1e-10,
             gradient_tolerance: 1e-10,
             hip_prior_weight: 0.05,
