@@ -39,8 +39,8 @@ class FitError(ValueError):
 @dataclass
 class FitSettings:
     model: str = "quadratic"  # "quadratic" | "weighted" | "rigid"
-    method: str = "segments"  # "segments" | "body" (props.METHOD_ITEMS)
-    reweight: str = "NONE"  # with method "body": "NONE" | a reweight kind (props.REWEIGHT_ITEMS)
+    method: str = "auto"  # "auto" | "segments" | "body" (props.METHOD_ITEMS; resolve_method)
+    reweight: str = "NONE"  # fitted as a body: "NONE" | a reweight kind (props.REWEIGHT_ITEMS)
     volume: bool = True
     bound: float = 0.5
     joint_types: str = "auto"  # "auto" | "hinge" | "universal"
@@ -93,12 +93,36 @@ def joint_types_arg(kind, segmentation):
     return {n: kind for n in names}
 
 
-def reweight_arg(settings):
-    """``reweight`` for ``fit_body``: None ("NONE", or Skeleton: Segments,
-    where Marker Weights is not drawn), else the kind; the core checks it."""
-    if settings.method != "body" or settings.reweight == "NONE":
+def reweight_arg(settings, method):
+    """``reweight`` for ``fit_body``: None ("NONE", or a take fitted by
+    segments, where Marker Weights does not apply), else the kind; the core
+    checks it. ``method``: ``resolve_method``'s."""
+    if method != "body" or settings.reweight == "NONE":
         return None
     return settings.reweight
+
+
+# Segmentations the user made (collections, a marker armature, a map): under
+# Skeleton: Auto they are fitted as segments, as ``fit_body(segments=...)`` is.
+USER_STRUCTURE = ("COLLECTIONS", "ARMATURE", "MAP")
+
+
+def resolve_method(settings, src, own_segments=False):
+    """The skeleton method, "segments" or "body", for ``settings.method``
+    on the gathered markers ``src``; ``own_segments``: their segments are
+    the user's (``USER_STRUCTURE``). Auto is the core's rule
+    (``quadrig.body_method``: body where the labels follow a full-body
+    marker set and the segments are not the user's own); raises
+    ``FitError``."""
+    import quadrig
+
+    if settings.method not in ("auto", "segments", "body"):
+        raise FitError(f"unknown skeleton method {settings.method!r}")
+    present = [bool(x) for x in np.isfinite(src.positions[..., 0]).any(axis=0)]
+    try:
+        return quadrig.body_method(list(src.labels), present, settings.method, own_segments)
+    except ValueError as e:
+        raise FitError(str(e)) from None
 
 
 def fit_range(context, source):
@@ -138,24 +162,26 @@ def prepare(context, settings, source=None):
     source = source_of(context) if source is None else source
     src, start, warnings = gather(context, source)
     try:
-        seg = segments.find_segments(src, settings.segmentation)
+        seg, found = segments.find_segments(src, settings.segmentation), None
     except segments.SourceError as e:
-        if settings.method != "body":
-            raise FitError(str(e)) from None
+        seg, found = None, e
+    own = seg.method if seg is not None else found.structure or settings.segmentation
+    method = resolve_method(settings, src, own in USER_STRUCTURE)
+    if seg is None:
+        if method != "body":
+            raise FitError(str(found)) from None
         # Skeleton: Body finds its bones in the core (a full-body marker
         # set), also where no per-segment rule finds a segment.
         seg = segments.Segmentation(method="MARKER_SET", segments=[])
     # Groups under MIN_MARKERS were skipped by the core's policy (a warning).
     if settings.model not in ("quadratic", "weighted", "rigid"):
         raise FitError(f"unknown model {settings.model!r}")
-    if settings.method not in ("segments", "body"):
-        raise FitError(f"unknown skeleton method {settings.method!r}")
-    reweight = reweight_arg(settings)
+    reweight = reweight_arg(settings, method)
     if settings.export_gltf:
         check_export_path(settings.export_gltf)
     mapping = seg.mapping()
     used = [lab for s in seg.segments for lab in s.markers]
-    if settings.method == "body":
+    if method == "body":
         # The skeleton's bones come from every marker (1-2 marker limbs too).
         used = list(src.labels)
     index = {lab: p for p, lab in enumerate(src.labels)}
@@ -173,13 +199,13 @@ def prepare(context, settings, source=None):
         "joint_types": joint_types_arg(settings.joint_types, seg),
         "parents": seg.parents(),
         "root": None,
-        "method": settings.method,
+        "method": method,
         "reweight": reweight,
         # Measured joint widths from the imported file (C3D PROCESSING).
-        "subject": markers.subject_of(src.id_block) if settings.method == "body" else None,
+        "subject": markers.subject_of(src.id_block) if method == "body" else None,
         # A structure the user made (collections, map) names the bones;
         # otherwise the core detects the full-body marker set.
-        "body_from_structure": seg.method in ("COLLECTIONS", "ARMATURE", "MAP") and seg.has_tree,
+        "body_from_structure": seg.method in USER_STRUCTURE and seg.has_tree,
     }
     return FitInput(
         source_name=src.name,
@@ -333,6 +359,7 @@ def stage(inp, result):
         rig = dict(rig, meshes=[dict(m, faces=[]) for m in rig["meshes"]])
     full = dict(report or {})
     full["segmentation"] = inp.segmentation.method
+    full["method"] = inp.options["method"]  # "auto" resolved (resolve_method)
     full["addon_warnings"] = inp.segmentation.problems() + list(inp.warnings)
     staged = Staged(rig, full, body=getattr(result, "body", None))
     if inp.settings.export_gltf:
@@ -432,7 +459,8 @@ def summary(report_json):
     worst = f", worst error {max(errs):.2f}%" if errs else ""
     n_out = sum(len(v.get("outliers") or []) for v in segs.values())
     excluded = f", {n_out} outlier sample(s) excluded (see the report)" if n_out else ""
-    return f"{len(segs)} segments, {len(rep.get('joints', []))} joints{worst}{excluded}"
+    how = {"body": "one skeleton, ", "segments": "by segments, "}.get(rep.get("method"), "")
+    return f"{how}{len(segs)} segments, {len(rep.get('joints', []))} joints{worst}{excluded}"
 
 
 class FitJob:

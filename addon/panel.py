@@ -99,7 +99,7 @@ class QUADRIG_PT_main(bpy.types.Panel):
         box = layout.box()
         box.prop(props, "model")
         box.prop(props, "method")
-        if props.method == "body":
+        if props.method in ("auto", "body"):  # Auto: on takes fitted as a body
             box.prop(props, "reweight")
         row = box.row()
         row.prop(props, "volume")

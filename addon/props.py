@@ -22,6 +22,12 @@ JOINT_ITEMS = [
     ("universal", "Universal", "Every joint is a ball joint"),
 ]
 METHOD_ITEMS = [
+    (
+        "auto",
+        "Auto",
+        "Body where the marker labels follow a full-body marker set (Plug-in Gait, CMU, "
+        "CGM 2), else Segments",
+    ),
     ("segments", "Segments", "Every segment on its own, then joints between them (the paper)"),
     (
         "body",
@@ -116,7 +122,7 @@ class QuadrigSceneProps(bpy.types.PropertyGroup):
     )
     segmentation: EnumProperty(name="Segments", items=SEGMENTATION_ITEMS, default="AUTO")
     model: EnumProperty(name="Model", items=MODEL_ITEMS, default="quadratic")
-    method: EnumProperty(name="Skeleton", items=METHOD_ITEMS, default="segments")
+    method: EnumProperty(name="Skeleton", items=METHOD_ITEMS, default="auto")
     reweight: EnumProperty(
         name="Marker Weights",
         description="Per-marker weights of the Body skeleton fit",

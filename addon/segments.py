@@ -111,7 +111,13 @@ class Segmentation:
 
 
 class SourceError(ValueError):
-    """No usable markers or segments; the message says what to fix."""
+    """No usable markers or segments; the message says what to fix.
+    ``structure``: the user's segmentation it was raised for ("COLLECTIONS",
+    "ARMATURE"), or None."""
+
+    def __init__(self, message, structure=None):
+        super().__init__(message)
+        self.structure = structure
 
 
 def _unique_labels(objects):
@@ -393,12 +399,13 @@ def find_segments(src, method="AUTO"):
         raise SourceError(f"unknown segmentation {method!r}: one of {', '.join(METHODS)}")
     seg = _structure(src, method) if method in ("AUTO", "COLLECTIONS", "ARMATURE") else None
     if seg is None and method in ("COLLECTIONS", "ARMATURE"):
-        raise SourceError(f"no segments found in '{src.name}': {_HOW[method]}")
+        raise SourceError(f"no segments found in '{src.name}': {_HOW[method]}", method)
     if seg is not None and not seg.segments:
         names = ", ".join(f"{s.name} ({len(s.markers)})" for s in seg.skipped)
         raise SourceError(
             f"no segments found in '{src.name}': every segment has fewer than "
-            f"{_core().MIN_MARKERS} markers: {names}"
+            f"{_core().MIN_MARKERS} markers: {names}",
+            seg.method,
         )
     if seg is None:
         seg = _from_core(_by_core(src, method))

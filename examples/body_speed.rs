@@ -158,7 +158,11 @@ fn joint_marker_distances(fit: &ArticulatedFit, positions: &Positions, labels: &
 
 /// The LM's iterations (cost, step norm, damping, accepted) in one line each.
 fn trace(fit: &ArticulatedFit) {
-    for it in &fit.summary.iterations {
+    if !flag("--trace") {
+        return;
+    }
+    let coarse = fit.coarse.iter().flat_map(|c| &c.iterations);
+    for it in coarse.chain(&fit.summary.iterations) {
         println!(
             "    it {:>3} cost {:.6e} step {:.3e} damping {:.1e} {}",
             it.iteration,

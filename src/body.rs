@@ -305,9 +305,7 @@ fn fit_body_stages(
         return Err(Error::invalid("positions have no frames"));
     }
     let mut warnings = Vec::new();
-    let present: Vec<bool> = (0..positions.markers())
-        .map(|p| (0..positions.frames()).any(|f| positions.is_visible(f, p)))
-        .collect();
+    let present = positions.seen_columns();
     let groups = resolve_segments(labels, &present, segments, &mut warnings)?;
     let fits = fit_segments(positions, &groups, options, progress)?;
     progress.set_stage(Stage::Tree);

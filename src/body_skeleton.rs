@@ -12,22 +12,34 @@
 //!
 //! Measured on this machine (16 Dec 2026, rigid bones): bone pins, 26
 //! segments, 4.83° / 9.78 mm against per-frame Kabsch 4.90° / 10.24 mm
-//! (`docs/bonepins.md`); CMU 01_01 (15 bones) is slow (82.7 s, LM at its
-//! iteration limit), which is why `segments` stays the default.
+//! (`docs/bonepins.md`); CMU 01_01 (15 bones) was slow then (82.7 s, LM at
+//! its iteration limit), which is why `segments` stayed the default.
+//!
+//! **The default, `auto`** (`BodyMethod::resolve`, since 22 Dec 2026):
+//! `body` where the labels follow a full-body marker set
+//! (`skeletons::detect`) and no segments were given, else `segments`. On
+//! those takes the segments path has no limbs to give (CMU 01_01: 7
+//! segments, no thighs, shanks or arms; the articulated fit 15 bones in
+//! 4.4–5.2 s), and on the synthetic Plug-in Gait humanoid its centres are
+//! 6.6 mm off on average, the pose 32 % / 44 % below Kabsch
+//! (`kinematic::fit`). Other takes (a cube, the bone-pin clusters, a
+//! segment map without a full-body set) keep the paper's per-segment path.
 
 use crate::body::{fit_body_observed, Body, BodyOptions, JointTypes, SegmentSpec};
 use crate::error::{Error, Result};
 use crate::kinematic::fit::{fit_articulated, ArticulatedFit, ArticulatedOptions};
 use crate::markers::Positions;
 use crate::progress::FitProgress;
-use crate::segments::skeletons::{resolve, BodyResolution, BodySource};
+use crate::segments::skeletons::{detect, resolve, BodyResolution, BodySource};
 use crate::segments::MIN_MARKERS;
 
-/// How `fit_body` fits a take. Spelled "segments" and "body".
+/// How `fit_body` fits a take. Spelled "auto", "segments" and "body".
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum BodyMethod {
-    /// Every segment on its own, then joints between them (the paper).
+    /// `Body` on a full-body marker set, else `Segments` (`resolve`).
     #[default]
+    Auto,
+    /// Every segment on its own, then joints between them (the paper).
     Segments,
     /// One articulated skeleton over the whole take.
     Body,
@@ -36,16 +48,38 @@ pub enum BodyMethod {
 impl BodyMethod {
     pub fn as_str(self) -> &'static str {
         match self {
+            BodyMethod::Auto => "auto",
             BodyMethod::Segments => "segments",
             BodyMethod::Body => "body",
         }
+    }
+
+    /// The method that fits a take with `labels` (`present[i]`: column i
+    /// is seen in some frame; None: all are): `Auto` is `Body` where the
+    /// labels follow a full-body marker set (`skeletons::detect`) and
+    /// `segments_given` is false (the caller's own segments are fitted as
+    /// segments unless it asks for `Body`), else `Segments` (module docs).
+    /// The one rule of Python's `fit_body`, the CLI and the add-on.
+    pub fn resolve(
+        self,
+        labels: &[String],
+        present: Option<&[bool]>,
+        segments_given: bool,
+    ) -> Result<BodyMethod> {
+        Ok(match self {
+            BodyMethod::Auto if !segments_given && detect(labels, present)?.is_some() => {
+                BodyMethod::Body
+            }
+            BodyMethod::Auto => BodyMethod::Segments,
+            m => m,
+        })
     }
 }
 
 crate::names::named!(
     BodyMethod,
     "body method",
-    [BodyMethod::Segments, BodyMethod::Body]
+    [BodyMethod::Auto, BodyMethod::Segments, BodyMethod::Body]
 );
 
 /// A whole-body fit: the per-segment body, the articulated skeleton and
@@ -88,9 +122,7 @@ fn stages(
             positions.markers()
         )));
     }
-    let present: Vec<bool> = (0..positions.markers())
-        .map(|p| (0..positions.frames()).any(|f| positions.is_visible(f, p)))
-        .collect();
+    let present = positions.seen_columns();
     let resolution = resolve(labels, Some(&present), source)?;
     let spec = &resolution.spec;
     let groups: Vec<(String, Vec<String>)> = spec
@@ -169,4 +201,49 @@ fn fit_in_mm(
         soft.scale_lengths(back);
     }
     Ok(fit)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
+
+    fn humanoid_labels() -> Vec<String> {
+        synthetic_humanoid(&HumanoidOptions {
+            frames: 10,
+            gaps: 0,
+            ..Default::default()
+        })
+        .unwrap()
+        .labels
+    }
+
+    #[test]
+    fn auto_is_body_on_a_full_body_marker_set_only() {
+        let pig = humanoid_labels();
+        let auto = BodyMethod::Auto;
+        assert_eq!(auto.resolve(&pig, None, false).unwrap(), BodyMethod::Body);
+        // The caller's own segments stay segments.
+        assert_eq!(
+            auto.resolve(&pig, None, true).unwrap(),
+            BodyMethod::Segments
+        );
+        // Prefix-labelled segments (no full-body set): the paper's path.
+        let cube: Vec<String> = (0..8).map(|i| format!("cube_M{i:02}")).collect();
+        assert_eq!(
+            auto.resolve(&cube, None, false).unwrap(),
+            BodyMethod::Segments
+        );
+        // A full-body set of which most columns are never seen is none.
+        let seen: Vec<bool> = (0..pig.len()).map(|i| i < 4).collect();
+        assert_eq!(
+            auto.resolve(&pig, Some(&seen), false).unwrap(),
+            BodyMethod::Segments
+        );
+        // Given methods are kept.
+        for m in [BodyMethod::Segments, BodyMethod::Body] {
+            assert_eq!(m.resolve(&cube, None, false).unwrap(), m);
+            assert_eq!(m.resolve(&pig, None, true).unwrap(), m);
+        }
+    }
 }

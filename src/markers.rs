@@ -91,6 +91,14 @@ impl Positions {
         !self.data[(f * self.markers + p) * 3].is_nan()
     }
 
+    /// Per column, whether it is seen in some frame (the `present` mask
+    /// of segmentation and marker-set detection).
+    pub fn seen_columns(&self) -> Vec<bool> {
+        (0..self.markers)
+            .map(|p| (0..self.frames).any(|f| self.is_visible(f, p)))
+            .collect()
+    }
+
     /// A new array with only the given markers (columns), in that order.
     pub fn select(&self, markers: &[usize]) -> Positions {
         let mut out = Positions::missing(self.frames, markers.len());

@@ -31,7 +31,10 @@ Model: TypeAlias = Literal["rigid", "weighted", "quadratic"]
 LocalFrame: TypeAlias = Literal["principal", "first", "optimal"]
 JointKind: TypeAlias = Literal["universal", "hinge"]
 Units: TypeAlias = Literal["mm", "cm", "m"]
-BodyMethod: TypeAlias = Literal["segments", "body"]
+BodyMethod: TypeAlias = Literal["auto", "segments", "body"]
+"""How ``fit_body`` fits a take: "auto" (the default) is "body" where the
+labels follow a full-body marker set and no segments are given, else
+"segments" (``body_method``)."""
 ReweightKind: TypeAlias = Literal["covariance", "scalar", "huber"]
 """Per-marker weights of the ``method="body"`` fit (``fit_body(reweight=)``),
 refitted from the residuals of the unweighted fit: "covariance" a 3×3
@@ -289,8 +292,8 @@ class Body:
     @property
     def frames(self) -> int: ...
     @property
-    def method(self) -> BodyMethod:
-        """How ``fit_body`` fitted this take."""
+    def method(self) -> Literal["segments", "body"]:
+        """How ``fit_body`` fitted this take ("auto" resolved)."""
     def animation(self, rate: float = 100.0) -> Animation | None:
         """The articulated skeleton's motion of a ``method="body"`` fit
         (None for ``method="segments"``)."""
@@ -520,29 +523,47 @@ def fit_body(
     units: Units | None = None,
     regularization: float | None = None,
     progress: FitProgress | None = None,
-    method: BodyMethod = "segments",
+    method: BodyMethod = "auto",
     marker_set: str = "auto",
     reweight: ReweightKind | None = None,
     subject: Mapping[str, float] | None = None,
 ) -> Body:
     """Fit every segment, the skeleton tree and its joints.
 
+    ``method="auto"`` (the default) fits as ``"body"`` where the labels
+    follow a full-body marker set (Plug-in Gait, CMU, CGM 2) and no
+    ``segments`` are given, else as ``"segments"`` (``body_method``);
+    ``Body.method`` says which ran, and a named ``marker_set`` asks for
+    ``"body"``.
+
     ``method="body"`` also fits one articulated skeleton over the take, its
     bones from a full-body marker set (``marker_set``) or from ``segments``
     given as a dict with ``parents``; with the quadratic model its bones
     with 4 markers or more get the soft tissue of the rig's shape keys
     (``bound`` and ``regularization`` as for the segments). ``reweight``
-    (``method="body"`` only) refits the skeleton with per-marker weights
+    (body fits only) refits the skeleton with per-marker weights
     (``ReweightKind``; a few more LM runs), recorded in
-    ``Body.skeleton["reweighting"]``. ``subject`` (``method="body"`` only):
-    the subject's measurements as ``Capture.subject`` gives them; the knee,
-    ankle and elbow widths in it (``LKneeWidth``, ... mm) replace the
+    ``Body.skeleton["reweighting"]``. ``subject`` (not with
+    ``method="segments"``; unused where "auto" fits segments): the subject's
+    measurements as ``Capture.subject`` gives them; the knee, ankle and
+    elbow widths in it (``LKneeWidth``, ... mm) replace the
     anthropometric proportions of the joint-marker rules.
 
     ``parents``: (parent, child) pairs — the order of ``Body.tree`` and of
     segment-map files — or a dict {child: parent}; None finds the tree from
     the motion. ``joint_types``: keys are child segments or "parent-child".
     ``progress``: poll from another thread, cancel to raise ``Cancelled``."""
+
+def body_method(
+    labels: Sequence[str],
+    present: Sequence[bool] | None = None,
+    method: BodyMethod = "auto",
+    segments_given: bool = False,
+) -> Literal["segments", "body"]:
+    """The method ``fit_body`` runs on a take with ``labels`` (``present``:
+    each column seen in some frame; None: all are): "auto" is "body" where
+    the labels follow a full-body marker set and ``segments_given`` is
+    false, else "segments"; the core's one rule."""
 
 def synthetic_chain(
     kind: ChainKind = "leg",

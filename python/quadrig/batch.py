@@ -52,9 +52,12 @@ DEFAULTS = {
     "volume": True,
     "bound": 0.5,
     "up_axis": "auto",  # "auto" (Y for .trc, Z for .c3d), "Y", "Z"
-    "method": "segments",  # "segments" or "body" (one articulated skeleton)
-    "bvh": False,  # with method "body": also write rig.bvh
-    "reweight": None,  # with method "body": None, "covariance", "scalar" or "huber"
+    # "auto" (body where the labels follow a full-body marker set, else
+    # segments: quadrig.body_method), "segments" or "body" (one articulated
+    # skeleton)
+    "method": "auto",
+    "bvh": False,  # on takes fitted as a body: also write rig.bvh
+    "reweight": None,  # on takes fitted as a body: None, "covariance", "scalar" or "huber"
 }
 
 
@@ -161,12 +164,10 @@ def _choose_segments(path: pathlib.Path, cap, segments: str) -> dict:
     ``segments`` is "auto", "prefix" or a segment map file. Groups under 3
     markers are skipped with a warning; a map whose labels are not all in
     the take fails it, naming them."""
-    import numpy as np
-
     import quadrig
     from quadrig import segment_map
 
-    present = [bool(x) for x in np.isfinite(cap.positions[..., 0]).any(axis=0)]
+    present = _present(cap)
     if segments in ("auto", "prefix"):
         method, m = segments, None
     else:
@@ -182,6 +183,13 @@ def _choose_segments(path: pathlib.Path, cap, segments: str) -> dict:
     return seg
 
 
+def _present(cap) -> list[bool]:
+    """Per marker column, whether it is seen in some frame."""
+    import numpy as np
+
+    return [bool(x) for x in np.isfinite(cap.positions[..., 0]).any(axis=0)]
+
+
 def _fit_report(path: pathlib.Path, options: dict):
     """Read and fit one take: (body, report, glTF options)."""
     import quadrig
@@ -193,7 +201,14 @@ def _fit_report(path: pathlib.Path, options: dict):
     markers_only = cap.select_kinds()
     skipped = cap.markers - markers_only.markers
     cap = markers_only
-    if options["method"] == "body":
+    # A segment map (given, or beside the take under "auto") is the user's
+    # own segments: method auto fits them as segments.
+    segments = options["segments"]
+    own_map = segments not in ("auto", "prefix") or (
+        segments == "auto" and quadrig.find_segment_map(str(path)) is not None
+    )
+    method = quadrig.body_method(list(cap.labels), _present(cap), options["method"], own_map)
+    if method == "body":
         body, seg = _fit_skeleton(cap, options)
     else:
         body, seg = _fit_segments(path, cap, options)
@@ -202,6 +217,15 @@ def _fit_report(path: pathlib.Path, options: dict):
         up = quadrig.default_up_axis(str(path))
     report = body.to_dict()
     report["warnings"] = seg["warnings"] + list(report.get("warnings", []))
+    if method == "segments":
+        # Only with --method auto (the CLI refuses these with segments).
+        unused = [f"--{k}" for k in ("bvh", "reweight") if options[k]]
+        if unused:
+            report["warnings"].append(
+                f"{' and '.join(unused)} not used: method auto fits this take by segments "
+                "(its labels follow no full-body marker set, or a segment map was given)"
+            )
+    report["method"] = method
     if body.skeleton is not None:
         report["skeleton"] = _skeleton_report(body.skeleton)
     report["capture"] = {
@@ -337,7 +361,7 @@ def run_take(path, out_dir, options: dict | None = None, force: bool = False) ->
         _remove_stale_staging(out_dir)
         body, report, gltf = _fit_report(path, options)
         report["input"], report["options"] = take_input, record
-        _write_take(out_dir, body, report, gltf, bvh=options["bvh"])
+        _write_take(out_dir, body, report, gltf, bvh=options["bvh"] and body.skeleton is not None)
         return {**table.row(path, out_dir, "ok", report), "report": report}
     except Exception as e:
         msg = error_text(e)

@@ -270,10 +270,12 @@ def _check_fit_options(ap: argparse.ArgumentParser, args) -> None:
         return
     if args.cluster and args.jobs:
         ap.error("argument --jobs: not with --cluster (the cluster's workers run the takes)")
-    if args.bvh and args.method != "body":
-        ap.error("argument --bvh: needs --method body (a per-segment rig is not connected)")
-    if args.reweight and args.method != "body":
-        ap.error("argument --reweight: needs --method body (it weights the skeleton's markers)")
+    if args.bvh and args.method == "segments":
+        ap.error("argument --bvh: not with --method segments (a per-segment rig is not connected)")
+    if args.reweight and args.method == "segments":
+        ap.error(
+            "argument --reweight: not with --method segments (it weights the skeleton's markers)"
+        )
     import quadrig
 
     try:
@@ -330,23 +332,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fit.add_argument(
         "--method",
-        default="segments",
-        choices=["segments", "body"],
-        help="'segments': every segment on its own, then joints (the paper; default); "
+        default="auto",
+        choices=["auto", "segments", "body"],
+        help="'auto' (default): 'body' on takes whose labels follow a full-body marker set "
+        "(Plug-in Gait, CMU, CGM 2) and no --segments map is given, else 'segments'; "
+        "'segments': every segment on its own, then joints (the paper); "
         "'body': also one articulated skeleton over the take, its bones from the full-body "
-        "marker set the take uses (Plug-in Gait, CMU, CGM 2) or from a --segments map file "
-        "with parents; the rig is then a connected armature",
+        "marker set the take uses or from a --segments map file with parents; the rig is "
+        "then a connected armature",
     )
     fit.add_argument(
         "--bvh",
         action="store_true",
-        help="with --method body: also write OUT/rig.bvh (Y up, capture units)",
+        help="on takes fitted as a body (--method body, or auto): also write OUT/rig.bvh "
+        "(Y up, capture units)",
     )
     fit.add_argument(
         "--reweight",
         default=None,
         choices=["covariance", "scalar", "huber"],
-        help="with --method body: refit the skeleton with per-marker weights from its "
+        help="on takes fitted as a body: refit the skeleton with per-marker weights from its "
         "residuals ('covariance': a 3x3 inverse covariance per marker in its bone's frame; "
         "'scalar': one inverse variance per marker; 'huber': Huber weights per sample); "
         "a few more fits of the skeleton; the report's skeleton.reweighting records the "

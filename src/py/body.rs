@@ -758,14 +758,24 @@ fn reweighting_dict<'py>(py: Python<'py>, r: &Reweighting) -> PyResult<Bound<'py
 }
 
 /// `reweight=`: None / absent for the unweighted body fit, else the kind
-/// with the core's default rounds, floor and tolerance; only with
-/// `method="body"`.
-fn reweight_arg(arg: &Arg<'_>, method: BodyMethod) -> PyResult<Option<ReweightOptions>> {
+/// with the core's default rounds, floor and tolerance; only where the
+/// take is fitted as a body (`method`, "auto" resolved).
+fn reweight_arg(
+    arg: &Arg<'_>,
+    asked: BodyMethod,
+    method: BodyMethod,
+) -> PyResult<Option<ReweightOptions>> {
     let kind: Option<ReweightKind> = arg.optional("reweight")?;
     if method == BodyMethod::Segments && kind.is_some() {
-        return Err(PyValueError::new_err(
-            "reweight: used only with method='body'",
-        ));
+        let why = if asked == BodyMethod::Auto {
+            "; method='auto' fits this take by segments (its labels follow no \
+             full-body marker set, or segments were given)"
+        } else {
+            ""
+        };
+        return Err(PyValueError::new_err(format!(
+            "reweight: used only with method='body'{why}"
+        )));
     }
     Ok(kind.map(|kind| ReweightOptions {
         kind,
@@ -795,12 +805,15 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
 ///     joint_types: Literal['auto'] | Mapping[str, JointKind] | None = 'auto',
 ///     model: Model = 'quadratic', volume: bool = True, bound: float = 0.5,
 ///     root: str | None = None, units: Units | None = None, regularization: float | None = None,
-///     progress: FitProgress | None = None, method: BodyMethod = 'segments',
+///     progress: FitProgress | None = None, method: BodyMethod = 'auto',
 ///     marker_set: str = 'auto', reweight: ReweightKind | None = None,
 ///     subject: Mapping[str, float] | None = None) -> Body
 ///
 /// Fit every segment, the skeleton tree and its joints.
 ///
+/// `method="auto"` (the default) is "body" where the labels follow a
+/// full-body marker set (Plug-in Gait, CMU, CGM 2; `body_method`) and no
+/// `segments` are given, else "segments"; `Body.method` says which ran.
 /// `method="body"` also fits one articulated skeleton over the whole take
 /// (`quadrig::body_skeleton`): its bones from a full-body marker set
 /// (`marker_set`: "auto" detects it, or a name of `BODY_MARKER_SET_NAMES`)
@@ -808,12 +821,12 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
 /// markers or more is also fitted as a segment. `Body.animation()`,
 /// `Body.skeleton` and `Body.write_bvh` then give the skeleton, and
 /// `Body.rig` / `export_gltf` write it as a connected armature.
-/// `reweight` ("covariance", "scalar" or "huber"; `method="body"` only)
+/// `reweight` ("covariance", "scalar" or "huber"; body fits only)
 /// refits the skeleton with per-marker weights from its residuals
 /// (`kinematic::reweight`, the core's default rounds: a few more LM runs);
-/// `Body.skeleton["reweighting"]` records them. `subject` (`method="body"`
-/// only): the subject's measurements, as `Capture.subject` gives them; the
-/// joint-marker rules take the knee, ankle and elbow widths from it
+/// `Body.skeleton["reweighting"]` records them. `subject` (not with
+/// `method="segments"`; unused where "auto" fits segments): the subject's
+/// measurements, as `Capture.subject` gives them; the joint-marker rules take the knee, ankle and elbow widths from it
 /// (`LKneeWidth`, `RAnkleWidth`, ... in mm; Plug-in Gait's names) instead
 /// of the anthropometric proportions.
 ///
@@ -836,7 +849,7 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
                  marker_set=Arg::Absent, reweight=Arg::Absent, subject=Arg::Absent),
     text_signature = "(positions, labels, segments='prefix', parents=None, joint_types='auto', \
                       model='quadratic', volume=True, bound=0.5, root=None, units=None, \
-                      regularization=None, progress=None, method='segments', marker_set='auto', \
+                      regularization=None, progress=None, method='auto', marker_set='auto', \
                       reweight=None, subject=None)"
 )]
 #[allow(clippy::too_many_arguments)]
@@ -861,24 +874,37 @@ fn fit_body<'py>(
 ) -> PyResult<PyBody> {
     let pos = positions_from_py(positions, "positions")?;
     let labels: Vec<String> = extract(labels, "labels")?;
-    let method: BodyMethod = method.or("method", BodyMethod::default())?;
+    let asked: BodyMethod = method.or("method", BodyMethod::default())?;
     let marker_set: Option<String> = marker_set.optional("marker_set")?;
-    if method == BodyMethod::Segments && marker_set.as_deref().is_some_and(|m| m != "auto") {
+    let named_set = marker_set.as_deref().is_some_and(|m| m != "auto");
+    if asked == BodyMethod::Segments && named_set {
         return Err(PyValueError::new_err(
             "marker_set: used only with method='body'",
-        ));
-    }
-    let reweight = reweight_arg(&reweight, method)?;
-    let subject: Option<Vec<(String, f64)>> = subject.optional("subject")?;
-    if method == BodyMethod::Segments && subject.is_some() {
-        return Err(PyValueError::new_err(
-            "subject: used only with method='body'",
         ));
     }
     // None is the default for these two as well as absence.
     let spec = segments
         .optional::<SegmentSpec>("segments")?
         .unwrap_or(SegmentSpec::Prefix);
+    // "auto": the core's rule (`BodyMethod::resolve`); a named marker set
+    // asks for the skeleton.
+    let method = match asked {
+        BodyMethod::Auto if named_set => BodyMethod::Body,
+        // The fit itself names the mismatch of labels and columns.
+        BodyMethod::Auto if labels.len() != pos.markers() => BodyMethod::Segments,
+        m => m.resolve(
+            &labels,
+            Some(&pos.seen_columns()),
+            matches!(spec, SegmentSpec::Explicit(_)),
+        )?,
+    };
+    let subject: Option<Vec<(String, f64)>> = subject.optional("subject")?;
+    if asked == BodyMethod::Segments && subject.is_some() {
+        return Err(PyValueError::new_err(
+            "subject: used only with method='body'",
+        ));
+    }
+    let reweight = reweight_arg(&reweight, asked, method)?;
     let jt = joint_types
         .optional::<JointTypes>("joint_types")?
         .unwrap_or(JointTypes::Auto);
@@ -1052,10 +1078,37 @@ fn synthetic_chain<'py>(
     Ok(d)
 }
 
+/// body_method(labels: Sequence[str], present: Sequence[bool] | None = None,
+///     method: BodyMethod = 'auto', segments_given: bool = False) -> Literal['segments', 'body']
+///
+/// The method `fit_body` runs on a take with `labels` (`present[i]`:
+/// column i is seen in some frame; None: all are): "auto" is "body" where
+/// the labels follow a full-body marker set and `segments_given` is false,
+/// else "segments"; "segments" and "body" are returned as they are. The
+/// core's one rule (`BodyMethod::resolve`), for callers that prepare the
+/// fit's inputs by method (the CLI's batch, the add-on).
+#[pyfunction]
+#[pyo3(
+    signature = (labels, present=None, method=Arg::Absent, segments_given=false),
+    text_signature = "(labels, present=None, method='auto', segments_given=False)"
+)]
+fn body_method(
+    labels: Vec<String>,
+    present: Option<Vec<bool>>,
+    method: Arg<'_>,
+    segments_given: bool,
+) -> PyResult<&'static str> {
+    let method: BodyMethod = method.or("method", BodyMethod::default())?;
+    Ok(method
+        .resolve(&labels, present.as_deref(), segments_given)?
+        .as_str())
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyBody>()?;
     m.add_class::<PyJoint>()?;
     m.add_function(wrap_pyfunction!(fit_body, m)?)?;
+    m.add_function(wrap_pyfunction!(body_method, m)?)?;
     m.add_function(wrap_pyfunction!(synthetic_chain, m)?)?;
     Ok(())
 }

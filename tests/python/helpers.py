@@ -1,4 +1,4 @@
-"""Small helpers shared by the bpy tests."""
+"""Small helpers shared by the tests (bpy and the module)."""
 
 import numpy as np
 
@@ -149,3 +149,21 @@ def articulated_markers():
                 )
             )
     return out
+
+
+def write_trc(path, positions, labels, first_frame=1, rate=100.0):
+    """A TRC file of ``positions`` (F, M, 3) in mm, NaN as empty cells."""
+    rows = [
+        f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame"
+        "\tOrigNumFrames",
+        f"{rate:g}\t{rate:g}\t{positions.shape[0]}\t{len(labels)}\tmm\t{rate:g}\t{first_frame}"
+        f"\t{positions.shape[0]}",
+        "Frame#\tTime\t" + "\t\t\t".join(labels),
+        "\t\t" + "\t".join(f"X{k + 1}\tY{k + 1}\tZ{k + 1}" for k in range(len(labels))),
+    ]
+    for f in range(positions.shape[0]):
+        vals = "\t".join("" if np.isnan(v) else f"{v:.5f}" for v in positions[f].ravel())
+        rows.append(f"{first_frame + f}\t{f / rate:.5f}\t{vals}")
+    path.write_text("\n".join(rows) + "\n")
+    return path

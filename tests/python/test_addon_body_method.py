@@ -124,14 +124,47 @@ def test_subject_measurements_on_the_collection_reach_the_body_fit(scene, qr):
 
 
 def test_marker_weights_are_not_sent_with_skeleton_segments(qr):
-    """Marker Weights is a Body setting: with Skeleton: Segments it is not
-    passed to the core (which would refuse it)."""
+    """Marker Weights is a Body setting: on a take fitted by segments (the
+    method ``resolve_method`` gives) it is not passed to the core (which
+    would refuse it)."""
     s = qr.fitting.FitSettings(method="segments", reweight="covariance")
-    assert qr.fitting.reweight_arg(s) is None
-    s.method = "body"
-    assert qr.fitting.reweight_arg(s) == "covariance"
+    assert qr.fitting.reweight_arg(s, "segments") is None
+    assert qr.fitting.reweight_arg(s, "body") == "covariance"
     s.reweight = "NONE"
-    assert qr.fitting.reweight_arg(s) is None
+    assert qr.fitting.reweight_arg(s, "body") is None
+
+
+def test_skeleton_auto_fits_a_full_body_set_as_a_body_and_a_cube_by_segments(scene, qr):
+    """Skeleton: Auto (the default) is the core's rule: the humanoid's
+    Plug-in Gait labels give one connected skeleton, the report says
+    "one skeleton"; a collection of cube markers (no full-body set) gives
+    the per-segment rig."""
+    import bpy
+
+    props = scene.quadrig
+    assert props.method == "auto"
+    _humanoid_scene(qr, scene)
+    assert bpy.ops.quadrig.fit() == {"FINISHED"}
+    arm = bpy.data.objects[props.last_rig]
+    body = qr.fitting.body_of(bpy.context, arm)
+    assert body.method == "body" and len(body.skeleton["bones"]) == 15
+    assert arm.data.bones["L_shank"].use_connect
+    report = json.loads(props.results_json)
+    assert report["method"] == "body"
+    assert qr.fitting.summary(props.results_json).startswith("one skeleton, ")
+    assert json.loads(arm[qr.fitting.FIT_SETTINGS])["method"] == "auto"
+
+    cube = quadrig.synthetic_cube(frames=40, seed=1)
+    labels = [f"cube_M{i:02d}" for i in range(cube["positions"].shape[1])]
+    coll = qr.importer.create_marker_empties(
+        bpy.context, "cube", labels, cube["positions"] * 0.01, 100.0, 1
+    )
+    props.source = coll
+    assert bpy.ops.quadrig.fit() == {"FINISHED"}
+    arm = bpy.data.objects[props.last_rig]
+    assert qr.fitting.body_of(bpy.context, arm).method == "segments"
+    assert json.loads(props.results_json)["method"] == "segments"
+    assert qr.fitting.summary(props.results_json).startswith("by segments, 1 segments")
 
 
 def _check_connected(scene, arm, anim, frames, start=1):

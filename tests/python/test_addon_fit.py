@@ -97,6 +97,9 @@ def test_fit_writes_rig_and_results(scene, qr, stub_core):
     assert opts["model"] == "weighted" and opts["bound"] == 0.25  # scene prop, override
     assert opts["rate"] == pytest.approx(50.0) and opts["name"] == "walk"
     assert opts["joint_types"] == "auto" and opts["parents"] is None
+    # Plug-in Gait labels, but in the user's own collections: Skeleton:
+    # Auto fits them as segments (fitting.resolve_method).
+    assert scene.quadrig.method == "auto" and opts["method"] == "segments"
     arm = bpy.data.objects["walk_rig"]
     assert arm["quadrig_fit_id"] == walk["quadrig_source_fit_id"]
     res = json.loads(scene.quadrig.results_json)

@@ -119,8 +119,9 @@ def test_panel_draws_settings_segments_and_results(scene, qr, rigdata):
 
 
 def test_marker_weights_are_drawn_under_skeleton_body(scene, qr):
-    """Marker Weights shows under Skeleton only when Skeleton is Body, and
-    the results say which weights the fit used."""
+    """Marker Weights shows under Skeleton only when Skeleton is Body or
+    Auto (the default; a full-body set is fitted as a body), and the
+    results say which weights the fit used."""
     import bpy
 
     props = scene.quadrig
@@ -138,11 +139,16 @@ def test_marker_weights_are_drawn_under_skeleton_body(scene, qr):
         bpy.types.QUADRIG_PT_main.draw(Self(), bpy.context)
         return log
 
+    methods = type(props).bl_rna.properties["method"].enum_items
+    assert [i.identifier for i in methods] == ["auto", "segments", "body"]
+    assert props.method == "auto"
+    props.method = "segments"
     assert ("prop", "reweight") not in drawn()
-    props.method = "body"
-    log = drawn()
-    props_drawn = [e[1] for e in log if e[0] == "prop"]
-    assert props_drawn.index("reweight") == props_drawn.index("method") + 1
+    for method in ("auto", "body"):
+        props.method = method
+        log = drawn()
+        props_drawn = [e[1] for e in log if e[0] == "prop"]
+        assert props_drawn.index("reweight") == props_drawn.index("method") + 1
     rw = {"kind": "scalar", "rounds": 2, "objective": [3.0, 2.0, 1.5], "rejected": False}
     props.results_json = json.dumps({"segments": {}, "joints": [], "reweighting": rw})
     props.last_rig = "markers_rig"

@@ -15,6 +15,7 @@ import sys
 import numpy as np
 import pytest
 import quadrig
+from helpers import write_trc
 from quadrig import cli, outputs
 
 
@@ -32,23 +33,6 @@ def run(*args, cwd=None, limit_bytes=None):
     )
     assert "Traceback" not in r.stdout + r.stderr, r.stdout + r.stderr
     return r
-
-
-def write_trc(path, positions, labels, first_frame=1, rate=100.0):
-    rows = [
-        f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
-        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame"
-        "\tOrigNumFrames",
-        f"{rate:g}\t{rate:g}\t{positions.shape[0]}\t{len(labels)}\tmm\t{rate:g}\t{first_frame}"
-        f"\t{positions.shape[0]}",
-        "Frame#\tTime\t" + "\t\t\t".join(labels),
-        "\t\t" + "\t".join(f"X{k + 1}\tY{k + 1}\tZ{k + 1}" for k in range(len(labels))),
-    ]
-    for f in range(positions.shape[0]):
-        vals = "\t".join("" if np.isnan(v) else f"{v:.4f}" for v in positions[f].ravel())
-        rows.append(f"{first_frame + f}\t{f / rate:.4f}\t{vals}")
-    path.write_text("\n".join(rows) + "\n")
-    return path
 
 
 @pytest.fixture(scope="module")
