@@ -281,6 +281,7 @@ def _fit(positions, labels, segments, options, progress=None):
     report = body.to_dict()
     if body.skeleton is not None:
         report["reweighting"] = body.skeleton["reweighting"]
+        report["joint_widths"] = body.skeleton["joint_widths"]  # measured, used
     return CoreResult(rig, report, write_gltf, body)
 
 

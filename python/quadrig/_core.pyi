@@ -303,7 +303,10 @@ class Body:
         (source, bones, parents, joint_models, bone_lengths, markers,
         marker_rms, bone_rms, termination, message, iterations,
         centre_source, dropped, warnings, soft_bones, soft_costs,
-        reweighting); None for ``method="segments"``. ``reweighting``: None
+        reweighting, joint_widths); None for ``method="segments"``.
+        ``joint_widths``: the measured widths of ``fit_body(subject=)`` the
+        joint-marker rules took in place of the anthropometric proportions,
+        by Plug-in Gait name in mm ({} when none applies). ``reweighting``: None
         without ``fit_body(reweight=)``, else {"kind", "rounds" (weighted
         refits run), "objective" (after the unweighted fit and each kept
         round, non-increasing), "rejected" (the last refit raised it and was

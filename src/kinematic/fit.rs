@@ -304,6 +304,11 @@ pub struct ArticulatedFit {
     pub coarse: Option<Summary>,
     /// What the reweighted rounds did (with `ArticulatedOptions::reweight`).
     pub reweighting: Option<Reweighting>,
+    /// The measured joint widths the joint-marker rules take in place of
+    /// the anthropometric proportions: those given whose lateral marker is
+    /// attached (`JointWidths::used_by`; Plug-in Gait names, mm); empty
+    /// when none was given or none applies.
+    pub joint_widths: Vec<(String, f64)>,
 }
 
 /// Checks the spec against the take and the joint models.
@@ -444,15 +449,17 @@ pub fn fit_articulated(
     );
     let animation = animation(&init.layout, &x, spec, positions)?;
     warnings.extend(symmetry_warnings(&animation.skeleton, options.mm_per_unit));
+    let markers: Vec<MarkerAttach> = (0..init.layout.marker_bone.len())
+        .map(|k| MarkerAttach {
+            label: spec.labels[init.layout.marker_column[k]].clone(),
+            bone: init.layout.marker_bone[k],
+            offset: x.shared.markers[k],
+        })
+        .collect();
+    let attached: Vec<String> = markers.iter().map(|m| m.label.clone()).collect();
     let fit = ArticulatedFit {
         animation,
-        markers: (0..init.layout.marker_bone.len())
-            .map(|k| MarkerAttach {
-                label: spec.labels[init.layout.marker_column[k]].clone(),
-                bone: init.layout.marker_bone[k],
-                offset: x.shared.markers[k],
-            })
-            .collect(),
+        markers,
         marker_rms,
         bone_rms,
         summary,
@@ -461,6 +468,7 @@ pub fn fit_articulated(
         soft_tissue: soft,
         coarse: coarse.map(|c| c.summary),
         reweighting,
+        joint_widths: options.joint_widths.used_by(&attached),
     };
     if let Some(p) = progress {
         p.segment_done();

@@ -181,12 +181,7 @@ impl JointWidths {
                 .map(|&(_, v)| v)
                 .filter(|v| v.is_finite() && *v > 0.0)
         };
-        let sides = |joint: &str| {
-            [
-                find(&format!("L{joint}Width")),
-                find(&format!("R{joint}Width")),
-            ]
-        };
+        let sides = |joint: &str| [find(&width_name(0, joint)), find(&width_name(1, joint))];
         JointWidths {
             knee: sides("Knee"),
             ankle: sides("Ankle"),
@@ -202,14 +197,40 @@ impl JointWidths {
     /// The measured width (mm) at the joint a lateral marker labelled
     /// `label` sits on, if given.
     pub fn of(&self, label: &str) -> Option<f64> {
-        let (side, _) = sided(label)?;
-        match joint_marker(label)? {
-            JointMarker::KneeLateral => self.knee[side],
-            JointMarker::AnkleLateral => self.ankle[side],
-            JointMarker::ElbowLateral => self.elbow[side],
-            _ => None,
-        }
+        self.named(label).map(|(_, v)| v)
     }
+
+    /// The measured width at the joint of a lateral marker labelled `label`,
+    /// if given, with its Plug-in Gait name (`LKNE` → `LKneeWidth`).
+    fn named(&self, label: &str) -> Option<(String, f64)> {
+        let (side, _) = sided(label)?;
+        let (joint, width) = match joint_marker(label)? {
+            JointMarker::KneeLateral => ("Knee", self.knee[side]),
+            JointMarker::AnkleLateral => ("Ankle", self.ankle[side]),
+            JointMarker::ElbowLateral => ("Elbow", self.elbow[side]),
+            _ => return None,
+        };
+        Some((width_name(side, joint), width?))
+    }
+
+    /// The given widths the joint-marker rules use on a take with marker
+    /// `labels` (those whose lateral marker it has), by their Plug-in Gait
+    /// names, in the order of the labels.
+    pub fn used_by(&self, labels: &[String]) -> Vec<(String, f64)> {
+        let mut out: Vec<(String, f64)> = Vec::new();
+        for (name, v) in labels.iter().filter_map(|l| self.named(l)) {
+            if !out.iter().any(|(n, _)| *n == name) {
+                out.push((name, v));
+            }
+        }
+        out
+    }
+}
+
+/// The Plug-in Gait name of a measured joint width (side 0 left, 1 right;
+/// `joint` "Knee", "Ankle" or "Elbow"): `LKneeWidth`, ...
+fn width_name(side: usize, joint: &str) -> String {
+    format!("{}{joint}Width", ["L", "R"][side])
 }
 
 /// A label's marker name, its subject prefix `name:` dropped.
@@ -498,6 +519,20 @@ mod tests {
         assert_eq!(w.of("LANK"), Some(72.0));
         assert_eq!(w.of("LWRA"), None, "no width for the wrist bar");
         assert!(JointWidths::default().is_empty() && !w.is_empty());
+        // Those a take's markers use, by their Plug-in Gait names, once.
+        let labels: Vec<String> = ["subj:LKNE", "RKNE", "LTHI", "LKNE", "LANK"]
+            .iter()
+            .map(|l| l.to_string())
+            .collect();
+        let used = w.used_by(&labels);
+        assert_eq!(
+            used,
+            vec![
+                ("LKneeWidth".to_string(), 102.0),
+                ("LAnkleWidth".to_string(), 72.0)
+            ]
+        );
+        assert!(w.used_by(&labels[1..3]).is_empty());
         // The rule then offsets the marker by (width + marker) / 2.
         let markers = THIGH;
         let site = thigh_site(&w);

@@ -475,7 +475,10 @@ impl PyBody {
     /// with its soft tissue), `termination`, `message`, `iterations`,
     /// `centre_source`, `dropped` bones, `warnings`, and the soft tissue of
     /// the rig's shape keys: `soft_bones` (the bones that deform) and
-    /// `soft_costs` (the joint cost J before and after it).
+    /// `soft_costs` (the joint cost J before and after it), `reweighting`,
+    /// and `joint_widths`: the measured widths (`subject`) the joint-marker
+    /// rules took in place of the anthropometric proportions, by Plug-in
+    /// Gait name in mm (empty: none given, or no lateral marker for them).
     #[getter]
     fn skeleton<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         let Some(sk) = &self.skeleton else {
@@ -532,6 +535,11 @@ impl PyBody {
             "soft_costs",
             soft.map_or_else(Vec::new, |s| s.costs.clone()),
         )?;
+        let widths = PyDict::new(py);
+        for (name, mm) in &sk.fit.joint_widths {
+            widths.set_item(name, mm)?;
+        }
+        d.set_item("joint_widths", widths)?;
         let rw = sk.fit.reweighting.as_ref();
         d.set_item(
             "reweighting",

@@ -94,10 +94,13 @@ def test_subject_measurements_on_the_collection_reach_the_body_fit(scene, qr):
     coll = _humanoid_scene(qr, scene)
     frames = range(0, FRAMES, 10)
 
-    def knee_to_kne():
+    def knee_to_kne(widths):
         assert bpy.ops.quadrig.fit(method="body") == {"FINISHED"}
         arm = bpy.data.objects[scene.quadrig.last_rig]
         body = qr.fitting.body_of(bpy.context, arm)
+        # The widths the rules took are recorded (Height is not one).
+        assert body.skeleton["joint_widths"] == widths
+        assert json.loads(scene.quadrig.results_json)["joint_widths"] == widths
         joints = body.animation(rate=100.0).joint_positions()
         names = list(body.skeleton["bones"])
         out = {}
@@ -115,10 +118,10 @@ def test_subject_measurements_on_the_collection_reach_the_body_fit(scene, qr):
             out[side] = 1000.0 * float(np.mean(d))  # mm
         return out
 
-    plain = knee_to_kne()
+    plain = knee_to_kne({})
     coll[qr.markers.SUBJECT_KEY] = {"LKneeWidth": 160.0, "Height": 1750.0}
     assert qr.markers.subject_of(coll) == {"LKneeWidth": 160.0, "Height": 1750.0}
-    wide = knee_to_kne()
+    wide = knee_to_kne({"LKneeWidth": 160.0})
     assert wide["L"] > plain["L"] + 15.0, (plain, wide)
     assert abs(wide["R"] - plain["R"]) < 5.0, (plain, wide)
 

@@ -192,8 +192,11 @@ def test_subject_widths_move_the_knees_to_the_measured_width(shared):
         )
     labels = list(full.labels)
 
+    widths = {}
+
     def knees(subject):
         b = quadrig.fit_body(cap.positions, cap.labels, method="body", units="mm", subject=subject)
+        widths["measured" if subject else None] = b.skeleton["joint_widths"]
         joints = np.asarray(b.animation(cap.rate).joint_positions())
         out = {}
         for side in "LR":
@@ -207,6 +210,15 @@ def test_subject_widths_move_the_knees_to_the_measured_width(shared):
         return out
 
     none, measured = knees(None), knees(cap.subject)
+    # The skeleton records which measured widths its rules took: the file's
+    # knee and ankle widths (no elbow markers on this lower-body set).
+    assert widths[None] == {}
+    assert widths["measured"] == {
+        "LKneeWidth": 102.0,
+        "RKneeWidth": 101.0,
+        "LAnkleWidth": cap.subject["LAnkleWidth"],
+        "RAnkleWidth": cap.subject["RAnkleWidth"],
+    }
     for side in "LR":
         assert measured[side][0] > none[side][0] + 2.0, (side, none, measured)
         assert measured[side][1] < none[side][1] - 1.0, (side, none, measured)
