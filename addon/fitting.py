@@ -279,9 +279,12 @@ def _fit(positions, labels, segments, options, progress=None):
         body.export_gltf(path, up_axis="Z", **gltf)
 
     report = body.to_dict()
-    if body.skeleton is not None:
-        report["reweighting"] = body.skeleton["reweighting"]
-        report["joint_widths"] = body.skeleton["joint_widths"]  # measured, used
+    if (sk := body.skeleton) is not None:
+        report["reweighting"] = sk["reweighting"]
+        report["joint_widths"] = sk["joint_widths"]  # measured, used
+        # What the panel and the report line show of the skeleton.
+        keys = ("source", "bones", "parents", "bone_lengths", "iterations", "termination")
+        report["skeleton"] = {k: sk[k] for k in keys}
     return CoreResult(rig, report, write_gltf, body)
 
 
@@ -460,7 +463,10 @@ def summary(report_json):
     worst = f", worst error {max(errs):.2f}%" if errs else ""
     n_out = sum(len(v.get("outliers") or []) for v in segs.values())
     excluded = f", {n_out} outlier sample(s) excluded (see the report)" if n_out else ""
-    how = {"body": "one skeleton, ", "segments": "by segments, "}.get(rep.get("method"), "")
+    if sk := rep.get("skeleton"):
+        head = f"one skeleton of {len(sk['bones'])} bones ({sk['source']}), {len(segs)} fitted"
+        return f"{head} segments{worst}{excluded}"
+    how = "by segments, " if rep.get("method") == "segments" else ""
     return f"{how}{len(segs)} segments, {len(rep.get('joints', []))} joints{worst}{excluded}"
 
 

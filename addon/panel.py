@@ -21,6 +21,20 @@ def parsed_results(text):
 def _draw_results(layout, props, res):
     box = layout.box()
     box.label(text=f"Rig: {props.last_rig}", icon="OUTLINER_OB_ARMATURE")
+    if sk := res.get("skeleton"):
+        # Skeleton: Body (or Auto on a full-body set): the connected bones.
+        col = box.column(align=True)
+        bones = sk.get("bones", [])
+        col.label(
+            text=f"Skeleton: {len(bones)} bones ({sk.get('source')}), "
+            f"{sk.get('iterations')} it ({sk.get('termination')})",
+            icon="ARMATURE_DATA",
+        )
+        # A stored report is drawn as it is (draw never raises): strict=False.
+        rows = zip(bones, sk.get("parents", []), sk.get("bone_lengths", []), strict=False)
+        for bone, parent, length in rows:
+            if parent is not None and length is not None:
+                col.label(text=f"{parent} → {bone}: {1000 * length:.1f} mm")
     col = box.column(align=True)
     for name, seg in res.get("segments", {}).items():
         err = seg.get("error_percent")

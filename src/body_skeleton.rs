@@ -140,11 +140,23 @@ fn stages(
             resolution.source
         )));
     }
+    // The per-segment joints are the skeleton's between fitted bones (a
+    // foot's shank with 2 markers is not fitted: the foot is a root there).
+    // Left to the motion, the tree joined bones no joint joins (CMU 01_01:
+    // pelvis -> L_foot, 109 mm residual; L_foot -> R_foot).
+    let fitted = |b: usize| spec.bones[b].markers.len() >= MIN_MARKERS;
+    let pairs: Vec<(String, String)> = (0..spec.bones.len())
+        .filter(|&b| fitted(b))
+        .filter_map(|b| {
+            let p = spec.bones[b].parent.filter(|&p| fitted(p))?;
+            Some((spec.bones[p].name.clone(), spec.bones[b].name.clone()))
+        })
+        .collect();
     let mut body = fit_body_observed(
         positions,
         labels,
         SegmentSpec::Explicit(groups),
-        None,
+        Some(&pairs),
         JointTypes::Auto,
         options,
         progress,
@@ -152,6 +164,9 @@ fn stages(
     if progress.is_cancelled() {
         return Err(Error::Cancelled);
     }
+    // The articulated skeleton connects what the per-segment tree cannot.
+    body.warnings
+        .retain(|w| !w.starts_with(crate::joints::tree::NOT_CONNECTED));
     let fit = fit_in_mm(positions, spec, articulated, progress)?;
     body.warnings.extend(resolution.warnings.iter().cloned());
     body.warnings.extend(fit.warnings.iter().cloned());

@@ -63,6 +63,9 @@ fn find(p: &mut [usize], mut x: usize) -> usize {
     x
 }
 
+/// How the warning about a tree of several components begins.
+pub const NOT_CONNECTED: &str = "the skeleton is not connected";
+
 /// Build the tree. `names[i]`, `motions[i]`, `sizes[i]` describe segment i;
 /// `parents` are (parent, child) name pairs when given (the order of
 /// `Body::tree` and of the segment-map files).
@@ -128,8 +131,7 @@ pub fn build_tree(
             "no plausible joint to the rest"
         };
         warnings.push(format!(
-            "the skeleton is not connected: {} extra root(s) {} ({why}); their bones get no \
-             parent",
+            "{NOT_CONNECTED}: {} extra root(s) {} ({why}); their bones get no parent",
             others.len(),
             others.join(", ")
         ));

@@ -154,7 +154,10 @@ def test_skeleton_auto_fits_a_full_body_set_as_a_body_and_a_cube_by_segments(sce
     assert arm.data.bones["L_shank"].use_connect
     report = json.loads(props.results_json)
     assert report["method"] == "body"
-    assert qr.fitting.summary(props.results_json).startswith("one skeleton, ")
+    assert report["skeleton"]["bones"] == body.skeleton["bones"]
+    assert report["skeleton"]["bone_lengths"] == body.skeleton["bone_lengths"]
+    line = qr.fitting.summary(props.results_json)
+    assert line.startswith("one skeleton of 15 bones (marker set Plug-in Gait), "), line
     assert json.loads(arm[qr.fitting.FIT_SETTINGS])["method"] == "auto"
 
     cube = quadrig.synthetic_cube(frames=40, seed=1)

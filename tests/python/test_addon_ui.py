@@ -154,6 +154,19 @@ def test_marker_weights_are_drawn_under_skeleton_body(scene, qr):
     props.last_rig = "markers_rig"
     labels = [e[2].get("text", "") for e in drawn() if e[0] == "label"]
     assert "Marker weights: scalar, 2 round(s)" in labels
+    # A body fit's results show its skeleton: bones, source, lengths in mm.
+    sk = {
+        "source": "marker set CMU",
+        "bones": ["pelvis", "L_thigh"],
+        "parents": [None, "pelvis"],
+        "bone_lengths": [None, 0.1292],
+        "iterations": 7,
+        "termination": "function_tolerance",
+    }
+    props.results_json = json.dumps({"segments": {}, "joints": [], "skeleton": sk})
+    labels = [e[2].get("text", "") for e in drawn() if e[0] == "label"]
+    assert "Skeleton: 2 bones (marker set CMU), 7 it (function_tolerance)" in labels
+    assert "pelvis → L_thigh: 129.2 mm" in labels
 
 
 def test_bound_default_and_range_are_the_cores(scene):

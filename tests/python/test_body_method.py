@@ -41,6 +41,11 @@ def test_humanoid_gives_a_full_skeleton_near_the_truth(humanoid, body):
     truth = dict(zip(humanoid["bones"], humanoid["bone_lengths"], strict=True))
     for arm in ("L_upper_arm", "R_upper_arm", "R_forearm"):
         assert abs(lengths[arm] - truth[arm]) < 0.03 * truth[arm], arm
+    # The per-segment joints are the skeleton's, between its fitted bones
+    # (not a tree of their own: CMU's went pelvis -> L_foot -> R_foot).
+    edges = {(p, b) for b, p in zip(sk["bones"], sk["parents"], strict=True) if p}
+    assert body.tree and set(map(tuple, body.tree)) <= edges, body.tree
+    assert not any("not connected" in w for w in body.warnings), body.warnings
     # Markers carried by the skeleton: every labelled marker on a bone.
     assert {m[0] for m in sk["markers"]} == set(humanoid["labels"])
     assert len(sk["marker_rms"]) == len(sk["markers"])
