@@ -11,7 +11,7 @@
 //! `--humanoid` skips CMU, `--cmu` skips the humanoid, `--trace` prints
 //! the LM rows, `--iterations N` sets the iteration limit, `--function-tolerance X`
 //! the LM's function tolerance, `--seed N` the
-//! humanoid's seed, `--check-init` reports a non-finite initial state, `--no-coarse` fits
+//! humanoid's seed, `--cmu-frames N` fits CMU's first N frames only, `--check-init` reports a non-finite initial state, `--no-coarse` fits
 //! every frame from the start, without `kinematic::coarse`)
 
 use quadrig::kinematic::coarse::stride;
@@ -223,7 +223,14 @@ fn options() -> ArticulatedOptions {
 
 fn cmu() -> quadrig::Result<()> {
     let path = shared().join("data/c3d/cmu_01_01.c3d");
-    let cap = quadrig::io::read(&path)?;
+    let mut cap = quadrig::io::read(&path)?;
+    if let Some(n) = value("--cmu-frames") {
+        // The take's first N frames only.
+        let n: usize = n.parse().expect("--cmu-frames N");
+        let (nm, all) = (cap.positions.markers(), cap.positions.as_slice());
+        let n = n.min(cap.positions.frames());
+        cap.positions = Positions::new(n, nm, all[..n * nm * 3].to_vec())?;
+    }
     let present: Vec<bool> = (0..cap.positions.markers())
         .map(|k| (0..cap.positions.frames()).any(|f| cap.positions.get(f, k).is_some()))
         .collect();
