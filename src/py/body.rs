@@ -9,6 +9,7 @@ use super::progress::PyFitProgress;
 use crate::body::{fit_body_observed, Body as CoreBody, BodyOptions, JointTypes, SegmentSpec};
 use crate::body_skeleton::{fit_body_skeleton, BodyMethod, SkeletonBody};
 use crate::capture::Units;
+use crate::error::Error;
 use crate::fit::FitOptions;
 use crate::joints::Joint;
 use crate::kinematic::fit::ArticulatedFit;
@@ -963,9 +964,18 @@ fn fit_body<'py>(
             joint_widths: JointWidths::from_subject(subject.as_deref().unwrap_or_default()),
             ..Default::default()
         };
-        let sk = py.detach(|| {
-            fit_body_skeleton(&pos, &labels, source, &options, &articulated, &progress)
-        })?;
+        let sk = py
+            .detach(|| fit_body_skeleton(&pos, &labels, source, &options, &articulated, &progress))
+            .map_err(|e| match e {
+                // "auto" chose the body: say so, and how to get the segments.
+                Error::InvalidInput(m) | Error::Unsolvable(m) if asked == BodyMethod::Auto => {
+                    Error::invalid(format!(
+                        "{m} (method='auto' fits a full-body marker set as one skeleton; \
+                         method='segments' fits its segments alone)"
+                    ))
+                }
+                e => e,
+            })?;
         let SkeletonBody {
             body,
             fit,

@@ -137,6 +137,17 @@ def test_auto_fits_a_full_body_set_as_a_body_and_other_takes_by_segments(humanoi
     assert seg.method == "segments" and seg.skeleton is None
     with pytest.raises(ValueError, match="method='auto' fits this take by segments"):
         quadrig.fit_body(cube["positions"], cube_labels, reweight="covariance")
+    # Where the body auto chose cannot be fitted, the error says auto chose
+    # it, and how to fit the segments instead (here: legs without a pelvis).
+    legs = ["LTHI", "LKNE", "LTIB", "LANK", "RTHI", "RKNE", "RTIB", "RANK"]
+    cols = np.ascontiguousarray(pos[:, [labels.index(k) for k in legs]])
+    assert quadrig.body_method(legs) == "body"
+    with pytest.raises(ValueError, match="'pelvis' has none of its markers") as e:
+        quadrig.fit_body(cols, legs, units="mm")
+    assert "method='auto' fits a full-body marker set as one skeleton" in str(e.value)
+    with pytest.raises(ValueError, match="'pelvis' has none of its markers") as e:
+        quadrig.fit_body(cols, legs, units="mm", method="body")
+    assert "method='auto'" not in str(e.value)
 
 
 def test_segments_method_has_no_skeleton(humanoid):
