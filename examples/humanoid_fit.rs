@@ -16,10 +16,12 @@
 //! (`-- --seeds 1 3` for seeds 1..=3, `--frames N`, `--iterations N`,
 //! `--reweight cov|scalar|huber` for the reweighted body fit,
 //! `kinematic::reweight`, with `--floor-percent P` its floor in %,
-//! `--function-tolerance X` the LM's)
+//! `--function-tolerance X` the LM's, `--measured` the subject's measured
+//! knee, ankle and elbow widths, `SyntheticHumanoid::subject`)
 
 use quadrig::eval::bonepin::pose_errors_beside_kabsch;
 use quadrig::kinematic::init::initialise;
+use quadrig::kinematic::joint_width::JointWidths;
 use quadrig::kinematic::problem::pose;
 use quadrig::kinematic::{fit_articulated, ArticulatedOptions, ReweightKind, ReweightOptions};
 use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
@@ -97,6 +99,16 @@ fn run() -> quadrig::Result<()> {
             seed,
             ..Default::default()
         })?;
+        // `--measured`: the subject's measured joint widths, as Plug-in
+        // Gait asks a lab for (`SyntheticHumanoid::subject`).
+        let options = ArticulatedOptions {
+            joint_widths: if args.iter().any(|a| a == "--measured") {
+                JointWidths::from_subject(&h.subject)
+            } else {
+                JointWidths::default()
+            },
+            ..options.clone()
+        };
         let init = initialise(&h.positions, &h.spec, &options.init_options())?;
         let t = Instant::now();
         let fit = fit_articulated(&h.positions, &h.spec, &options, None)?;

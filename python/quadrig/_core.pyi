@@ -610,7 +610,9 @@ def synthetic_humanoid(
     joint_positions (F, B, 3), local_rotations (F, B, 3, 3),
     root_translation (F, 3), marker_bones, marker_offsets (M, 3: true rest
     offsets in the bone's frame), soft_tissue (F, M, 3, in the bone's frame),
-    gaps ((marker, start, frames)), rate, units."""
+    gaps ((marker, start, frames)), rate, units, subject (the knee, ankle
+    and elbow widths a lab would measure, ``LKneeWidth``, ... mm, for
+    ``fit_body(subject=)``)."""
 
 def body_spec(
     labels: Sequence[str],

@@ -121,6 +121,19 @@
 //! The coarse stage keeps the full LM's tolerance: stopping it at 1e-4
 //! or 1e-3 leaves the full LM 19 or 36 iterations (6.9 / 10.0 s).
 //!
+//! **Measured widths on the humanoid** (22 Dec 2026, session 11;
+//! `humanoid_fit --measured`: `SyntheticHumanoid::subject`, the knee,
+//! ankle and elbow widths a lab measures, to ± 3 mm): mean centre 6.6 →
+//! 6.4 mm, worst centre per seed 15.2 → 13.9 (largest 21.2 → 18.5), worst
+//! length 4.05 → 3.84 % (largest 7.28 → 7.29: the SCoRE forearm, no width
+//! rule), pose 1.46° / 2.15 → 1.45° / 2.15 mm; left knees 11.0 → 8.9 mm,
+//! ankles 8.4 / 10.4 → 7.5 / 9.4, but right knees 7.9 → 10.3: their
+//! lateral (x) error is −8 mm on average already at the initialisation,
+//! so with the width right the rule's other inputs (the fitted flexion
+//! axis, the hip it takes the chord from, KNE's ± 4 mm placement) set
+//! the knee error; the anthropometric width (≈ 5 mm wider than the
+//! generator's nominal knee) had offset that on the right.
+//!
 //! **Humanoid** (`examples/humanoid_fit`, seeds 1–10, 200 frames, merged
 //! main 19 Dec 2026): mean joint-centre error over the 14 joints 8.4 mm
 //! (10.2 on 18 Dec, 14.7 before the joint-marker rule of `joint_width`),

@@ -106,6 +106,11 @@ fn synthetic_humanoid<'py>(
     let d = PyDict::new(py);
     d.set_item("positions", positions_to_py(py, &h.positions)?)?;
     d.set_item("labels", h.labels.clone())?;
+    let subject = PyDict::new(py);
+    for (name, mm) in &h.subject {
+        subject.set_item(name, mm)?;
+    }
+    d.set_item("subject", subject)?;
     spec_items(&d, &h.spec)?;
     let offsets: Vec<Vector3<f64>> = sk.bones.iter().map(|b| b.offset).collect();
     d.set_item(

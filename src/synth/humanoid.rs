@@ -30,7 +30,12 @@
 //! from a stream of its own so the seed's other draws are unchanged), so a
 //! width rule (`crate::kinematic::joint_width`) is never exactly the
 //! truth. Every marker is moved by up to 4 mm per coordinate per seed
-//! (placement). `clusters`: thigh and shank
+//! (placement). **Subject measurements** (`SyntheticHumanoid::subject`):
+//! the knee, ankle and elbow widths a lab measures for Plug-in Gait
+//! (`LKneeWidth`, ... mm), such that the nominal joint marker sits at half
+//! the width plus half a 14 mm marker from its centre (2·offset − 14),
+//! each measured to ± `WIDTH_MEASUREMENT_MM` (calipers; a stream of its
+//! own), before the placement. `clusters`: thigh and shank
 //! carry a plate of 4 markers (`LTH1..4`, `LTB1..4`, as in OpenSim's
 //! walking2 take) instead of THI and TIB, so they hold 5 markers.
 //!
@@ -63,6 +68,7 @@
 //! centre 59–130 mm above y = 0 (the floor).
 
 use crate::error::{Error, Result};
+use crate::kinematic::joint_width::MARKER_DIAMETER_MM;
 use crate::kinematic::{Animation, BodySpec, Bone, BoneSpec, Dof, MarkerAttach, Skeleton};
 use crate::markers::Positions;
 use crate::segments::skeletons::FULL_BODY;
@@ -186,6 +192,10 @@ pub struct SyntheticHumanoid {
     pub soft_tissue: Vec<V>,
     pub gaps: Vec<Gap>,
     pub rate: f64,
+    /// The subject's measured knee, ankle and elbow widths (module docs),
+    /// as `Capture::subject` holds a file's: `LKneeWidth`, `RKneeWidth`,
+    /// `LAnkleWidth`, ... in mm.
+    pub subject: Vec<(String, f64)>,
 }
 
 /// One joint angle (degrees): `centre + walk·sin(ωt + phase) +
@@ -441,6 +451,29 @@ fn joint_widths(seed: u64) -> [f64; 4] {
     [0; 4].map(|_| rng.uniform(1.0 - WIDTH_SPREAD, 1.0 + WIDTH_SPREAD))
 }
 
+/// How far a measured joint width may be off the subject's (mm, uniform).
+pub const WIDTH_MEASUREMENT_MM: f64 = 3.0;
+
+/// The widths a lab measures (module docs, "Subject measurements"): the
+/// nominal marker offset across the joint (x of KNE, ANK, ELB in
+/// `MARKERS`) widened and scaled, as 2·offset − 14 mm, ± the measurement.
+fn measured_widths(seed: u64, scale: f64, widths: &[f64; 4]) -> Vec<(String, f64)> {
+    let mut rng = SplitMix64::new(seed ^ 0x4D45_4153_5552_4544);
+    let mut out = Vec::new();
+    for (joint, label) in [("Knee", "{x}KNE"), ("Ankle", "{x}ANK"), ("Elbow", "{x}ELB")] {
+        let &(_, _, p, _) = MARKERS.iter().find(|m| m.0 == label).expect("joint marker");
+        let offset = widened(label, p, widths)[0] * scale;
+        for side in ["L", "R"] {
+            let error = rng.uniform(-WIDTH_MEASUREMENT_MM, WIDTH_MEASUREMENT_MM);
+            out.push((
+                format!("{side}{joint}Width"),
+                2.0 * offset - MARKER_DIAMETER_MM + error,
+            ));
+        }
+    }
+    out
+}
+
 /// A joint marker's offset with its joint's width factor: the component
 /// across the joint (x for KNE, ANK, ELB on the flexion axis; z for the
 /// wrist bar WRA/WRB) scaled.
@@ -678,7 +711,8 @@ pub fn synthetic_humanoid(o: &HumanoidOptions) -> Result<SyntheticHumanoid> {
     o.validate()?;
     let mut rng = SplitMix64::new(o.seed);
     let scale = rng.uniform(0.92, 1.08);
-    let table = marker_table(o.clusters, scale, &joint_widths(o.seed));
+    let widths = joint_widths(o.seed);
+    let table = marker_table(o.clusters, scale, &widths);
     check_size("synthetic humanoid", o.frames, table.len())?;
     let attach: Vec<MarkerAttach> = table
         .into_iter()
@@ -708,6 +742,7 @@ pub fn synthetic_humanoid(o: &HumanoidOptions) -> Result<SyntheticHumanoid> {
         soft_tissue,
         gaps,
         rate: o.rate,
+        subject: measured_widths(o.seed, scale, &widths),
     })
 }
 
@@ -856,6 +891,25 @@ mod tests {
         let w = joint_widths(1);
         assert!((width("LKNE", "L_shank") - 50.0 * scale * w[0]).abs() <= 4.0 + 1e-9);
         assert!((width("RANK", "R_foot") - 40.0 * scale * w[1]).abs() <= 4.0 + 1e-9);
+        // The lab's measurements: the marker at half the width plus half a
+        // marker from the centre (before the placement), ± the calipers.
+        let measured = |name: &str| h.subject.iter().find(|(n, _)| n == name).unwrap().1;
+        assert_eq!(h.subject.len(), 6);
+        for (name, nominal, k) in [
+            ("LKneeWidth", 50.0, 0),
+            ("RKneeWidth", 50.0, 0),
+            ("LAnkleWidth", 40.0, 1),
+            ("RElbowWidth", 38.0, 2),
+        ] {
+            let truth = 2.0 * nominal * scale * w[k] - MARKER_DIAMETER_MM;
+            let error = measured(name) - truth;
+            assert!(
+                error.abs() <= WIDTH_MEASUREMENT_MM + 1e-9,
+                "{name}: {error}"
+            );
+        }
+        let widths = crate::kinematic::joint_width::JointWidths::from_subject(&h.subject);
+        assert!(widths.knee.iter().chain(&widths.elbow).all(Option::is_some));
     }
 
     #[test]

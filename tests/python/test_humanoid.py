@@ -31,6 +31,10 @@ def test_synthetic_humanoid_layout_and_truth(walker):
         )
         np.testing.assert_allclose(d, lengths[child], atol=1e-9)
     assert 400 < lengths[walker["bones"].index("L_shank")] < 500, "thigh length, mm"
+    # The widths a lab measures, in Plug-in Gait's names, for subject=.
+    sub = walker["subject"]
+    assert sorted(sub) == sorted(f"{s}{j}Width" for s in "LR" for j in ("Knee", "Ankle", "Elbow"))
+    assert 60 < sub["LKneeWidth"] < 110 and 40 < sub["RElbowWidth"] < 80, sub
 
 
 def test_markers_are_the_truth_plus_soft_tissue(walker):
