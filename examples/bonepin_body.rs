@@ -45,6 +45,10 @@ const PRIORS: [f64; 4] = [0.03, 0.1, 0.3, 1.0];
 /// covariance weights; fixed grid).
 const FLOORS: [f64; 3] = [0.03, 0.1, 0.3];
 
+/// The joint-laxity weights w tried (`ArticulatedOptions::joint_laxity`;
+/// fixed grid).
+const LAXITIES: [f64; 4] = [0.1, 0.3, 1.0, 3.0];
+
 /// One column: how its bones are fitted.
 // A dozen candidates built once: the options inline, not boxed.
 #[allow(clippy::large_enum_variant)]
@@ -58,8 +62,48 @@ enum Method {
 /// `BONEPIN_COLUMNS=reweight` only Kabsch, the rigid body (knee hinge2)
 /// and the reweighted bodies.
 fn columns() -> Vec<(String, Method)> {
-    let quick = std::env::var("BONEPIN_COLUMNS").is_ok_and(|v| v == "reweight");
+    let mode = std::env::var("BONEPIN_COLUMNS").unwrap_or_default();
     let mut c = vec![("Kabsch".to_string(), Method::Kabsch)];
+    if mode == "laxity" {
+        // Elastic knees (hinge2), each weight, unweighted and reweighted.
+        let rw = || reweight_options(ReweightKind::Covariance, 0.1);
+        c.push((
+            "body + reweight cov f=0.1".into(),
+            Method::Body(JointModel::Hinge2, rw()),
+        ));
+        for &w in &LAXITIES {
+            c.push((
+                format!("body + lax w={w} + reweight"),
+                Method::Body(
+                    JointModel::Hinge2,
+                    ArticulatedOptions {
+                        joint_laxity: Some(w),
+                        ..rw()
+                    },
+                ),
+            ));
+        }
+        for k in [JointModel::Hinge2] {
+            c.push((
+                format!("body, knee {}", k.as_str()),
+                Method::Body(k, ArticulatedOptions::default()),
+            ));
+            for &w in &LAXITIES {
+                c.push((
+                    format!("body + lax w={w}"),
+                    Method::Body(
+                        k,
+                        ArticulatedOptions {
+                            joint_laxity: Some(w),
+                            ..Default::default()
+                        },
+                    ),
+                ));
+            }
+        }
+        return c;
+    }
+    let quick = mode == "reweight";
     if !quick {
         c.push(("quadratic".into(), Method::Quadratic));
     }
@@ -356,6 +400,7 @@ fn print_tables(rows: &[(String, Vec<Errors>)]) {
     let choices: Vec<(&str, Vec<usize>)> = [
         ("body (knee chosen)", knees),
         ("body + soft (ρ chosen)", group(&names, "body + soft")),
+        ("body + lax (w, knee chosen)", group(&names, "body + lax")),
         (
             "body + reweight cov (f chosen)",
             group(&names, "body + reweight cov"),

@@ -708,3 +708,84 @@ fn humanoid_in_metres_gives_the_millimetre_skeleton_scaled() {
         m.fit.summary.iterations.len()
     );
 }
+
+#[test]
+fn elastic_knees_span_the_ideal_joint_and_free_bones() {
+    // Joint laxity (`ArticulatedOptions::joint_laxity`): a stiff joint
+    // gives the ideal fit back; a very lax one frees the hinge's centre
+    // (the child still turns about the hinge axis), so its markers fit
+    // closer; spherical joints stay ideal.
+    let c = synthetic_chain(&ChainOptions {
+        frames: 200,
+        noise_mm: 1.0,
+        seed: 3,
+        ..Default::default()
+    })
+    .unwrap();
+    let spec = spec_of(&c);
+    let hinge = (0..spec.bones.len())
+        .find(|&b| spec.bones[b].joint == JointModel::Hinge)
+        .expect("the leg has a hinge knee");
+    let sphere = (1..spec.bones.len())
+        .find(|&b| spec.bones[b].joint == JointModel::Spherical)
+        .expect("the leg has a spherical hip");
+    let fit = |w: Option<f64>| {
+        let o = ArticulatedOptions {
+            joint_laxity: w,
+            max_iterations: 100,
+            ..Default::default()
+        };
+        fit_articulated(&c.positions, &spec, &o, None).unwrap()
+    };
+    let ideal = fit(None);
+    assert!(ideal.animation.laxity.is_empty());
+    let errors = |f: &ArticulatedFit, b: usize| {
+        let truth = &c.motions[b];
+        let e = relative_motion_errors(&bone_motion(f, b), truth).unwrap();
+        (e.mean_rotation_deg, e.mean_translation)
+    };
+    let stiff = fit(Some(1e4));
+    let nb = spec.bones.len();
+    let play = |f: &ArticulatedFit, b: usize| {
+        (0..c.positions.frames())
+            .map(|i| f.animation.laxity[i * nb + b].norm())
+            .fold(0.0, f64::max)
+    };
+    assert!(
+        play(&stiff, hinge) < 0.05,
+        "stiff play {}",
+        play(&stiff, hinge)
+    );
+    let (ei, es) = (errors(&ideal, hinge), errors(&stiff, hinge));
+    assert!(
+        (ei.0 - es.0).abs() < 0.02 && (ei.1 - es.1).abs() < 0.05,
+        "stiff {es:?} vs ideal {ei:?}"
+    );
+    let free = fit(Some(1e-4));
+    assert_eq!(play(&free, sphere), 0.0, "spherical joints stay ideal");
+    assert!(play(&free, hinge) > 1.0, "free play {}", play(&free, hinge));
+    let ef = errors(&free, hinge);
+    let (ri, rf) = (ideal.bone_rms[hinge], free.bone_rms[hinge]);
+    println!(
+        "knee child: ideal {:.3}° / {:.3} mm (rms {ri:.3}), stiff {:.3}° / {:.3}, \
+         free {:.3}° / {:.3} (rms {rf:.3})",
+        ei.0, ei.1, es.0, es.1, ef.0, ef.1
+    );
+    // Measured: 1.535 → 1.440 mm (−6 %).
+    assert!(rf < 0.97 * ri, "free rms {rf} vs ideal {ri}");
+    for (w, soft) in [
+        (0.0, None),
+        (f64::NAN, None),
+        (1.0, Some(SoftTissueOptions::default())),
+    ] {
+        let bad = ArticulatedOptions {
+            joint_laxity: Some(w),
+            soft_tissue: soft,
+            ..Default::default()
+        };
+        let e = fit_articulated(&c.positions, &spec, &bad, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("joint_laxity"), "{e}");
+    }
+}

@@ -192,6 +192,13 @@ fn subsample_frames(f: &Frames, samples: &[usize]) -> Frames {
             .flat_map(|&i| f.angles[pick(i)].iter().copied())
             .collect(),
         root: samples.iter().map(|&i| f.root[i]).collect(),
+        lax: match f.lax.is_empty() {
+            true => Vec::new(),
+            false => samples
+                .iter()
+                .flat_map(|&i| f.lax[pick(i)].iter().copied())
+                .collect(),
+        },
     }
 }
 
@@ -215,6 +222,9 @@ fn interpolate_frames(sub: &Frames, samples: &[usize], out: &mut Frames) {
             out.quats[i * nb + c] = qa.try_slerp(&qb, t, 1e-12).unwrap_or(qa);
             let (ea, eb) = (sub.angles[a * nb + c], sub.angles[b * nb + c]);
             out.angles[i * nb + c] = [ea[0] + t * (eb[0] - ea[0]), ea[1] + t * (eb[1] - ea[1])];
+            if !sub.lax.is_empty() {
+                out.lax[i * nb + c] = sub.lax[a * nb + c].lerp(&sub.lax[b * nb + c], t);
+            }
         }
     }
 }
@@ -286,12 +296,14 @@ mod tests {
             quats: vec![q(0.0), q(0.4)],
             angles: vec![[0.0, 1.0], [1.0, 3.0]],
             root: vec![Vector3::zeros(), Vector3::new(4.0, 0.0, 0.0)],
+            lax: Vec::new(),
         };
         let mut out = Frames {
             bones: 1,
             quats: vec![q(9.0); 6],
             angles: vec![[9.0, 9.0]; 6],
             root: vec![Vector3::repeat(9.0); 6],
+            lax: Vec::new(),
         };
         interpolate_frames(&sub, &[0, 4], &mut out);
         assert_eq!(out.root[0], Vector3::zeros());

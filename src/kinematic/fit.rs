@@ -203,6 +203,14 @@ pub struct ArticulatedOptions {
     /// (`joint_width::JointWidths`, e.g. from `Capture::subject`); none
     /// given: the anthropometric proportions.
     pub joint_widths: JointWidths,
+    /// Elastic knees and elbows: weight w of the prior w·d on each hinge
+    /// and hinge2 joint's per-frame translation d (`kinematic::params`,
+    /// "Joint laxity"); None: ideal joints (bones that stay attached, as a
+    /// rig needs). With `reweight`, the rounds' objective is the markers'
+    /// alone. Measured on the bone pins (`docs/bonepins.md`, "Elastic
+    /// knees"): held out, no better than the ideal joints (4.63° / 9.53 mm
+    /// against 4.60° / 9.32, reweighted), so off.
+    pub joint_laxity: Option<f64>,
 }
 
 impl Default for ArticulatedOptions {
@@ -220,6 +228,7 @@ impl Default for ArticulatedOptions {
             coarse_to_fine: true,
             reweight: None,
             joint_widths: JointWidths::default(),
+            joint_laxity: None,
         }
     }
 }
@@ -260,6 +269,18 @@ impl ArticulatedOptions {
         }
         if let Some(s) = &self.soft_tissue {
             s.validate()?;
+        }
+        if let Some(w) = self.joint_laxity {
+            if !(w.is_finite() && w > 0.0) {
+                return Err(Error::invalid(format!(
+                    "joint_laxity must be a positive finite weight, got {w}"
+                )));
+            }
+            if self.soft_tissue.is_some() {
+                return Err(Error::invalid(
+                    "joint_laxity and soft_tissue cannot both be set",
+                ));
+            }
         }
         if let Some(r) = &self.reweight {
             r.validate()?;
@@ -382,7 +403,11 @@ pub fn fit_articulated(
         p.begin(1);
         p.segment_started("body");
     }
-    let init = initialise(positions, spec, &options.init_options())?;
+    let mut init = initialise(positions, spec, &options.init_options())?;
+    if let Some(w) = options.joint_laxity {
+        init.layout = init.layout.with_laxity(w);
+        init.state.frames.lax = vec![Vector3::zeros(); positions.frames() * spec.bones.len()];
+    }
     let mut problem = BodyProblem {
         layout: &init.layout,
         positions,
@@ -637,7 +662,10 @@ fn animation(l: &Layout, x: &BodyState, spec: &BodySpec, pos: &Positions) -> Res
     let valid = (0..nf)
         .map(|i| all.iter().filter(|&&c| pos.get(i, c).is_some()).count() >= 3)
         .collect();
-    Animation::new(Skeleton { bones }, rotations, x.frames.root.clone(), valid)
+    let mut animation =
+        Animation::new(Skeleton { bones }, rotations, x.frames.root.clone(), valid)?;
+    animation.laxity = x.frames.lax.clone();
+    Ok(animation)
 }
 
 /// The single child's joint centre, else the farthest marker.

@@ -999,6 +999,7 @@ fn assemble(
         quats,
         angles,
         root,
+        lax: Vec::new(),
     };
     (layout, BodyState { frames, shared }, cm)
 }

@@ -10,6 +10,23 @@
 //! frame (3), and each hinge's axis (2: a ← exp(B δ) a, B a tangent basis
 //! of a). A hinge2's second axis stays where the initialisation put it.
 //!
+//! **Joint laxity** (optional, `Layout::with_laxity`): every hinge and
+//! hinge2 joint (knees, elbows) also has a per-frame translation d_b(i) of
+//! its centre in the parent's frame (3 more frame columns after its
+//! rotation dofs), p_b =
+//! p_parent + R_parent (o_b + d_b), held toward 0 by the linear per-frame
+//! prior rows w·d_b (`Layout::laxity_weight`): an elastic joint in place
+//! of the ideal one (the "knee joint stiffness" of Richard, Cappozzo &
+//! Dumas 2016 in multi-body kinematic optimisation, here isotropic and
+//! translational). w → ∞ is the ideal joint; w → 0 frees the joint's
+//! centre (the bone still turns about its hinge axes relative to its
+//! parent, but its centre follows its own markers). Spherical
+//! joints stay ideal: a ball and socket (hip, glenohumeral) turns about a
+//! fixed centre, while a hinge is the simplification of condyles that
+//! roll and glide, whose instantaneous centre moves with flexion. Measured
+//! on the bone pins with the laxity on every joint too (`docs/bonepins.md`,
+//! "Joint laxity"): the shoulders' ideal joints were better.
+//!
 //! Column order of the shared block: every bone's offset and axis first
 //! (columns 0..n_joint, "joint columns"), then the marker offsets grouped
 //! by bone with the bones in depth-first preorder, so that every
@@ -52,6 +69,16 @@ pub struct BoneLayout {
     pub offset_col: Option<usize>,
     /// First shared column of the hinge axis (2 columns).
     pub axis_col: Option<usize>,
+    /// First per-frame column of the joint's laxity translation (3
+    /// columns, after the rotation dofs; module docs, "Joint laxity").
+    pub lax_col: Option<usize>,
+}
+
+impl BoneLayout {
+    /// Per-frame columns of this bone: its joint's dofs and its laxity.
+    pub fn frame_dofs(&self) -> usize {
+        self.kind.frame_dofs() + 3 * self.lax_col.is_some() as usize
+    }
 }
 
 /// Every column of the problem.
@@ -69,15 +96,49 @@ pub struct Layout {
     /// Shared columns of the bone offsets and hinge axes: 0..n_joint (the
     /// marker offsets follow).
     pub n_joint: usize,
+    /// Weight w of the laxity prior rows w·d_b (0 without laxity).
+    pub laxity_weight: f64,
 }
 
 impl Layout {
     pub fn new(kinds: &[Kind], parents: &[Option<usize>], markers: &[(usize, usize)]) -> Layout {
+        Layout::build(kinds, parents, markers, None)
+    }
+
+    /// The same bones and markers with every hinge and hinge2 joint lax,
+    /// its prior of weight `weight` (module docs, "Joint laxity").
+    pub fn with_laxity(&self, weight: f64) -> Layout {
+        let kinds: Vec<Kind> = self.bones.iter().map(|b| b.kind).collect();
+        let parents: Vec<Option<usize>> = self.bones.iter().map(|b| b.parent).collect();
+        let markers: Vec<(usize, usize)> = self
+            .marker_bone
+            .iter()
+            .copied()
+            .zip(self.marker_column.iter().copied())
+            .collect();
+        Layout::build(&kinds, &parents, &markers, Some(weight))
+    }
+
+    /// Whether any joint is lax.
+    pub fn lax(&self) -> bool {
+        self.bones.iter().any(|b| b.lax_col.is_some())
+    }
+
+    fn build(
+        kinds: &[Kind],
+        parents: &[Option<usize>],
+        markers: &[(usize, usize)],
+        laxity: Option<f64>,
+    ) -> Layout {
         let (mut nf, mut ns) = (0, 0);
         let mut bones = Vec::with_capacity(kinds.len());
         for (b, &kind) in kinds.iter().enumerate() {
             let frame_col = nf;
             nf += kind.frame_dofs();
+            let lax_col = (laxity.is_some() && kind.has_axis()).then(|| {
+                nf += 3;
+                nf - 3
+            });
             let offset_col = parents[b].map(|_| {
                 ns += 3;
                 ns - 3
@@ -92,6 +153,7 @@ impl Layout {
                 frame_col,
                 offset_col,
                 axis_col,
+                lax_col,
             });
         }
         // Marker columns grouped by bone, bones in depth-first preorder
@@ -116,6 +178,7 @@ impl Layout {
             n_frame: nf,
             n_shared: ns,
             n_joint,
+            laxity_weight: laxity.unwrap_or(0.0),
         }
     }
 }
@@ -153,6 +216,19 @@ pub struct Frames {
     pub quats: Vec<UnitQuaternion<f64>>,
     pub angles: Vec<[f64; 2]>,
     pub root: Vec<Vector3<f64>>,
+    /// Joint laxity translations d_b(i) in the parent's frame, `[i * bones
+    /// + b]`; empty without laxity (module docs, "Joint laxity").
+    pub lax: Vec<Vector3<f64>>,
+}
+
+impl Frames {
+    /// Bone b's laxity translation at frame i (zero without laxity).
+    pub fn lax_at(&self, i: usize, b: usize) -> Vector3<f64> {
+        self.lax
+            .get(i * self.bones + b)
+            .copied()
+            .unwrap_or_else(Vector3::zeros)
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -210,6 +286,9 @@ pub fn apply_step(l: &Layout, x: &BodyState, df: &[f64], ds: &[f64]) -> BodyStat
                     y.frames.angles[k][0] += d[c];
                     y.frames.angles[k][1] += d[c + 1];
                 }
+            }
+            if let Some(c) = bl.lax_col {
+                y.frames.lax[k] += Vector3::new(d[c], d[c + 1], d[c + 2]);
             }
         }
     }

@@ -135,7 +135,13 @@ pub fn pose(l: &Layout, x: &BodyState, i: usize) -> Pose {
         let q = local_rotation(l, x, i, b);
         let (rp, pw) = match bl.parent {
             None => (Matrix3::identity(), x.frames.root[i]),
-            Some(par) => (p.r[par], p.p[par] + p.r[par] * x.shared.offsets[b]),
+            Some(par) => {
+                let o = match bl.lax_col {
+                    Some(_) => x.shared.offsets[b] + x.frames.lax[i * nb + b],
+                    None => x.shared.offsets[b],
+                };
+                (p.r[par], p.p[par] + p.r[par] * o)
+            }
         };
         let r = rp * q;
         let m = match bl.kind {
@@ -220,6 +226,11 @@ fn bone_columns(
                 .push((f0, (rp * x.shared.axes[c].into_inner()).cross(d)));
             j.frame
                 .push((f0 + 1, (r * x.shared.seconds[c].into_inner()).cross(d)));
+        }
+    }
+    if let Some(lc) = bl.lax_col {
+        for a in 0..3 {
+            j.frame.push((lc + a, rp.column(a).into_owned()));
         }
     }
     if let Some(ac) = bl.axis_col {
@@ -360,18 +371,47 @@ impl BodyProblem<'_> {
         }
     }
 
-    /// ½ Σ r² of frame i.
+    /// ½ Σ r² of frame i, with its laxity rows.
     fn frame_cost(&self, x: &BodyState, i: usize) -> f64 {
         let l = self.layout;
         let pose = pose(l, x, i);
-        (0..l.marker_bone.len())
+        let data: f64 = (0..l.marker_bone.len())
             .filter_map(|k| {
                 let y = self.positions.get(i, l.marker_column[k])?;
                 let mut r = marker_rows(l, x, &pose, i, k, None) - y;
                 self.weigh(i, k, &mut r, None);
                 Some(0.5 * r.norm_squared())
             })
+            .sum();
+        data + self.laxity_cost(x, i)
+    }
+
+    /// ½ Σ_b |w d_b(i)|², the laxity prior of frame i (params, "Joint
+    /// laxity"; 0 without).
+    fn laxity_cost(&self, x: &BodyState, i: usize) -> f64 {
+        let l = self.layout;
+        let w2 = l.laxity_weight * l.laxity_weight;
+        l.bones
+            .iter()
+            .enumerate()
+            .filter(|(_, bl)| bl.lax_col.is_some())
+            .map(|(b, _)| 0.5 * w2 * x.frames.lax[i * l.bones.len() + b].norm_squared())
             .sum()
+    }
+
+    /// The laxity rows w·d_b of frame i (Jacobian w·I on d_b's columns):
+    /// each visited with its column and its part of Jᵀr (w²·d_a) and JᵀJ
+    /// (w²). `perm` maps a frame column to its row in `h`, `g`.
+    fn laxity_rows(&self, x: &BodyState, i: usize, mut f: impl FnMut(usize, f64, f64)) {
+        let l = self.layout;
+        let w2 = l.laxity_weight * l.laxity_weight;
+        for (b, bl) in l.bones.iter().enumerate() {
+            let Some(c) = bl.lax_col else { continue };
+            let d = x.frames.lax[i * l.bones.len() + b];
+            for a in 0..3 {
+                f(c + a, w2 * d[a], w2);
+            }
+        }
     }
 
     /// Undamped H_i and g_i; with `w` also W_i (N×ns).
@@ -398,6 +438,10 @@ impl BodyProblem<'_> {
                 }
             }
         });
+        self.laxity_rows(x, i, |c, jr, jj| {
+            g[c] += jr;
+            h[(c, c)] += jj;
+        });
         FrameNormal { h, g }
     }
 
@@ -415,6 +459,7 @@ impl BodyProblem<'_> {
                 let mut gmax: f64 = 0.0;
                 for i in range.clone() {
                     let mut gi = vec![0.0; self.layout.n_frame];
+                    self.laxity_rows(x, i, |c, jr, _| gi[c] += jr);
                     self.visit_frame(x, i, |r, rows| {
                         for (ca, va) in &rows.frame {
                             gi[*ca] += va.dot(r);
@@ -482,6 +527,11 @@ impl BodyProblem<'_> {
                 .sum::<Vector3<f64>>();
             rj += r.dot(&jd);
             jj += jd.norm_squared();
+        });
+        let w = self.layout.laxity_weight;
+        self.laxity_rows(x, i, |c, jr, _| {
+            rj += jr * di[c];
+            jj += (w * di[c]).powi(2);
         });
         Some((di, rj, jj))
     }
@@ -568,6 +618,16 @@ impl BodyProblem<'_> {
             ws.gr.fill(0.0);
             (ws.ru, ws.uu) = (0.0, 0.0);
         }
+        // The laxity rows (no shared columns: u = 0 on them).
+        let back = ds.is_some();
+        self.laxity_rows(x, i, |c, jr, jj| {
+            let pa = sp.perm[c];
+            ws.g[pa] += jr;
+            ws.h[(pa, pa)] += jj;
+            if back {
+                ws.gr[pa] += jr;
+            }
+        });
         for &b in &sp.with_markers {
             let bb = &mut ws.bones[b];
             bb.jf.fill(0.0);
@@ -934,7 +994,7 @@ impl Sparsity {
         let mut perm = vec![0; l.n_frame];
         let mut next = 0;
         for bl in l.bones.iter().rev() {
-            for a in 0..bl.kind.frame_dofs() {
+            for a in 0..bl.frame_dofs() {
                 perm[bl.frame_col + a] = next;
                 next += 1;
             }
@@ -953,7 +1013,7 @@ impl Sparsity {
                     .into_iter()
                     .flat_map(|c| {
                         let bl = &l.bones[c];
-                        (0..bl.kind.frame_dofs()).map(move |a| pm[bl.frame_col + a])
+                        (0..bl.frame_dofs()).map(move |a| pm[bl.frame_col + a])
                     })
                     .collect();
                 rows.sort_unstable();
@@ -983,7 +1043,7 @@ impl Sparsity {
                 3 * cols.len(),
                 "subtree marker columns contiguous (Layout)"
             );
-            let dofs = bl.kind.frame_dofs();
+            let dofs = bl.frame_dofs();
             blocks.push((perm[bl.frame_col], dofs, lo, 3 * cols.len()));
         }
         for (k, &b) in l.marker_bone.iter().enumerate() {
@@ -1243,8 +1303,23 @@ mod tests {
         (init, c.positions)
     }
 
-    fn check_jacobian(elbow: JointModel) {
-        let (init, _) = arm(elbow);
+    /// `init` with lax joints of weight 0.7 and non-zero laxity
+    /// translations (params, "Joint laxity").
+    fn lax(mut init: crate::kinematic::init::Init) -> crate::kinematic::init::Init {
+        init.layout = init.layout.with_laxity(0.7);
+        let n = init.state.frames.root.len() * init.layout.bones.len();
+        init.state.frames.lax = (0..n)
+            .map(|k| Vector3::new(1.5, -2.0, 0.5) * ((k % 5) as f64 - 2.0))
+            .collect();
+        init
+    }
+
+    fn check_jacobian(elbow: JointModel, laxity: bool) {
+        let (mut init, _) = arm(elbow);
+        if laxity {
+            init = lax(init);
+            assert!(init.layout.lax());
+        }
         let (l, x) = (&init.layout, &init.state);
         let (i, h) = (3, 1e-6);
         let p0 = pose(l, x, i);
@@ -1280,7 +1355,8 @@ mod tests {
     #[test]
     fn jacobian_matches_finite_differences() {
         for elbow in [JointModel::Spherical, JointModel::Hinge, JointModel::Hinge2] {
-            check_jacobian(elbow);
+            check_jacobian(elbow, false);
+            check_jacobian(elbow, true);
         }
     }
 
@@ -1347,6 +1423,16 @@ mod tests {
                     .collect();
                 add(&cols, &r);
             }
+            // The laxity rows w·d_b, written out here independently of
+            // `laxity_rows`.
+            let w = l.laxity_weight;
+            for (b, bl) in l.bones.iter().enumerate() {
+                let Some(lc) = bl.lax_col else { continue };
+                let cols: Vec<(usize, Vector3<f64>)> = (0..3)
+                    .map(|a| (i * l.n_frame + lc + a, Vector3::ith(a, w)))
+                    .collect();
+                add(&cols, &(x.frames.lax[i * l.bones.len() + b] * w));
+            }
         }
         for pr in &p.priors {
             let cols: Vec<(usize, Vector3<f64>)> = pr
@@ -1392,10 +1478,13 @@ mod tests {
 
     #[test]
     fn sparse_step_equals_the_dense_elimination_and_a_dense_solve() {
+        let with_lax = |(init, pos)| (lax(init), pos);
         let cases = [
             arm(JointModel::Hinge2),
             arm(JointModel::Spherical),
             humanoid(12),
+            with_lax(arm(JointModel::Hinge2)),
+            with_lax(humanoid(12)),
         ];
         let factors: Vec<RowFactors> = cases
             .iter()
@@ -1475,6 +1564,7 @@ mod tests {
         for factors in [None, Some(&f)] {
             step_decreases(&init, &pos, factors);
         }
+        step_decreases(&lax(init), &pos, Some(&f));
     }
 
     fn step_decreases(

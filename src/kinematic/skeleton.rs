@@ -191,6 +191,13 @@ pub struct Animation {
     pub root_translation: Vec<Vector3<f64>>,
     /// False where the frame is not determined by the data (interpolated).
     pub valid: Vec<bool>,
+    /// Per frame and bone (`[i * bones + b]`), the joint's laxity
+    /// translation in the parent's frame, added to the bone's offset
+    /// (`ArticulatedOptions::joint_laxity`; `kinematic::params`, "Joint
+    /// laxity"); empty for ideal joints. Read by `world_poses` (so the
+    /// evaluations see it); the writers (BVH, glTF, the rig) write the
+    /// ideal joints, so the option is not offered through Python.
+    pub laxity: Vec<Vector3<f64>>,
 }
 
 impl Animation {
@@ -216,7 +223,17 @@ impl Animation {
             rotations,
             root_translation,
             valid,
+            laxity: Vec::new(),
         })
+    }
+    /// Bone b's offset from its parent's origin at frame i: its constant
+    /// offset plus its joint's laxity translation, if any.
+    pub fn offset_at(&self, i: usize, b: usize) -> Vector3<f64> {
+        let o = self.skeleton.bones[b].offset;
+        match self.laxity.get(i * self.bones() + b) {
+            Some(d) => o + d,
+            None => o,
+        }
     }
     /// Checks what `new` checks (the tree, the lengths) and that every
     /// number is usable: offsets, tails and root translations finite,
@@ -277,7 +294,9 @@ impl Animation {
             let q = *self.local_rotation(i, b);
             let pose = match bone.parent {
                 None => Isometry3::from_parts(Translation3::from(self.root_translation[i]), q),
-                Some(p) => poses[p] * Isometry3::from_parts(Translation3::from(bone.offset), q),
+                Some(p) => {
+                    poses[p] * Isometry3::from_parts(Translation3::from(self.offset_at(i, b)), q)
+                }
             };
             poses.push(pose);
         }
