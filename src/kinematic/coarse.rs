@@ -10,7 +10,8 @@
 //!    takes shorter than 2·SUBSAMPLE_FRAMES are fitted whole) is fitted
 //!    from the initialisation by the same LM and stopping rules, with up
 //!    to half the work of the options' limit (`coarse_iterations`: with
-//!    50 and k = 9, 225 subsample iterations, worth 25 full ones). Every
+//!    50 and k = 13 (CMU 01_01), 324 subsample iterations, worth 25 full
+//!    ones). Every
 //!    prior row is scaled by √(F_sub / F), so the subsample's objective is
 //!    the full one's estimate times F_sub / F (the priors count per frame,
 //!    `init`; the gauge rows only fix exact null directions, where any
@@ -85,6 +86,24 @@
 //!
 //! So the full take's ≈ 20 tail iterations stay, and the time is per
 //! iteration (`problem`, "Measured", 22 Dec 2026).
+//!
+//! **SUBSAMPLE_FRAMES 300 → 200** (22 Dec 2026, session 12, near idle,
+//! `body_speed`, the two builds alternated): with the function tolerance
+//! at 1e-6 (`fit`) the tails are short, and the smaller subsample wins.
+//! CMU 01_01, k 9 → 13 (306 → 211 frames): coarse 83 + full 7 → 72 + 8
+//! iterations, the same cost 2.0699e6 (and bone lengths), wall 4.92 →
+//! 4.13 s (means of 4 runs: 5.12 4.61 4.50 5.45 → 3.72 4.25 3.89 4.67).
+//! Smaller still loses: 150 (k 18) 70 + 14, 5.3 s (mean of 3); 100 (k
+//! 27) 83 + 17, 5.5 s; the interpolated start costs 7.7e6 / 1.9e7 / 7.3e7
+//! at 200 / 150 / 100. Humanoid (`--humanoid --sizes 500,2000`): 500
+//! frames now has a coarse stage (k 2): 50 iterations at the limit, cost
+//! 3.9363e4 in 2.45 s → 50 + 20 ending by the function tolerance, 3.8426e4
+//! in 2.20 s; 2000 frames 59 + 4 → 57 + 5, the same 1.2533e5, 3.24 →
+//! 2.18 s. Bone pins (`BONEPIN_COLUMNS=reweight`): the 26 segments and
+//! the leave-one-lab-out rows the same to the printed digits (hinge2
+//! 4.83° / 9.79, reweighted f = 0.1 4.60° / 9.32, LOLO 4.63° / 9.38);
+//! FOROIT's body 1.94° / 5.39 → 1.96° / 5.44, LMAM 1.92° / 5.00 → 1.91° /
+//! 5.00.
 
 use crate::error::Result;
 use crate::kinematic::params::{BodyState, Frames, Layout};
@@ -93,7 +112,7 @@ use crate::markers::Positions;
 use crate::solver::{minimize, MinimizerOptions, Summary};
 
 /// Frames the coarse subsample aims at (module docs, rule 1).
-pub const SUBSAMPLE_FRAMES: usize = 300;
+pub const SUBSAMPLE_FRAMES: usize = 200;
 
 /// The subsample stride k for a take of `frames` frames (1: no coarse
 /// stage).
@@ -261,11 +280,11 @@ mod tests {
         let (with, without) = (fit(true), fit(false));
         assert!(without.coarse.is_none());
         let coarse = with.coarse.as_ref().expect("900 frames are subsampled");
-        // Every 3rd frame: 300 frames.
-        assert_eq!(stride(900), 3);
+        // Every 4th frame: 225 frames.
+        assert_eq!(stride(900), 4);
         assert!(coarse.final_cost < coarse.initial_cost);
         // The fine stage's limit is the options' less the coarse work.
-        let worth = (coarse.iterations.len() * 300).div_ceil(900);
+        let worth = (coarse.iterations.len() * 225).div_ceil(900);
         assert!(with.summary.iterations.len() <= 20 - worth);
         // As low a cost within the same work.
         let (a, b) = (with.summary.final_cost, without.summary.final_cost);
@@ -275,11 +294,11 @@ mod tests {
     #[test]
     fn the_stride_keeps_a_few_hundred_frames() {
         assert_eq!(stride(10), 1);
-        assert_eq!(stride(599), 1);
-        assert_eq!(stride(600), 2);
-        assert_eq!(stride(2751), 9);
-        assert_eq!(stride(50_000), 166);
-        for n in [600usize, 2751, 10_000, 50_000] {
+        assert_eq!(stride(399), 1);
+        assert_eq!(stride(400), 2);
+        assert_eq!(stride(2751), 13);
+        assert_eq!(stride(50_000), 250);
+        for n in [400usize, 2751, 10_000, 50_000] {
             let m = n.div_ceil(stride(n));
             assert!(
                 (SUBSAMPLE_FRAMES..=2 * SUBSAMPLE_FRAMES).contains(&m),

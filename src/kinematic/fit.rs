@@ -28,8 +28,8 @@
 //! the rigid body's 1.07° / 2.47. Hence off by default. It costs 1 + up to
 //! `rounds` runs of the LM.
 //!
-//! **Coarse to fine** (`coarse_to_fine`, on by default; takes of ≥ 600
-//! frames): the LM first fits every k-th frame (`coarse`), then the full
+//! **Coarse to fine** (`coarse_to_fine`, on by default; takes of ≥ 400
+//! frames, 2·`coarse::SUBSAMPLE_FRAMES`): the LM first fits every k-th frame (`coarse`), then the full
 //! take from there; `max_iterations` bounds the work of both.
 //! **Reweighting** (`reweight`, off by default): per-marker inverse
 //! covariances of the residual in the bone frame (the paper's Sec. 2.3

@@ -1318,7 +1318,8 @@ mod tests {
         let (mut init, _) = arm(elbow);
         if laxity {
             init = lax(init);
-            assert!(init.layout.lax());
+            // Only hinges are lax: the arm's elbow here.
+            assert_eq!(init.layout.lax(), elbow != JointModel::Spherical);
         }
         let (l, x) = (&init.layout, &init.state);
         let (i, h) = (3, 1e-6);
