@@ -789,3 +789,33 @@ fn elastic_knees_span_the_ideal_joint_and_free_bones() {
         assert!(e.contains("joint_laxity"), "{e}");
     }
 }
+
+#[test]
+fn a_long_take_converges_from_its_coarse_start() {
+    // 10,000 frames (100 s at 100 Hz): the coarse stage's stride is bounded
+    // (`kinematic::coarse::MAX_STRIDE`); at k = 50 (F / 200) the
+    // interpolated start cost 2.5e9 and the fit stopped at its iteration
+    // limit (cost 5.5301e5), bounded it converges (5.5058e5; measured 22
+    // Dec 2026, `examples/body_speed --humanoid --sizes 10000`).
+    use quadrig::kinematic::coarse::{stride, MAX_STRIDE};
+    use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
+    let frames = 10_000;
+    let h = synthetic_humanoid(&HumanoidOptions {
+        frames,
+        gaps: frames / 50,
+        ..Default::default()
+    })
+    .unwrap();
+    assert_eq!(stride(frames), MAX_STRIDE);
+    let fit = fit_articulated(&h.positions, &h.spec, &ArticulatedOptions::default(), None).unwrap();
+    let coarse = fit.coarse.as_ref().expect("a coarse stage");
+    println!(
+        "10,000 frames: coarse {} + full {} iterations, {}, cost per frame {:.2}",
+        coarse.iterations.len(),
+        fit.summary.iterations.len(),
+        fit.summary.termination.as_str(),
+        fit.summary.final_cost / frames as f64
+    );
+    assert!(fit.summary.converged(), "{}", fit.summary.message);
+    assert!(fit.summary.final_cost / (frames as f64) < 60.0);
+}

@@ -5,8 +5,9 @@
 //! nearly as well at a fraction of the cost per LM iteration (the Schur
 //! step is linear in the frames, `problem`). So on a long take:
 //!
-//! 1. **Coarse**: every k-th frame (`stride`: k = ⌊F / SUBSAMPLE_FRAMES⌋,
-//!    so the subsample has SUBSAMPLE_FRAMES to 2·SUBSAMPLE_FRAMES frames;
+//! 1. **Coarse**: every k-th frame (`stride`: k = ⌊F / SUBSAMPLE_FRAMES⌋
+//!    up to MAX_STRIDE, so the subsample has SUBSAMPLE_FRAMES to
+//!    2·SUBSAMPLE_FRAMES frames, more on takes past 13·SUBSAMPLE_FRAMES;
 //!    takes shorter than 2·SUBSAMPLE_FRAMES are fitted whole) is fitted
 //!    from the initialisation by the same LM and stopping rules, with up
 //!    to half the work of the options' limit (`coarse_iterations`: with
@@ -104,6 +105,20 @@
 //! 4.83° / 9.79, reweighted f = 0.1 4.60° / 9.32, LOLO 4.63° / 9.38);
 //! FOROIT's body 1.94° / 5.39 → 1.96° / 5.44, LMAM 1.92° / 5.00 → 1.91° /
 //! 5.00.
+//!
+//! **The stride's bound** (`MAX_STRIDE`, same session): with k = ⌊F /
+//! SUBSAMPLE_FRAMES⌋ alone long takes were sampled too sparsely for the
+//! interpolation (rule 2) to start the fine stage anywhere near: the
+//! humanoid (`body_speed --humanoid`, 100 Hz) at 10,000 frames, k 50
+//! (200 frames) started the full LM at cost 2.5e9 and stopped at the
+//! iteration limit (83 + 48, cost 5.5301e5, 54.7 s; k 33 at 300 frames:
+//! 72 + 13, 5.5058e5, 13.0 s), and at 50,000 frames, k 250 / 166, both
+//! ended at the limit far from the minimum, 491 / 526 per frame against
+//! 52–55 (200 s / 194 s). Bounded at 13 (CMU 01_01's k, 108 ms at 120
+//! Hz; k 18 there already lost, above): 10,000 frames 81 + 13 iterations,
+//! 5.5058e5, 15.9 s; 50,000 frames 146 + 15, converged, 2.5925e6 (51.9
+//! per frame), 104 s. Bounded at 20: 15.6 s and 133 s, 2.6156e6. Takes
+//! up to 13·200 = 2600 frames are unchanged.
 
 use crate::error::Result;
 use crate::kinematic::params::{BodyState, Frames, Layout};
@@ -114,10 +129,14 @@ use crate::solver::{minimize, MinimizerOptions, Summary};
 /// Frames the coarse subsample aims at (module docs, rule 1).
 pub const SUBSAMPLE_FRAMES: usize = 200;
 
+/// The largest stride (module docs, "The stride's bound"): sparser
+/// samples miss the motion between them.
+pub const MAX_STRIDE: usize = 13;
+
 /// The subsample stride k for a take of `frames` frames (1: no coarse
 /// stage).
 pub fn stride(frames: usize) -> usize {
-    (frames / SUBSAMPLE_FRAMES).max(1)
+    (frames / SUBSAMPLE_FRAMES).clamp(1, MAX_STRIDE)
 }
 
 /// The coarse LM's iteration limit: half the work of `max_iterations`
@@ -292,13 +311,13 @@ mod tests {
     }
 
     #[test]
-    fn the_stride_keeps_a_few_hundred_frames() {
+    fn the_stride_keeps_a_few_hundred_frames_up_to_its_bound() {
         assert_eq!(stride(10), 1);
         assert_eq!(stride(399), 1);
         assert_eq!(stride(400), 2);
         assert_eq!(stride(2751), 13);
-        assert_eq!(stride(50_000), 250);
-        for n in [400usize, 2751, 10_000, 50_000] {
+        assert_eq!(stride(50_000), MAX_STRIDE);
+        for n in [400usize, 2600, 2751] {
             let m = n.div_ceil(stride(n));
             assert!(
                 (SUBSAMPLE_FRAMES..=2 * SUBSAMPLE_FRAMES).contains(&m),
