@@ -49,6 +49,10 @@ const FLOORS: [f64; 3] = [0.03, 0.1, 0.3];
 /// fixed grid).
 const LAXITIES: [f64; 4] = [0.1, 0.3, 1.0, 3.0];
 
+/// The ridge weights of the knee centre's path with flexion tried
+/// (`ArticulatedOptions::flexion_translation`; fixed grid).
+const FLEXION_PRIORS: [f64; 3] = [0.01, 0.1, 1.0];
+
 /// One column: how its bones are fitted.
 // A dozen candidates built once: the options inline, not boxed.
 #[allow(clippy::large_enum_variant)]
@@ -96,6 +100,37 @@ fn columns() -> Vec<(String, Method)> {
                         ArticulatedOptions {
                             joint_laxity: Some(w),
                             ..Default::default()
+                        },
+                    ),
+                ));
+            }
+        }
+        return c;
+    }
+    if mode == "flexion" {
+        // Knee centres moving with flexion, unweighted and reweighted.
+        let rw = || reweight_options(ReweightKind::Covariance, 0.1);
+        c.push((
+            "body, knee hinge2".into(),
+            Method::Body(JointModel::Hinge2, ArticulatedOptions::default()),
+        ));
+        c.push((
+            "body + reweight cov f=0.1".into(),
+            Method::Body(JointModel::Hinge2, rw()),
+        ));
+        for &w in &FLEXION_PRIORS {
+            for weighted in [false, true] {
+                let base = if weighted { rw() } else { Default::default() };
+                c.push((
+                    format!(
+                        "body + flexion path w={w}{}",
+                        if weighted { " + reweight" } else { "" }
+                    ),
+                    Method::Body(
+                        JointModel::Hinge2,
+                        ArticulatedOptions {
+                            flexion_translation: Some(w),
+                            ..base
                         },
                     ),
                 ));
@@ -401,6 +436,10 @@ fn print_tables(rows: &[(String, Vec<Errors>)]) {
         ("body (knee chosen)", knees),
         ("body + soft (ρ chosen)", group(&names, "body + soft")),
         ("body + lax (w, knee chosen)", group(&names, "body + lax")),
+        (
+            "body + flexion path (w chosen)",
+            group(&names, "body + flexion path"),
+        ),
         (
             "body + reweight cov (f chosen)",
             group(&names, "body + reweight cov"),

@@ -819,3 +819,94 @@ fn a_long_take_converges_from_its_coarse_start() {
     assert!(fit.summary.converged(), "{}", fit.summary.message);
     assert!(fit.summary.final_cost / (frames as f64) < 60.0);
 }
+
+#[test]
+fn a_knee_centre_moving_with_flexion_is_followed() {
+    // The leg's shank (and every bone below it) displaced in the true
+    // thigh frame by a path of the knee angle θ, p(θ) = (0, 6θ, 5θ²) mm (a
+    // centre that rolls back as the knee bends): the fit with the centre's
+    // path (`ArticulatedOptions::flexion_translation`) follows it, the
+    // fixed centre cannot.
+    use nalgebra::{Rotation3, Vector3};
+    let c = synthetic_chain(&ChainOptions {
+        frames: 300,
+        noise_mm: 0.5,
+        seed: 2,
+        ..Default::default()
+    })
+    .unwrap();
+    let spec = spec_of(&c);
+    let knee = (0..spec.bones.len())
+        .find(|&b| spec.bones[b].joint == JointModel::Hinge)
+        .unwrap();
+    let thigh = spec.bones[knee].parent.unwrap();
+    let below: Vec<usize> = (0..spec.bones.len())
+        .filter(|&b| {
+            let mut a = Some(b);
+            while let Some(x) = a {
+                if x == knee {
+                    return true;
+                }
+                a = spec.bones[x].parent;
+            }
+            false
+        })
+        .collect();
+    let nf = c.positions.frames();
+    let rel = |i: usize| c.motions[thigh].rotations[i].transpose() * c.motions[knee].rotations[i];
+    let rv: Vec<Vector3<f64>> = (0..nf)
+        .map(|i| Rotation3::from_matrix(&(rel(i) * rel(0).transpose())).scaled_axis())
+        .collect();
+    let axis = rv
+        .iter()
+        .max_by(|a, b| a.norm().total_cmp(&b.norm()))
+        .unwrap()
+        .normalize();
+    let path = |t: f64| Vector3::new(0.0, 6.0 * t, 5.0 * t * t);
+    let mut pos = c.positions.clone();
+    let mut truth = c.motions.clone();
+    for (i, r) in rv.iter().enumerate() {
+        let d = c.motions[thigh].rotations[i] * path(r.dot(&axis));
+        for &b in &below {
+            for &k in &spec.bones[b].markers {
+                if let Some(p) = pos.get(i, k) {
+                    pos.set(i, k, Some(p + d));
+                }
+            }
+            truth[b].translations[i] += d;
+        }
+    }
+    let swing: f64 = rv
+        .iter()
+        .map(|v| v.dot(&axis))
+        .fold(0.0, |m, t| m.max(t.abs()));
+    let fit = |w: Option<f64>| {
+        let o = ArticulatedOptions {
+            flexion_translation: w,
+            max_iterations: 100,
+            ..Default::default()
+        };
+        fit_articulated(&pos, &spec, &o, None).unwrap()
+    };
+    let err = |f: &ArticulatedFit| {
+        let e = relative_motion_errors(&bone_motion(f, knee), &truth[knee]).unwrap();
+        (e.mean_rotation_deg, e.mean_translation)
+    };
+    let (fixed, moving) = (fit(None), fit(Some(0.01)));
+    let (ef, em) = (err(&fixed), err(&moving));
+    println!(
+        "knee swing {:.2} rad: shank fixed centre {:.3}° / {:.3} mm, moving {:.3}° / {:.3}",
+        swing, ef.0, ef.1, em.0, em.1
+    );
+    assert!(moving.animation.laxity.len() == nf * spec.bones.len());
+    assert!(em.1 < 0.5 * ef.1, "moving {em:?} vs fixed {ef:?}");
+    assert!(em.0 < ef.0, "moving {em:?} vs fixed {ef:?}");
+    let bad = ArticulatedOptions {
+        flexion_translation: Some(-1.0),
+        ..Default::default()
+    };
+    let e = fit_articulated(&pos, &spec, &bad, None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("flexion_translation"), "{e}");
+}

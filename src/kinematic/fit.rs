@@ -156,8 +156,8 @@ use crate::kinematic::drift::{drift_warnings, relative_to_rule_markers};
 use crate::kinematic::init::{initialise, InitOptions};
 use crate::kinematic::joint_width::JointWidths;
 use crate::kinematic::params::{local_rotation, BodyState, Kind, Layout};
-use crate::kinematic::problem::Prior;
 use crate::kinematic::problem::{marker_rows, pose, BodyProblem};
+use crate::kinematic::problem::{Prior, Ref};
 use crate::kinematic::reweight::{ReweightOptions, Reweighting};
 use crate::kinematic::skeleton::{
     Animation, BodySpec, Bone, Dof, JointModel, MarkerAttach, Skeleton,
@@ -167,7 +167,7 @@ use crate::kinematic::symmetry::symmetry_warnings;
 use crate::markers::Positions;
 use crate::progress::FitProgress;
 use crate::solver::{minimize, MinimizerOptions, Summary};
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 /// Options of `fit_articulated`; checked by `validate` only.
 #[derive(Clone, Debug)]
@@ -211,6 +211,11 @@ pub struct ArticulatedOptions {
     /// knees"): held out, no better than the ideal joints (4.63° / 9.53 mm
     /// against 4.60° / 9.32, reweighted), so off.
     pub joint_laxity: Option<f64>,
+    /// Hinge and hinge2 centres that move with the flexion angle θ along a
+    /// path o + A₁θ + A₂θ² fitted over the take (`kinematic::params`,
+    /// "Centre translation with flexion"), with a ridge prior of this
+    /// weight per frame on A; None: fixed centres.
+    pub flexion_translation: Option<f64>,
 }
 
 impl Default for ArticulatedOptions {
@@ -229,6 +234,7 @@ impl Default for ArticulatedOptions {
             reweight: None,
             joint_widths: JointWidths::default(),
             joint_laxity: None,
+            flexion_translation: None,
         }
     }
 }
@@ -279,6 +285,18 @@ impl ArticulatedOptions {
             if self.soft_tissue.is_some() {
                 return Err(Error::invalid(
                     "joint_laxity and soft_tissue cannot both be set",
+                ));
+            }
+        }
+        if let Some(w) = self.flexion_translation {
+            if !(w.is_finite() && w > 0.0) {
+                return Err(Error::invalid(format!(
+                    "flexion_translation must be a positive finite weight, got {w}"
+                )));
+            }
+            if self.soft_tissue.is_some() {
+                return Err(Error::invalid(
+                    "flexion_translation and soft_tissue cannot both be set",
                 ));
             }
         }
@@ -407,6 +425,19 @@ pub fn fit_articulated(
     if let Some(w) = options.joint_laxity {
         init.layout = init.layout.with_laxity(w);
         init.state.frames.lax = vec![Vector3::zeros(); positions.frames() * spec.bones.len()];
+    }
+    if let Some(w) = options.flexion_translation {
+        init.layout = init.layout.with_flexion_translation();
+        let weight = (w * positions.frames() as f64).sqrt();
+        for b in (0..spec.bones.len()).filter(|&b| init.layout.bones[b].flex_col.is_some()) {
+            for j in 0..2 {
+                init.priors.push(Prior {
+                    terms: vec![(Ref::Flexion(b, j), Matrix3::identity())],
+                    target: Vector3::zeros(),
+                    weight,
+                });
+            }
+        }
     }
     let mut problem = BodyProblem {
         layout: &init.layout,
@@ -664,7 +695,16 @@ fn animation(l: &Layout, x: &BodyState, spec: &BodySpec, pos: &Positions) -> Res
         .collect();
     let mut animation =
         Animation::new(Skeleton { bones }, rotations, x.frames.root.clone(), valid)?;
-    animation.laxity = x.frames.lax.clone();
+    if l.lax() || l.flexes() {
+        animation.laxity = (0..nf)
+            .flat_map(|i| {
+                (0..nb).map(move |b| {
+                    let theta = x.frames.angles[i * nb + b][0];
+                    x.shared.offset_at(l, b, theta) - x.shared.offsets[b] + x.frames.lax_at(i, b)
+                })
+            })
+            .collect();
+    }
     Ok(animation)
 }
 

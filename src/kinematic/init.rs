@@ -972,6 +972,7 @@ fn assemble(
         markers,
         axes: vec![Vector3::x_axis(); nb],
         seconds: vec![Vector3::z_axis(); nb],
+        flexion: vec![[Vector3::zeros(); 2]; nb],
     };
     let mut angles = vec![[0.0; 2]; nf * nb];
     for b in (1..nb).filter(|&b| layout.bones[b].kind.has_axis()) {
@@ -1045,6 +1046,7 @@ pub fn gauge_rows(l: &Layout, x: &BodyState, children: &[Vec<usize>]) -> Vec<Pri
         let value = |r: &Ref| match r {
             Ref::Marker(k) => x.shared.markers[*k],
             Ref::Offset(c) => x.shared.offsets[*c],
+            Ref::Flexion(c, j) => x.shared.flexion[*c][*j],
         };
         let size: f64 = refs
             .iter()

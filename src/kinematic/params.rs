@@ -27,6 +27,16 @@
 //! on the bone pins with the laxity on every joint too (`docs/bonepins.md`,
 //! "Joint laxity"): the shoulders' ideal joints were better.
 //!
+//! **Centre translation with flexion** (optional,
+//! `Layout::with_flexion_translation`): a hinge / hinge2 joint's centre
+//! moves with its flexion angle θ, o_b(θ) = o_b + A_b1 θ + A_b2 θ² (A_b1,
+//! A_b2 shared 3-vectors in the parent's frame, 6 joint columns), as the
+//! knee of OpenSim's gait models translates the tibia by functions of the
+//! knee angle (after Yamaguchi & Zajac 1989: the condyles roll and glide,
+//! so the instantaneous centre moves). Unlike the laxity above it is one
+//! path for the whole take, not a per-frame freedom. A ridge prior on A
+//! (`fit`) keeps it at 0 where the flexion range does not determine it.
+//!
 //! Column order of the shared block: every bone's offset and axis first
 //! (columns 0..n_joint, "joint columns"), then the marker offsets grouped
 //! by bone with the bones in depth-first preorder, so that every
@@ -72,6 +82,10 @@ pub struct BoneLayout {
     /// First per-frame column of the joint's laxity translation (3
     /// columns, after the rotation dofs; module docs, "Joint laxity").
     pub lax_col: Option<usize>,
+    /// First shared column of the centre's path with flexion, A_b1 then
+    /// A_b2 (6 joint columns; module docs, "Centre translation with
+    /// flexion").
+    pub flex_col: Option<usize>,
 }
 
 impl BoneLayout {
@@ -102,21 +116,42 @@ pub struct Layout {
 
 impl Layout {
     pub fn new(kinds: &[Kind], parents: &[Option<usize>], markers: &[(usize, usize)]) -> Layout {
-        Layout::build(kinds, parents, markers, None)
+        Layout::build(kinds, parents, markers, None, false)
     }
 
-    /// The same bones and markers with every hinge and hinge2 joint lax,
-    /// its prior of weight `weight` (module docs, "Joint laxity").
-    pub fn with_laxity(&self, weight: f64) -> Layout {
-        let kinds: Vec<Kind> = self.bones.iter().map(|b| b.kind).collect();
-        let parents: Vec<Option<usize>> = self.bones.iter().map(|b| b.parent).collect();
-        let markers: Vec<(usize, usize)> = self
+    /// The same bones and markers with every hinge and hinge2 joint's
+    /// centre moving with its flexion (module docs, "Centre translation
+    /// with flexion"), and the laxity of `self`.
+    pub fn with_flexion_translation(&self) -> Layout {
+        let (kinds, parents, markers) = self.parts();
+        let lax = self.lax().then_some(self.laxity_weight);
+        Layout::build(&kinds, &parents, &markers, lax, true)
+    }
+
+    /// Whether any joint centre moves with its flexion.
+    pub fn flexes(&self) -> bool {
+        self.bones.iter().any(|b| b.flex_col.is_some())
+    }
+
+    /// The joint kinds, parents and (bone, column) of every marker.
+    #[allow(clippy::type_complexity)]
+    fn parts(&self) -> (Vec<Kind>, Vec<Option<usize>>, Vec<(usize, usize)>) {
+        let kinds = self.bones.iter().map(|b| b.kind).collect();
+        let parents = self.bones.iter().map(|b| b.parent).collect();
+        let markers = self
             .marker_bone
             .iter()
             .copied()
             .zip(self.marker_column.iter().copied())
             .collect();
-        Layout::build(&kinds, &parents, &markers, Some(weight))
+        (kinds, parents, markers)
+    }
+
+    /// The same bones and markers with every hinge and hinge2 joint lax,
+    /// its prior of weight `weight` (module docs, "Joint laxity").
+    pub fn with_laxity(&self, weight: f64) -> Layout {
+        let (kinds, parents, markers) = self.parts();
+        Layout::build(&kinds, &parents, &markers, Some(weight), self.flexes())
     }
 
     /// Whether any joint is lax.
@@ -129,6 +164,7 @@ impl Layout {
         parents: &[Option<usize>],
         markers: &[(usize, usize)],
         laxity: Option<f64>,
+        flexion: bool,
     ) -> Layout {
         let (mut nf, mut ns) = (0, 0);
         let mut bones = Vec::with_capacity(kinds.len());
@@ -147,6 +183,10 @@ impl Layout {
                 ns += 2;
                 ns - 2
             });
+            let flex_col = (flexion && kind.has_axis()).then(|| {
+                ns += 6;
+                ns - 6
+            });
             bones.push(BoneLayout {
                 kind,
                 parent: parents[b],
@@ -154,6 +194,7 @@ impl Layout {
                 offset_col,
                 axis_col,
                 lax_col,
+                flex_col,
             });
         }
         // Marker columns grouped by bone, bones in depth-first preorder
@@ -207,6 +248,23 @@ pub struct Shared {
     pub axes: Vec<Unit<Vector3<f64>>>,
     /// Hinge2 second axis per bone (fixed).
     pub seconds: Vec<Unit<Vector3<f64>>>,
+    /// Per bone, the centre's path with flexion [A_b1, A_b2] (module
+    /// docs); zero, and unused, where the joint has no `flex_col`.
+    pub flexion: Vec<[Vector3<f64>; 2]>,
+}
+
+impl Shared {
+    /// Bone b's offset from its parent's origin at flexion angle θ (module
+    /// docs, "Centre translation with flexion").
+    pub fn offset_at(&self, l: &Layout, b: usize, theta: f64) -> Vector3<f64> {
+        match l.bones[b].flex_col {
+            Some(_) => {
+                let [a1, a2] = self.flexion[b];
+                self.offsets[b] + a1 * theta + a2 * (theta * theta)
+            }
+            None => self.offsets[b],
+        }
+    }
 }
 
 /// Per-frame parameters, `[i * bones + b]`.
@@ -295,6 +353,11 @@ pub fn apply_step(l: &Layout, x: &BodyState, df: &[f64], ds: &[f64]) -> BodyStat
     for (b, bl) in l.bones.iter().enumerate() {
         if let Some(c) = bl.offset_col {
             y.shared.offsets[b] += Vector3::new(ds[c], ds[c + 1], ds[c + 2]);
+        }
+        if let Some(c) = bl.flex_col {
+            for (j, a) in y.shared.flexion[b].iter_mut().enumerate() {
+                *a += Vector3::new(ds[c + 3 * j], ds[c + 3 * j + 1], ds[c + 3 * j + 2]);
+            }
         }
         if let Some(c) = bl.axis_col {
             let (b1, b2) = tangent_basis(&x.shared.axes[b]);

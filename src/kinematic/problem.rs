@@ -136,9 +136,10 @@ pub fn pose(l: &Layout, x: &BodyState, i: usize) -> Pose {
         let (rp, pw) = match bl.parent {
             None => (Matrix3::identity(), x.frames.root[i]),
             Some(par) => {
+                let o = x.shared.offset_at(l, b, x.frames.angles[i * nb + b][0]);
                 let o = match bl.lax_col {
-                    Some(_) => x.shared.offsets[b] + x.frames.lax[i * nb + b],
-                    None => x.shared.offsets[b],
+                    Some(_) => o + x.frames.lax[i * nb + b],
+                    None => o,
                 };
                 (p.r[par], p.p[par] + p.r[par] * o)
             }
@@ -204,6 +205,13 @@ fn bone_columns(
     let bl = &l.bones[c];
     let f0 = bl.frame_col;
     let (r, rp) = (&pose.r[c], &pose.rp[c]);
+    // The centre's path with flexion moves the whole subtree: ∂x/∂θ gains
+    // R_parent (A_1 + 2θ A_2), ∂x/∂A_j = R_parent θ^j.
+    let theta = x.frames.angles[i * l.bones.len() + c][0];
+    let slide = bl.flex_col.map(|_| {
+        let [a1, a2] = x.shared.flexion[c];
+        rp * (a1 + a2 * (2.0 * theta))
+    });
     match bl.kind {
         Kind::Root => {
             for a in 0..3 {
@@ -218,12 +226,15 @@ fn bone_columns(
                 j.frame.push((f0 + a, r.column(a).cross(d)));
             }
         }
-        Kind::Hinge => j
-            .frame
-            .push((f0, (rp * x.shared.axes[c].into_inner()).cross(d))),
+        Kind::Hinge => j.frame.push((
+            f0,
+            (rp * x.shared.axes[c].into_inner()).cross(d) + slide.unwrap_or_default(),
+        )),
         Kind::Hinge2 => {
-            j.frame
-                .push((f0, (rp * x.shared.axes[c].into_inner()).cross(d)));
+            j.frame.push((
+                f0,
+                (rp * x.shared.axes[c].into_inner()).cross(d) + slide.unwrap_or_default(),
+            ));
             j.frame
                 .push((f0 + 1, (r * x.shared.seconds[c].into_inner()).cross(d)));
         }
@@ -244,7 +255,13 @@ fn bone_columns(
             j.shared.push((oc + a, rp.column(a).into_owned()));
         }
     }
-    let _ = i;
+    if let Some(fc) = bl.flex_col {
+        for (k, t) in [theta, theta * theta].into_iter().enumerate() {
+            for a in 0..3 {
+                j.shared.push((fc + 3 * k + a, rp.column(a) * t));
+            }
+        }
+    }
 }
 
 /// A 3×3 factor per frame and marker applied to the marker's residual and
@@ -267,6 +284,8 @@ impl RowFactors {
 pub enum Ref {
     Offset(usize),
     Marker(usize),
+    /// Bone b's A_{b,j+1} (params, "Centre translation with flexion").
+    Flexion(usize, usize),
 }
 
 /// Linear rows on shared parameters: r = w (Σ A_t v_t − target).
@@ -282,12 +301,14 @@ impl Prior {
         match r {
             Ref::Offset(b) => x.shared.offsets[b],
             Ref::Marker(k) => x.shared.markers[k],
+            Ref::Flexion(b, j) => x.shared.flexion[b][j],
         }
     }
     fn col(r: Ref, l: &Layout) -> usize {
         match r {
             Ref::Offset(b) => l.bones[b].offset_col.expect("prior on the root offset"),
             Ref::Marker(k) => l.marker_col[k],
+            Ref::Flexion(b, j) => l.bones[b].flex_col.expect("prior on a flexion path") + 3 * j,
         }
     }
     pub fn residual(&self, x: &BodyState) -> Vector3<f64> {
@@ -1066,7 +1087,9 @@ impl Sparsity {
                     .iter()
                     .map(|&c| {
                         let bl = &l.bones[c];
-                        2 * bl.axis_col.is_some() as usize + 3 * bl.offset_col.is_some() as usize
+                        2 * bl.axis_col.is_some() as usize
+                            + 3 * bl.offset_col.is_some() as usize
+                            + 6 * bl.flex_col.is_some() as usize
                     })
                     .sum()
             })
@@ -1314,8 +1337,36 @@ mod tests {
         init
     }
 
+    /// `init` with hinge centres moving with flexion along a non-zero path
+    /// (params, "Centre translation with flexion") and its ridge prior.
+    fn flexing(mut init: crate::kinematic::init::Init) -> crate::kinematic::init::Init {
+        init.layout = init.layout.with_flexion_translation();
+        for b in 0..init.layout.bones.len() {
+            if init.layout.bones[b].flex_col.is_some() {
+                init.state.shared.flexion[b] =
+                    [Vector3::new(3.0, -8.0, 2.0), Vector3::new(-1.0, 2.5, 4.0)];
+                for j in 0..2 {
+                    init.priors.push(Prior {
+                        terms: vec![(Ref::Flexion(b, j), Matrix3::identity())],
+                        target: Vector3::zeros(),
+                        weight: 0.3,
+                    });
+                }
+            }
+        }
+        init
+    }
+
     fn check_jacobian(elbow: JointModel, laxity: bool) {
+        check_jacobian_of(elbow, laxity, false);
+    }
+
+    fn check_jacobian_of(elbow: JointModel, laxity: bool, flexion: bool) {
         let (mut init, _) = arm(elbow);
+        if flexion {
+            init = flexing(init);
+            assert_eq!(init.layout.flexes(), elbow != JointModel::Spherical);
+        }
         if laxity {
             init = lax(init);
             // Only hinges are lax: the arm's elbow here.
@@ -1358,6 +1409,8 @@ mod tests {
         for elbow in [JointModel::Spherical, JointModel::Hinge, JointModel::Hinge2] {
             check_jacobian(elbow, false);
             check_jacobian(elbow, true);
+            check_jacobian_of(elbow, false, true);
+            check_jacobian_of(elbow, true, true);
         }
     }
 
@@ -1486,6 +1539,8 @@ mod tests {
             humanoid(12),
             with_lax(arm(JointModel::Hinge2)),
             with_lax(humanoid(12)),
+            (flexing(arm(JointModel::Hinge).0), arm(JointModel::Hinge).1),
+            (flexing(humanoid(12).0), humanoid(12).1),
         ];
         let factors: Vec<RowFactors> = cases
             .iter()
@@ -1566,6 +1621,7 @@ mod tests {
             step_decreases(&init, &pos, factors);
         }
         step_decreases(&lax(init), &pos, Some(&f));
+        step_decreases(&flexing(arm(JointModel::Hinge2).0), &pos, None);
     }
 
     fn step_decreases(

@@ -191,10 +191,11 @@ pub struct Animation {
     pub root_translation: Vec<Vector3<f64>>,
     /// False where the frame is not determined by the data (interpolated).
     pub valid: Vec<bool>,
-    /// Per frame and bone (`[i * bones + b]`), the joint's laxity
-    /// translation in the parent's frame, added to the bone's offset
-    /// (`ArticulatedOptions::joint_laxity`; `kinematic::params`, "Joint
-    /// laxity"); empty for ideal joints. Read by `world_poses` (so the
+    /// Per frame and bone (`[i * bones + b]`), the joint centre's
+    /// translation in the parent's frame, added to the bone's offset: its
+    /// laxity and its path with flexion (`ArticulatedOptions::joint_laxity`,
+    /// `flexion_translation`; `kinematic::params`); empty for fixed
+    /// centres. Read by `world_poses` (so the
     /// evaluations see it); the writers (BVH, glTF, the rig) write the
     /// ideal joints, so the option is not offered through Python.
     pub laxity: Vec<Vector3<f64>>,
