@@ -276,28 +276,22 @@ impl ArticulatedOptions {
         if let Some(s) = &self.soft_tissue {
             s.validate()?;
         }
-        if let Some(w) = self.joint_laxity {
+        // The knee models (`kinematic::params`): a positive weight each,
+        // and not with the soft tissue (a combination never measured).
+        for (name, weight) in [
+            ("joint_laxity", self.joint_laxity),
+            ("flexion_translation", self.flexion_translation),
+        ] {
+            let Some(w) = weight else { continue };
             if !(w.is_finite() && w > 0.0) {
                 return Err(Error::invalid(format!(
-                    "joint_laxity must be a positive finite weight, got {w}"
+                    "{name} must be a positive finite weight, got {w}"
                 )));
             }
             if self.soft_tissue.is_some() {
-                return Err(Error::invalid(
-                    "joint_laxity and soft_tissue cannot both be set",
-                ));
-            }
-        }
-        if let Some(w) = self.flexion_translation {
-            if !(w.is_finite() && w > 0.0) {
                 return Err(Error::invalid(format!(
-                    "flexion_translation must be a positive finite weight, got {w}"
+                    "{name} and soft_tissue cannot both be set"
                 )));
-            }
-            if self.soft_tissue.is_some() {
-                return Err(Error::invalid(
-                    "flexion_translation and soft_tissue cannot both be set",
-                ));
             }
         }
         if let Some(r) = &self.reweight {
