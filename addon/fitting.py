@@ -118,7 +118,7 @@ def resolve_method(settings, src, own_segments=False):
 
     if settings.method not in ("auto", "segments", "body"):
         raise FitError(f"unknown skeleton method {settings.method!r}")
-    present = [bool(x) for x in np.isfinite(src.positions[..., 0]).any(axis=0)]
+    present = quadrig.seen_markers(src.positions)
     try:
         return quadrig.body_method(list(src.labels), present, settings.method, own_segments)
     except ValueError as e:

@@ -342,7 +342,7 @@ def _by_core(src, method):
     stored = stored_map(src.id_block)
     if method == "MAP" and stored is None:
         raise SourceError(f"no segments found in '{src.name}': {_HOW['MAP']}")
-    present = [bool(x) for x in np.isfinite(src.positions[..., 0]).any(axis=0)]
+    present = _core().seen_markers(src.positions)
     try:
         return _core().segment_labels(list(src.labels), method.lower(), present, stored)
     except ValueError as e:

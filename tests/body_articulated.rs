@@ -738,7 +738,7 @@ fn elastic_knees_span_the_ideal_joint_and_free_bones() {
         fit_articulated(&c.positions, &spec, &o, None).unwrap()
     };
     let ideal = fit(None);
-    assert!(ideal.animation.laxity.is_empty());
+    assert!(ideal.animation.centre_shift.is_empty());
     let errors = |f: &ArticulatedFit, b: usize| {
         let truth = &c.motions[b];
         let e = relative_motion_errors(&bone_motion(f, b), truth).unwrap();
@@ -748,7 +748,7 @@ fn elastic_knees_span_the_ideal_joint_and_free_bones() {
     let nb = spec.bones.len();
     let play = |f: &ArticulatedFit, b: usize| {
         (0..c.positions.frames())
-            .map(|i| f.animation.laxity[i * nb + b].norm())
+            .map(|i| f.animation.centre_shift[i * nb + b].norm())
             .fold(0.0, f64::max)
     };
     assert!(
@@ -898,7 +898,7 @@ fn a_knee_centre_moving_with_flexion_is_followed() {
         "knee swing {:.2} rad: shank fixed centre {:.3}° / {:.3} mm, moving {:.3}° / {:.3}",
         swing, ef.0, ef.1, em.0, em.1
     );
-    assert!(moving.animation.laxity.len() == nf * spec.bones.len());
+    assert!(moving.animation.centre_shift.len() == nf * spec.bones.len());
     assert!(em.1 < 0.5 * ef.1, "moving {em:?} vs fixed {ef:?}");
     assert!(em.0 < ef.0, "moving {em:?} vs fixed {ef:?}");
     let bad = ArticulatedOptions {

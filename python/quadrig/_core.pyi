@@ -568,6 +568,11 @@ def body_method(
     the labels follow a full-body marker set and ``segments_given`` is
     false, else "segments"; the core's one rule."""
 
+def seen_markers(positions: Positions) -> list[bool]:
+    """Per marker column of ``positions`` (frames × markers × 3), whether
+    it is seen (finite) in some frame: the ``present`` of ``body_method``,
+    ``segment_labels`` and ``segment_take``; the core's rule."""
+
 def synthetic_chain(
     kind: ChainKind = "leg",
     frames: int = 400,

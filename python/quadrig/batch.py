@@ -167,7 +167,7 @@ def _choose_segments(path: pathlib.Path, cap, segments: str) -> dict:
     import quadrig
     from quadrig import segment_map
 
-    present = _present(cap)
+    present = quadrig.seen_markers(cap.positions)
     if segments in ("auto", "prefix"):
         method, m = segments, None
     else:
@@ -181,13 +181,6 @@ def _choose_segments(path: pathlib.Path, cap, segments: str) -> dict:
             + (" ..." if len(missing) > 10 else "")
         )
     return seg
-
-
-def _present(cap) -> list[bool]:
-    """Per marker column, whether it is seen in some frame."""
-    import numpy as np
-
-    return [bool(x) for x in np.isfinite(cap.positions[..., 0]).any(axis=0)]
 
 
 def _fit_report(path: pathlib.Path, options: dict):
@@ -207,7 +200,8 @@ def _fit_report(path: pathlib.Path, options: dict):
     own_map = segments not in ("auto", "prefix") or (
         segments == "auto" and quadrig.find_segment_map(str(path)) is not None
     )
-    method = quadrig.body_method(list(cap.labels), _present(cap), options["method"], own_map)
+    present = quadrig.seen_markers(cap.positions)
+    method = quadrig.body_method(list(cap.labels), present, options["method"], own_map)
     if method == "body":
         body, seg = _fit_skeleton(cap, options)
     else:

@@ -690,7 +690,7 @@ fn animation(l: &Layout, x: &BodyState, spec: &BodySpec, pos: &Positions) -> Res
     let mut animation =
         Animation::new(Skeleton { bones }, rotations, x.frames.root.clone(), valid)?;
     if l.lax() || l.flexes() {
-        animation.laxity = (0..nf)
+        animation.centre_shift = (0..nf)
             .flat_map(|i| {
                 (0..nb).map(move |b| {
                     let theta = x.frames.angles[i * nb + b][0];

@@ -422,7 +422,7 @@ impl BodyProblem<'_> {
 
     /// The laxity rows w·d_b of frame i (Jacobian w·I on d_b's columns):
     /// each visited with its column and its part of Jᵀr (w²·d_a) and JᵀJ
-    /// (w²). `perm` maps a frame column to its row in `h`, `g`.
+    /// (w²), frame columns in layout order.
     fn laxity_rows(&self, x: &BodyState, i: usize, mut f: impl FnMut(usize, f64, f64)) {
         let l = self.layout;
         let w2 = l.laxity_weight * l.laxity_weight;
@@ -1357,11 +1357,7 @@ mod tests {
         init
     }
 
-    fn check_jacobian(elbow: JointModel, laxity: bool) {
-        check_jacobian_of(elbow, laxity, false);
-    }
-
-    fn check_jacobian_of(elbow: JointModel, laxity: bool, flexion: bool) {
+    fn check_jacobian(elbow: JointModel, laxity: bool, flexion: bool) {
         let (mut init, _) = arm(elbow);
         if flexion {
             init = flexing(init);
@@ -1407,10 +1403,9 @@ mod tests {
     #[test]
     fn jacobian_matches_finite_differences() {
         for elbow in [JointModel::Spherical, JointModel::Hinge, JointModel::Hinge2] {
-            check_jacobian(elbow, false);
-            check_jacobian(elbow, true);
-            check_jacobian_of(elbow, false, true);
-            check_jacobian_of(elbow, true, true);
+            for (laxity, flexion) in [(false, false), (true, false), (false, true), (true, true)] {
+                check_jacobian(elbow, laxity, flexion);
+            }
         }
     }
 

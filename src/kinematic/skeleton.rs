@@ -198,7 +198,7 @@ pub struct Animation {
     /// centres. Read by `world_poses` (so the
     /// evaluations see it); the writers (BVH, glTF, the rig) write the
     /// ideal joints, so the option is not offered through Python.
-    pub laxity: Vec<Vector3<f64>>,
+    pub centre_shift: Vec<Vector3<f64>>,
 }
 
 impl Animation {
@@ -224,14 +224,14 @@ impl Animation {
             rotations,
             root_translation,
             valid,
-            laxity: Vec::new(),
+            centre_shift: Vec::new(),
         })
     }
     /// Bone b's offset from its parent's origin at frame i: its constant
-    /// offset plus its joint's laxity translation, if any.
+    /// offset plus its centre's shift (`centre_shift`), if any.
     pub fn offset_at(&self, i: usize, b: usize) -> Vector3<f64> {
         let o = self.skeleton.bones[b].offset;
-        match self.laxity.get(i * self.bones() + b) {
+        match self.centre_shift.get(i * self.bones() + b) {
             Some(d) => o + d,
             None => o,
         }

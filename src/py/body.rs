@@ -1122,8 +1122,21 @@ fn body_method(
         .as_str())
 }
 
+/// seen_markers(positions: Positions) -> list[bool]
+///
+/// Per marker column of `positions` (frames × markers × 3), whether it is
+/// seen (finite) in some frame: the `present` of `body_method`,
+/// `segment_labels` and `segment_take` (`Positions::seen_columns`, the one
+/// rule the fits use themselves).
+#[pyfunction]
+#[pyo3(text_signature = "(positions)")]
+fn seen_markers(positions: &Bound<'_, PyAny>) -> PyResult<Vec<bool>> {
+    Ok(positions_from_py(positions, "positions")?.seen_columns())
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyBody>()?;
+    m.add_function(wrap_pyfunction!(seen_markers, m)?)?;
     m.add_class::<PyJoint>()?;
     m.add_function(wrap_pyfunction!(fit_body, m)?)?;
     m.add_function(wrap_pyfunction!(body_method, m)?)?;
