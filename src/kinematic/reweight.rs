@@ -208,63 +208,6 @@ const HUBER_K: f64 = 1.345;
 struct Residuals {
     markers: usize,
     r: Vec<Option<(Vector3<f64>, Matrix3<f64>)>>,
-    trust: Vec<f64>,
-}
-
-/// EXPERIMENT (docs/bonepins.md, "Bone trust from cluster rigidity"; not
-/// kept): per marker, its bone's cluster non-rigidity (per-frame Kabsch
-/// residual variance of the bone's markers against their offsets) over the
-/// mean of the bones', to the power p (`QUADRIG_TRUST_EXP=p`), clamped to
-/// [0.1, 10]; 1 where the bone has < 3 markers. Scales the floored
-/// covariances.
-fn trust(l: &Layout, x: &BodyState, pos: &Positions, p: f64) -> Vec<f64> {
-    use crate::fit::linalg::kabsch_centred;
-    let nm = l.marker_bone.len();
-    let nb = l.bones.len();
-    let mut var = vec![None; nb];
-    for (b, v) in var.iter_mut().enumerate() {
-        let ks: Vec<usize> = (0..nm).filter(|&k| l.marker_bone[k] == b).collect();
-        if ks.len() < 3 {
-            continue;
-        }
-        let (mut sum, mut n) = (0.0, 0usize);
-        for i in 0..pos.frames() {
-            let seen: Vec<(Vector3<f64>, Vector3<f64>)> = ks
-                .iter()
-                .filter_map(|&k| {
-                    pos.get(i, l.marker_column[k])
-                        .map(|y| (x.shared.markers[k], y))
-                })
-                .collect();
-            if seen.len() < 3 {
-                continue;
-            }
-            let ca: Vector3<f64> =
-                seen.iter().map(|s| s.0).sum::<Vector3<f64>>() / seen.len() as f64;
-            let cb: Vector3<f64> =
-                seen.iter().map(|s| s.1).sum::<Vector3<f64>>() / seen.len() as f64;
-            let a: Vec<_> = seen.iter().map(|s| s.0 - ca).collect();
-            let y: Vec<_> = seen.iter().map(|s| s.1 - cb).collect();
-            let Some(r) = kabsch_centred(&a, &y) else {
-                continue;
-            };
-            for (ai, yi) in a.iter().zip(&y) {
-                sum += (r * ai - yi).norm_squared() / 3.0;
-                n += 1;
-            }
-        }
-        if n > 0 {
-            *v = Some(sum / n as f64);
-        }
-    }
-    let known: Vec<f64> = var.iter().flatten().copied().collect();
-    if known.is_empty() {
-        return vec![1.0; nm];
-    }
-    let mean = known.iter().sum::<f64>() / known.len() as f64;
-    (0..nm)
-        .map(|k| var[l.marker_bone[k]].map_or(1.0, |v| (v / mean).powf(p).clamp(0.1, 10.0)))
-        .collect()
 }
 
 impl Residuals {
@@ -280,15 +223,7 @@ impl Residuals {
                 );
             }
         }
-        let trust = match std::env::var("QUADRIG_TRUST_EXP") {
-            Ok(p) => trust(l, x, pos, p.parse().expect("power")),
-            Err(_) => Vec::new(),
-        };
-        Residuals {
-            markers: nm,
-            r,
-            trust,
-        }
+        Residuals { markers: nm, r }
     }
 
     fn frames(&self) -> usize {
@@ -343,8 +278,6 @@ fn covariances(res: &Residuals, o: &ReweightOptions) -> (Vec<Matrix3<f64>>, Vec<
                 eig.eigenvectors * Matrix3::from_diagonal(&l) * eig.eigenvectors.transpose()
             }
         })
-        .enumerate()
-        .map(|(k, c)| c * res.trust.get(k).copied().unwrap_or(1.0))
         .collect();
     (cov, n, mean)
 }
@@ -536,7 +469,6 @@ mod tests {
         Residuals {
             markers,
             r: e.iter().map(|v| Some((*v, Matrix3::identity()))).collect(),
-            trust: Vec::new(),
         }
     }
 
