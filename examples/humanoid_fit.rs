@@ -17,7 +17,10 @@
 //! `--reweight cov|scalar|huber` for the reweighted body fit,
 //! `kinematic::reweight`, with `--floor-percent P` its floor in %,
 //! `--function-tolerance X` the LM's, `--measured` the subject's measured
-//! knee, ankle and elbow widths, `SyntheticHumanoid::subject`)
+//! knee, ankle and elbow widths, `SyntheticHumanoid::subject`,
+//! `--soft-tissue MM` the soft-tissue amplitude, 0 for rigid bones,
+//! `--marker-prior W` / `--hip-prior W` the joint-marker and hip-regression
+//! prior weights per frame, `ArticulatedOptions`)
 
 use quadrig::eval::bonepin::pose_errors_beside_kabsch;
 use quadrig::kinematic::init::initialise;
@@ -74,6 +77,17 @@ fn run() -> quadrig::Result<()> {
         reweight,
         ..Default::default()
     };
+    let weight = |name: &str, default: f64| -> f64 {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .map_or(default, |v| v.parse().expect("a weight"))
+    };
+    let options = ArticulatedOptions {
+        marker_prior_weight: weight("--marker-prior", options.marker_prior_weight),
+        hip_prior_weight: weight("--hip-prior", options.hip_prior_weight),
+        ..options
+    };
     let options = ArticulatedOptions {
         function_tolerance: args
             .iter()
@@ -97,6 +111,8 @@ fn run() -> quadrig::Result<()> {
             frames,
             gaps: 4,
             seed,
+            soft_tissue_mm: arg("--soft-tissue", 0)
+                .map_or(HumanoidOptions::default().soft_tissue_mm, |v| v as f64),
             ..Default::default()
         })?;
         // `--measured`: the subject's measured joint widths, as Plug-in

@@ -134,6 +134,27 @@
 //! the knee error; the anthropometric width (≈ 5 mm wider than the
 //! generator's nominal knee) had offset that on the right.
 //!
+//! **What bounds the humanoid's bone lengths** (22 Dec 2026, session 13;
+//! `humanoid_fit`, seeds 1–10, worst bone length per seed, mean and
+//! largest; issue #17 asks within 2 %). Not the solver: with rigid bones
+//! and no noise (`--soft-tissue 0 --iterations 400`) and both priors
+//! weak (`--marker-prior 1e-5 --hip-prior 1e-5`) the fit recovers the
+//! skeleton, 0.05 % (0.10), mean centre 0.1 mm. At the default priors the
+//! same rigid take gives 2.00 % (4.44), mean centre 3.4 mm, nonzero cost:
+//! the joint-marker priors hold each rule's centre, and the rules are off
+//! by the fitted axes they lean on (the ankles 2–8 mm high in the shank,
+//! so the shanks −1 to −2 %); the joint-marker prior alone weak gives
+//! 0.34 % (0.64), the hip prior alone 1.72 %. With the 15 mm soft tissue
+//! the priors are what hold the lengths, and weaker is worse: 0.05
+//! (default) 4.05 % (7.28), 0.01 4.70 % (9.07), 0.001 11.45 % (18.78).
+//! Holding the joint-marker centre only along its width direction
+//! (marker → centre; an experiment, not kept): rigid 1.38 %, soft 5.55 %
+//! (with 0.3 of the weight across it: 1.42 % / 4.37 %). More frames help
+//! a little (1000 frames: 3.11 % (5.20), mean centre 5.2 mm), and the
+//! reweighted fit at its floor of 0.1 more (2.75 % (4.72), `reweight`).
+//! So within 2 % under soft tissue needs rules closer to the truth or a
+//! soft-tissue model the fit can identify; the priors' weight is not it.
+//!
 //! **Humanoid** (`examples/humanoid_fit`, seeds 1–10, 200 frames, merged
 //! main 19 Dec 2026): mean joint-centre error over the 14 joints 8.4 mm
 //! (10.2 on 18 Dec, 14.7 before the joint-marker rule of `joint_width`),
