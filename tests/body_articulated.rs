@@ -336,11 +336,12 @@ fn reweighted(kind: ReweightKind) -> ArticulatedOptions {
     }
 }
 
-/// The reweighted body fits (`kinematic::reweight`, default floor 0.3) on
+/// The reweighted body fits (`kinematic::reweight`, default floor 0.1) on
 /// the chains of `soft_scores`, seeds 1–2, beside the unweighted body.
-/// Measured 19 Dec 2026, bone pose: covariance 0.861° / 1.744 mm, scalar
-/// 0.998° / 2.013, Huber 1.010° / 2.129, unweighted body 1.073° / 2.468,
-/// Kabsch 1.695° / 3.891; mean centre 2.51 / 2.67 / 2.88 against 3.27 mm.
+/// Measured 22 Dec 2026, bone pose: covariance 0.870° / 1.779 mm, scalar
+/// 1.017° / 2.094, Huber 1.010° / 2.129, unweighted body 1.073° / 2.468,
+/// Kabsch 1.695° / 3.891; mean centre 2.50 / 2.66 / 2.88 against 3.27 mm
+/// (floor 0.3, 19 Dec: covariance 0.861° / 1.744, scalar 0.998° / 2.013).
 /// Asserted: every kind below the unweighted body in rotation and
 /// translation, the covariance weights 10 % below.
 #[test]

@@ -138,9 +138,9 @@ fn vicon_cgm_body_centres_stay_near_the_cgm24_centres_measured() {
 
 /// The reweighted body fit (`ArticulatedOptions::reweight`, default
 /// covariance weights; off by default) keeps every centre within the same
-/// bounds. Measured 19 Dec 2026 (mean mm, reweighted / unweighted): hips
-/// 23.9 / 21.9 (L) and 37.9 / 40.1 (R), knees 23.7 / 29.9 and 20.4 / 32.8,
-/// ankles 15.4 / 18.5 and 9.2 / 11.2.
+/// bounds. Measured 22 Dec 2026 (default floor 0.1; mean mm, reweighted /
+/// unweighted): hips 24.5 / 21.1 (L) and 38.7 / 42.0 (R), knees 14.9 /
+/// 13.6 and 18.8 / 15.6, ankles 8.6 / 6.5 and 7.6 / 7.0.
 #[test]
 fn vicon_cgm_reweighted_body_centres_stay_within_the_bounds() {
     let map =

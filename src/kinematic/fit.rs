@@ -34,10 +34,10 @@
 //! **Reweighting** (`reweight`, off by default): per-marker inverse
 //! covariances of the residual in the bone frame (the paper's Sec. 2.3
 //! weights) by reweighted rounds after the unweighted fit (`reweight`).
-//! Measured 19 Dec 2026: bone pins 4.64° / 9.37 mm with the floor chosen
-//! leave one lab out, 4.60° / 9.35 at the default (unweighted 4.83° /
-//! 9.78, Kabsch 4.90° / 10.24); chains, humanoid (poses and centres) and
-//! 5 of the 6 CGM centres better; numbers in `kinematic::reweight`.
+//! Measured 22 Dec 2026 (default floor 0.1): bone pins 4.63° / 9.38 mm
+//! with the floor chosen leave one lab out, 4.60° / 9.32 at the default
+//! (unweighted 4.83° / 9.79, Kabsch 4.90° / 10.24); chains and humanoid
+//! (poses, centres, lengths) better; numbers in `kinematic::reweight`.
 //!
 //! Measured (18 Dec 2026, `examples/body_speed --cmu`, release, 2 cores,
 //! load ≈ 2): CMU 01_01 (15 bones, 41 markers, 2751 frames) 13.9 s wall,

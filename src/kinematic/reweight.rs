@@ -59,9 +59,12 @@
 //!   1.39° / 4.63) and in rotation on NTU (6.03° against 5.94°; 10.32 mm
 //!   against 10.58). Issue #17's bar (below Kabsch on every lab, 20 % below
 //!   on average) is not met.
-//!   With the default f = 0.3 (fixed on the humanoid, below): 4.60° /
-//!   9.35, below Kabsch on every lab but FOROIT (NTU 5.89° / 10.28 against
-//!   5.94° / 10.58; FOROIT 1.63° / 5.14 against 1.39° / 4.63).
+//!   At f = 0.3 (the default until 22 Dec 2026): 4.60° / 9.35, below
+//!   Kabsch on every lab but FOROIT (NTU 5.89° / 10.28 against 5.94° /
+//!   10.58; FOROIT 1.63° / 5.14 against 1.39° / 4.63). Re-run 22 Dec 2026
+//!   (`BONEPIN_COLUMNS=reweight`, main after the coarse-stage changes):
+//!   f = 0.03 / 0.1 / 0.3: 4.62° / 9.43, 4.60° / 9.32, 4.60° / 9.35;
+//!   leave one lab out 4.63° / 9.38.
 //! - Synthetic chains (`tests/body_articulated.rs`, seeds 1–2, 15 mm soft
 //!   tissue), f = 0.3 / 0.1: covariance 0.861° / 1.744 mm and 0.870° /
 //!   1.779, scalar 0.998° / 2.013 and 1.017° / 2.094, Huber 1.010° / 2.129,
@@ -76,12 +79,27 @@
 //!   s per seed against 0.8–3.4. With f = 0.1: bone pose 1.47° / 1.32 mm
 //!   and mean centre 10.3 mm, but the worst joint 49.0 mm on average (the
 //!   hands: seed 7's right hand 182.6 mm against 29.1, seed 9's left 76.8
-//!   against 34.5): so the default floor is 0.3.
+//!   against 34.5): so the default floor was 0.3. Re-measured 22 Dec 2026
+//!   (session 13, after the joint-marker rules and the wrist prior of
+//!   `init`): the hands no longer come off at f = 0.1, and f = 0.1 is the
+//!   better floor on every measure of the humanoid: bone pose 0.77° /
+//!   0.92 mm against 1.07° / 1.36 at f = 0.3 (the unweighted body 1.46° /
+//!   2.15, Kabsch 2.14° / 3.84: 64 % / 76 % below Kabsch), mean joint
+//!   centre 4.9 against 5.6 mm (unweighted 6.6), worst bone length per
+//!   seed 2.75 % on average (largest 4.72) against 3.23 % (5.60;
+//!   unweighted 4.05 / 7.28), worst joint 14.4 mm on average (largest
+//!   20.8; hands at most 12.1 mm) against 14.7 (20.7). **So the default
+//!   floor is 0.1** since then, the value leave one lab out also picks on
+//!   four of the six bone-pin splits.
 //! - Vicon CGM walk (`tests/body_cgm.rs`, mean distance to CGM 2.4's
 //!   centres, mm, f = 0.3 / f = 0.1 / unweighted): hips 23.9 / 26.1 / 21.9
 //!   (L) and 37.9 / 36.9 / 40.1 (R), knees 23.7 / 29.7 / 29.9 and 20.4 /
 //!   20.7 / 32.8, ankles 15.4 / 14.3 / 18.5 and 9.2 / 9.1 / 11.2 (CGM 2.4's
-//!   centres are estimates, not truth).
+//!   centres are estimates, not truth). Re-run 22 Dec 2026 (session 13,
+//!   after the knee and ankle rules), f = 0.3 / 0.1 / unweighted: hips
+//!   22.6 / 24.5 / 21.1 and 39.5 / 38.7 / 42.0, knees 11.4 / 14.9 / 13.6
+//!   and 17.0 / 18.8 / 15.6, ankles 5.6 / 8.6 / 6.5 and 6.7 / 7.6 / 7.0:
+//!   here f = 0.1 is 1–3 mm farther from CGM 2.4's estimates on 5 of 6.
 //!
 //! It is off by default (`ArticulatedOptions::reweight` None): better on
 //! every measure above except the CGM left hip and the chains' bone
@@ -137,9 +155,10 @@ pub struct ReweightOptions {
     /// At most this many weighted refits after the unweighted fit.
     pub rounds: usize,
     /// Eigenvalue floor relative to the mean variance per axis (0 < f ≤ 1).
-    /// Default 0.3, set on the synthetic humanoid (at 0.1 its hands, 3
-    /// markers, were pulled off: module docs), not on the bone pins, where
-    /// leave one lab out picks 0.1 on four splits and 0.3 on two.
+    /// Default 0.1 (0.3 until 22 Dec 2026, when 0.1 pulled the humanoid's
+    /// hands off; re-measured, 0.1 is better there on every measure and
+    /// is what leave one lab out picks on four of six bone-pin splits:
+    /// module docs).
     pub floor: f64,
     /// Relative decrease of the objective below which the rounds stop.
     pub tolerance: f64,
@@ -150,7 +169,7 @@ impl Default for ReweightOptions {
         ReweightOptions {
             kind: ReweightKind::Covariance,
             rounds: 4,
-            floor: 0.3,
+            floor: 0.1,
             tolerance: 1e-3,
         }
     }
