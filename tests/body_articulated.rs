@@ -822,6 +822,65 @@ fn a_long_take_converges_from_its_coarse_start() {
 }
 
 #[test]
+fn a_long_take_is_reweighted_on_its_coarse_subsample() {
+    // 1000 frames (stride 5): the reweighted rounds run on the coarse
+    // subsample's 200 frames and their weights go to one weighted LM of
+    // the whole take (`kinematic::coarse`, "Reweighting on the
+    // subsample"). Its bones are as close to the truth as with the rounds
+    // on every frame, and closer than the unweighted fit's.
+    use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
+    let frames = 1000;
+    let h = synthetic_humanoid(&HumanoidOptions {
+        frames,
+        gaps: 20,
+        seed: 3,
+        ..Default::default()
+    })
+    .unwrap();
+    let fit = |o: &ArticulatedOptions| fit_articulated(&h.positions, &h.spec, o, None).unwrap();
+    let reweighted = ArticulatedOptions {
+        reweight: Some(ReweightOptions::default()),
+        ..Default::default()
+    };
+    let plain = fit(&ArticulatedOptions::default());
+    let coarse = fit(&reweighted);
+    let every = fit(&ArticulatedOptions {
+        coarse_to_fine: false,
+        ..reweighted
+    });
+    let (rc, re) = (
+        coarse.reweighting.as_ref().unwrap(),
+        every.reweighting.as_ref().unwrap(),
+    );
+    let pose = |f: &ArticulatedFit| {
+        pose_errors_beside_kabsch(&h.truth, &f.animation, &h.positions, &h.spec)
+            .unwrap()
+            .0
+    };
+    let (p, c, e) = (pose(&plain), pose(&coarse), pose(&every));
+    println!(
+        "1000 frames, bone pose: unweighted {:.3}° {:.3} mm, reweighted on the subsample {:.3}° {:.3} mm ({} + {} iterations), on every frame {:.3}° {:.3} mm",
+        p.0, p.1, c.0, c.1, rc.iterations, coarse.summary.iterations.len(), e.0, e.1
+    );
+    assert_eq!((rc.frames, re.frames), (200, frames));
+    assert!(rc.rounds >= 1 && rc.iterations >= rc.rounds);
+    assert!(
+        rc.objective.windows(2).all(|w| w[1] <= w[0]),
+        "{:?}",
+        rc.objective
+    );
+    assert!(
+        c.0 < 0.8 * p.0 && c.1 < 0.8 * p.1,
+        "{c:?} vs unweighted {p:?}"
+    );
+    assert!(
+        c.0 < 1.1 * e.0 && c.1 < 1.1 * e.1,
+        "{c:?} vs every frame {e:?}"
+    );
+    assert!(coarse.summary.converged(), "{}", coarse.summary.message);
+}
+
+#[test]
 fn a_knee_centre_moving_with_flexion_is_followed() {
     // The leg's shank (and every bone below it) displaced in the true
     // thigh frame by a path of the knee angle θ, p(θ) = (0, 6θ, 5θ²) mm (a

@@ -138,9 +138,11 @@ fn vicon_cgm_body_centres_stay_near_the_cgm24_centres_measured() {
 
 /// The reweighted body fit (`ArticulatedOptions::reweight`, default
 /// covariance weights; off by default) keeps every centre within the same
-/// bounds. Measured 22 Dec 2026 (default floor 0.1; mean mm, reweighted /
-/// unweighted): hips 24.5 / 21.1 (L) and 38.7 / 42.0 (R), knees 14.9 /
-/// 13.6 and 18.8 / 15.6, ankles 8.6 / 6.5 and 7.6 / 7.0.
+/// bounds. Measured 22 Dec 2026 (default floor 0.1, the rounds on the
+/// coarse subsample; mean mm, reweighted / unweighted): hips 25.5 / 21.1
+/// (L) and 39.0 / 42.0 (R), knees 14.6 / 13.6 and 19.6 / 15.6, ankles 9.0
+/// / 6.5 and 7.4 / 7.0 (the rounds on every frame: hips 24.5 / 38.7,
+/// knees 14.9 / 18.8, ankles 8.6 / 7.6).
 #[test]
 fn vicon_cgm_reweighted_body_centres_stay_within_the_bounds() {
     let map =

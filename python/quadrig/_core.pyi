@@ -310,7 +310,10 @@ class Body:
         without ``fit_body(reweight=)``, else {"kind", "rounds" (weighted
         refits run), "objective" (after the unweighted fit and each kept
         round, non-increasing), "rejected" (the last refit raised it and was
-        not kept)}."""
+        not kept), "iterations" (LM iterations of the refits), "frames" (the
+        frames the rounds ran on: the take's, or on takes of 400 frames and
+        more the coarse subsample's, whose weights then go to one weighted
+        fit of the whole take)}."""
     def write_bvh(
         self, path: StrPath, rate: float = 100.0, up_axis: UpAxis = "Z", scale: float = 1.0
     ) -> None:

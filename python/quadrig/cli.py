@@ -135,7 +135,9 @@ def _summary(report: dict) -> str:
         )
         if rw := sk.get("reweighting"):
             rejected = ", last one not kept" if rw["rejected"] else ""
-            lines.append(f"      reweighted ({rw['kind']}): {rw['rounds']} round(s){rejected}")
+            frames = report["capture"]["frames"]
+            on = f" on {rw['frames']} of {frames} frames" if rw["frames"] < frames else ""
+            lines.append(f"      reweighted ({rw['kind']}): {rw['rounds']} round(s){on}{rejected}")
         for bone, parent, length in zip(
             sk["bones"], sk["parents"], sk["bone_lengths"], strict=True
         ):

@@ -29,6 +29,26 @@
 //!    less the coarse stage's iterations counted at F_sub / F each
 //!    (`Coarse::worth`), so `max_iterations` bounds the same work.
 //!
+//! **Reweighting on the subsample** (with `ArticulatedOptions::reweight`,
+//! 22 Dec 2026, session 13): the reweighted rounds (`reweight`) run on the
+//! subsample after rule 1's LM, each round's LM with rule 1's limit;
+//! their per-marker covariances (or Huber's c) are then turned with the
+//! interpolated poses into the whole take's row factors
+//! (`Reweighting::factors`), and rule 3 is one weighted LM. Per-marker
+//! covariances are 6 numbers each, and 200 frames estimate them about as
+//! well as all of them. Before, the rounds ran on the whole take, 1 + up
+//! to 4 full LMs. Measured (release, 2 cores): CMU 01_01 `quadrig fit
+//! --reweight covariance` end to end 33.5 s → 8.7–9.2 s (the unweighted
+//! fit 5.1–5.4 s; 4 rounds, 129 subsample iterations, then 14 full),
+//! bone lengths within 2.5 mm of the rounds on every frame; the bone pins
+//! (`BONEPIN_COLUMNS=reweight`, f = 0.1) 4.60° / 9.32 → 4.60° / 9.31 mm,
+//! leave one lab out 4.63° / 9.38 → 4.63° / 9.36; the humanoid at 1000
+//! frames (seed 3, `tests/body_articulated.rs`) bone pose 0.273° / 0.472
+//! mm against 0.274° / 0.494 with the rounds on every frame (unweighted
+//! 0.834° / 1.587); the Vicon CGM walk's centres move by at most 1 mm
+//! (`tests/body_cgm.rs`). Takes of < 400 frames (no coarse stage) are
+//! reweighted on every frame as before.
+//!
 //! A per-frame pose solve given the shared parameters (the brief's
 //! alternative to 2) was not needed on CMU 01_01: the interpolated start
 //! costs 3.29e6, 1.8× the coarse stage's estimate (1.98e5 · F / F_sub =
@@ -123,6 +143,7 @@
 use crate::error::Result;
 use crate::kinematic::params::{BodyState, Frames, Layout};
 use crate::kinematic::problem::{BodyProblem, Prior};
+use crate::kinematic::reweight::{ReweightOptions, Reweighting};
 use crate::markers::Positions;
 use crate::solver::{minimize, MinimizerOptions, Summary};
 
@@ -153,17 +174,24 @@ pub struct Coarse {
     /// iteration limit, so the limit bounds the same work as without the
     /// coarse stage.
     pub worth: usize,
+    /// The reweighted rounds run on the subsample after its LM (module
+    /// docs, "Reweighting on the subsample"), when asked for and the
+    /// coarse LM accepted a step.
+    pub reweighting: Option<Reweighting>,
 }
 
 /// The coarse stage and the pose interpolation (module docs, 1–2): moves
 /// `x` to the coarse start of the full fit (unless the coarse LM accepted
 /// no step); None (x unchanged) when the take is too short to subsample.
+/// With `reweight`, the reweighted rounds run on the subsample after its
+/// LM (module docs, "Reweighting on the subsample").
 pub fn coarse_start(
     layout: &Layout,
     positions: &Positions,
     priors: &[Prior],
     x: &mut BodyState,
     minimizer: &MinimizerOptions,
+    reweight: Option<&ReweightOptions>,
     callback: &dyn Fn(usize, f64) -> bool,
 ) -> Result<Option<Coarse>> {
     let nf = positions.frames();
@@ -195,14 +223,39 @@ pub fn coarse_start(
         ..minimizer.clone()
     };
     let summary = minimize(&mut problem, &mut sub, &own, callback)?;
-    let worth = (summary.iterations.len() * samples.len()).div_ceil(nf);
+    let worth = |iterations: usize| (iterations * samples.len()).div_ceil(nf);
     if summary.accepted_steps() == 0 {
         // No step helped (e.g. a non-finite start): keep the initialisation.
-        return Ok(Some(Coarse { summary, worth }));
+        return Ok(Some(Coarse {
+            worth: worth(summary.iterations.len()),
+            summary,
+            reweighting: None,
+        }));
     }
+    // Each round has its own LM limit, as the rounds on the whole take do
+    // (`reweight::run`), so they are not counted in `worth`.
+    let reweighting = match reweight {
+        Some(o) => Some(
+            crate::kinematic::reweight::run(
+                layout,
+                &sub_positions,
+                &problem.priors,
+                &mut sub,
+                o,
+                &own,
+                callback,
+            )?
+            .1,
+        ),
+        None => None,
+    };
     interpolate_frames(&sub.frames, &samples, &mut x.frames);
     x.shared = sub.shared;
-    Ok(Some(Coarse { summary, worth }))
+    Ok(Some(Coarse {
+        worth: worth(summary.iterations.len()),
+        summary,
+        reweighting,
+    }))
 }
 
 /// The take at frames `samples` only.

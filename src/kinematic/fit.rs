@@ -471,6 +471,7 @@ pub fn fit_articulated(
             &init.priors,
             &mut x,
             &minimizer,
+            options.reweight.as_ref(),
             &callback,
         )?,
         false => None,
@@ -478,9 +479,16 @@ pub fn fit_articulated(
     if let Some(c) = &coarse {
         minimizer.max_iterations = minimizer.max_iterations.saturating_sub(c.worth).max(1);
     }
+    // Reweighted on the coarse subsample (`coarse`, "Reweighting on the
+    // subsample"): its weights carried to the whole take, one weighted LM.
+    let coarse_weights = coarse.as_ref().and_then(|c| c.reweighting.clone());
+    let factors = coarse_weights
+        .as_ref()
+        .map(|r| r.factors(&init.layout, &x, positions));
+    problem.factors = factors.as_ref();
     let mut summary = minimize(&mut problem, &mut x, &minimizer, &callback)?;
-    let mut reweighting = None;
-    if let Some(o) = &options.reweight {
+    let mut reweighting = coarse_weights;
+    if let (Some(o), None) = (&options.reweight, &reweighting) {
         let (last, r) = crate::kinematic::reweight::run(
             &init.layout,
             positions,

@@ -33,6 +33,13 @@
 //!   per-axis scale of the unweighted fit: median t / 1.5382 (the median
 //!   of a χ with 3 degrees of freedom). `floor` is not used.
 //!
+//! **On long takes** (those with a coarse stage, `coarse`, "Reweighting on
+//! the subsample"): the rounds run on the coarse subsample, and its
+//! weights (the covariances Σ_k and s̄², or Huber's c) become the whole
+//! take's row factors at the interpolated poses (`Reweighting::factors`)
+//! for one weighted LM of every frame; `Reweighting::frames` says which
+//! frames P was summed over.
+//!
 //! The weights are normalised to a mean of about one (s̄²), so the body's
 //! priors (gauge, hip regression, joint markers: `problem::Prior`) keep
 //! their weight relative to an average marker.
@@ -203,6 +210,8 @@ pub struct Reweighting {
     pub kind: ReweightKind,
     /// Weighted refits run (kept or not).
     pub rounds: usize,
+    /// LM iterations of those refits, all told.
+    pub iterations: usize,
     /// The objective P after the unweighted fit and after each kept round.
     pub objective: Vec<f64>,
     /// The last refit raised P and was not kept.
@@ -211,6 +220,27 @@ pub struct Reweighting {
     /// bone's frame at the final state (capture units²; `Covariance` and
     /// `Scalar`; isotropic for `Scalar`), empty for `Huber`.
     pub covariances: Vec<Matrix3<f64>>,
+    /// s̄², the mean variance per axis the weights are normalised by
+    /// (module docs; capture units², `Covariance` and `Scalar`).
+    pub mean_variance: f64,
+    /// Huber's c (capture units; `Huber`).
+    pub huber_c: f64,
+    /// The frames the rounds ran on: the take's, or its coarse subsample's
+    /// (module docs, "On long takes"), which P is summed over.
+    pub frames: usize,
+}
+
+impl Reweighting {
+    /// The row factors of these weights for the take `positions` at state
+    /// x (module docs, "On long takes"): the per-marker covariances (or
+    /// Huber's c) estimated by the rounds, turned with x's bone rotations.
+    pub fn factors(&self, layout: &Layout, x: &BodyState, positions: &Positions) -> RowFactors {
+        let res = Residuals::new(layout, x, positions);
+        match self.kind {
+            ReweightKind::Huber => huber_factors(&res, self.huber_c),
+            _ => covariance_factors(&res, &self.covariances, self.mean_variance),
+        }
+    }
 }
 
 /// Markers with fewer visible frames than this get the mean weight.
@@ -361,31 +391,30 @@ struct Weights {
     factors: RowFactors,
     objective: f64,
     covariances: Vec<Matrix3<f64>>,
+    mean_variance: f64,
 }
 
-fn weights(res: &Residuals, o: &ReweightOptions, huber_c: f64) -> Weights {
-    let nm = res.markers;
-    let nf = res.frames();
+/// Huber's per-sample factors S = √min(1, c/|r|) I.
+fn huber_factors(res: &Residuals, huber_c: f64) -> RowFactors {
+    let (nm, nf) = (res.markers, res.frames());
     let mut s = vec![Matrix3::identity(); nf * nm];
-    if o.kind == ReweightKind::Huber {
-        for i in 0..nf {
-            for k in 0..nm {
-                if let Some((r, _)) = res.get(i, k) {
-                    let t = r.norm();
-                    if t > huber_c {
-                        s[i * nm + k] *= (huber_c / t).sqrt();
-                    }
+    for i in 0..nf {
+        for k in 0..nm {
+            if let Some((r, _)) = res.get(i, k) {
+                let t = r.norm();
+                if t > huber_c {
+                    s[i * nm + k] *= (huber_c / t).sqrt();
                 }
             }
         }
-        return Weights {
-            factors: RowFactors { markers: nm, s },
-            objective: huber_objective(res, huber_c),
-            covariances: Vec::new(),
-        };
     }
-    let (cov, n, mean) = covariances(res, o);
-    // A_k = s̄ Λ^{-1/2} Vᵀ, so A_kᵀA_k = s̄² Σ_k⁻¹ (bone frame).
+    RowFactors { markers: nm, s }
+}
+
+/// S_ik = A_k R_b(i)ᵀ with A_k = s̄ Λ^{-1/2} Vᵀ, so A_kᵀA_k = s̄² Σ_k⁻¹
+/// (bone frame), R_b(i) the rotations of `res`.
+fn covariance_factors(res: &Residuals, cov: &[Matrix3<f64>], mean: f64) -> RowFactors {
+    let (nm, nf) = (res.markers, res.frames());
     let a: Vec<Matrix3<f64>> = cov
         .iter()
         .map(|c| {
@@ -394,6 +423,7 @@ fn weights(res: &Residuals, o: &ReweightOptions, huber_c: f64) -> Weights {
             Matrix3::from_diagonal(&d) * eig.eigenvectors.transpose()
         })
         .collect();
+    let mut s = vec![Matrix3::identity(); nf * nm];
     for i in 0..nf {
         for k in 0..nm {
             if let Some((_, rb)) = res.get(i, k) {
@@ -401,10 +431,24 @@ fn weights(res: &Residuals, o: &ReweightOptions, huber_c: f64) -> Weights {
             }
         }
     }
+    RowFactors { markers: nm, s }
+}
+
+fn weights(res: &Residuals, o: &ReweightOptions, huber_c: f64) -> Weights {
+    if o.kind == ReweightKind::Huber {
+        return Weights {
+            factors: huber_factors(res, huber_c),
+            objective: huber_objective(res, huber_c),
+            covariances: Vec::new(),
+            mean_variance: 1.0,
+        };
+    }
+    let (cov, n, mean) = covariances(res, o);
     Weights {
-        factors: RowFactors { markers: nm, s },
+        factors: covariance_factors(res, &cov, mean),
         objective: gaussian_objective(res, &cov, &n),
         covariances: cov,
+        mean_variance: mean,
     }
 }
 
@@ -425,9 +469,13 @@ pub fn run(
     let mut out = Reweighting {
         kind: o.kind,
         rounds: 0,
+        iterations: 0,
         objective: vec![w.objective],
         rejected: false,
         covariances: Vec::new(),
+        mean_variance: 1.0,
+        huber_c,
+        frames: positions.frames(),
     };
     let mut last = None;
     for _ in 0..o.rounds {
@@ -440,6 +488,7 @@ pub fn run(
         let mut y = x.clone();
         let summary = minimize(&mut problem, &mut y, minimizer, callback)?;
         out.rounds += 1;
+        out.iterations += summary.iterations.len();
         let next = weights(&Residuals::new(layout, &y, positions), o, huber_c);
         let before = w.objective;
         // NaN counts as a rise.
@@ -456,6 +505,7 @@ pub fn run(
         }
     }
     out.covariances = w.covariances;
+    out.mean_variance = w.mean_variance;
     Ok((last, out))
 }
 

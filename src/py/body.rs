@@ -763,6 +763,8 @@ fn reweighting_dict<'py>(py: Python<'py>, r: &Reweighting) -> PyResult<Bound<'py
     d.set_item("rounds", r.rounds)?;
     d.set_item("objective", r.objective.clone())?;
     d.set_item("rejected", r.rejected)?;
+    d.set_item("iterations", r.iterations)?;
+    d.set_item("frames", r.frames)?;
     Ok(d)
 }
 

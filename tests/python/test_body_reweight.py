@@ -77,10 +77,13 @@ def test_covariance_weights_lower_the_bone_motion_error(fits):
 
 
 def test_skeleton_records_the_rounds(fits):
-    for _, plain, weighted in fits.values():
+    for c, plain, weighted in fits.values():
         assert plain.skeleton["reweighting"] is None
         rw = weighted.skeleton["reweighting"]
-        assert set(rw) == {"kind", "rounds", "objective", "rejected"}
+        assert set(rw) == {"kind", "rounds", "objective", "rejected", "iterations", "frames"}
+        # 300 frames have no coarse stage: the rounds ran on the whole take.
+        assert rw["frames"] == len(c["positions"]) == 300
+        assert rw["iterations"] >= rw["rounds"]
         assert rw["kind"] == "covariance"
         assert rw["rounds"] >= 1
         # The objective after the unweighted fit and after each kept round.
@@ -136,6 +139,11 @@ def test_cli_reweight_is_in_the_report(shared, tmp_path):
     rw = report["skeleton"]["reweighting"]
     assert rw["kind"] == "covariance" and rw["rounds"] >= 1
     assert len(rw["objective"]) == 1 + rw["rounds"] - int(rw["rejected"])
+    # A take of 400 frames and more: the rounds ran on its coarse subsample
+    # (kinematic::coarse), and the report says so.
+    frames = report["capture"]["frames"]
+    assert frames >= 400 and 200 <= rw["frames"] < frames, (rw["frames"], frames)
+    assert f"on {rw['frames']} of {frames} frames" in r.stdout
 
 
 def test_cli_reweight_needs_the_body_method(shared, tmp_path):
