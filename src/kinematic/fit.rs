@@ -487,23 +487,6 @@ pub fn fit_articulated(
         .map(|r| r.factors(&init.layout, &x, positions));
     problem.factors = factors.as_ref();
     let mut summary = minimize(&mut problem, &mut x, &minimizer, &callback)?;
-    let passes: usize = std::env::var("QUADRIG_REANCHOR")
-        .ok()
-        .map_or(0, |v| v.parse().expect("passes"));
-    for _ in 0..passes {
-        crate::kinematic::reanchor::reanchor_rules(
-            positions,
-            spec,
-            &init.layout,
-            &x,
-            &mut init.priors,
-            &init.rule_priors,
-            options.mm_per_unit,
-            &options.joint_widths,
-        );
-        problem.priors = init.priors.clone();
-        summary = minimize(&mut problem, &mut x, &options.minimizer(), &callback)?;
-    }
     let mut reweighting = coarse_weights;
     if let (Some(o), None) = (&options.reweight, &reweighting) {
         let (last, r) = crate::kinematic::reweight::run(

@@ -173,18 +173,6 @@ pub struct Init {
     /// was placed from by a rule (`joint_width`; empty: no rule), for
     /// `drift`.
     pub rule_columns: Vec<Vec<usize>>,
-    /// The joint-marker priors that hold a rule's centre (`reanchor`).
-    pub rule_priors: Vec<RulePrior>,
-}
-
-/// A joint-marker prior (`marker_prior`) holding the centre a rule
-/// placed: the prior's index in `Init::priors`, its bone, and the parent's
-/// marker columns it is anchored on (empty: on o_b alone).
-#[derive(Clone, Debug)]
-pub struct RulePrior {
-    pub prior: usize,
-    pub bone: usize,
-    pub anchors: Vec<usize>,
 }
 
 /// Settings the initialisation reads.
@@ -244,7 +232,7 @@ fn kind_of(model: JointModel) -> Kind {
 }
 
 /// All markers of bone b's descendants (for bones with no markers).
-pub(crate) fn descendant_markers(spec: &BodySpec, b: usize) -> Vec<usize> {
+fn descendant_markers(spec: &BodySpec, b: usize) -> Vec<usize> {
     let mut out = Vec::new();
     for (c, bone) in spec.bones.iter().enumerate() {
         if bone.parent == Some(b) {
@@ -778,7 +766,6 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
         (layout, state, _) = assemble(spec, &c, &marker_local, reference, nf);
     }
     let mut priors = gauge_rows(&layout, &state, &spec_children(spec));
-    let mut rule_priors = Vec::new();
     // Centres placed from a joint marker are weakly determined when the
     // bone has 1–2 markers: a weak prior keeps them at their offset from
     // the marker(s) they were placed from (`marker_prior`). A SCoRE hinge
@@ -807,19 +794,7 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
             let mut second = marker_prior(&layout, &state, b, used, project, o, nf);
             second.weight *= std::f64::consts::FRAC_1_SQRT_2;
             prior.weight *= std::f64::consts::FRAC_1_SQRT_2;
-            rule_priors.push(RulePrior {
-                prior: priors.len(),
-                bone: b,
-                anchors: used.clone(),
-            });
             priors.push(second);
-        }
-        if rules[b].is_some() {
-            rule_priors.push(RulePrior {
-                prior: priors.len(),
-                bone: b,
-                anchors: anchor.clone(),
-            });
         }
         priors.push(prior);
     }
@@ -847,7 +822,6 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
             .iter()
             .map(|r| r.as_ref().map_or_else(Vec::new, |(_, used)| used.clone()))
             .collect(),
-        rule_priors,
     })
 }
 

@@ -26,7 +26,6 @@ pub mod init;
 pub mod joint_width;
 pub mod params;
 pub mod problem;
-pub mod reanchor;
 pub mod reweight;
 pub mod skeleton;
 pub mod soft;
