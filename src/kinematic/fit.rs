@@ -152,6 +152,13 @@
 //! (with 0.3 of the weight across it: 1.42 % / 4.37 %). More frames help
 //! a little (1000 frames: 3.11 % (5.20), mean centre 5.2 mm), and the
 //! reweighted fit at its floor of 0.1 more (2.75 % (4.72), `reweight`).
+//! The rules applied again in the fitted skeleton (its axes, proximal
+//! centres and marker offsets; the medial side taken from the fitted
+//! centre, since the midline's sign rule put seed 3's ankles lateral with
+//! the fitted axes) and the body refitted (an experiment, commit 25f8019,
+//! reverted): rigid 2.00 → 1.60 % (two passes 1.58), soft 4.05 → 3.82 %
+//! (mean centre 6.6 → 6.2 mm), reweighted 2.75 → 2.68 % at one more LM:
+//! the rules' own errors (the anthropometric widths, the placement) stay.
 //! So within 2 % under soft tissue needs rules closer to the truth or a
 //! soft-tissue model the fit can identify; the priors' weight is not it.
 //!
