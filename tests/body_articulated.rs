@@ -827,7 +827,10 @@ fn a_long_take_is_reweighted_on_its_coarse_subsample() {
     // subsample's 200 frames and their weights go to one weighted LM of
     // the whole take (`kinematic::coarse`, "Reweighting on the
     // subsample"). Its bones are as close to the truth as with the rounds
-    // on every frame, and closer than the unweighted fit's.
+    // on every frame, and closer than the unweighted fit's. Measured 22
+    // Dec 2026: unweighted 0.834° / 1.587 mm; covariance on the subsample
+    // 0.273° / 0.472, on every frame 0.274° / 0.494; scalar 0.482° /
+    // 0.845, Huber 0.652° / 1.215 (on the subsample).
     use quadrig::synth::humanoid::{synthetic_humanoid, HumanoidOptions};
     let frames = 1000;
     let h = synthetic_humanoid(&HumanoidOptions {
@@ -878,6 +881,27 @@ fn a_long_take_is_reweighted_on_its_coarse_subsample() {
         "{c:?} vs every frame {e:?}"
     );
     assert!(coarse.summary.converged(), "{}", coarse.summary.message);
+    // The other kinds carry to the whole take too: the scalar variances
+    // per marker, Huber's c (its weights per sample, at the whole take's
+    // residuals).
+    for kind in [ReweightKind::Scalar, ReweightKind::Huber] {
+        let f = fit(&ArticulatedOptions {
+            reweight: Some(ReweightOptions {
+                kind,
+                ..Default::default()
+            }),
+            ..Default::default()
+        });
+        let r = f.reweighting.as_ref().unwrap();
+        let k = pose(&f);
+        println!("{kind:?} on the subsample: {:.3}° {:.3} mm", k.0, k.1);
+        assert_eq!((r.kind, r.frames), (kind, 200));
+        assert!(
+            k.0 < p.0 && k.1 < p.1,
+            "{kind:?}: {k:?} vs unweighted {p:?}"
+        );
+        assert!(f.summary.converged(), "{kind:?}: {}", f.summary.message);
+    }
 }
 
 #[test]
