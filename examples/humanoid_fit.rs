@@ -20,7 +20,8 @@
 //! knee, ankle and elbow widths, `SyntheticHumanoid::subject`,
 //! `--soft-tissue MM` the soft-tissue amplitude, 0 for rigid bones,
 //! `--marker-prior W` / `--hip-prior W` the joint-marker and hip-regression
-//! prior weights per frame, `ArticulatedOptions`)
+//! prior weights per frame, `ArticulatedOptions`; `--flexion W` hinge
+//! centres moving with flexion, `ArticulatedOptions::flexion_translation`)
 
 use quadrig::eval::bonepin::pose_errors_beside_kabsch;
 use quadrig::kinematic::init::initialise;
@@ -86,6 +87,10 @@ fn run() -> quadrig::Result<()> {
     let options = ArticulatedOptions {
         marker_prior_weight: weight("--marker-prior", options.marker_prior_weight),
         hip_prior_weight: weight("--hip-prior", options.hip_prior_weight),
+        flexion_translation: args
+            .iter()
+            .any(|a| a == "--flexion")
+            .then(|| weight("--flexion", 0.01)),
         ..options
     };
     let options = ArticulatedOptions {

@@ -242,7 +242,11 @@ pub struct ArticulatedOptions {
     /// Hinge and hinge2 centres that move with the flexion angle θ along a
     /// path o + A₁θ + A₂θ² fitted over the take (`kinematic::params`,
     /// "Centre translation with flexion"), with a ridge prior of this
-    /// weight per frame on A; None: fixed centres.
+    /// weight per frame on A; None: fixed centres. On the humanoid
+    /// (`humanoid_fit --flexion W`, 10 seeds, 22 Dec 2026), whose soft
+    /// tissue grows with the joint angles: w = 0.01 worst length 4.86 %,
+    /// bone pose 1.41° / 2.75 mm; w = 0.1 3.75 %, 1.41° / 2.46; against
+    /// fixed centres' 4.05 %, 1.46° / 2.15: off.
     pub flexion_translation: Option<f64>,
 }
 
