@@ -12,7 +12,9 @@
 //! the LM rows, `--iterations N` sets the iteration limit, `--function-tolerance X`
 //! the LM's function tolerance, `--seed N` the
 //! humanoid's seed, `--cmu-frames N` fits CMU's first N frames only, `--check-init` reports a non-finite initial state, `--no-coarse` fits
-//! every frame from the start, without `kinematic::coarse`)
+//! every frame from the start, without `kinematic::coarse`,
+//! `--reweight-rounds N` the covariance-reweighted fit with N rounds,
+//! `kinematic::reweight`)
 
 use quadrig::kinematic::coarse::stride;
 use quadrig::kinematic::{fit_articulated, ArticulatedFit, ArticulatedOptions};
@@ -41,6 +43,16 @@ fn describe(fit: &ArticulatedFit, positions: &Positions, labels: &[String]) {
             c.initial_cost,
             c.final_cost,
             c.termination.as_str()
+        );
+    }
+    if let Some(r) = &fit.reweighting {
+        println!(
+            "  reweighted ({}): {} rounds, {} iterations on {} frames, P {:?}",
+            r.kind.as_str(),
+            r.rounds,
+            r.iterations,
+            r.frames,
+            r.objective
         );
     }
     println!("  {} bones; {}", sk.bones.len(), fit.summary.message);
@@ -217,6 +229,12 @@ fn options() -> ArticulatedOptions {
     }
     if let Some(f) = value("--function-tolerance") {
         o.function_tolerance = f.parse().expect("--function-tolerance X");
+    }
+    if let Some(r) = value("--reweight-rounds") {
+        o.reweight = Some(quadrig::kinematic::ReweightOptions {
+            rounds: r.parse().expect("--reweight-rounds N"),
+            ..Default::default()
+        });
     }
     o
 }

@@ -47,7 +47,11 @@
 //! mm against 0.274° / 0.494 with the rounds on every frame (unweighted
 //! 0.834° / 1.587); the Vicon CGM walk's centres move by at most 1 mm
 //! (`tests/body_cgm.rs`). Takes of < 400 frames (no coarse stage) are
-//! reweighted on every frame as before.
+//! reweighted on every frame as before. Fewer rounds are not cheaper
+//! (`body_speed --cmu --reweight-rounds N`): 4 rounds take 129 subsample
+//! and 14 full iterations, 2 rounds 101 and 21, 1 round 23 and 44: the
+//! whole take's LM then has to move to the last weights' minimum, which
+//! the rounds had not reached.
 //!
 //! A per-frame pose solve given the shared parameters (the brief's
 //! alternative to 2) was not needed on CMU 01_01: the interpolated start
