@@ -52,7 +52,9 @@ def _draw_results(layout, props, res):
             flag = " (degenerate)" if j.get("degenerate") else ""
             col.label(text=f"{j.get('parent')} → {j.get('child')}: {j.get('kind')} {resid}{flag}")
     if rw := res.get("reweighting"):
-        box.label(text=f"Marker weights: {rw.get('kind')}, {rw.get('rounds')} round(s)")
+        # Long takes run the rounds on the coarse subsample (the core's rule).
+        on = f" on {rw['frames']} frames" if rw.get("frames") else ""
+        box.label(text=f"Marker weights: {rw.get('kind')}, {rw.get('rounds')} round(s){on}")
     for w in [*res.get("warnings", []), *res.get("addon_warnings", [])]:
         box.label(text=str(w), icon="ERROR")
     box.operator("quadrig.render_preview", icon="RENDER_STILL")

@@ -154,6 +154,10 @@ def test_marker_weights_are_drawn_under_skeleton_body(scene, qr):
     props.last_rig = "markers_rig"
     labels = [e[2].get("text", "") for e in drawn() if e[0] == "label"]
     assert "Marker weights: scalar, 2 round(s)" in labels
+    rw["frames"] = 212
+    props.results_json = json.dumps({"segments": {}, "joints": [], "reweighting": rw})
+    labels = [e[2].get("text", "") for e in drawn() if e[0] == "label"]
+    assert "Marker weights: scalar, 2 round(s) on 212 frames" in labels
     # A body fit's results show its skeleton: bones, source, lengths in mm.
     sk = {
         "source": "marker set CMU",
