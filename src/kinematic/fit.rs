@@ -475,7 +475,7 @@ pub fn fit_articulated(
     let mut x = init.state;
     let callback = |_: usize, _: f64| progress.map_or(true, |p| p.iteration());
     let mut minimizer = options.minimizer();
-    let coarse = match options.coarse_to_fine {
+    let mut coarse = match options.coarse_to_fine {
         true => coarse_start(
             &init.layout,
             positions,
@@ -492,7 +492,7 @@ pub fn fit_articulated(
     }
     // Reweighted on the coarse subsample (`coarse`, "Reweighting on the
     // subsample"): its weights carried to the whole take, one weighted LM.
-    let coarse_weights = coarse.as_ref().and_then(|c| c.reweighting.clone());
+    let coarse_weights = coarse.as_mut().and_then(|c| c.reweighting.take());
     let factors = coarse_weights
         .as_ref()
         .map(|r| r.factors(&init.layout, &x, positions));
