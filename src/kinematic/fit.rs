@@ -107,8 +107,28 @@
 //! bones onto the bone poses. A shorter tail needs better steps along the
 //! curved valley (e.g. geodesic acceleration), not an earlier stop.
 //!
-//! **Function tolerance 1e-6** (Ceres' default; 1e-8 until 22 Dec 2026,
-//! session 11). On CMU 01_01, whose LM does converge, the last iterations
+//! **Function tolerance 1e-5** (since 22 Dec 2026, session 14; 1e-6,
+//! Ceres' default, before, and 1e-8 until session 11). On CMU 01_01
+//! (`body_speed --cmu`, idle, 3 runs each) the LM's last iterations at
+//! 1e-6 each lowered the cost by 1e-5 to 5e-7 of itself: 72 + 8 iterations
+//! against 65 + 6 at 1e-5, the same cost 2.0699e6, every bone length and
+//! joint-marker distance within 0.1 mm; wall 3.5 → 2.9 s. Reweighted
+//! (covariance, the rounds on the subsample, `reweight`) the rounds'
+//! LMs stop earlier too: 4 rounds in 129 → 68 iterations, the whole take
+//! 14 → 7, lengths within 0.2 mm, wall 7.6–8.9 → 4.5–4.7 s. The humanoid
+//! (`humanoid_fit`, 200 frames, no coarse stage; most seeds at the
+//! 50-iteration limit) barely moves: 48.1 → 46.4 iterations on average,
+//! bone pose 1.46° → 1.45° (2.15 mm), centres and lengths the same
+//! (6.6 mm, 4.05 %); reweighted 19.0 → 11.3 iterations, 0.77° / 0.92 →
+//! 0.78° / 0.93 mm, 4.9 mm, 2.75 %. The bone pins (`bonepin_body`, all
+//! columns: 49 s) are unchanged within 0.07 mm: body hinge2 4.83° / 9.79,
+//! reweighted f = 0.03 / 0.1 / 0.3 4.62° / 9.34, 4.61° / 9.27, 4.60° /
+//! 9.31 (at 1e-6 4.61° / 9.40, 4.60° / 9.31, 4.59° / 9.33), leave one
+//! lab out 4.65° / 9.33 (4.63° / 9.36). Stopping only the rounds at 1e-4
+//! is not the same: their weights are then those of an unconverged fit,
+//! and the whole take's LM runs 35 iterations (10.0 s).
+//!
+//! Before, at 1e-6 (1e-8 until 22 Dec 2026, session 11). On CMU 01_01, whose LM does converge, the last iterations
 //! at 1e-8 bought a relative cost decrease of 4e-6 in all: 97 + 17
 //! iterations, cost 2.069890e6, against 83 + 7 and 2.0699e6 at 1e-6, with
 //! the same bone lengths and joint-marker distances to 0.1 mm (L_shank
@@ -201,8 +221,8 @@ use nalgebra::{Matrix3, Vector3};
 #[derive(Clone, Debug)]
 pub struct ArticulatedOptions {
     pub max_iterations: usize,
-    /// Relative cost decrease below which the LM stops (default 1e-6,
-    /// Ceres' default; module docs, "Function tolerance 1e-6").
+    /// Relative cost decrease below which the LM stops (default 1e-5;
+    /// module docs, "Function tolerance 1e-5").
     pub function_tolerance: f64,
     pub parameter_tolerance: f64,
     pub gradient_tolerance: f64,
@@ -254,7 +274,7 @@ impl Default for ArticulatedOptions {
     fn default() -> Self {
         ArticulatedOptions {
             max_iterations: 50,
-            function_tolerance: 1e-6,
+            function_tolerance: 1e-5,
             parameter_tolerance: 1e-10,
             gradient_tolerance: 1e-10,
             hip_prior_weight: 0.05,
