@@ -40,7 +40,9 @@ class FitError(ValueError):
 class FitSettings:
     model: str = "quadratic"  # "quadratic" | "weighted" | "rigid"
     method: str = "auto"  # "auto" | "segments" | "body" (props.METHOD_ITEMS; resolve_method)
-    reweight: str = "NONE"  # fitted as a body: "NONE" | a reweight kind (props.REWEIGHT_ITEMS)
+    # fitted as a body: "NONE" | a reweight kind (props.REWEIGHT_ITEMS; the
+    # default is the core's, quadrig.fit_defaults()["reweight"])
+    reweight: str = "covariance"
     volume: bool = True
     bound: float = 0.5
     joint_types: str = "auto"  # "auto" | "hinge" | "universal"

@@ -192,7 +192,9 @@ class QUADRIG_OT_fit(bpy.types.Operator):
     # Overrides of the scene settings for headless use; unset = the scene's.
     model: EnumProperty(name="Model", items=props.MODEL_ITEMS)
     method: EnumProperty(name="Skeleton", items=props.METHOD_ITEMS)
-    reweight: EnumProperty(name="Marker Weights", items=props.REWEIGHT_ITEMS)
+    reweight: EnumProperty(
+        name="Marker Weights", items=props.REWEIGHT_ITEMS, default="covariance"
+    )  # props.reweight: the core's
     volume: BoolProperty(name="Preserve Volume", default=True)
     bound: FloatProperty(name="Bound", default=0.5, min=0.001)  # props.bound: the core's
     joint_types: EnumProperty(name="Joints", items=props.JOINT_ITEMS)

@@ -37,14 +37,16 @@ METHOD_ITEMS = [
     ),
 ]
 # ``fit_body(reweight=)``: "NONE" is the unweighted body fit (reweight None).
+# The default, "covariance", is the core's (quadrig.fit_defaults()["reweight"]);
+# a test keeps them equal.
 REWEIGHT_ITEMS = [
-    ("NONE", "None", "Every marker counts the same in the skeleton fit (the default)"),
+    ("NONE", "None", "Every marker counts the same in the skeleton fit"),
     (
         "covariance",
         "Covariance",
         "Refit the skeleton with a 3x3 weight per marker from its residuals in its bone's "
         "frame: a marker that slides with the skin along a direction counts less along it. "
-        "A few more fits of the skeleton",
+        "A few more fits of the skeleton (the default)",
     ),
     (
         "scalar",
@@ -127,7 +129,7 @@ class QuadrigSceneProps(bpy.types.PropertyGroup):
         name="Marker Weights",
         description="Per-marker weights of the Body skeleton fit",
         items=REWEIGHT_ITEMS,
-        default="NONE",
+        default="covariance",
     )
     volume: BoolProperty(
         name="Preserve Volume",

@@ -14,7 +14,9 @@
 //! humanoid's seed, `--cmu-frames N` fits CMU's first N frames only, `--check-init` reports a non-finite initial state, `--no-coarse` fits
 //! every frame from the start, without `kinematic::coarse`,
 //! `--reweight-rounds N` the covariance-reweighted fit with N rounds,
-//! `kinematic::reweight`)
+//! `kinematic::reweight`, `--unweighted` the fit without per-marker
+//! weights; by default the core's: covariance weights since 22 Dec 2026,
+//! session 14)
 
 use quadrig::kinematic::coarse::stride;
 use quadrig::kinematic::{fit_articulated, ArticulatedFit, ArticulatedOptions};
@@ -229,6 +231,9 @@ fn options() -> ArticulatedOptions {
     }
     if let Some(f) = value("--function-tolerance") {
         o.function_tolerance = f.parse().expect("--function-tolerance X");
+    }
+    if flag("--unweighted") {
+        o.reweight = None;
     }
     if let Some(r) = value("--reweight-rounds") {
         o.reweight = Some(quadrig::kinematic::ReweightOptions {

@@ -90,7 +90,7 @@ fn columns() -> Vec<(String, Method)> {
         for k in [JointModel::Hinge2] {
             c.push((
                 format!("body, knee {}", k.as_str()),
-                Method::Body(k, ArticulatedOptions::default()),
+                Method::Body(k, ArticulatedOptions::unweighted()),
             ));
             for &w in &LAXITIES {
                 c.push((
@@ -99,7 +99,7 @@ fn columns() -> Vec<(String, Method)> {
                         k,
                         ArticulatedOptions {
                             joint_laxity: Some(w),
-                            ..Default::default()
+                            ..ArticulatedOptions::unweighted()
                         },
                     ),
                 ));
@@ -112,7 +112,7 @@ fn columns() -> Vec<(String, Method)> {
         let rw = || reweight_options(ReweightKind::Covariance, 0.1);
         c.push((
             "body, knee hinge2".into(),
-            Method::Body(JointModel::Hinge2, ArticulatedOptions::default()),
+            Method::Body(JointModel::Hinge2, ArticulatedOptions::unweighted()),
         ));
         c.push((
             "body + reweight cov f=0.1".into(),
@@ -120,7 +120,11 @@ fn columns() -> Vec<(String, Method)> {
         ));
         for &w in &FLEXION_PRIORS {
             for weighted in [false, true] {
-                let base = if weighted { rw() } else { Default::default() };
+                let base = if weighted {
+                    rw()
+                } else {
+                    ArticulatedOptions::unweighted()
+                };
                 c.push((
                     format!(
                         "body + flexion path w={w}{}",
@@ -146,7 +150,7 @@ fn columns() -> Vec<(String, Method)> {
         if !quick || k == JointModel::Hinge2 {
             c.push((
                 format!("body, knee {}", k.as_str()),
-                Method::Body(k, ArticulatedOptions::default()),
+                Method::Body(k, ArticulatedOptions::unweighted()),
             ));
         }
     }
@@ -213,7 +217,7 @@ fn group(names: &[String], prefix: &str) -> Vec<usize> {
 }
 
 fn long_options() -> ArticulatedOptions {
-    let d = ArticulatedOptions::default();
+    let d = ArticulatedOptions::unweighted();
     ArticulatedOptions {
         max_iterations: d.max_iterations * (1 + SoftTissueOptions::default().rounds),
         ..d
@@ -226,7 +230,7 @@ fn soft_options(rho: f64) -> ArticulatedOptions {
             prior: Regularization::Fixed(rho),
             ..Default::default()
         }),
-        ..Default::default()
+        ..ArticulatedOptions::unweighted()
     }
 }
 
@@ -558,15 +562,18 @@ fn joint_centres(dir: &Path, t: &Take) -> quadrig::Result<()> {
         let Some(truth) = true_centre(dir, t, "L_humerus_GHC")? else {
             return Ok(());
         };
-        let fit = fit_articulated(
-            &t.positions,
-            &spec(t, JointModel::Spherical),
-            &ArticulatedOptions::default(),
-            None,
-        )?;
-        let body: Vec<_> = (0..fit.animation.frames())
-            .map(|i| fit.animation.joint_positions(i)[1])
-            .collect();
+        // The unweighted body and the default (reweighted) one.
+        let mut body = Vec::new();
+        for o in [
+            ArticulatedOptions::unweighted(),
+            ArticulatedOptions::default(),
+        ] {
+            let fit = fit_articulated(&t.positions, &spec(t, JointModel::Spherical), &o, None)?;
+            let c: Vec<_> = (0..fit.animation.frames())
+                .map(|i| fit.animation.joint_positions(i)[1])
+                .collect();
+            body.push(centre_error(&c, &truth));
+        }
         let m: Vec<RigidMotion> = parent_first(t)
             .iter()
             .map(|(_, c)| kabsch_motion(&t.positions.select(c)))
@@ -580,9 +587,10 @@ fn joint_centres(dir: &Path, t: &Take) -> quadrig::Result<()> {
             &JointOptions::default(),
         )?;
         println!(
-            "  {} glenohumeral centre: body {:.1} mm, SCoRE on Kabsch {:.1} mm",
+            "  {} glenohumeral centre: body {:.1} mm (reweighted, the default: {:.1}), SCoRE on Kabsch {:.1} mm",
             t.stem,
-            centre_error(&body, &truth),
+            body[0],
+            body[1],
             centre_error(&j.centre_world, &truth)
         );
     }
@@ -634,17 +642,27 @@ fn hip_centre(dir: &Path, t: &Take) -> quadrig::Result<()> {
     );
     let spec = BodySpec { bones, labels };
     let mut row = Vec::new();
-    for w in [0.0, ArticulatedOptions::default().hip_prior_weight, 1.0] {
+    let hip_prior = ArticulatedOptions::default().hip_prior_weight;
+    for (w, base, what) in [
+        (0.0, ArticulatedOptions::unweighted(), ""),
+        (hip_prior, ArticulatedOptions::unweighted(), ""),
+        (1.0, ArticulatedOptions::unweighted(), ""),
+        (
+            hip_prior,
+            ArticulatedOptions::default(),
+            ", reweighted: the default",
+        ),
+    ] {
         let o = ArticulatedOptions {
             hip_prior_weight: w,
-            ..Default::default()
+            ..base
         };
         let fit = fit_articulated(&pos, &spec, &o, None)?;
         let body: Vec<_> = (0..nf)
             .map(|i| fit.animation.joint_positions(i)[1])
             .collect();
         row.push(format!(
-            "body (hip prior weight {w}) {:.1} mm",
+            "body (hip prior weight {w}{what}) {:.1} mm",
             centre_error(&body, &truth)
         ));
     }

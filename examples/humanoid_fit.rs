@@ -15,7 +15,10 @@
 //! `cargo run --release --features eval --example humanoid_fit`
 //! (`-- --seeds 1 3` for seeds 1..=3, `--frames N`, `--iterations N`,
 //! `--reweight cov|scalar|huber` for the reweighted body fit,
-//! `kinematic::reweight`, with `--floor-percent P` its floor in %,
+//! `kinematic::reweight`, with `--floor-percent P` its floor in %; without
+//! it the fit is unweighted, as in every measurement quoted from this
+//! example, although since 22 Dec 2026 (session 14) the core's default is
+//! `--reweight cov`;
 //! `--function-tolerance X` the LM's, `--measured` the subject's measured
 //! knee, ankle and elbow widths, `SyntheticHumanoid::subject`,
 //! `--soft-tissue MM` the soft-tissue amplitude, 0 for rigid bones,
@@ -76,7 +79,7 @@ fn run() -> quadrig::Result<()> {
     let options = ArticulatedOptions {
         max_iterations: arg("--iterations", 0).unwrap_or(50),
         reweight,
-        ..Default::default()
+        ..ArticulatedOptions::unweighted()
     };
     let weight = |name: &str, default: f64| -> f64 {
         args.iter()

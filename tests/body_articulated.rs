@@ -237,14 +237,17 @@ fn bone_pose_is_20_percent_below_kabsch() {
 /// chains' soft tissue is 90 % quadratic, 10 % sine, `synth::chain`).
 /// Returns the mean scores rigid, with soft tissue, and the soft fits.
 fn rigid_and_soft(seeds: std::ops::RangeInclusive<u64>) -> (Scores, Scores, Vec<SoftTissueFit>) {
+    // Both unweighted: the soft-tissue rounds refit the body unweighted
+    // (`ArticulatedOptions::validate`).
+    let rigid = ArticulatedOptions::unweighted();
     let soft = ArticulatedOptions {
         soft_tissue: Some(SoftTissueOptions::default()),
-        ..Default::default()
+        ..ArticulatedOptions::unweighted()
     };
     let (mut rigid_all, mut soft_all, mut fits) = (Vec::new(), Vec::new(), Vec::new());
     for seed in seeds {
         for kind in [ChainKind::Leg, ChainKind::Arm, ChainKind::TwoLegs] {
-            rigid_all.push(run(kind, 15.0, 1.0, true, seed));
+            rigid_all.push(run_with(kind, 15.0, 1.0, true, seed, &rigid).0);
             let (s, f) = run_with(kind, 15.0, 1.0, true, seed, &soft);
             soft_all.push(s);
             fits.push(f.expect("soft-tissue fit"));
@@ -346,7 +349,7 @@ fn reweighted(kind: ReweightKind) -> ArticulatedOptions {
 /// translation, the covariance weights 10 % below.
 #[test]
 fn reweighted_body_fit_on_chains() {
-    let rigid = chain_scores(1..=2, &ArticulatedOptions::default());
+    let rigid = chain_scores(1..=2, &ArticulatedOptions::unweighted());
     for kind in [
         ReweightKind::Covariance,
         ReweightKind::Scalar,
@@ -841,11 +844,10 @@ fn a_long_take_is_reweighted_on_its_coarse_subsample() {
     })
     .unwrap();
     let fit = |o: &ArticulatedOptions| fit_articulated(&h.positions, &h.spec, o, None).unwrap();
-    let reweighted = ArticulatedOptions {
-        reweight: Some(ReweightOptions::default()),
-        ..Default::default()
-    };
-    let plain = fit(&ArticulatedOptions::default());
+    // The default: covariance weights.
+    let reweighted = ArticulatedOptions::default();
+    assert_eq!(reweighted.reweight, Some(ReweightOptions::default()));
+    let plain = fit(&ArticulatedOptions::unweighted());
     let coarse = fit(&reweighted);
     let every = fit(&ArticulatedOptions {
         coarse_to_fine: false,

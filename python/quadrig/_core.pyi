@@ -36,8 +36,9 @@ BodyMethod: TypeAlias = Literal["auto", "segments", "body"]
 labels follow a full-body marker set and no segments are given, else
 "segments" (``body_method``)."""
 ReweightKind: TypeAlias = Literal["covariance", "scalar", "huber"]
-"""Per-marker weights of the ``method="body"`` fit (``fit_body(reweight=)``),
-refitted from the residuals of the unweighted fit: "covariance" a 3×3
+"""Per-marker weights of the ``method="body"`` fit (``fit_body(reweight=)``;
+"covariance" by default, ``fit_defaults()["reweight"]``), refitted from the
+residuals of the unweighted fit: "covariance" a 3×3
 inverse covariance per marker in its bone's frame (markers that slide along
 a direction count less along it), "scalar" one inverse variance per marker,
 "huber" Huber weights per sample on the residual norm (outliers count less)."""
@@ -307,7 +308,7 @@ class Body:
         ``joint_widths``: the measured widths of ``fit_body(subject=)`` the
         joint-marker rules took in place of the anthropometric proportions,
         by Plug-in Gait name in mm ({} when none applies). ``reweighting``: None
-        without ``fit_body(reweight=)``, else {"kind", "rounds" (weighted
+        for the unweighted fit (``fit_body(reweight=None)``), else {"kind", "rounds" (weighted
         refits run), "objective" (after the unweighted fit and each kept
         round, non-increasing), "rejected" (the last refit raised it and was
         not kept), "iterations" (LM iterations of the refits), "frames" (the
@@ -531,7 +532,7 @@ def fit_body(
     progress: FitProgress | None = None,
     method: BodyMethod = "auto",
     marker_set: str = "auto",
-    reweight: ReweightKind | None = None,
+    reweight: ReweightKind | Literal["auto"] | None = "auto",
     subject: Mapping[str, float] | None = None,
 ) -> Body:
     """Fit every segment, the skeleton tree and its joints.
@@ -546,10 +547,12 @@ def fit_body(
     bones from a full-body marker set (``marker_set``) or from ``segments``
     given as a dict with ``parents``; with the quadratic model its bones
     with 4 markers or more get the soft tissue of the rig's shape keys
-    (``bound`` and ``regularization`` as for the segments). ``reweight``
-    (body fits only) refits the skeleton with per-marker weights
-    (``ReweightKind``; a few more LM runs), recorded in
-    ``Body.skeleton["reweighting"]``. ``subject`` (not with
+    (``bound`` and ``regularization`` as for the segments). ``reweight``:
+    the skeleton's per-marker weights (``ReweightKind``; a few more LM
+    runs), recorded in ``Body.skeleton["reweighting"]``: "auto" (the
+    default) the core's default kind, ``fit_defaults()["reweight"]``
+    ("covariance"), where the take is fitted as a body; None unweighted;
+    a kind asks for it (body fits only). ``subject`` (not with
     ``method="segments"``; unused where "auto" fits segments): the subject's
     measurements as ``Capture.subject`` gives them; the knee, ankle and
     elbow widths in it (``LKneeWidth``, ... mm) replace the
@@ -783,5 +786,7 @@ def check_fit_options(
 
 def fit_defaults() -> dict[str, Any]:
     """The core's default fit options (model, frame, volume, bound,
-    max_iterations, tolerance, regularization, weighted_iterations) and
-    bound_max, the exclusive upper limit of bound under the volume constraint."""
+    max_iterations, tolerance, regularization, weighted_iterations),
+    bound_max, the exclusive upper limit of bound under the volume
+    constraint, and reweight, the body fit's default per-marker weights
+    (what ``fit_body(reweight="auto")`` takes: a ``ReweightKind`` or None)."""

@@ -57,7 +57,10 @@ DEFAULTS = {
     # skeleton)
     "method": "auto",
     "bvh": False,  # on takes fitted as a body: also write rig.bvh
-    "reweight": None,  # on takes fitted as a body: None, "covariance", "scalar" or "huber"
+    # on takes fitted as a body: "auto" (the core's default weights,
+    # quadrig.fit_defaults()["reweight"]), "none" (unweighted), "covariance",
+    # "scalar" or "huber"
+    "reweight": "auto",
 }
 
 
@@ -213,7 +216,8 @@ def _fit_report(path: pathlib.Path, options: dict):
     report["warnings"] = seg["warnings"] + list(report.get("warnings", []))
     if method == "segments":
         # Only with --method auto (the CLI refuses these with segments).
-        unused = [f"--{k}" for k in ("bvh", "reweight") if options[k]]
+        asked = {"bvh": options["bvh"], "reweight": options["reweight"] not in ("auto", "none")}
+        unused = [f"--{k}" for k, given in asked.items() if given]
         if unused:
             report["warnings"].append(
                 f"{' and '.join(unused)} not used: method auto fits this take by segments "
@@ -274,7 +278,7 @@ def _fit_skeleton(cap, options: dict):
         bound=options["bound"],
         units=cap.units,
         method="body",
-        reweight=options["reweight"],
+        reweight=None if options["reweight"] == "none" else options["reweight"],
         subject=cap.subject,  # measured joint widths (C3D PROCESSING), if any
         **kw,
     )

@@ -274,7 +274,7 @@ def _check_fit_options(ap: argparse.ArgumentParser, args) -> None:
         ap.error("argument --jobs: not with --cluster (the cluster's workers run the takes)")
     if args.bvh and args.method == "segments":
         ap.error("argument --bvh: not with --method segments (a per-segment rig is not connected)")
-    if args.reweight and args.method == "segments":
+    if args.reweight not in ("auto", "none") and args.method == "segments":
         ap.error(
             "argument --reweight: not with --method segments (it weights the skeleton's markers)"
         )
@@ -351,13 +351,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fit.add_argument(
         "--reweight",
-        default=None,
-        choices=["covariance", "scalar", "huber"],
-        help="on takes fitted as a body: refit the skeleton with per-marker weights from its "
-        "residuals ('covariance': a 3x3 inverse covariance per marker in its bone's frame; "
-        "'scalar': one inverse variance per marker; 'huber': Huber weights per sample); "
-        "a few more fits of the skeleton; the report's skeleton.reweighting records the "
-        "rounds (default: unweighted)",
+        default="auto",
+        choices=["auto", "none", "covariance", "scalar", "huber"],
+        help="on takes fitted as a body: the skeleton's per-marker weights from its residuals "
+        "('covariance': a 3x3 inverse covariance per marker in its bone's frame; 'scalar': "
+        "one inverse variance per marker; 'huber': Huber weights per sample; 'none': every "
+        "marker the same), by a few more fits of the skeleton; the report's "
+        f"skeleton.reweighting records the rounds (default: auto, the core's "
+        f"{defaults['reweight'] or 'none'})",
     )
     fit.add_argument(
         "--up-axis",

@@ -346,9 +346,12 @@ mod tests {
         let joints = [JointModel::Free, JointModel::Spherical, JointModel::Hinge2];
         let spec = c.body_spec(|s| joints[s]);
         let fit = |coarse_to_fine| {
+            // Unweighted: with reweighting the two paths' weights differ
+            // (the rounds run on the subsample), so their costs do too.
             let o = ArticulatedOptions {
                 max_iterations: 20,
                 coarse_to_fine,
+                reweight: None,
                 ..Default::default()
             };
             fit_articulated(&c.positions, &spec, &o, None).unwrap()

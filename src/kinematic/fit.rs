@@ -31,7 +31,8 @@
 //! **Coarse to fine** (`coarse_to_fine`, on by default; takes of ≥ 400
 //! frames, 2·`coarse::SUBSAMPLE_FRAMES`): the LM first fits every k-th frame (`coarse`), then the full
 //! take from there; `max_iterations` bounds the work of both.
-//! **Reweighting** (`reweight`, off by default): per-marker inverse
+//! **Reweighting** (`reweight`, covariance by default since 22 Dec 2026,
+//! session 14; `ArticulatedOptions::unweighted` without): per-marker inverse
 //! covariances of the residual in the bone frame (the paper's Sec. 2.3
 //! weights) by reweighted rounds after the unweighted fit (`reweight`).
 //! Measured 22 Dec 2026 (default floor 0.1): bone pins 4.63° / 9.38 mm
@@ -243,7 +244,8 @@ pub struct ArticulatedOptions {
     /// bounds the work of both stages in full-take iterations.
     pub coarse_to_fine: bool,
     /// Per-marker weights by reweighted rounds after the unweighted fit
-    /// (`kinematic::reweight`); None: unweighted. With `soft_tissue` only
+    /// (`kinematic::reweight`; default covariance weights, `Some(
+    /// ReweightOptions::default())`); None: unweighted (`unweighted`). With `soft_tissue` only
     /// at its `rounds` 0 (the half-step of a body rig's shape keys, run on
     /// the reweighted fit).
     pub reweight: Option<ReweightOptions>,
@@ -283,7 +285,7 @@ impl Default for ArticulatedOptions {
             joints: JointOptions::default(),
             soft_tissue: None,
             coarse_to_fine: true,
-            reweight: None,
+            reweight: Some(ReweightOptions::default()),
             joint_widths: JointWidths::default(),
             joint_laxity: None,
             flexion_translation: None,
@@ -292,6 +294,14 @@ impl Default for ArticulatedOptions {
 }
 
 impl ArticulatedOptions {
+    /// The defaults without per-marker weights (`reweight` None): the
+    /// unweighted body fit, the default until 22 Dec 2026 (session 14).
+    pub fn unweighted() -> Self {
+        ArticulatedOptions {
+            reweight: None,
+            ..Self::default()
+        }
+    }
     pub fn validate(&self) -> Result<()> {
         self.minimizer().validate()?;
         if self.max_iterations == 0 {

@@ -1,5 +1,5 @@
 //! Per-marker weights in the whole-body fit by iteratively reweighted
-//! least squares (`ArticulatedOptions::reweight`, off by default): the
+//! least squares (`ArticulatedOptions::reweight`, on by default): the
 //! paper's Sec. 2.3 weighting (eq. 12, C_j = cov(E_j)⁻¹ from each point's
 //! residual against the rigid reconstruction, alternated with the motion
 //! and shape updates of eqs. 13–14) carried into the global fit. One
@@ -108,13 +108,20 @@
 //!   and 17.0 / 18.8 / 15.6, ankles 5.6 / 8.6 / 6.5 and 6.7 / 7.6 / 7.0:
 //!   here f = 0.1 is 1–3 mm farther from CGM 2.4's estimates on 5 of 6.
 //!
-//! It is off by default (`ArticulatedOptions::reweight` None): better on
-//! every measure above except the CGM left hip and the chains' bone
-//! lengths, but it costs 1 + up to 4 LM runs (≈ 2× on the humanoid), and
-//! as the default it would change every body fit's numbers (CMU time,
-//! humanoid and CGM bounds, the soft-tissue variants, which exclude it
-//! at rounds ≥ 1; the shape keys' half-step, rounds 0, composes with it):
-//! that switch is left to a merge that remeasures them.
+//! **The default since 22 Dec 2026 (session 14)**: `ArticulatedOptions::
+//! default().reweight` is `Some(ReweightOptions::default())`, covariance
+//! weights; `ArticulatedOptions::unweighted()` (Python `fit_body(reweight=
+//! None)`, the CLI's `--reweight none`, the add-on's Marker Weights: None)
+//! is the fit without them. It had been off because it cost 1 + up to 4 LM
+//! runs: CMU 01_01 took 33.5 s end to end, then 8.7–9.2 s with the rounds
+//! on the coarse subsample, against the 5 s. With the body LM's
+//! function tolerance at 1e-5 (`fit`, "Function tolerance 1e-5") the
+//! reweighted fit of CMU takes 4.5–4.7 s (65 + 68 + 7 iterations) and the
+//! unweighted one 2.9–3.2 s. It is better on every measure above except
+//! the CGM centres (farther from CGM 2.4's regression estimates) and the
+//! chains' bone lengths. The soft tissue's rounds ≥ 1 refit the body
+//! unweighted, so they need `reweight` None (`ArticulatedOptions::
+//! validate`); the shape keys' half-step (rounds 0) composes with it.
 
 use crate::error::{Error, Result};
 use crate::kinematic::params::{BodyState, Layout};
@@ -156,7 +163,7 @@ crate::names::named!(
 );
 
 /// Options of the reweighted body fit (module docs).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct ReweightOptions {
     pub kind: ReweightKind,
     /// At most this many weighted refits after the unweighted fit.

@@ -3,7 +3,9 @@
 //! `Body.rig(...)` → a plain dict the Blender add-on writes, and
 //! `synthetic_chain(...)`.
 
-use super::conversion::{extract, positions_from_py, positions_to_py, to_python, Arg, Parents};
+use super::conversion::{
+    extract, got, positions_from_py, positions_to_py, to_python, Arg, Parents, Wrap,
+};
 use super::fit::{regularization_arg, PySegmentFit};
 use super::progress::PyFitProgress;
 use crate::body::{fit_body_observed, Body as CoreBody, BodyOptions, JointTypes, SegmentSpec};
@@ -17,6 +19,7 @@ use crate::kinematic::fit::ArticulatedOptions;
 use crate::kinematic::{
     JointWidths, ReweightKind, ReweightOptions, Reweighting, SoftTissueOptions,
 };
+use crate::names::Named;
 use crate::progress::FitProgress;
 use crate::report::{body_report, JointReport};
 use crate::rig::Rig;
@@ -768,15 +771,45 @@ fn reweighting_dict<'py>(py: Python<'py>, r: &Reweighting) -> PyResult<Bound<'py
     Ok(d)
 }
 
-/// `reweight=`: None / absent for the unweighted body fit, else the kind
-/// with the core's default rounds, floor and tolerance; only where the
-/// take is fitted as a body (`method`, "auto" resolved).
+/// `reweight=`: "auto" (or absent) the core's default weights
+/// (`ArticulatedOptions::default().reweight`: covariance) where the take
+/// is fitted as a body and none where it is fitted by segments; None the
+/// unweighted body fit; else the kind with the core's default rounds,
+/// floor and tolerance, only where the take is fitted as a body
+/// (`method`, "auto" resolved).
 fn reweight_arg(
     arg: &Arg<'_>,
     asked: BodyMethod,
     method: BodyMethod,
 ) -> PyResult<Option<ReweightOptions>> {
-    let kind: Option<ReweightKind> = arg.optional("reweight")?;
+    let auto = match arg {
+        Arg::Absent => true,
+        Arg::Given(obj) => obj.extract::<String>().is_ok_and(|s| s == "auto"),
+    };
+    if auto {
+        return Ok(match method {
+            BodyMethod::Body => ArticulatedOptions::default().reweight,
+            _ => None,
+        });
+    }
+    let kind = match arg {
+        Arg::Given(obj) if !obj.is_none() => Some(
+            obj.extract::<Wrap<ReweightKind>>()
+                .map(|w| w.0)
+                .map_err(|e| {
+                    let msg = format!(
+                        "reweight: expected 'auto', None or one of {}, got {}",
+                        <ReweightKind as Named>::expected(),
+                        got(obj)
+                    );
+                    match e.is_instance_of::<PyTypeError>(obj.py()) {
+                        true => PyTypeError::new_err(msg),
+                        false => PyValueError::new_err(msg),
+                    }
+                })?,
+        ),
+        _ => None,
+    };
     if method == BodyMethod::Segments && kind.is_some() {
         let why = if asked == BodyMethod::Auto {
             "; method='auto' fits this take by segments (its labels follow no \
@@ -817,7 +850,7 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
 ///     model: Model = 'quadratic', volume: bool = True, bound: float = 0.5,
 ///     root: str | None = None, units: Units | None = None, regularization: float | None = None,
 ///     progress: FitProgress | None = None, method: BodyMethod = 'auto',
-///     marker_set: str = 'auto', reweight: ReweightKind | None = None,
+///     marker_set: str = 'auto', reweight: ReweightKind | Literal['auto'] | None = 'auto',
 ///     subject: Mapping[str, float] | None = None) -> Body
 ///
 /// Fit every segment, the skeleton tree and its joints.
@@ -832,10 +865,12 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
 /// markers or more is also fitted as a segment. `Body.animation()`,
 /// `Body.skeleton` and `Body.write_bvh` then give the skeleton, and
 /// `Body.rig` / `export_gltf` write it as a connected armature.
-/// `reweight` ("covariance", "scalar" or "huber"; body fits only)
-/// refits the skeleton with per-marker weights from its residuals
-/// (`kinematic::reweight`, the core's default rounds: a few more LM runs);
-/// `Body.skeleton["reweighting"]` records them. `subject` (not with
+/// `reweight`: the skeleton's per-marker weights from its residuals, by
+/// reweighted rounds (`kinematic::reweight`, the core's default rounds: a
+/// few more LM runs): "auto" (the default) the core's default,
+/// "covariance", where the take is fitted as a body; None unweighted;
+/// "covariance", "scalar" or "huber" asks for that kind (body fits only).
+/// `Body.skeleton["reweighting"]` records the rounds. `subject` (not with
 /// `method="segments"`; unused where "auto" fits segments): the subject's
 /// measurements, as `Capture.subject` gives them; the joint-marker rules take the knee, ankle and elbow widths from it
 /// (`LKneeWidth`, `RAnkleWidth`, ... in mm; Plug-in Gait's names) instead
@@ -861,7 +896,7 @@ fn progress_arg<'py>(arg: &Arg<'py>) -> PyResult<Option<Bound<'py, PyFitProgress
     text_signature = "(positions, labels, segments='prefix', parents=None, joint_types='auto', \
                       model='quadratic', volume=True, bound=0.5, root=None, units=None, \
                       regularization=None, progress=None, method='auto', marker_set='auto', \
-                      reweight=None, subject=None)"
+                      reweight='auto', subject=None)"
 )]
 #[allow(clippy::too_many_arguments)]
 fn fit_body<'py>(

@@ -307,8 +307,10 @@ fn check_fit_options(
 
 /// The core's default fit options (`FitOptions::default`: model, frame,
 /// volume, bound, max_iterations, tolerance, regularization (None: the
-/// automatic prior), weighted_iterations), and `bound_max`: the exclusive
-/// upper limit of `bound` under the volume constraint.
+/// automatic prior), weighted_iterations), `bound_max`: the exclusive
+/// upper limit of `bound` under the volume constraint, and `reweight`: the
+/// body fit's default weights (`ArticulatedOptions::default`, the kind or
+/// None).
 #[pyfunction]
 fn fit_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let o = FitOptions::default();
@@ -322,6 +324,9 @@ fn fit_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("regularization", py.None())?;
     d.set_item("weighted_iterations", o.weighted_iterations)?;
     d.set_item("bound_max", o.bound_range().1)?;
+    // The body fit's default weights (`fit_body(reweight="auto")`).
+    let reweight = crate::kinematic::fit::ArticulatedOptions::default().reweight;
+    d.set_item("reweight", reweight.map(|r| r.kind.as_str()))?;
     Ok(d)
 }
 

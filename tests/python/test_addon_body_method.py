@@ -50,17 +50,18 @@ def test_fit_rig_body_writes_a_connected_skeleton(scene, qr):
 
 
 def test_marker_weights_reach_the_body_fit_and_its_record(scene, qr):
-    """Skeleton: Body with Marker Weights: Covariance: the core's reweighted
-    rounds are in the stored report, in the kept ``Body`` and in the fit
-    settings recorded on the armature (the ones a refit reads back); None
-    leaves the fit unweighted. Seed 1: its first weighted round is kept
+    """Skeleton: Body with Marker Weights: Covariance (the default): the
+    core's reweighted rounds are in the stored report, in the kept ``Body``
+    and in the fit settings recorded on the armature (the ones a refit
+    reads back); None leaves the fit unweighted. Seed 1: its first weighted round is kept
     (on seed 3's 120 frames the first refit raises the objective and is
     not kept)."""
     import bpy
 
     _humanoid_scene(qr, scene, seed=1)
     props = scene.quadrig
-    assert props.reweight == "NONE"
+    assert props.reweight == "covariance"  # the core's default
+    props.reweight = "NONE"
     assert bpy.ops.quadrig.fit(method="body") == {"FINISHED"}
     assert json.loads(props.results_json)["reweighting"] is None
     plain = qr.fitting.body_of(bpy.context, bpy.data.objects[props.last_rig])

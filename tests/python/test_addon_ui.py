@@ -128,7 +128,7 @@ def test_marker_weights_are_drawn_under_skeleton_body(scene, qr):
     items = type(props).bl_rna.properties["reweight"].enum_items
     assert [i.identifier for i in items] == ["NONE", "covariance", "scalar", "huber"]
     assert all(i.description for i in items)
-    assert props.reweight == "NONE"
+    assert props.reweight == "covariance"
 
     def drawn():
         log = []
@@ -171,6 +171,19 @@ def test_marker_weights_are_drawn_under_skeleton_body(scene, qr):
     labels = [e[2].get("text", "") for e in drawn() if e[0] == "label"]
     assert "Skeleton: 2 bones (marker set CMU), 7 it (function_tolerance)" in labels
     assert "pelvis → L_thigh: 129.2 mm" in labels
+
+
+def test_marker_weights_default_is_the_cores(scene, qr):
+    """The panel, the operator and the add-on's settings start from the
+    core's default weights of the body fit (fit_body(reweight="auto"))."""
+    import bpy
+    import quadrig
+
+    kind = quadrig.fit_defaults()["reweight"]
+    assert kind == "covariance"
+    assert scene.quadrig.reweight == kind
+    assert bpy.ops.quadrig.fit.get_rna_type().properties["reweight"].default == kind
+    assert qr.fitting.FitSettings().reweight == kind
 
 
 def test_bound_default_and_range_are_the_cores(scene):
