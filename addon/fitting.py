@@ -577,7 +577,10 @@ def body_of(context, arm, progress=None):
             f"the fit of '{arm.name}' is not in memory and its marker source or settings "
             "are gone: run Fit Rig again"
         )
-    inp = prepare(context, FitSettings(**json.loads(text)), source)
+    stored = json.loads(text)
+    # Rigs recorded before Marker Weights existed were fitted unweighted.
+    stored.setdefault("reweight", "NONE")
+    inp = prepare(context, FitSettings(**stored), source)
     start = int(arm.get("quadrig_frame_start", inp.frame_start))
     if inp.frame_start != start or inp.positions.shape[0] != int(frames):
         raise FitError(

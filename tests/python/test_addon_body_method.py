@@ -65,6 +65,17 @@ def test_marker_weights_reach_the_body_fit_and_its_record(scene, qr):
     assert bpy.ops.quadrig.fit(method="body") == {"FINISHED"}
     assert json.loads(props.results_json)["reweighting"] is None
     plain = qr.fitting.body_of(bpy.context, bpy.data.objects[props.last_rig])
+    # A rig recorded before Marker Weights existed (no "reweight" in its
+    # settings) is re-fitted unweighted, as it was fitted, not with today's
+    # default weights.
+    arm = bpy.data.objects[props.last_rig]
+    record = json.loads(arm[qr.fitting.FIT_SETTINGS])
+    assert record.pop("reweight") == "NONE"
+    arm[qr.fitting.FIT_SETTINGS] = json.dumps(record)
+    qr.fitting._BODIES.clear()
+    refit = qr.fitting.body_of(bpy.context, arm)
+    assert refit.skeleton["reweighting"] is None
+    assert refit.skeleton["marker_rms"] == plain.skeleton["marker_rms"]
     props.method, props.reweight = "body", "covariance"
     assert bpy.ops.quadrig.fit() == {"FINISHED"}
     arm = bpy.data.objects[props.last_rig]
