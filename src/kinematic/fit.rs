@@ -364,7 +364,8 @@ impl ArticulatedOptions {
             if self.soft_tissue.as_ref().is_some_and(|s| s.rounds > 0) {
                 return Err(Error::invalid(
                     "reweight and soft_tissue with rounds ≥ 1 cannot both be set \
-                     (soft_tissue rounds 0, the shape keys' half-step, can)",
+                     (soft_tissue rounds 0, the shape keys' half-step, can); reweight \
+                     is on by default: start from ArticulatedOptions::unweighted()",
                 ));
             }
         }

@@ -802,9 +802,10 @@ fn reweight_arg(
                         <ReweightKind as Named>::expected(),
                         got(obj)
                     );
-                    match e.is_instance_of::<PyTypeError>(obj.py()) {
-                        true => PyTypeError::new_err(msg),
-                        false => PyValueError::new_err(msg),
+                    if e.is_instance_of::<PyTypeError>(obj.py()) {
+                        PyTypeError::new_err(msg)
+                    } else {
+                        PyValueError::new_err(msg)
                     }
                 })?,
         ),
