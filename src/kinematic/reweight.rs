@@ -122,6 +122,11 @@
 //! chains' bone lengths. The soft tissue's rounds ≥ 1 refit the body
 //! unweighted, so they need `reweight` None (`ArticulatedOptions::
 //! validate`); the shape keys' half-step (rounds 0) composes with it.
+//! More rounds do not help: at 8 (the objective still fell 0.16 % in the
+//! 4th round on CMU) the bone pins (`BONEPIN_COLUMNS=reweight`, f = 0.1)
+//! give 4.63° / 9.16 against 4.61° / 9.27 at 4, NTU 6.13° / 10.33 against
+//! 6.03° / 10.32, leave one lab out 4.68° / 9.27 against 4.65° / 9.33: the
+//! default stays 4.
 
 use crate::error::{Error, Result};
 use crate::kinematic::params::{BodyState, Layout};
