@@ -114,3 +114,36 @@ fn cmu_shoulders_sit_below_the_acromion_and_match() {
         assert!((35.0..65.0).contains(&d), "{dl:.1} / {dr:.1} mm from SHO");
     }
 }
+
+/// CMU 01_01's first 300 frames (default options): the left elbow, which
+/// SCoRE places 14 mm from LELB's offset in the upper arm and no prior
+/// holds there, is carried 290 mm away by the fit (110 mm unweighted;
+/// measured 22 Dec 2026, session 14); the drift warning names that joint
+/// and no other. On the whole take it stays (no warning, above).
+#[test]
+fn a_score_elbow_the_fit_carries_off_is_named() {
+    let cap = quadrig::io::read(common::data("c3d/cmu_01_01.c3d")).unwrap();
+    let n = 300;
+    let nm = cap.positions.markers();
+    let first =
+        quadrig::markers::Positions::new(n, nm, cap.positions.as_slice()[..n * nm * 3].to_vec())
+            .unwrap();
+    let present: Vec<bool> = (0..nm)
+        .map(|k| (0..n).any(|f| first.get(f, k).is_some()))
+        .collect();
+    let body = resolve(&cap.labels, Some(&present), BodySource::Auto).unwrap();
+    let options = ArticulatedOptions {
+        mm_per_unit: cap.units.to_metres() * 1000.0,
+        ..Default::default()
+    };
+    let fit = fit_articulated(&first, &body.spec, &options, None).unwrap();
+    let drift = warnings_with(&fit, DRIFT_MARK);
+    println!("{drift:#?}");
+    assert_eq!(drift.len(), 1, "{drift:#?}");
+    assert!(
+        drift[0].starts_with("joint L_upper_arm-L_forearm:")
+            && drift[0].contains("(by SCoRE; that much farther from the markers) relative to LELB"),
+        "{}",
+        drift[0]
+    );
+}

@@ -17,6 +17,25 @@
 //! the knee), so a move of more than `DRIFT_WARN_MM`, half a knee's width,
 //! is the fit sliding along a direction the motion does not fix.
 //!
+//! **SCoRE centres beside a joint marker** (22 Dec 2026, session 14): an
+//! elbow that SCoRE places, next to ELB, is not moved by a rule
+//! (`JointMarker::slides_score_centre`) and no prior holds it to ELB
+//! (`Init::score_columns`); where the take hardly flexes the elbow the
+//! fit can carry it off. CMU 01_01's first 300 frames: SCoRE puts the
+//! left elbow 14 mm from LELB's offset, the fit 288 mm (the reweighted
+//! default; 110 unweighted), so the forearm comes out 461 mm against the
+//! right's 333; the first 400 / 600 / 1000 frames: 190 / 176 / 39 mm (126
+//! / 164 / 86 unweighted), the whole take 23. These are checked the same
+//! way (`PlacedBy::Score`), but by how much farther from the markers
+//! the centre ends than SCoRE put it: SCoRE's own place can be off and the
+//! fit corrects it (the humanoid's seed 1: 46 mm from LELB at the start,
+//! 36 in the fit, a 55 mm move). A prior holding them to ELB, as the rule
+//! centres are held, was tried and not kept: at weight 0.1 × the marker
+//! prior's it brought the 300-frame elbow to 44 mm but the humanoid's
+//! (10 seeds, reweighted) worst length went 2.75 → 3.72 % and its bone
+//! pose 0.78° → 1.12°; at 0.01 the humanoid was unchanged (2.82 %) and the
+//! elbow 139 mm.
+//!
 //! The measure is in the parent's frame, where both the centre (the bone
 //! offset o_b) and the markers (their offsets m_k) are constant: the change
 //! of o_b − mean(m_k) from the initial state to the fit. A shoulder's rule
@@ -30,7 +49,17 @@ use crate::kinematic::skeleton::BodySpec;
 use nalgebra::Vector3;
 
 /// The words every drift warning carries (what callers and tests match).
-pub const DRIFT_MARK: &str = "from where the joint-marker rule put it";
+pub const DRIFT_MARK: &str = "from where the initialisation put it";
+
+/// What placed the centres a `drift_warnings` call checks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlacedBy {
+    /// A joint-marker rule (`Init::rule_columns`).
+    Rule,
+    /// SCoRE/SARA, with joint markers beside the centre that no prior
+    /// holds it to (`Init::score_columns`).
+    Score,
+}
 
 /// A rule's centre moved farther than this from its joint markers (mm):
 /// half a knee's width (module docs).
@@ -65,16 +94,29 @@ pub fn relative_to_rule_markers(
 pub fn drift_warnings(
     spec: &BodySpec,
     rule_columns: &[Vec<usize>],
+    placed_by: PlacedBy,
     before: &[Option<Vector3<f64>>],
     after: &[Option<Vector3<f64>>],
     mm_per_unit: f64,
 ) -> Vec<String> {
+    let by = match placed_by {
+        PlacedBy::Rule => "by the joint-marker rule",
+        PlacedBy::Score => "by SCoRE; that much farther from the markers",
+    };
     let mut out = Vec::new();
     for (b, (v0, v1)) in before.iter().zip(after).enumerate() {
         let (Some(v0), Some(v1), Some(p)) = (v0, v1, spec.bones[b].parent) else {
             continue;
         };
-        let moved = (v1 - v0).norm() * mm_per_unit;
+        // A rule's centre: how far it moved relative to its markers. A
+        // SCoRE centre's initial place may be off and the fit corrects it
+        // (the humanoid's seed 1: its left elbow 46 mm from LELB at the
+        // start, 36 mm in the fit, a 55 mm move): how much farther from
+        // the markers it ended.
+        let moved = match placed_by {
+            PlacedBy::Rule => (v1 - v0).norm(),
+            PlacedBy::Score => v1.norm() - v0.norm(),
+        } * mm_per_unit;
         if moved <= DRIFT_WARN_MM {
             continue;
         }
@@ -83,7 +125,7 @@ pub fn drift_warnings(
             .map(|&c| spec.labels[c].as_str())
             .collect();
         out.push(format!(
-            "joint {}-{}: the fit moved the centre {moved:.0} mm {DRIFT_MARK} \
+            "joint {}-{}: the fit moved the centre {moved:.0} mm {DRIFT_MARK} ({by}) \
              relative to {} (now {:.0} mm from {}, {:.0} mm after the \
              initialisation; more than {DRIFT_WARN_MM:.0} mm): the motion does not fix it, \
              check this joint and the bone lengths beside it",

@@ -201,7 +201,7 @@
 use crate::error::{Error, Result};
 use crate::joints::JointOptions;
 use crate::kinematic::coarse::coarse_start;
-use crate::kinematic::drift::{drift_warnings, relative_to_rule_markers};
+use crate::kinematic::drift::{drift_warnings, relative_to_rule_markers, PlacedBy};
 use crate::kinematic::init::{initialise, InitOptions};
 use crate::kinematic::joint_width::JointWidths;
 use crate::kinematic::params::{local_rotation, BodyState, Kind, Layout};
@@ -503,6 +503,7 @@ pub fn fit_articulated(
         factors: None,
     };
     let rule_before = relative_to_rule_markers(&init.layout, &init.state, &init.rule_columns);
+    let score_before = relative_to_rule_markers(&init.layout, &init.state, &init.score_columns);
     let mut x = init.state;
     let callback = |_: usize, _: f64| progress.map_or(true, |p| p.iteration());
     let mut minimizer = options.minimizer();
@@ -562,13 +563,19 @@ pub fn fit_articulated(
         soft = Some(s);
     }
     let mut warnings = init.warnings;
-    warnings.extend(drift_warnings(
-        spec,
-        &init.rule_columns,
-        &rule_before,
-        &relative_to_rule_markers(&init.layout, &x, &init.rule_columns),
-        options.mm_per_unit,
-    ));
+    for (columns, before, by) in [
+        (&init.rule_columns, &rule_before, PlacedBy::Rule),
+        (&init.score_columns, &score_before, PlacedBy::Score),
+    ] {
+        warnings.extend(drift_warnings(
+            spec,
+            columns,
+            by,
+            before,
+            &relative_to_rule_markers(&init.layout, &x, columns),
+            options.mm_per_unit,
+        ));
+    }
     if !summary.converged() {
         warnings.push(format!("body fit: {}", summary.message));
     }

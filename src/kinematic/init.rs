@@ -173,6 +173,11 @@ pub struct Init {
     /// was placed from by a rule (`joint_width`; empty: no rule), for
     /// `drift`.
     pub rule_columns: Vec<Vec<usize>>,
+    /// Per bone whose centre SCoRE placed and no rule moved (an elbow,
+    /// `JointMarker::slides_score_centre`): the take columns of the joint
+    /// markers beside it that a rule would have used (ELB), for `drift`;
+    /// empty elsewhere. No prior holds such a centre to them.
+    pub score_columns: Vec<Vec<usize>>,
 }
 
 /// Settings the initialisation reads.
@@ -560,14 +565,15 @@ fn joint_marker_centres(
     state: &BodyState,
     cm: &[Matrix3<f64>],
     o: &InitOptions,
-) -> Vec<Option<RuleCentre>> {
+) -> (Vec<Option<RuleCentre>>, Vec<Vec<usize>>) {
     let nb = spec.bones.len();
+    let mut beside = vec![Vec::new(); nb];
     let axis = |b: usize| -> Option<Vector3<f64>> {
         c.kinds[b]
             .has_axis()
             .then(|| state.shared.axes[b].into_inner())
     };
-    (0..nb)
+    let rules = (0..nb)
         .map(|b| {
             // SCoRE fixes a hinge's centre across its axis but hardly
             // along it (a pure hinge not at all): there the rule gives
@@ -629,13 +635,15 @@ fn joint_marker_centres(
             }
             let kind = joint_marker(&spec.labels[spec.bones[p].markers[nearest]])?;
             if !kind.slides_score_centre() {
+                beside[b] = used;
                 return None;
             }
             let a = site.child_axis?.try_normalize(1e-12)?;
             let cp = c.parent_side[b];
             Some((cp + a * a.dot(&(rule - cp)), used))
         })
-        .collect()
+        .collect();
+    (rules, beside)
 }
 
 /// A SCoRE shoulder whose conditioning (smallest / largest singular value)
@@ -751,7 +759,8 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
     // Pass two: the centres placed from a joint marker by the joint-width
     // rules (they need pass one's hinge axes), and every track that hangs
     // on them again.
-    let mut rules = joint_marker_centres(pos, spec, &c, &marker_local, &state, &cm, o);
+    let (mut rules, score_beside) =
+        joint_marker_centres(pos, spec, &c, &marker_local, &state, &cm, o);
     let shoulders = shoulder_centres(pos, spec, &c, &marker_local, o);
     for (b, s) in shoulders.iter().enumerate() {
         if s.is_some() {
@@ -812,6 +821,12 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
             });
         }
     }
+    let score_columns = (0..nb)
+        .map(|b| match (&rules[b], c.source[b]) {
+            (None, "score") => score_beside[b].clone(),
+            _ => Vec::new(),
+        })
+        .collect();
     Ok(Init {
         layout,
         state,
@@ -822,6 +837,7 @@ pub fn initialise(pos: &Positions, spec: &BodySpec, o: &InitOptions) -> Result<I
             .iter()
             .map(|r| r.as_ref().map_or_else(Vec::new, |(_, used)| used.clone()))
             .collect(),
+        score_columns,
     })
 }
 
