@@ -7,11 +7,14 @@ armature with the captured markers (``demo_render.render_showcase``,
 Workbench: a skin per bone, the bones as sticks with a ball at each joint,
 the markers as white dots, two earlier frames as faint copies, a floor).
 
-Usage: scripts/demo --cmu [--frames START END] [--out PATH]
+Usage: scripts/demo --cmu [--frames START END] [--at FRAME] [--out PATH]
 (or ``python scripts/render_cmu.py ...`` with the wheel and extension built).
 Frames are the file's frame numbers (the importer keeps them: 40..2790 for
-01_01). Default: the take's first 300 frames (2.5 s), the picture at their
-middle, written to docs/cmu_body.png; the CMU file is read
+01_01). Default: the whole take (since 22 Dec 2026, session 14; before,
+its first 300 frames, too few to place the left elbow: the fit carried
+it 290 mm from LELB, and named it in a warning, `kinematic::drift`), the
+picture at the take's 150th frame (189 for 01_01; ``--at``, else the
+middle of ``--frames``), written to docs/cmu_body.png; the CMU file is read
 from the shared data folder (``../shared/data/c3d``, ``QUADRIG_SHARED``).
 Prints the skeleton, the fit and the render times.
 """
@@ -26,12 +29,14 @@ import _blender
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SIZE = (720, 504)
-DEFAULT_FRAMES = 300
+# The picture's frame by default: the take's 150th (module docs).
+DEFAULT_AT = 150
 
 
 def main(argv) -> int:
     ap = argparse.ArgumentParser(prog="scripts/demo --cmu", description=__doc__.split("\n")[0])
     ap.add_argument("--frames", nargs=2, type=int, default=None, metavar=("START", "END"))
+    ap.add_argument("--at", type=int, default=None, metavar="FRAME")
     ap.add_argument("--out", default=str(ROOT / "docs" / "cmu_body.png"))
     ap.add_argument("--capture", default=None, help="default: <shared>/data/c3d/cmu_01_01.c3d")
     args = ap.parse_args(argv)
@@ -47,7 +52,7 @@ def main(argv) -> int:
     scene = bpy.context.scene
     coll = scene.quadrig.source
     first, last = scene.frame_start, scene.frame_end
-    start, end = args.frames or (first, first + DEFAULT_FRAMES - 1)
+    start, end = args.frames or (first, last)
     start, end = max(start, first), min(end, last)
     if start > end:
         raise SystemExit(f"frames {args.frames} miss the take's {first}..{last}")
@@ -66,10 +71,19 @@ def main(argv) -> int:
     connected = [b.name for b in arm.data.bones if b.use_connect]
     print(f"  {len(arm.data.bones)} bones, connected: {', '.join(connected)}")
 
-    # The middle frame, with two earlier ones (0.3 s apart) as faint copies.
-    frame = (start + end) // 2
+    # The picture's frame, with two earlier ones (0.3 s apart) as faint copies.
+    if args.at is not None:
+        frame = args.at
+    elif args.frames:
+        frame = (start + end) // 2
+    else:
+        frame = first + DEFAULT_AT - 1
+    if not start <= frame <= end:
+        raise SystemExit(f"--at {frame} is outside the fitted frames {start}..{end}")
     step = max(1, round(0.3 * fps))
     ghosts = [g for g in (frame - 2 * step, frame - step) if g >= start]
+    # The camera faces the motion of the 2.5 s around the picture.
+    lo, hi = max(start, frame - 150), min(end, frame + 150)
     t1 = time.monotonic()
     out = pathlib.Path(args.out)
     demo_render.render_showcase(
@@ -79,7 +93,7 @@ def main(argv) -> int:
         str(out),
         frame,
         ghosts=ghosts,
-        walk_frames=list(range(start, end + 1, max(1, (end - start) // 20))),
+        walk_frames=list(range(lo, hi + 1, max(1, (hi - lo) // 20))),
         size=SIZE,
     )
     print(

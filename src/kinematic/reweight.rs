@@ -328,14 +328,20 @@ fn covariances(res: &Residuals, o: &ReweightOptions) -> (Vec<Matrix3<f64>>, Vec<
         1.0
     };
     let lo = o.floor * mean;
+    let hi = match std::env::var("QUADRIG_CEIL") {
+        Ok(v) => mean * v.parse::<f64>().unwrap(),
+        Err(_) => f64::INFINITY,
+    };
     let cov = raw
         .into_iter()
         .map(|s| match (s, o.kind) {
             (None, _) => Matrix3::identity() * mean,
-            (Some(s), ReweightKind::Scalar) => Matrix3::identity() * (s.trace() / 3.0).max(lo),
+            (Some(s), ReweightKind::Scalar) => {
+                Matrix3::identity() * (s.trace() / 3.0).clamp(lo, hi)
+            }
             (Some(s), _) => {
                 let eig = s.symmetric_eigen();
-                let l = eig.eigenvalues.map(|v| v.max(lo));
+                let l = eig.eigenvalues.map(|v| v.clamp(lo, hi));
                 eig.eigenvectors * Matrix3::from_diagonal(&l) * eig.eigenvectors.transpose()
             }
         })
