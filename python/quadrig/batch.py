@@ -64,6 +64,15 @@ DEFAULTS = {
 }
 
 
+# --reweight's values that name no kind: the core's default and unweighted.
+_NO_REWEIGHT_KIND = ("auto", "none")
+
+
+def asks_for_reweight_kind(reweight: str) -> bool:
+    """Whether ``--reweight`` names a kind (what a segment fit cannot use)."""
+    return reweight not in _NO_REWEIGHT_KIND
+
+
 class UsageError(ValueError):
     """A batch that cannot start (no such file, no captures in a folder)."""
 
@@ -216,7 +225,7 @@ def _fit_report(path: pathlib.Path, options: dict):
     report["warnings"] = seg["warnings"] + list(report.get("warnings", []))
     if method == "segments":
         # Only with --method auto (the CLI refuses these with segments).
-        asked = {"bvh": options["bvh"], "reweight": options["reweight"] not in ("auto", "none")}
+        asked = {"bvh": options["bvh"], "reweight": asks_for_reweight_kind(options["reweight"])}
         unused = [f"--{k}" for k, given in asked.items() if given]
         if unused:
             report["warnings"].append(

@@ -274,7 +274,7 @@ def _check_fit_options(ap: argparse.ArgumentParser, args) -> None:
         ap.error("argument --jobs: not with --cluster (the cluster's workers run the takes)")
     if args.bvh and args.method == "segments":
         ap.error("argument --bvh: not with --method segments (a per-segment rig is not connected)")
-    if args.reweight not in ("auto", "none") and args.method == "segments":
+    if batch.asks_for_reweight_kind(args.reweight) and args.method == "segments":
         ap.error(
             "argument --reweight: not with --method segments (it weights the skeleton's markers)"
         )

@@ -65,15 +65,16 @@ pub enum PlacedBy {
 /// half a knee's width (module docs).
 pub const DRIFT_WARN_MM: f64 = 50.0;
 
-/// Per bone: its centre relative to the mean of the parent's markers the
-/// rule used (`rule_columns[b]`, take columns), in the parent's frame;
-/// None where no rule placed it.
-pub fn relative_to_rule_markers(
+/// Per bone: its centre relative to the mean of the parent's joint
+/// markers `columns[b]` (take columns: `Init::rule_columns` or
+/// `Init::score_columns`), in the parent's frame; None where there are
+/// none.
+pub fn relative_to_markers(
     layout: &Layout,
     state: &BodyState,
-    rule_columns: &[Vec<usize>],
+    columns: &[Vec<usize>],
 ) -> Vec<Option<Vector3<f64>>> {
-    rule_columns
+    columns
         .iter()
         .enumerate()
         .map(|(b, cols)| {
@@ -88,12 +89,13 @@ pub fn relative_to_rule_markers(
         .collect()
 }
 
-/// One warning per joint whose rule centre moved more than
-/// `DRIFT_WARN_MM` relative to its markers between `before` and `after`
-/// (`relative_to_rule_markers` of the initial and the fitted state).
+/// One warning per joint whose centre moved more than `DRIFT_WARN_MM`
+/// relative to its markers `columns[b]` (a rule's centre), or ended that
+/// much farther from them (a SCoRE centre), between `before` and `after`
+/// (`relative_to_markers` of the initial and the fitted state).
 pub fn drift_warnings(
     spec: &BodySpec,
-    rule_columns: &[Vec<usize>],
+    columns: &[Vec<usize>],
     placed_by: PlacedBy,
     before: &[Option<Vector3<f64>>],
     after: &[Option<Vector3<f64>>],
@@ -120,7 +122,7 @@ pub fn drift_warnings(
         if moved <= DRIFT_WARN_MM {
             continue;
         }
-        let labels: Vec<&str> = rule_columns[b]
+        let labels: Vec<&str> = columns[b]
             .iter()
             .map(|&c| spec.labels[c].as_str())
             .collect();

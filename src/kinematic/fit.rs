@@ -201,7 +201,7 @@
 use crate::error::{Error, Result};
 use crate::joints::JointOptions;
 use crate::kinematic::coarse::coarse_start;
-use crate::kinematic::drift::{drift_warnings, relative_to_rule_markers, PlacedBy};
+use crate::kinematic::drift::{drift_warnings, relative_to_markers, PlacedBy};
 use crate::kinematic::init::{initialise, InitOptions};
 use crate::kinematic::joint_width::JointWidths;
 use crate::kinematic::params::{local_rotation, BodyState, Kind, Layout};
@@ -502,8 +502,8 @@ pub fn fit_articulated(
         priors: init.priors.clone(),
         factors: None,
     };
-    let rule_before = relative_to_rule_markers(&init.layout, &init.state, &init.rule_columns);
-    let score_before = relative_to_rule_markers(&init.layout, &init.state, &init.score_columns);
+    let rule_before = relative_to_markers(&init.layout, &init.state, &init.rule_columns);
+    let score_before = relative_to_markers(&init.layout, &init.state, &init.score_columns);
     let mut x = init.state;
     let callback = |_: usize, _: f64| progress.map_or(true, |p| p.iteration());
     let mut minimizer = options.minimizer();
@@ -572,7 +572,7 @@ pub fn fit_articulated(
             columns,
             by,
             before,
-            &relative_to_rule_markers(&init.layout, &x, columns),
+            &relative_to_markers(&init.layout, &x, columns),
             options.mm_per_unit,
         ));
     }
